@@ -1,0 +1,75 @@
+"""The observation vector's layout: one table, from which slices and docs derive.
+
+The observation holds what the servicer knows under the paper's assumptions (section
+"Problem Considerations"): its own state, and the target's attitude, rates and position
+(the target's inertial properties and the capture point's motion are known).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: (name, size, unit, description) -- the single source of the layout.
+FIELDS: tuple[tuple[str, int, str, str], ...] = (
+    ("q", 5, "rad", "servicer Euler angles and arm joints [phi, theta, psi, theta1, theta2] (eq. 9)"),
+    ("qdot", 5, "rad/s", "their rates"),
+    ("target_quat", 4, "-", "target attitude quaternion (w, x, y, z), C_NT"),
+    ("target_omega", 3, "rad/s", "target body rates omega_T in the target frame (eq. 20)"),
+    ("target_position", 3, "m", "target centre r_T in N"),
+    ("capture_pos", 3, "m", "capture point r_C in N (eq. 21)"),
+    ("capture_vel", 3, "m/s", "capture point velocity in N (eq. 22, sign-corrected)"),
+    ("capture_acc", 3, "m/s^2", "capture point acceleration in N"),
+    ("ee_pos", 3, "m", "end-effector position x_e in N"),
+    ("ee_vel", 3, "m/s", "end-effector velocity in N (eq. 23)"),
+)
+
+
+def _slices() -> dict[str, slice]:
+    out, start = {}, 0
+    for name, size, _, _ in FIELDS:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+SLICES: dict[str, slice] = _slices()
+OBS_DIM: int = sum(f[1] for f in FIELDS)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """A parsed observation; each attribute is a read-only view of the vector."""
+
+    q: np.ndarray
+    qdot: np.ndarray
+    target_quat: np.ndarray
+    target_omega: np.ndarray
+    target_position: np.ndarray
+    capture_pos: np.ndarray
+    capture_vel: np.ndarray
+    capture_acc: np.ndarray
+    ee_pos: np.ndarray
+    ee_vel: np.ndarray
+
+    @classmethod
+    def parse(cls, obs) -> "Observation":
+        from space_capture.errors import ControllerError
+
+        arr = np.asarray(obs, dtype=np.float64)
+        if arr.shape != (OBS_DIM,):
+            raise ControllerError(f"observation must have shape ({OBS_DIM},), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            bad = [n for n, s in SLICES.items() if not np.all(np.isfinite(arr[s]))]
+            raise ControllerError(f"observation fields {bad} hold non-finite values")
+        return cls(**{name: arr[s] for name, s in SLICES.items()})
+
+
+def markdown_table() -> str:
+    """The observation table as Markdown rows (used by the env docstring test)."""
+    rows = ["| Index | Name | Unit | Description |", "|---|---|---|---|"]
+    for name, size, unit, desc in FIELDS:
+        s = SLICES[name]
+        rows.append(f"| {s.start}-{s.stop - 1} | `{name}` | {unit} | {desc} |")
+    return "\n".join(rows)

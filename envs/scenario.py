@@ -1,0 +1,250 @@
+"""Scenario files (a public contract): the paper's Tables 4 and 5 as TOML data.
+
+A scenario fixes the initial state of the servicer and the target, the target's inertia,
+the episode timing and an optional sinusoidal disturbance ``d(t)`` on the servicer (eq. 10).
+See the README section "Scenario format" for the file layout.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from space_capture.assets import SCENARIO_DIR
+from space_capture.errors import ScenarioError
+
+N_Q = 5
+
+# key: (expected length or None for scalar, required)
+_TOP = {"name": (None, True), "duration": (None, True), "control_dt": (None, True)}
+_SECTIONS = {
+    "servicer": {"q0": (N_Q, True), "qdot0": (N_Q, True)},
+    "target": {
+        "position": (3, True),
+        "euler0": (3, True),
+        "omega0": (3, True),
+        "inertia": (3, False),
+    },
+    "disturbance": {"amplitude": (N_Q, True), "frequency": (N_Q, True), "phase": (N_Q, True)},
+}
+_OPTIONAL_SECTIONS = {"disturbance"}
+
+
+def _vec(v) -> tuple[float, ...]:
+    return tuple(float(x) for x in v)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """``d_i(t) = amplitude_i sin(frequency_i t + phase_i)`` [N m], paper order (eq. 10)."""
+
+    amplitude: tuple[float, ...] = (0.0,) * N_Q
+    frequency: tuple[float, ...] = (0.0,) * N_Q  # [rad/s]
+    phase: tuple[float, ...] = (0.0,) * N_Q  # [rad]
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.asarray(self.amplitude) * np.sin(
+            np.asarray(self.frequency) * t + np.asarray(self.phase)
+        )
+
+    @property
+    def active(self) -> bool:
+        return any(a != 0.0 for a in self.amplitude)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated capture scenario. Angles [rad], rates [rad/s], lengths [m], time [s]."""
+
+    name: str
+    duration: float
+    control_dt: float
+    q0: tuple[float, ...]  # [phi, theta, psi, theta1, theta2]
+    qdot0: tuple[float, ...]
+    target_position: tuple[float, ...]
+    target_euler0: tuple[float, ...]  # 3-2-1 Euler angles [phi, theta, psi] of the target
+    target_omega0: tuple[float, ...]  # body-frame angular velocity (eq. 20)
+    target_inertia: tuple[float, ...] | None = None  # principal moments [kg m^2]
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    source: str = "<memory>"
+
+    def __post_init__(self):
+        _validate(self)
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps in an episode: duration / control_dt."""
+        return int(round(self.duration / self.control_dt))
+
+    def with_(self, **changes) -> "Scenario":
+        """A copy with some fields changed, validated again."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as the TOML format's nested dict."""
+        d: dict[str, Any] = {
+            "name": self.name,
+            "duration": self.duration,
+            "control_dt": self.control_dt,
+            "servicer": {"q0": list(self.q0), "qdot0": list(self.qdot0)},
+            "target": {
+                "position": list(self.target_position),
+                "euler0": list(self.target_euler0),
+                "omega0": list(self.target_omega0),
+            },
+        }
+        if self.target_inertia is not None:
+            d["target"]["inertia"] = list(self.target_inertia)
+        if self.disturbance.active:
+            d["disturbance"] = {
+                "amplitude": list(self.disturbance.amplitude),
+                "frequency": list(self.disturbance.frequency),
+                "phase": list(self.disturbance.phase),
+            }
+        return d
+
+    def to_toml(self) -> str:
+        """Serialise to the scenario file format (round-trips through :func:`load_scenario`)."""
+        d = self.to_dict()
+        lines = [f"name = {_toml_str(d['name'])}"]
+        lines += [f"duration = {d['duration']!r}", f"control_dt = {d['control_dt']!r}"]
+        for sec in ("servicer", "target", "disturbance"):
+            if sec in d:
+                lines.append(f"\n[{sec}]")
+                lines += [f"{k} = {[float(x) for x in v]!r}" for k, v in d[sec].items()]
+        return "\n".join(lines) + "\n"
+
+
+def _toml_str(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _fail(src: str, key: str, value, why: str):
+    raise ScenarioError(f"{src}: key {key!r} = {value!r}: {why}")
+
+
+def _validate(s: Scenario) -> None:
+    src = s.source
+    if not isinstance(s.name, str) or not s.name:
+        _fail(src, "name", s.name, "must be a non-empty string")
+    for key in ("duration", "control_dt"):
+        v = getattr(s, key)
+        if not math.isfinite(v) or v <= 0:
+            _fail(src, key, v, "must be a finite positive number")
+    if abs(s.duration / s.control_dt - s.n_steps) > 1e-9 * s.n_steps:
+        _fail(src, "duration", s.duration, f"must be a whole number of control_dt={s.control_dt}")
+    vectors = {
+        "servicer.q0": (s.q0, N_Q),
+        "servicer.qdot0": (s.qdot0, N_Q),
+        "target.position": (s.target_position, 3),
+        "target.euler0": (s.target_euler0, 3),
+        "target.omega0": (s.target_omega0, 3),
+        "disturbance.amplitude": (s.disturbance.amplitude, N_Q),
+        "disturbance.frequency": (s.disturbance.frequency, N_Q),
+        "disturbance.phase": (s.disturbance.phase, N_Q),
+    }
+    if s.target_inertia is not None:
+        vectors["target.inertia"] = (s.target_inertia, 3)
+    for key, (v, n) in vectors.items():
+        if len(v) != n:
+            _fail(src, key, list(v), f"must have length {n}, got {len(v)}")
+        if not all(math.isfinite(x) for x in v):
+            _fail(src, key, list(v), "must hold finite numbers")
+    if s.target_inertia is not None:
+        a, b, c = s.target_inertia
+        if min(a, b, c) <= 0 or a + b < c or b + c < a or a + c < b:
+            _fail(src, "target.inertia", list(s.target_inertia),
+                  "principal moments must be positive and satisfy the triangle inequality")
+
+
+def _read_vec(src, sec, key, raw, n):
+    full = f"{sec}.{key}"
+    if not isinstance(raw, list):
+        _fail(src, full, raw, f"must be a list of {n} numbers")
+    if len(raw) != n:
+        _fail(src, full, raw, f"must have length {n}, got {len(raw)}")
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw):
+        _fail(src, full, raw, "must hold numbers")
+    return _vec(raw)
+
+
+def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
+    """Validate a nested dict in the scenario file format and build a :class:`Scenario`."""
+    allowed = set(_TOP) | set(_SECTIONS)
+    for key in data:
+        if key not in allowed:
+            _fail(source, key, data[key], f"unknown key (allowed: {sorted(allowed)})")
+    for key, (_, req) in _TOP.items():
+        if req and key not in data:
+            _fail(source, key, None, "missing required key")
+    name = data["name"]
+    if not isinstance(name, str):
+        _fail(source, "name", name, "must be a string")
+    for key in ("duration", "control_dt"):
+        if not isinstance(data[key], (int, float)) or isinstance(data[key], bool):
+            _fail(source, key, data[key], "must be a number")
+    sections: dict[str, dict[str, tuple[float, ...]]] = {}
+    for sec, keys in _SECTIONS.items():
+        if sec not in data:
+            if sec in _OPTIONAL_SECTIONS:
+                continue
+            _fail(source, sec, None, "missing required section")
+        body = data[sec]
+        if not isinstance(body, dict):
+            _fail(source, sec, body, "must be a table")
+        for key in body:
+            if key not in keys:
+                _fail(source, f"{sec}.{key}", body[key], f"unknown key (allowed: {sorted(keys)})")
+        sections[sec] = {}
+        for key, (n, req) in keys.items():
+            if key not in body:
+                if req:
+                    _fail(source, f"{sec}.{key}", None, "missing required key")
+                continue
+            sections[sec][key] = _read_vec(source, sec, key, body[key], n)
+    dist = Disturbance(**sections["disturbance"]) if "disturbance" in sections else Disturbance()
+    tgt = sections["target"]
+    return Scenario(
+        name=name,
+        duration=float(data["duration"]),
+        control_dt=float(data["control_dt"]),
+        q0=sections["servicer"]["q0"],
+        qdot0=sections["servicer"]["qdot0"],
+        target_position=tgt["position"],
+        target_euler0=tgt["euler0"],
+        target_omega0=tgt["omega0"],
+        target_inertia=tgt.get("inertia"),
+        disturbance=dist,
+        source=source,
+    )
+
+
+def shipped_scenarios() -> list[str]:
+    """Names of the scenario files that ship with the package."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(spec: "str | Path | Scenario") -> Scenario:
+    """Load a scenario from a shipped name (``"training"``, ``"testing"``) or a TOML path."""
+    if isinstance(spec, Scenario):
+        return spec
+    path = Path(spec)
+    if not path.suffix and not path.exists():
+        path = SCENARIO_DIR / f"{spec}.toml"
+        if not path.exists():
+            raise ScenarioError(
+                f"unknown scenario {str(spec)!r}: not a file and not a shipped scenario "
+                f"{shipped_scenarios()}"
+            )
+    if not path.is_file():
+        raise ScenarioError(f"{path}: scenario file does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    return scenario_from_dict(data, source=str(path))
