@@ -12,7 +12,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
-from space_capture.envs.observation import OBS_DIM, SLICES
+from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import ActionError, ScenarioError
 from space_capture.rotations import euler321_to_quat
@@ -25,6 +25,12 @@ _BAD_STATE_WARNINGS = (
 _INTEGRATORS = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                 "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+
+
+def _has_display() -> bool:
+    import os
+
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
@@ -50,7 +56,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     | 4 | `tau_2` (arm joint 2) | N m |
 
     ## Observation space
-    ``Box(-inf, inf, (35,), float64)``, laid out by :data:`space_capture.envs.observation.FIELDS`:
+    ``Box(-1e6, 1e6, (35,), float64)``, laid out by :data:`space_capture.envs.observation.FIELDS`:
 
     | Index | Name | Unit | Description |
     |---|---|---|---|
@@ -90,8 +96,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     the step), ``diverged``, ``saturated``, ``time`` [s] and the three reward terms.
 
     ## Termination
-    ``terminated`` is True when the simulation diverges (a non-finite or runaway state or a
-    MuJoCo bad-state warning): the env then restores the last finite state, so the
+    ``terminated`` is True when the simulation diverges (a non-finite state, a rate above
+    ``divergence_speed``, a coordinate beyond the observation bound 1e6, or a MuJoCo
+    bad-state warning): the env then restores the last finite state, so the
     observation never holds NaN, and sets ``info["diverged"]``. With
     ``terminate_on_violation=True`` a collision or joint-limit violation also terminates.
 
@@ -147,7 +154,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self._physics_dt = float(physics_dt)
         self._integrator = integrator
         frame_skip = self._frame_skip_for(self.scenario)
-        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.scenario.control_dt)))
+        # Per instance: the frame rate follows the scenario's dt, and "human" (a GLFW window)
+        # is offered only where a display exists.
+        modes = [m for m in self.metadata["render_modes"] if m != "human" or _has_display()]
+        self.metadata = dict(self.metadata, render_modes=modes,
+                             render_fps=int(round(1.0 / self.scenario.control_dt)))
         self.tracking_weight = float(tracking_weight)
         self.effort_weight = float(effort_weight)
         self.violation_penalty = float(violation_penalty)
@@ -158,7 +169,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self,
             str(Path(model_path).resolve()) if model_path else str(SCENE_XML),
             frame_skip,
-            observation_space=spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64),
+            observation_space=spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(OBS_DIM,), dtype=np.float64),
             render_mode=render_mode,
             width=width,
             height=height,
@@ -215,14 +226,20 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     def reset_model(self) -> np.ndarray:
         s, m, d, idx = self.scenario, self.model, self.data, self.idx
         inertia = s.target_inertia if s.target_inertia is not None else self._default_target_inertia
-        m.body_inertia[idx.target_body] = inertia
-        m.body_pos[idx.target_body] = s.target_position
+        if not (np.array_equal(m.body_inertia[idx.target_body], inertia)
+                and np.array_equal(m.body_pos[idx.target_body], s.target_position)):
+            m.body_inertia[idx.target_body] = inertia
+            m.body_pos[idx.target_body] = s.target_position
+            # MuJoCo derives constants from these at compile time; without mj_setConst the
+            # mass matrix would keep the old inertia while the bias forces use the new one.
+            mujoco.mj_setConst(m, d)
         d.qpos[idx.qpos] = s.q0
         d.qvel[idx.dof] = s.qdot0
         d.qpos[idx.target_qpos : idx.target_qpos + 4] = euler321_to_quat(s.target_euler0)
         d.qvel[idx.target_dof : idx.target_dof + 3] = s.target_omega0
         d.time = 0.0
         mujoco.mj_forward(m, d)
+        self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
         self._step_count = 0
         self._J = 0.0
         return self._get_obs()
@@ -238,7 +255,6 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         d.ctrl[idx.actuator] = tau
         lo, hi = m.actuator_ctrlrange[idx.actuator].T
         applied = np.clip(tau, lo, hi)
-        saved = (d.qpos.copy(), d.qvel.copy(), d.time)
         warnings0 = sum(d.warning[w].number for w in _BAD_STATE_WARNINGS)
         clearance, violated, diverged = np.inf, False, False
         for _ in range(self.frame_skip):
@@ -250,11 +266,13 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             mujoco.mj_kinematics(m, d)
             clearance = min(clearance, self._clearance())
             violated |= self._limits_violated()
-        if diverged:
-            d.qpos[:], d.qvel[:], d.time = saved
+        if diverged:  # back to the last finite state, so that obs and info never hold NaN
+            d.qpos[:], d.qvel[:], d.time = self._last_good
             d.qfrc_applied[:] = 0.0
             d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
+        if not diverged:
+            self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
         if not diverged:
             clearance = min(clearance, self._clearance())
         self._step_count += 1
@@ -304,7 +322,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             return True
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             return True
-        return bool(np.max(np.abs(d.qvel)) > self.divergence_speed)
+        if np.max(np.abs(d.qvel)) > self.divergence_speed:
+            return True
+        return bool(np.max(np.abs(d.qpos)) > OBS_BOUND)
 
     def _clearance(self) -> float:
         m, d = self.model, self.data
@@ -381,4 +401,5 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self.data.qpos[:], self.data.qvel[:] = sim["qpos"], sim["qvel"]
             self.data.time, self.data.ctrl[:] = sim["time"], sim["ctrl"]
             mujoco.mj_forward(self.model, self.data)
+            self._last_good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)
             self._step_count, self._J = sim["step"], sim["J"]

@@ -36,6 +36,9 @@ def _slices() -> dict[str, slice]:
 
 SLICES: dict[str, slice] = _slices()
 OBS_DIM: int = sum(f[1] for f in FIELDS)
+#: Finite bound of the observation box. The env's divergence check keeps every entry within
+#: it: rates are capped by ``divergence_speed`` and a coordinate beyond it counts as divergence.
+OBS_BOUND: float = 1e6
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,155 @@
+"""Episode roll-outs and their metrics, all in one place (eq. 34 and the success test)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from space_capture.errors import SpaceCaptureError
+
+#: Keys of :meth:`RolloutResult.summary` -- the ``bench --json`` contract.
+SUMMARY_KEYS = (
+    "scenario", "controller", "J", "final_error_m", "max_error_last_1s_m", "min_clearance_m",
+    "collided", "joint_limit_violated", "diverged", "success", "wall_time_s",
+)
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """Histories and metrics of one episode. Histories hold one row per sample time
+    (the reset state plus one per control step); ``tau`` one row per step."""
+
+    scenario: str
+    controller: str
+    t: np.ndarray  # [s], (n+1,)
+    q: np.ndarray  # [rad], (n+1, 5)
+    qdot: np.ndarray  # [rad/s], (n+1, 5)
+    tau: np.ndarray  # [N m], (n, 5), as applied
+    error: np.ndarray  # |x_C - x_e| [m], (n+1,)
+    error_vec: np.ndarray  # x_C - x_e [m], (n+1, 3)
+    ee_pos: np.ndarray  # [m], (n+1, 3)
+    capture_pos: np.ndarray  # [m], (n+1, 3)
+    target_quat: np.ndarray  # (n+1, 4)
+    clearance: np.ndarray  # min arm-target distance over each step [m], (n+1,)
+    cp_op_distances: np.ndarray | None  # controller's d_jk [m], (n, 3, 2), if it reports them
+    J: float  # eq. 34 without the penalty: sum of tau^T tau dt [N^2 m^2 s]
+    final_error_m: float
+    max_error_last_1s_m: float
+    min_clearance_m: float
+    collided: bool
+    joint_limit_violated: bool
+    diverged: bool
+    success: bool
+    wall_time_s: float
+    failure: str | None = None  # text of a controller exception, when caught
+    frames: list = field(default_factory=list, repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        """The metrics under the ``bench --json`` contract keys (JSON-serialisable)."""
+        return {
+            "scenario": self.scenario, "controller": self.controller, "J": float(self.J),
+            "final_error_m": float(self.final_error_m),
+            "max_error_last_1s_m": float(self.max_error_last_1s_m),
+            "min_clearance_m": float(self.min_clearance_m), "collided": bool(self.collided),
+            "joint_limit_violated": bool(self.joint_limit_violated),
+            "diverged": bool(self.diverged), "success": bool(self.success),
+            "wall_time_s": float(self.wall_time_s),
+        }
+
+    @property
+    def failed(self) -> bool:
+        """A joint-limit violation, a collision, divergence or a controller failure."""
+        return self.collided or self.joint_limit_violated or self.diverged or self.failure is not None
+
+
+def rollout(
+    env,
+    controller,
+    *,
+    scenario=None,
+    success_tolerance: float = 0.02,
+    settle_time: float = 1.0,
+    render: bool = False,
+    stop_on_failure: bool = False,
+    catch_errors: bool = False,
+) -> RolloutResult:
+    """Run one episode of ``controller`` on ``env`` and measure it.
+
+    ``success`` means the end-effector stayed within ``success_tolerance`` [m] of the
+    capture point at every sample of the last ``settle_time`` [s], with no joint-limit
+    violation, no collision and no divergence. With ``stop_on_failure`` the episode stops
+    at the first violation (the GA does this: the penalty is already certain). With
+    ``catch_errors`` an exception from the controller ends the episode as ``diverged``
+    with its text in ``failure`` instead of propagating.
+    """
+    if not (np.isfinite(success_tolerance) and success_tolerance > 0):
+        raise SpaceCaptureError(f"success_tolerance={success_tolerance!r} must be > 0")
+    base = env.unwrapped
+    options = {"scenario": scenario} if scenario is not None else None
+    start = time.perf_counter()
+    obs, info = env.reset(options=options)
+    controller.reset(base.scenario)
+    dt = base.dt
+    rows = [_sample(base, obs, info)]
+    taus, dists, frames = [], [], []
+    if render:
+        frames.append(env.render())
+    collided = violated = diverged = False
+    failure = None
+    while True:
+        try:
+            action = np.asarray(controller(obs), dtype=np.float64)
+            obs, _, term, trunc, info = env.step(action)
+        except Exception as exc:  # noqa: BLE001 - reported, optionally re-raised
+            if not catch_errors:
+                raise
+            failure, diverged = f"{type(exc).__name__}: {exc}", True
+            break
+        lo, hi = base.action_space.low, base.action_space.high
+        taus.append(np.clip(action, lo, hi))
+        diag = getattr(controller, "diagnostics", None)
+        if diag is not None and "cp_op_distances" in diag:
+            dists.append(np.array(diag["cp_op_distances"]))
+        rows.append(_sample(base, obs, info))
+        if render:
+            frames.append(env.render())
+        collided |= info["collided"]
+        violated |= info["joint_limit_violated"]
+        diverged |= info["diverged"]
+        if term or trunc or (stop_on_failure and (collided or violated)):
+            break
+    wall = time.perf_counter() - start
+    cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    t = cols["t"]
+    tau = np.array(taus).reshape(-1, 5)
+    J = float(np.sum(tau * tau) * dt)
+    last = t >= t[-1] - settle_time - 1e-9
+    max_last = float(np.max(cols["error"][last]))
+    complete = len(t) - 1 >= base.scenario.n_steps
+    ok = complete and not (collided or violated or diverged) and max_last <= success_tolerance
+    return RolloutResult(
+        scenario=base.scenario.name, controller=getattr(controller, "name", type(controller).__name__),
+        t=t, q=cols["q"], qdot=cols["qdot"], tau=tau, error=cols["error"],
+        error_vec=cols["error_vec"], ee_pos=cols["ee_pos"], capture_pos=cols["capture_pos"],
+        target_quat=cols["target_quat"], clearance=cols["clearance"],
+        cp_op_distances=np.array(dists) if dists else None, J=J,
+        final_error_m=float(cols["error"][-1]), max_error_last_1s_m=max_last,
+        min_clearance_m=float(np.min(cols["clearance"])), collided=bool(collided),
+        joint_limit_violated=bool(violated), diverged=bool(diverged), success=bool(ok),
+        wall_time_s=wall, failure=failure, frames=frames,
+    )
+
+
+def _sample(base, obs, info) -> dict[str, np.ndarray | float]:
+    from space_capture.envs.observation import SLICES
+
+    ev = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
+    return {
+        "t": float(base.data.time), "q": obs[SLICES["q"]].copy(),
+        "qdot": obs[SLICES["qdot"]].copy(), "error": float(np.linalg.norm(ev)), "error_vec": ev,
+        "ee_pos": obs[SLICES["ee_pos"]].copy(), "capture_pos": obs[SLICES["capture_pos"]].copy(),
+        "target_quat": obs[SLICES["target_quat"]].copy(), "clearance": float(info["min_clearance"]),
+    }

@@ -1,0 +1,21 @@
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import space_capture  # noqa: E402,F401  (registers SpaceCapture-v0)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def env():
+    e = gym.make("SpaceCapture-v0", scenario="training").unwrapped
+    yield e
+    e.close()

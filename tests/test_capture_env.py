@@ -1,0 +1,227 @@
+"""SpaceCapture-v0: Gymnasium hygiene, conservation laws, target motion and failure flags."""
+
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from scipy.integrate import solve_ivp
+
+from space_capture.envs import OBS_DIM, SpaceCaptureEnv, load_scenario
+from space_capture.envs.observation import SLICES, markdown_table
+from space_capture.errors import ActionError, ScenarioError
+from space_capture.rotations import quat_to_matrix
+
+DRIFT = load_scenario("training").with_(
+    name="drift", qdot0=(0.05, -0.03, 0.04, 0.2, -0.3), target_omega0=(0.1, -0.3, 0.25),
+    target_inertia=(14.0, 18.0, 22.0),
+)
+
+
+def test_check_env_passes_with_only_the_action_normalisation_advisory():
+    # The action is tau_s in N m by contract (eq. 10), so check_env's advice to normalise
+    # the action box to [-1, 1] is declined; RL users wrap with gymnasium's RescaleAction.
+    env = gym.make("SpaceCapture-v0", scenario="testing", render_mode="rgb_array",
+                   width=64, height=48).unwrapped
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    others = [str(w.message) for w in caught if "symmetric and normalized" not in str(w.message)]
+    assert others == []
+
+
+def test_make_by_module_prefix_works_in_a_fresh_interpreter():
+    code = ("import gymnasium as gym; e = gym.make('space_capture:SpaceCapture-v0'); "
+            "o, _ = e.reset(seed=0); print(o.shape)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == f"({OBS_DIM},)"
+
+
+def test_reset_is_deterministic_and_episode_lasts_duration(env):
+    def run():
+        obs, _ = env.reset(seed=7)
+        trace = [obs]
+        for k in range(60):
+            obs, _, term, trunc, info = env.step(np.full(5, 3.0) * np.sin(k))
+            trace.append(obs)
+            if term or trunc:
+                return np.array(trace), k + 1, info
+    a, n, info = run()
+    b, _, _ = run()
+    np.testing.assert_array_equal(a, b)
+    assert n == 50 and info["time"] == pytest.approx(5.0)
+
+
+def test_env_pickles_with_its_state(env):
+    env.reset()
+    for _ in range(5):
+        env.step(np.array([1.0, -2.0, 0.5, 3.0, -1.0]))
+    clone = pickle.loads(pickle.dumps(env))
+    a = env.step(np.ones(5))
+    b = clone.step(np.ones(5))
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[4]["J"] == b[4]["J"]
+
+
+def test_dt_and_physics_step_follow_scenario_and_arguments():
+    env = SpaceCaptureEnv(scenario="training", physics_dt=0.005)
+    assert env.dt == pytest.approx(0.1) and env.frame_skip == 20
+    with pytest.raises(ScenarioError, match="whole multiple"):
+        SpaceCaptureEnv(scenario="training", physics_dt=0.03)
+
+
+def test_observation_fields_match_mujoco(env):
+    obs, _ = env.reset()
+    m, d, idx = env.model, env.data, env.idx
+    np.testing.assert_allclose(obs[SLICES["q"]], load_scenario("training").q0)
+    np.testing.assert_allclose(obs[SLICES["ee_pos"]], d.site_xpos[idx.ee_site])
+    np.testing.assert_allclose(obs[SLICES["capture_pos"]], [2.5, 0.0, 0.5], atol=1e-12)
+    v = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, idx.ee_site, v, 0)
+    np.testing.assert_allclose(obs[SLICES["ee_vel"]], v[3:], atol=1e-12)
+
+
+def test_docstring_observation_table_matches_the_layout():
+    assert markdown_table() in SpaceCaptureEnv.__doc__.replace("\n    ", "\n")
+
+
+def _energy_and_momenta(env):
+    m, d = env.model, env.data
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    mujoco.mj_subtreeVel(m, d)
+    s = m.body("servicer").id
+    L_arm = d.subtree_angmom[s] + m.body_subtreemass[s] * np.cross(d.subtree_com[s], d.subtree_linvel[s])
+    t = m.body("target").id
+    return 0.5 * d.qvel @ M @ d.qvel, L_arm.copy(), d.subtree_angmom[t].copy()
+
+
+def test_energy_and_angular_momentum_are_conserved_without_torque():
+    # RK4 at h = 0.01 s with rates <= 0.5 rad/s has a per-step error ~ (0.5 h)^5, about
+    # 3e-12, so over 500 steps drift stays far below the 1e-7 relative tolerance used here.
+    env = SpaceCaptureEnv(scenario=DRIFT)
+    env.reset()
+    E0, La0, Lt0 = _energy_and_momenta(env)
+    for _ in range(50):
+        _, _, term, _, info = env.step(np.zeros(5))
+        assert not term
+    E1, La1, Lt1 = _energy_and_momenta(env)
+    assert abs(E1 - E0) <= 1e-7 * E0
+    np.testing.assert_allclose(La1, La0, rtol=0, atol=1e-7 * np.linalg.norm(La0))
+    np.testing.assert_allclose(Lt1, Lt0, rtol=0, atol=1e-7 * np.linalg.norm(Lt0))
+    assert info["J"] == 0.0
+
+
+def test_target_attitude_matches_independent_euler_equation_integration():
+    env = SpaceCaptureEnv(scenario=DRIFT)
+    obs, _ = env.reset()
+    I = np.array(DRIFT.target_inertia)
+
+    def rhs(_, y):
+        w, (qw, qx, qy, qz) = y[:3], y[3:]
+        wdot = -np.cross(w, I * w) / I  # eq. 20, torque-free
+        qdot = 0.5 * np.array([-qx * w[0] - qy * w[1] - qz * w[2], qw * w[0] + qy * w[2] - qz * w[1],
+                               qw * w[1] + qz * w[0] - qx * w[2], qw * w[2] + qx * w[1] - qy * w[0]])
+        return np.concatenate([wdot, qdot])
+
+    y0 = np.concatenate([obs[SLICES["target_omega"]], obs[SLICES["target_quat"]]])
+    times = np.arange(1, 51) * env.dt
+    sol = solve_ivp(rhs, (0, 5.0), y0, t_eval=times, rtol=1e-12, atol=1e-12, method="DOP853")
+    for k in range(50):
+        obs, *_ = env.step(np.zeros(5))
+        np.testing.assert_allclose(quat_to_matrix(obs[SLICES["target_quat"]]),
+                                   quat_to_matrix(sol.y[3:, k]), atol=1e-7)
+        np.testing.assert_allclose(obs[SLICES["target_omega"]], sol.y[:3, k], atol=1e-7)
+    assert np.linalg.norm(sol.y[:3, -1] - y0[:3]) > 0.05  # anisotropic: the rates really change
+
+
+def test_capture_point_velocity_is_eq22_with_corrected_sign():
+    env = SpaceCaptureEnv(scenario="testing")
+    env.reset()
+    for _ in range(7):
+        obs, *_ = env.step(np.zeros(5))
+    R = quat_to_matrix(obs[SLICES["target_quat"]])
+    w = obs[SLICES["target_omega"]]
+    p = np.array([0.0, 0.0, 0.5])
+    v_mj = np.zeros(6)
+    mujoco.mj_objectVelocity(env.model, env.data, mujoco.mjtObj.mjOBJ_SITE, env.idx.capture_site, v_mj, 0)
+    np.testing.assert_allclose(obs[SLICES["capture_vel"]], v_mj[3:], atol=1e-12)
+    np.testing.assert_allclose(obs[SLICES["capture_vel"]], R @ np.cross(w, p), atol=1e-12)
+    printed = R @ np.cross(p, w)  # eq. 22 as printed: opposite sign
+    np.testing.assert_allclose(obs[SLICES["capture_vel"]], -printed, atol=1e-12)
+    a_mj = np.zeros(6)
+    mujoco.mj_rnePostConstraint(env.model, env.data)
+    mujoco.mj_objectAcceleration(env.model, env.data, mujoco.mjtObj.mjOBJ_SITE, env.idx.capture_site, a_mj, 0)
+    np.testing.assert_allclose(obs[SLICES["capture_acc"]], a_mj[3:], atol=1e-10)
+
+
+def test_disturbance_enters_as_a_generalised_force():
+    quiet = SpaceCaptureEnv(scenario="testing")
+    calm = SpaceCaptureEnv(scenario=load_scenario("testing").with_(
+        disturbance=load_scenario("training").disturbance))
+    for e in (quiet, calm):
+        e.reset()
+        for _ in range(10):
+            obs, *_ = e.step(np.zeros(5))
+        e.final = obs[SLICES["qdot"]]
+    assert np.abs(quiet.final[:3] - calm.final[:3]).max() > 1e-6
+    np.testing.assert_array_equal(quiet.data.qfrc_applied[quiet.idx.dof][3:], 0.0)
+
+
+@pytest.mark.parametrize("action, fragment", [
+    (np.zeros(4), "shape"), (np.zeros((5, 1)), "shape"),
+    (np.array([0, np.nan, 0, 0, 0.0]), "servicer_pitch"), ("abc", "5 numbers"),
+])
+def test_bad_action_raises_a_named_error(env, action, fragment):
+    env.reset()
+    with pytest.raises(ActionError, match=fragment):
+        env.step(action)
+
+
+def test_runaway_state_ends_episode_with_diverged_flag_and_finite_obs():
+    env = SpaceCaptureEnv(scenario="training", divergence_speed=1.0)
+    env.reset()
+    obs, r, term, trunc, info = env.step(np.array([0, 0, 0, 0, 1000.0]))
+    assert term and info["diverged"] and np.all(np.isfinite(obs)) and np.isfinite(r)
+    env.reset()
+    env.data.qvel[env.idx.dof[0]] = np.nan
+    obs, r, term, trunc, info = env.step(np.zeros(5))
+    assert term and info["diverged"] and np.all(np.isfinite(obs))
+
+
+def test_joint_limit_violation_is_flagged_unless_enforced():
+    push = np.array([0, 0, 0, -150.0, 0])
+    free, hard = SpaceCaptureEnv("training"), SpaceCaptureEnv("training", enforce_joint_limits=True)
+    for e in (free, hard):
+        e.reset()
+        e.flags = [e.step(push)[4]["joint_limit_violated"] for _ in range(20)]
+    assert any(free.flags)
+    assert free.q()[3] < -np.pi / 2
+    assert hard.q()[3] > -np.pi / 2 - 0.05
+
+
+def test_arm_through_the_target_is_a_collision():
+    s = load_scenario("training").with_(q0=(0.0, 0.0, 0.0, 0.0, 0.0))
+    env = SpaceCaptureEnv(scenario=s)
+    _, info0 = env.reset()
+    _, r, _, _, info = env.step(np.zeros(5))
+    assert info0["min_clearance"] < 0 and info["collided"]
+    assert info["reward_penalty"] == -env.violation_penalty
+
+
+def test_reward_is_the_sum_of_its_info_terms(env):
+    env.reset()
+    _, r, _, _, info = env.step(np.array([2.0, 1.0, -1.0, 4.0, 0.5]))
+    assert r == pytest.approx(info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"])
+    assert info["effort"] == pytest.approx((4 + 1 + 1 + 16 + 0.25) * 0.1)
+
+
+def test_reset_options_switch_the_scenario(env):
+    obs, info = env.reset(options={"scenario": "testing"})
+    assert info["scenario"] == "testing" and env.scenario.name == "testing"
+    np.testing.assert_allclose(obs[SLICES["target_omega"]], [0.1, -0.3, 0.25])

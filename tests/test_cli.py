@@ -1,0 +1,45 @@
+"""The space-capture command line: render writes a decodable MP4 of a tumbling target."""
+
+import json
+
+import numpy as np
+import pytest
+
+from space_capture.cli import main
+from space_capture.envs import load_scenario
+from space_capture.video import read_mp4
+
+
+@pytest.fixture
+def short_scenario(tmp_path):
+    s = load_scenario("testing").with_(name="short", duration=1.0)
+    path = tmp_path / "short.toml"
+    path.write_text(s.to_toml())
+    return path
+
+
+def test_render_writes_an_mp4_whose_frames_show_the_tumbling_target(tmp_path, short_scenario):
+    out = tmp_path / "capture.mp4"
+    rc = main(["render", "--scenario", str(short_scenario), "--out", str(out),
+               "--width", "160", "--height", "128", "--camera", "oblique"])
+    assert rc == 0
+    frames = read_mp4(out)
+    assert frames.shape == (11, 128, 160, 3)  # reset frame + 10 control steps
+    diff = np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean()
+    assert diff > 0.5
+
+
+def test_render_json_to_stdout_is_pure_json(tmp_path, short_scenario, capsys):
+    out = tmp_path / "c.mp4"
+    main(["render", "--scenario", str(short_scenario), "--out", str(out), "--width", "64",
+          "--height", "48", "--json", "-"])
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["frames"] == 11 and payload["video"] == str(out)
+
+
+def test_cli_reports_bad_scenario_as_an_error_without_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nduration = 1.0\n')
+    rc = main(["render", "--scenario", str(bad), "--out", str(tmp_path / "x.mp4")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "control_dt" in err and "Traceback" not in err

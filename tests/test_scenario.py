@@ -1,0 +1,84 @@
+"""Scenario files load into validated dataclasses; bad files fail with named errors."""
+
+import math
+
+import pytest
+
+from space_capture.envs import load_scenario, shipped_scenarios
+from space_capture.envs.scenario import scenario_from_dict
+from space_capture.errors import ScenarioError
+
+
+def test_training_scenario_is_table4():
+    s = load_scenario("training")
+    assert s.q0 == (math.pi / 2, -math.pi / 3, 0.0, -0.3, -0.1)
+    assert s.qdot0 == (0.0,) * 5
+    assert s.target_euler0 == (0.0, 0.0, 0.0)
+    assert s.target_omega0 == (0.0, -0.2, 0.2)
+    assert s.n_steps == 50
+    assert not s.disturbance.active
+
+
+def test_testing_scenario_is_table5_with_cosines_as_shifted_sines():
+    s = load_scenario("testing")
+    assert s.target_euler0 == (0.0, -0.2, 0.0)
+    assert s.target_omega0 == (0.1, -0.3, 0.25)
+    for t in (0.0, 1.3, 4.9):
+        d = s.disturbance(t)
+        expected = [0.002 * math.sin(0.025 * t), 0.002 * math.cos(0.02 * t),
+                    0.002 * math.cos(0.03 * t + math.pi / 3), 0.0, 0.0]
+        assert d == pytest.approx(expected, abs=1e-15)
+
+
+def test_shipped_names_and_paths_load_the_same(tmp_path):
+    assert {"training", "testing"} <= set(shipped_scenarios())
+    s = load_scenario("testing")
+    path = tmp_path / "mine.toml"
+    path.write_text(s.to_toml())
+    again = load_scenario(path)
+    assert again.with_(source=s.source) == s
+
+
+def _base():
+    return load_scenario("training").to_dict()
+
+
+@pytest.mark.parametrize(
+    "mutate, key, fragment",
+    [
+        (lambda d: d.pop("duration"), "duration", "missing"),
+        (lambda d: d["servicer"].pop("q0"), "servicer.q0", "missing"),
+        (lambda d: d.update(colour="red"), "colour", "unknown key"),
+        (lambda d: d["target"].update(spin=1), "target.spin", "unknown key"),
+        (lambda d: d["servicer"].update(q0=[0.0, 1.0]), "servicer.q0", "length 5"),
+        (lambda d: d["target"].update(omega0=[0.0, float("nan"), 0.0]), "target.omega0", "finite"),
+        (lambda d: d.update(control_dt=-0.1), "control_dt", "positive"),
+        (lambda d: d.update(duration=5.05), "duration", "whole number"),
+        (lambda d: d["target"].update(inertia=[1.0, 1.0, 5.0]), "target.inertia", "triangle"),
+        (lambda d: d["servicer"].update(q0="zero"), "servicer.q0", "list"),
+    ],
+)
+def test_bad_scenario_names_file_key_and_value(mutate, key, fragment):
+    d = _base()
+    mutate(d)
+    with pytest.raises(ScenarioError) as err:
+        scenario_from_dict(d, source="bad.toml")
+    msg = str(err.value)
+    assert "bad.toml" in msg and repr(key) in msg and fragment in msg
+
+
+def test_invalid_toml_and_missing_file_fail_clearly(tmp_path):
+    p = tmp_path / "broken.toml"
+    p.write_text("name = [unclosed")
+    with pytest.raises(ScenarioError, match="broken.toml.*not valid TOML"):
+        load_scenario(p)
+    with pytest.raises(ScenarioError, match="unknown scenario 'nosuch'"):
+        load_scenario("nosuch")
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(tmp_path / "absent.toml")
+
+
+def test_scenario_is_frozen():
+    s = load_scenario("training")
+    with pytest.raises(AttributeError):
+        s.duration = 1.0
