@@ -15,7 +15,7 @@ from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, 
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import ActionError, ScenarioError
-from space_capture.rotations import euler321_to_quat
+from space_capture.rotations import cross3, euler321_to_quat
 
 _BAD_STATE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -185,7 +185,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         constrained = [PAPER_JOINTS.index(j) for j in CONSTRAINED_JOINTS]
         joint_ids = [self.model.joint(j).id for j in PAPER_JOINTS]
         self._limit_rows = np.asarray(constrained)
+        self._geom_pairs = [(int(a), int(b)) for a in self.idx.arm_geoms for b in self.idx.target_geoms]
         self._q_range = self.model.jnt_range[joint_ids].copy()
+        self._limit_checks = [(int(self.idx.qpos[r]), float(self._q_range[r, 0]), float(self._q_range[r, 1]))
+                              for r in self._limit_rows]
         if enforce_joint_limits:
             for j in CONSTRAINED_JOINTS:
                 self.model.jnt_limited[self.model.joint(j).id] = 1
@@ -256,25 +259,34 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         lo, hi = m.actuator_ctrlrange[idx.actuator].T
         applied = np.clip(tau, lo, hi)
         warnings0 = sum(d.warning[w].number for w in _BAD_STATE_WARNINGS)
-        clearance, violated, diverged = np.inf, False, False
+        disturbance = self.scenario.disturbance if self.scenario.disturbance.active else None
+        clearance, violated = np.inf, False
+        (a1, lo1, hi1), (a2, lo2, hi2) = self._limit_checks
+        pairs = self._geom_pairs
+        # One physics step at a time: the disturbance is re-evaluated at each step, and the
+        # clearance and the joint ranges are checked at every physics state, so that a
+        # brief collision or violation between two control instants is not missed.
         for _ in range(self.frame_skip):
-            d.qfrc_applied[idx.dof] = self.scenario.disturbance(d.time)
+            if disturbance is not None:
+                d.qfrc_applied[idx.dof] = disturbance(d.time)
             mujoco.mj_step(m, d)
-            if self._is_diverged(warnings0):
-                diverged = True
-                break
             mujoco.mj_kinematics(m, d)
-            clearance = min(clearance, self._clearance())
-            violated |= self._limits_violated()
+            for g1, g2 in pairs:
+                c = mujoco.mj_geomDistance(m, d, g1, g2, 10.0, None)
+                if c < clearance:
+                    clearance = c
+            if not (lo1 < d.qpos[a1] < hi1 and lo2 < d.qpos[a2] < hi2):
+                violated = True
+        diverged = self._is_diverged(warnings0)
         if diverged:  # back to the last finite state, so that obs and info never hold NaN
             d.qpos[:], d.qvel[:], d.time = self._last_good
             d.qfrc_applied[:] = 0.0
             d.ctrl[:] = 0.0
+            violated = False
         mujoco.mj_forward(m, d)
         if not diverged:
             self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
-        if not diverged:
-            clearance = min(clearance, self._clearance())
+        clearance = self._clearance() if diverged else min(clearance, self._clearance())
         self._step_count += 1
         dt = self.dt
         effort = float(applied @ applied) * dt if not diverged else 0.0
@@ -286,7 +298,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             "effort": effort,
             "J": self._J,
             "tracking_error": error,
-            "min_clearance": float(clearance) if np.isfinite(clearance) else self._clearance(),
+            "min_clearance": float(clearance),
             "collided": collided,
             "joint_limit_violated": bool(violated),
             "diverged": diverged,
@@ -320,7 +332,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         d = self.data
         if sum(d.warning[w].number for w in _BAD_STATE_WARNINGS) > warnings0:
             return True
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             return True
         if np.max(np.abs(d.qvel)) > self.divergence_speed:
             return True
@@ -328,15 +340,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     def _clearance(self) -> float:
         m, d = self.model, self.data
-        return float(min(
-            mujoco.mj_geomDistance(m, d, int(a), int(b), 10.0, None)
-            for a in self.idx.arm_geoms for b in self.idx.target_geoms
-        ))
-
-    def _limits_violated(self) -> bool:
-        q = self.data.qpos[self.idx.qpos[self._limit_rows]]
-        lo, hi = self._q_range[self._limit_rows].T
-        return bool(np.any((q <= lo) | (q >= hi)))
+        return float(min(mujoco.mj_geomDistance(m, d, a, b, 10.0, None) for a, b in self._geom_pairs))
 
     def q(self) -> np.ndarray:
         """Generalised coordinates in paper order [rad]."""
@@ -363,9 +367,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         w = d.qvel[idx.target_dof : idx.target_dof + 3]
         wdot = d.qacc[idx.target_dof : idx.target_dof + 3]
         p = self._cap_local
-        wxp = np.cross(w, p)
+        wxp = cross3(w, p)
         return (d.site_xpos[idx.capture_site].copy(), R @ wxp,
-                R @ (np.cross(wdot, p) + np.cross(w, wxp)))
+                R @ (cross3(wdot, p) + cross3(w, wxp)))
 
     def _get_obs(self) -> np.ndarray:
         m, d, idx = self.model, self.data, self.idx

@@ -74,3 +74,10 @@ def euler321_rate_matrix(phi, theta):
             [cphi * cth, -sphi, zero],  # paper: cos(phi) alone -- typo, see docstring
         ]
     )
+
+
+def cross3(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (much faster than ``np.cross`` for single vectors)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

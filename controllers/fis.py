@@ -1,0 +1,194 @@
+"""Two-input, one-output Mamdani fuzzy inference, vectorised in numpy (Figs. 6-7).
+
+Every variable lives on the normalised universe ``(-0.5, 1.5)`` and has three triangular
+MFs S, M, L defined by two parameters, a centre ``c`` and a spread ``s``:
+
+* ``S = tri(-0.5, -0.5, c)``: 1 at the left edge, falling to 0 at ``c``;
+* ``M = tri(c - s, c, c + s)``: peak at ``c``;
+* ``L = tri(c, 1.5, 1.5)``: rising from 0 at ``c`` to 1 at the right edge.
+
+For any ``c`` in ``(-0.5, 1.5)`` and ``s > 0`` every input in the universe has a positive
+membership in S or L (or M = 1 at ``c``), so at least one of the nine rules fires for
+every input pair and the output is always defined: any gene vector within the bounds of
+:mod:`~space_capture.controllers.genes` gives a valid system.
+
+Inference is Mamdani: min for AND, min for implication, max for aggregation, and the
+centroid of the aggregated output, computed exactly (see :meth:`MamdaniFIS.defuzzify`). Inputs outside the universe
+are clipped to it; a NaN input raises :class:`~space_capture.errors.FISError`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from space_capture.controllers import genes as G
+from space_capture.errors import FISError
+
+UNIVERSE = (-0.5, 1.5)
+GRID_POINTS = 801
+
+
+@dataclass(frozen=True)
+class MFSet:
+    """Three triangular MFs (S, M, L) from a centre and a spread (module docstring)."""
+
+    centre: float
+    spread: float
+
+    def __post_init__(self):
+        lo, hi = UNIVERSE
+        if not (lo < self.centre < hi) or not (self.spread > 0) or not np.isfinite(self.spread):
+            raise FISError(f"MF parameters centre={self.centre!r}, spread={self.spread!r} "
+                           f"need centre in {UNIVERSE} and spread > 0")
+
+    def corners(self) -> np.ndarray:
+        c, s = self.centre, self.spread
+        return np.array([UNIVERSE[0], c - s, c, c + s, UNIVERSE[1]])
+
+    def triangles(self) -> list[list[float]]:
+        """``[a, b, c]`` vertices of S, M, L (as scikit-fuzzy's ``trimf`` takes them)."""
+        lo, hi = UNIVERSE
+        c, s = self.centre, self.spread
+        return [[lo, lo, c], [c - s, c, c + s], [c, hi, hi]]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """Memberships, shape ``x.shape + (3,)``."""
+        lo, hi = UNIVERSE
+        c, s = self.centre, self.spread
+        x = np.asarray(x, dtype=float)[..., None]
+        small = (c - x) / (c - lo)
+        medium = 1.0 - np.abs(x - c) / s
+        large = (x - c) / (hi - c)
+        return np.clip(np.concatenate([small, medium, large], axis=-1), 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class MamdaniFIS:
+    """A 2-input, 1-output Mamdani system with a 3x3 rule table of output MF indices.
+
+    ``rules[a, b]`` is the consequent (0=S, 1=M, 2=L) of "if input1 is a and input2 is b".
+    """
+
+    in1: MFSet
+    in2: MFSet
+    out: MFSet
+    rules: np.ndarray
+    name: str = "fis"
+    _knots: np.ndarray = field(init=False, repr=False, compare=False)
+    _consequent_rules: list = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        rules = np.asarray(self.rules)
+        if rules.shape != (3, 3) or not np.isin(rules, (0, 1, 2)).all():
+            raise FISError(f"{self.name}: rules must be a 3x3 table of 0, 1, 2, got {self.rules!r}")
+        object.__setattr__(self, "rules", rules.astype(int))
+        object.__setattr__(self, "_knots", _fixed_knots(self.out))
+        masks = np.zeros((9, 3), dtype=bool)
+        masks[np.arange(9), rules.reshape(9)] = True
+        object.__setattr__(self, "_consequent_rules", [np.flatnonzero(masks[:, k]) for k in range(3)])
+
+    def __call__(self, x1, x2) -> np.ndarray:
+        """Crisp outputs in the universe for inputs of any matching shape (clipped)."""
+        x1 = np.asarray(x1, dtype=float)
+        x2 = np.asarray(x2, dtype=float)
+        if np.isnan(x1).any() or np.isnan(x2).any():
+            raise FISError(f"{self.name}: NaN input (input1={x1!r}, input2={x2!r})")
+        shape = np.broadcast_shapes(x1.shape, x2.shape)
+        x1 = np.clip(np.broadcast_to(x1, shape).ravel(), *UNIVERSE)
+        x2 = np.clip(np.broadcast_to(x2, shape).ravel(), *UNIVERSE)
+        fire = np.minimum(self.in1(x1)[:, :, None], self.in2(x2)[:, None, :]).reshape(-1, 9)
+        strength = np.zeros((fire.shape[0], 3))  # max over the rules of each consequent
+        for k, idx in enumerate(self._consequent_rules):
+            if idx.size:
+                strength[:, k] = fire[:, idx].max(axis=1)
+        return self.defuzzify(strength).reshape(shape)
+
+    def defuzzify(self, strength: np.ndarray) -> np.ndarray:
+        """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (n, 3).
+
+        The aggregate is piecewise linear with kinks only at the MF corners, the crossings
+        of two MFs (both input-independent) and the points where an MF crosses a cut level;
+        sampled at exactly those points, the polyline centroid is the exact centroid.
+        """
+        c, s = self.out.centre, self.out.spread
+        lo, hi = UNIVERSE
+        lev = strength[:, :, None]  # (n, 3, 1): each MF against every cut level
+        cross = np.concatenate([
+            c - lev * (c - lo), c - s * (1 - lev), c + s * (1 - lev), c + lev * (hi - c)
+        ], axis=2).reshape(len(strength), -1)
+        y = np.sort(np.clip(np.concatenate(
+            [np.broadcast_to(self._knots, (len(strength), self._knots.size)), cross], axis=1),
+            lo, hi), axis=1)
+        mu = np.max(np.minimum(strength[:, None, :], self.out(y)), axis=2)
+        return _centroid_rows(y, mu)
+
+
+def _fixed_knots(mfs: MFSet) -> np.ndarray:
+    """MF corners and pairwise MF crossings of an output variable (input-independent)."""
+    lo, hi = UNIVERSE
+    c, s = mfs.centre, mfs.spread
+    pts = list(mfs.corners())
+    # S = (c - y)/(c - lo) meets M's rising edge 1 - (c - y)/s; L meets M's falling edge.
+    pts.append(c - s * (c - lo) / (c - lo + s) * 1.0)
+    pts.append(c + s * (hi - c) / (hi - c + s))
+    pts.append(c)  # S and L meet (at zero) in c
+    pts = np.clip(np.array(pts), lo, hi)
+    return np.unique(pts)
+
+
+def _centroid_rows(x: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """Exact centroid of piecewise-linear memberships ``mu`` sampled at rows of ``x``."""
+    x1, x2 = x[:, :-1], x[:, 1:]
+    y1, y2 = mu[:, :-1], mu[:, 1:]
+    dx = x2 - x1
+    area = (dx * (y1 + y2)).sum(axis=1) * 0.5
+    moment = (dx * (y1 * (2 * x1 + x2) + y2 * (x1 + 2 * x2))).sum(axis=1) / 6.0
+    return moment / area
+
+
+def _fis_from_genes(lam: np.ndarray, mf_idx: np.ndarray, rule_idx: np.ndarray, name: str) -> MamdaniFIS:
+    p = lam[mf_idx]
+    rules = lam[rule_idx].round().astype(int).reshape(3, 3)  # [input1 level, input2 level]
+    return MamdaniFIS(MFSet(p[0], p[1]), MFSet(p[2], p[3]), MFSet(p[4], p[5]), rules, name)
+
+
+def systems_from_lambda(lam) -> tuple[MamdaniFIS, MamdaniFIS]:
+    """FIS1 (angle, rate -> p) and FIS2 (distance, velocity -> w) from a 30-gene Lambda."""
+    lam = G.validate_lambda(lam)
+    return (_fis_from_genes(lam, G.FIS1_MF, G.FIS1_RULES, "FIS1"),
+            _fis_from_genes(lam, G.FIS2_MF, G.FIS2_RULES, "FIS2"))
+
+
+_LABELS = {"FIS1": ("angle", "rate", "p"), "FIS2": ("distance", "velocity", "w")}
+
+
+def to_skfuzzy(lam) -> tuple:
+    """The same two systems as scikit-fuzzy ``ControlSystem`` objects, for inspection.
+
+    Each universe contains the MF corner points, so scikit-fuzzy's sampled MFs are exact.
+    Returns ``(fis1, fis2)``; antecedents are named ``angle``/``rate`` and
+    ``distance``/``velocity``, consequents ``p`` and ``w``.
+    """
+    import skfuzzy as fuzz
+    from skfuzzy import control as ctrl
+
+    out = []
+    for fis in systems_from_lambda(lam):
+        n1, n2, no = _LABELS[fis.name]
+        variables = []
+        for mfs, label, kind in ((fis.in1, n1, ctrl.Antecedent), (fis.in2, n2, ctrl.Antecedent),
+                                 (fis.out, no, ctrl.Consequent)):
+            universe = np.union1d(np.linspace(*UNIVERSE, GRID_POINTS), mfs.corners())
+            universe = universe[(universe >= UNIVERSE[0]) & (universe <= UNIVERSE[1])]
+            var = kind(universe, label, defuzzify_method="centroid") if kind is ctrl.Consequent \
+                else kind(universe, label)
+            for level, tri in zip(G.LEVELS, mfs.triangles()):
+                var[level] = fuzz.trimf(universe, tri)
+            variables.append(var)
+        a, b, c = variables
+        rules = [ctrl.Rule(a[G.LEVELS[i]] & b[G.LEVELS[j]], c[G.LEVELS[fis.rules[i, j]]])
+                 for i in range(3) for j in range(3)]
+        out.append(ctrl.ControlSystem(rules))
+    return tuple(out)

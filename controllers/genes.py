@@ -1,0 +1,145 @@
+"""The 30-gene layout of Lambda (the paper's GA vector): one table, everything derives from it.
+
+=========  =====================================================================
+Genes      Meaning (1-based, as in the paper)
+=========  =====================================================================
+1-6        FIS1 MF parameters: (centre, spread) of the angle, rate and output variables
+7-15       FIS1 rule consequents, Table 1 order: the rule for angle A, rate R is 7 + 3A + R
+16-21      FIS2 MF parameters: (centre, spread) of the distance, velocity and output
+22-30      FIS2 rule consequents, Table 2 order: distance D, velocity V is 22 + 3D + V
+=========  =====================================================================
+
+A rule consequent is an integer 0, 1, 2 for the output MF S, M, L. MF parameters are
+real; see :mod:`space_capture.controllers.fis` for how a (centre, spread) pair defines
+three triangles.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from space_capture.errors import LambdaError
+
+LEVELS = ("S", "M", "L")
+CENTRE_BOUNDS = (0.05, 0.95)
+SPREAD_BOUNDS = (0.1, 1.0)
+
+
+@dataclass(frozen=True)
+class Gene:
+    name: str
+    low: float
+    high: float
+    integer: bool
+    description: str
+
+
+def _mf_genes(fis: str, variables: tuple[str, ...]) -> list[Gene]:
+    out = []
+    for var in variables:
+        out.append(Gene(f"{fis}.{var}.centre", *CENTRE_BOUNDS, False, f"{fis} {var}: peak of M"))
+        out.append(Gene(f"{fis}.{var}.spread", *SPREAD_BOUNDS, False, f"{fis} {var}: half-width of M"))
+    return out
+
+
+def _rule_genes(fis: str, in1: str, in2: str) -> list[Gene]:
+    return [
+        Gene(f"{fis}.rule.{in1}_{a}.{in2}_{b}", 0, 2, True, f"{fis}: if {in1} is {a} and {in2} is {b}")
+        for a in LEVELS
+        for b in LEVELS
+    ]
+
+
+#: The single source of the Lambda layout (paper order).
+GENES: tuple[Gene, ...] = tuple(
+    _mf_genes("fis1", ("angle", "rate", "output"))
+    + _rule_genes("fis1", "angle", "rate")
+    + _mf_genes("fis2", ("distance", "velocity", "output"))
+    + _rule_genes("fis2", "distance", "velocity")
+)
+N_GENES = len(GENES)
+GENE_NAMES: tuple[str, ...] = tuple(g.name for g in GENES)
+LOWER = np.array([g.low for g in GENES], dtype=float)
+UPPER = np.array([g.high for g in GENES], dtype=float)
+INTEGER = np.array([g.integer for g in GENES])
+
+
+def _block(prefix: str, kind: str) -> np.ndarray:
+    return np.array([i for i, g in enumerate(GENES)
+                     if g.name.startswith(prefix) and (".rule." in g.name) == (kind == "rule")])
+
+
+FIS1_MF, FIS1_RULES = _block("fis1.", "mf"), _block("fis1.", "rule")
+FIS2_MF, FIS2_RULES = _block("fis2.", "mf"), _block("fis2.", "rule")
+
+
+def gene_space() -> list[dict]:
+    """pygad's ``gene_space``: ``{"low", "high"}`` for reals, a range for integers."""
+    return [
+        list(range(int(g.low), int(g.high) + 1)) if g.integer else {"low": g.low, "high": g.high}
+        for g in GENES
+    ]
+
+
+def validate_lambda(values, source: str = "Lambda") -> np.ndarray:
+    """Check length, finiteness, bounds and integer-ness; return a float array (30,)."""
+    try:
+        lam = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise LambdaError(f"{source}: must be {N_GENES} numbers, got {values!r}") from None
+    if lam.shape != (N_GENES,):
+        raise LambdaError(f"{source}: must hold {N_GENES} genes, got shape {lam.shape}")
+    for i, (g, v) in enumerate(zip(GENES, lam)):
+        where = f"{source}: gene {i + 1} ({g.name}) = {v!r}"
+        if not np.isfinite(v):
+            raise LambdaError(f"{where} is not finite")
+        if v < g.low or v > g.high:
+            raise LambdaError(f"{where} is outside its bounds [{g.low}, {g.high}]")
+        if g.integer and v != round(v):
+            raise LambdaError(f"{where} must be an integer (a rule consequent 0=S, 1=M, 2=L)")
+    return lam
+
+
+def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:
+    """Write a Lambda JSON file (``lambda``, ``gene_names``, ``meta``) atomically."""
+    import os
+    import tempfile
+
+    lam = validate_lambda(values)
+    payload = {"lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, lam)],
+               "gene_names": list(GENE_NAMES), "meta": dict(meta or {})}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(payload, fh, indent=2)
+        fh.write("\n")
+    os.replace(tmp, path)
+    return path
+
+
+def load_lambda(path: str | Path) -> tuple[np.ndarray, dict]:
+    """Read and validate a Lambda JSON file; returns ``(lambda, meta)``."""
+    path = Path(path)
+    try:
+        payload = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise LambdaError(f"{path}: Lambda file does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise LambdaError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(payload, dict) or "lambda" not in payload:
+        raise LambdaError(f"{path}: key 'lambda' is missing")
+    names = payload.get("gene_names")
+    if names is not None and list(names) != list(GENE_NAMES):
+        bad = next((i for i, (a, b) in enumerate(zip(names, GENE_NAMES)) if a != b), len(GENE_NAMES))
+        got = names[bad] if bad < len(names) else None
+        raise LambdaError(f"{path}: key 'gene_names' differs from the gene table at gene "
+                          f"{bad + 1}: {got!r} != {GENE_NAMES[bad] if bad < N_GENES else None!r}")
+    meta = payload.get("meta", {})
+    if not isinstance(meta, dict):
+        raise LambdaError(f"{path}: key 'meta' = {meta!r} must be an object")
+    return validate_lambda(payload["lambda"], source=str(path)), meta
