@@ -57,11 +57,13 @@ class MFSet:
         """Memberships, shape ``x.shape + (3,)``."""
         lo, hi = UNIVERSE
         c, s = self.centre, self.spread
-        x = np.asarray(x, dtype=float)[..., None]
-        small = (c - x) / (c - lo)
-        medium = 1.0 - np.abs(x - c) / s
-        large = (x - c) / (hi - c)
-        return np.clip(np.concatenate([small, medium, large], axis=-1), 0.0, 1.0)
+        x = np.asarray(x, dtype=float)
+        out = np.empty(x.shape + (3,))
+        out[..., 0] = (c - x) / (c - lo)
+        out[..., 1] = 1.0 - np.abs(x - c) / s
+        out[..., 2] = (x - c) / (hi - c)
+        np.maximum(out, 0.0, out=out)
+        return np.minimum(out, 1.0, out=out)
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,8 @@ class MamdaniFIS:
     name: str = "fis"
     _knots: np.ndarray = field(init=False, repr=False, compare=False)
     _consequent_rules: list = field(init=False, repr=False, compare=False)
+    _edge_at: tuple = field(init=False, repr=False, compare=False)
+    _edge_level: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         rules = np.asarray(self.rules)
@@ -85,6 +89,13 @@ class MamdaniFIS:
             raise FISError(f"{self.name}: rules must be a 3x3 table of 0, 1, 2, got {self.rules!r}")
         object.__setattr__(self, "rules", rules.astype(int))
         object.__setattr__(self, "_knots", _fixed_knots(self.out))
+        lo, hi = UNIVERSE
+        c, sp = self.out.centre, self.out.spread
+        # edge k reaches level s at y = offset_k + slope_k * s
+        offset = np.array([c, c - sp, c + sp, c])
+        slope = np.array([-(c - lo), sp, -sp, hi - c])
+        object.__setattr__(self, "_edge_at", (np.tile(offset, 3), np.tile(slope, 3)))
+        object.__setattr__(self, "_edge_level", np.repeat(np.arange(3), 4))
         masks = np.zeros((9, 3), dtype=bool)
         masks[np.arange(9), rules.reshape(9)] = True
         object.__setattr__(self, "_consequent_rules", [np.flatnonzero(masks[:, k]) for k in range(3)])
@@ -96,8 +107,10 @@ class MamdaniFIS:
         if np.isnan(x1).any() or np.isnan(x2).any():
             raise FISError(f"{self.name}: NaN input (input1={x1!r}, input2={x2!r})")
         shape = np.broadcast_shapes(x1.shape, x2.shape)
-        x1 = np.clip(np.broadcast_to(x1, shape).ravel(), *UNIVERSE)
-        x2 = np.clip(np.broadcast_to(x2, shape).ravel(), *UNIVERSE)
+        if x1.shape != shape or x2.shape != shape:
+            x1, x2 = np.broadcast_to(x1, shape), np.broadcast_to(x2, shape)
+        x1 = np.minimum(np.maximum(x1.ravel(), UNIVERSE[0]), UNIVERSE[1])
+        x2 = np.minimum(np.maximum(x2.ravel(), UNIVERSE[0]), UNIVERSE[1])
         fire = np.minimum(self.in1(x1)[:, :, None], self.in2(x2)[:, None, :]).reshape(-1, 9)
         strength = np.zeros((fire.shape[0], 3))  # max over the rules of each consequent
         for k, idx in enumerate(self._consequent_rules):
@@ -109,19 +122,26 @@ class MamdaniFIS:
         """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (n, 3).
 
         The aggregate is piecewise linear with kinks only at the MF corners, the crossings
-        of two MFs (both input-independent) and the points where an MF crosses a cut level;
-        sampled at exactly those points, the polyline centroid is the exact centroid.
+        of two MFs (both input-independent) and the points where an MF edge crosses a cut
+        level; sampled at exactly those points, the polyline centroid is the exact centroid.
         """
-        c, s = self.out.centre, self.out.spread
+        n = len(strength)
+        knots = self._knots
+        y = np.empty((n, knots.size + 12))
+        y[:, : knots.size] = knots
+        # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level
+        y[:, knots.size :] = self._edge_at[0] + self._edge_at[1] * strength[:, self._edge_level]
+        np.maximum(y, UNIVERSE[0], out=y)
+        np.minimum(y, UNIVERSE[1], out=y)
+        y.sort(axis=1)
+        # max_k min(s_k, MF_k(y)); the cut s_k <= 1 already caps each MF at 1
         lo, hi = UNIVERSE
-        lev = strength[:, :, None]  # (n, 3, 1): each MF against every cut level
-        cross = np.concatenate([
-            c - lev * (c - lo), c - s * (1 - lev), c + s * (1 - lev), c + lev * (hi - c)
-        ], axis=2).reshape(len(strength), -1)
-        y = np.sort(np.clip(np.concatenate(
-            [np.broadcast_to(self._knots, (len(strength), self._knots.size)), cross], axis=1),
-            lo, hi), axis=1)
-        mu = np.max(np.minimum(strength[:, None, :], self.out(y)), axis=2)
+        c, sp = self.out.centre, self.out.spread
+        s0, s1, s2 = strength[:, 0:1], strength[:, 1:2], strength[:, 2:3]
+        mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))),
+                        np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
+        np.maximum(mu, np.minimum(s2, (y - c) * (1.0 / (hi - c))), out=mu)
+        np.maximum(mu, 0.0, out=mu)
         return _centroid_rows(y, mu)
 
 
@@ -139,13 +159,19 @@ def _fixed_knots(mfs: MFSet) -> np.ndarray:
 
 
 def _centroid_rows(x: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    """Exact centroid of piecewise-linear memberships ``mu`` sampled at rows of ``x``."""
+    """Exact centroid of piecewise-linear memberships ``mu`` sampled at rows of ``x``.
+
+    Per segment: area ``dx (y1 + y2) / 2`` and first moment
+    ``dx (y1 (2 x1 + x2) + y2 (x1 + 2 x2)) / 6``.
+    """
     x1, x2 = x[:, :-1], x[:, 1:]
     y1, y2 = mu[:, :-1], mu[:, 1:]
     dx = x2 - x1
-    area = (dx * (y1 + y2)).sum(axis=1) * 0.5
-    moment = (dx * (y1 * (2 * x1 + x2) + y2 * (x1 + 2 * x2))).sum(axis=1) / 6.0
-    return moment / area
+    ysum = y1 + y2
+    area = np.einsum("ij,ij->i", dx, ysum)
+    # y1 (2 x1 + x2) + y2 (x1 + 2 x2) = (x1 + x2)(y1 + y2) + x1 y1 + x2 y2
+    moment = np.einsum("ij,ij->i", dx, (x1 + x2) * ysum + x1 * y1 + x2 * y2)
+    return moment / (3.0 * area)
 
 
 def _fis_from_genes(lam: np.ndarray, mf_idx: np.ndarray, rule_idx: np.ndarray, name: str) -> MamdaniFIS:

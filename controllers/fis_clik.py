@@ -1,0 +1,114 @@
+"""Fuzzy-aided CLIK (FIS+CLIK): CLIK whose weights p_i and w_jk come from FIS1 and FIS2.
+
+Inputs, normalised to the FIS universe (values outside ``(-0.5, 1.5)`` are clipped):
+
+* FIS1, per coordinate i (one shared system for all five):
+  ``angle = 2 |q_i - qbar_i| / (max_i - min_i)`` (0 at the centre of the range, 1 at a
+  limit) and ``rate = 0.5 + 0.5 qdot_i sign(q_i - qbar_i) / rate_scale`` (0.5 at rest,
+  1 when moving towards the nearer limit at ``rate_scale`` [rad/s], 0 moving away).
+* FIS2, per CP-OP pair: ``distance = d_jk / safe_distance`` (0 at contact, 1 at
+  ``safe_distance`` [m]) and ``velocity = 0.5 - 0.5 d_dot_jk / velocity_scale`` (1 when
+  closing at ``velocity_scale`` [m/s], 0.5 at constant distance).
+
+Outputs ``y`` in ``(-0.5, 1.5)`` map to weights ``p_i = p (y + 0.5)`` and
+``w_jk = w (y + 0.5)``: a mid output ``y = 0.5`` gives CLIK's constant weight, and the
+FIS can scale it between 0 and twice that.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from space_capture.assets import LAMBDA_DIR
+from space_capture.controllers import genes as G
+from space_capture.controllers.clik import CLIK
+from space_capture.controllers.fis import systems_from_lambda
+from space_capture.controllers.objectives import Proximity
+from space_capture.envs.observation import Observation
+from space_capture.errors import ControllerError
+
+DEFAULT_LAMBDA_FILE = LAMBDA_DIR / "default.json"
+
+S, M, L = 0, 1, 2
+
+
+def hand_designed_lambda() -> np.ndarray:
+    """A Lambda designed by hand (before any GA), following the paper's intent.
+
+    * All variables: M centred in the middle of the normalised range (0.5) with half-width
+      0.4, so that S, M and L split the nominal range [0, 1] evenly.
+    * FIS1: a coordinate near the centre of its range needs little joint-limit weight,
+      one near a limit a large one, and more so when it moves towards the limit:
+      rows angle S, M, L; columns rate S (moving away), M (still), L (approaching).
+    * FIS2: an OP far away (distance L) needs little collision weight, a close one a large
+      one, and more so when the CP approaches it: rows distance S, M, L; columns as above.
+    """
+    mf = [0.5, 0.4, 0.5, 0.4, 0.5, 0.5]
+    fis1_rules = [[S, S, S],   # angle S: far from any limit
+                  [S, S, M],   # angle M
+                  [M, L, L]]   # angle L: near a limit
+    fis2_rules = [[M, L, L],   # distance S: close to the OP
+                  [S, M, L],   # distance M
+                  [S, S, M]]   # distance L: beyond the safe distance
+    lam = np.array(mf + sum(fis1_rules, []) + mf + sum(fis2_rules, []), dtype=float)
+    return G.validate_lambda(lam, "hand_designed_lambda")
+
+
+def default_lambda() -> np.ndarray:
+    """The shipped default Lambda (``assets/lambdas/default.json``), else the hand design."""
+    if DEFAULT_LAMBDA_FILE.exists():
+        return G.load_lambda(DEFAULT_LAMBDA_FILE)[0]
+    return hand_designed_lambda()
+
+
+class FISCLIK(CLIK):
+    """CLIK with fuzzy weights (see the module docstring).
+
+    Args:
+        lam: the 30-gene Lambda (array); ``None`` uses :func:`default_lambda`.
+        rate_scale: FIS1 rate normalisation [rad/s].
+        safe_distance: FIS2 distance normalisation [m].
+        velocity_scale: FIS2 velocity normalisation [m/s].
+        **kwargs: the gains and nominal weights ``p``, ``w`` of :class:`CLIK`.
+    """
+
+    name = "fis-clik"
+
+    def __init__(self, lam=None, rate_scale: float = 0.5, safe_distance: float = 0.5,
+                 velocity_scale: float = 0.5, **kwargs):
+        super().__init__(**kwargs)
+        for key, v in (("rate_scale", rate_scale), ("safe_distance", safe_distance),
+                       ("velocity_scale", velocity_scale)):
+            if not (np.isfinite(v) and v > 0):
+                raise ControllerError(f"{key}={v!r} must be finite and > 0")
+        self.lam = G.validate_lambda(default_lambda() if lam is None else lam)
+        self.fis1, self.fis2 = systems_from_lambda(self.lam)
+        self.rate_scale = float(rate_scale)
+        self.safe_distance = float(safe_distance)
+        self.velocity_scale = float(velocity_scale)
+        self.meta: dict = {}
+
+    @classmethod
+    def from_lambda(cls, path: str | Path, **kwargs) -> "FISCLIK":
+        """Load a Lambda JSON file (``lambda``, ``gene_names``, ``meta``)."""
+        lam, meta = G.load_lambda(path)
+        ctrl = cls(lam, **kwargs)
+        ctrl.meta = meta
+        return ctrl
+
+    def fis_inputs(self, o: Observation, prox: Proximity):
+        obj = self.objectives
+        offset = o.q - obj.q_mid
+        angle = 2.0 * np.abs(offset) / obj.q_span
+        rate = 0.5 + 0.5 * o.qdot * np.sign(offset) / self.rate_scale
+        distance = prox.distance.reshape(-1) / self.safe_distance
+        velocity = 0.5 - 0.5 * prox.rate.reshape(-1) / self.velocity_scale
+        return angle, rate, distance, velocity
+
+    def weights(self, o: Observation, prox: Proximity) -> tuple[np.ndarray, np.ndarray]:
+        angle, rate, distance, velocity = self.fis_inputs(o, prox)
+        p = self.p * (self.fis1(angle, rate) + 0.5)
+        w = self.w * (self.fis2(distance, velocity).reshape(3, 2) + 0.5)
+        return p, w

@@ -1,0 +1,137 @@
+"""The controller's own MuJoCo model: Jacobians, their rates and inverse dynamics.
+
+Each controller compiles its own ``MjModel``/``MjData`` from the shipped MJCF and writes
+only what it observes into it; it never touches the env's simulation. Optionally its
+masses and inertias differ from the plant's (``model_error``), to study the modelling
+errors the paper mentions.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from space_capture.envs.model import ARM_BODIES, Indices, PhysicalParameters, load_model
+from space_capture.errors import ControllerError
+
+#: Bodies whose mass and inertia ``model_error`` perturbs.
+PERTURBED_BODIES = ("servicer",) + ARM_BODIES
+
+
+class OwnModel:
+    """Kinematics and dynamics of the SMS in the paper's coordinates.
+
+    Args:
+        model_error: relative standard deviation of a multiplicative perturbation of the
+            mass and the inertia of the servicer and both links (0 = exact model).
+        model_error_seed: seed of that perturbation.
+        mass_scale: explicit factors ``(servicer, link1, link2)`` instead of a random draw.
+    """
+
+    def __init__(self, model_error: float = 0.0, model_error_seed: int = 0,
+                 mass_scale: tuple[float, float, float] | None = None):
+        if not (np.isfinite(model_error) and 0 <= model_error < 0.5):
+            raise ControllerError(f"model_error={model_error!r} must be in [0, 0.5)")
+        self.model = load_model(scene=False)
+        self.data = mujoco.MjData(self.model)
+        self.idx = Indices.from_model(self.model)
+        self.params = PhysicalParameters.from_model(self.model)
+        if mass_scale is None and model_error > 0:
+            rng = np.random.default_rng(model_error_seed)
+            mass_scale = tuple(np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0))
+        if mass_scale is not None:
+            self._perturb(mass_scale)
+        self.mass_scale = tuple(float(x) for x in (mass_scale or (1.0, 1.0, 1.0)))
+        self.link2 = self.model.body("link2").id
+        nv = self.model.nv
+        self._jacp = np.zeros((3, nv))
+        self._jdot = np.zeros((3, nv))
+        self._jacr = np.zeros((3, nv))
+        self._acc = np.zeros(nv)
+        self._tau = np.zeros(nv)
+
+    def _perturb(self, scale) -> None:
+        scale = np.asarray(scale, dtype=float)
+        if scale.shape != (3,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise ControllerError(f"mass_scale={tuple(scale)!r} must be 3 positive factors")
+        for name, k in zip(PERTURBED_BODIES, scale):
+            b = self.model.body(name).id
+            self.model.body_mass[b] *= k
+            self.model.body_inertia[b] *= k
+        mujoco.mj_setConst(self.model, self.data)
+
+    # -- state ------------------------------------------------------------------------------
+    def set_state(self, q, qdot) -> None:
+        """Write ``q``, ``qdot`` (paper order) and update positions and velocities."""
+        d = self.data
+        d.qpos[self.idx.qpos] = q
+        d.qvel[self.idx.dof] = qdot
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        mujoco.mj_comVel(self.model, d)
+
+    def set_positions(self, q) -> None:
+        """Write ``q`` only and update positions (for objective gradients)."""
+        self.data.qpos[self.idx.qpos] = q
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+
+    # -- kinematics -------------------------------------------------------------------------
+    def ee_position(self) -> np.ndarray:
+        return self.data.site_xpos[self.idx.ee_site].copy()
+
+    def ee_jacobian(self) -> np.ndarray:
+        """``J_e`` of eq. 23, (3, 5): end-effector velocity per paper-coordinate rate."""
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, None, self.idx.ee_site)
+        return self._jacp[:, self.idx.dof].copy()
+
+    def ee_jacobian_dot(self) -> np.ndarray:
+        """``dJ_e/dt`` (3, 5) at the current state (``mj_jacDot``)."""
+        point = self.data.site_xpos[self.idx.ee_site]
+        mujoco.mj_jacDot(self.model, self.data, self._jdot, None, point, self.link2)
+        return self._jdot[:, self.idx.dof].copy()
+
+    def point_on_link2(self, local_x: float) -> np.ndarray:
+        """World position of the point ``[local_x, 0, 0]`` of link 2's frame."""
+        d = self.data
+        return d.xpos[self.link2] + d.xmat[self.link2].reshape(3, 3)[:, 0] * local_x
+
+    def link2_points(self, local_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (n, 3) and Jacobians (n, 3, 5) of points ``[x, 0, 0]`` of link 2.
+
+        One ``mj_jacBody`` call: ``J_point = J_origin - [r]x J_rot`` with ``r`` the offset
+        of the point from link 2's origin.
+        """
+        d = self.data
+        origin = d.xpos[self.link2]
+        axis = d.xmat[self.link2].reshape(3, 3)[:, 0]
+        mujoco.mj_jacBody(self.model, d, self._jacp, self._jacr, self.link2)
+        jp, jr = self._jacp[:, self.idx.dof], self._jacr[:, self.idx.dof]
+        r = np.outer(local_x, axis)  # (n, 3)
+        pts = origin + r
+        # (r x) applied to each column of jr: J = jp - r x jr  (v = v_o + w x r)
+        cross = np.stack([r[:, 1, None] * jr[2] - r[:, 2, None] * jr[1],
+                          r[:, 2, None] * jr[0] - r[:, 0, None] * jr[2],
+                          r[:, 0, None] * jr[1] - r[:, 1, None] * jr[0]], axis=1)
+        return pts, jp[None] - cross
+
+    def point_jacobian(self, point) -> np.ndarray:
+        """(3, 5) Jacobian of a world point fixed to link 2."""
+        mujoco.mj_jac(self.model, self.data, self._jacp, None, np.asarray(point, float), self.link2)
+        return self._jacp[:, self.idx.dof].copy()
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def inverse_dynamics(self, qddot) -> np.ndarray:
+        """``tau = H(q) qddot + C(q, qdot) qdot`` (eq. 10 without d) by ``mj_rne`` [N m]."""
+        self._acc[:] = 0.0
+        self._acc[self.idx.dof] = qddot
+        self.data.qacc[:] = self._acc
+        mujoco.mj_rne(self.model, self.data, 1, self._tau)
+        return self._tau[self.idx.dof].copy()
+
+    def mass_matrix(self) -> np.ndarray:
+        """``H_s(q)`` (5, 5) in paper order at the last written state."""
+        mujoco.mj_crb(self.model, self.data)
+        M = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, M)
+        return M[np.ix_(self.idx.dof, self.idx.dof)]

@@ -1,0 +1,119 @@
+"""Secondary-task objectives of CLIK: gamma = gamma_1 + gamma_2 (eqs. 31-33).
+
+* gamma_1 (eq. 32), the joint-limit objective over all five coordinates, normalised by the
+  ranges stored in the MJCF: eq. 35 for the arm; ``(-pi, pi)`` for roll and yaw and
+  ``(-pi/2, pi/2)`` for pitch (the 3-2-1 gimbal lock) for the servicer.
+* gamma_2 (eq. 33), the collision objective: ``sum_j sum_k w_jk / d_jk^2`` between three
+  critical points (CPs) on link 2 and, for each, its two nearest obstacle points (OPs).
+
+CPs sit on link 2's axis at 1/4, 1/2 and 3/4 of its length ``2 rho_2`` (Fig. 5a): the
+end-effector itself must reach the target, so it is not a CP. OPs are the target cube's
+5 face centres without the capture face, its 12 edge centres and 8 vertices (Fig. 5b),
+25 in all. The two nearest OPs of each CP are chosen again at each control step.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from space_capture.controllers.kinematics import OwnModel
+
+CP_FRACTIONS = (0.25, 0.5, 0.75)
+N_NEAREST = 2
+
+
+def obstacle_points(half_size: float) -> np.ndarray:
+    """The 25 OPs of Fig. 5b in the target frame [m]: faces, edges, vertices."""
+    h = half_size
+    faces = [v for v in (np.eye(3) * h).tolist() + (-np.eye(3) * h).tolist() if v != [0, 0, h]]
+    edges = []
+    for axis in range(3):  # edges parallel to `axis`: the other two coordinates are +-h
+        for s1, s2 in itertools.product((-h, h), repeat=2):
+            p = [0.0, 0.0, 0.0]
+            others = [a for a in range(3) if a != axis]
+            p[others[0]], p[others[1]] = s1, s2
+            edges.append(p)
+    vertices = [list(v) for v in itertools.product((-h, h), repeat=3)]
+    return np.array(faces + edges + vertices, dtype=float)
+
+
+@dataclass(frozen=True)
+class Proximity:
+    """CP-OP geometry at one instant: the two nearest OPs of each CP."""
+
+    cp: np.ndarray  # (3, 3) CP positions [m]
+    cp_jac: np.ndarray  # (3, 3, 5) CP Jacobians
+    op: np.ndarray  # (3, 2, 3) nearest OP positions [m]
+    op_vel: np.ndarray  # (3, 2, 3) their velocities [m/s]
+    op_index: np.ndarray  # (3, 2) indices into the 25 OPs
+    distance: np.ndarray  # (3, 2) d_jk [m]
+    rate: np.ndarray  # (3, 2) d(d_jk)/dt [m/s], negative when approaching
+
+
+class Objectives:
+    """gamma_1, gamma_2 and their gradients on a controller's :class:`OwnModel`."""
+
+    def __init__(self, own: OwnModel):
+        self.own = own
+        p = own.params
+        self.q_range = p.q_range
+        self.q_mid = p.q_range.mean(axis=1)
+        self.q_span = p.q_range[:, 1] - p.q_range[:, 0]
+        self.cp_local = np.array(CP_FRACTIONS) * 2 * p.rho[2]
+        self.op_local = obstacle_points(p.rho[3])
+
+    # -- gamma_1 ----------------------------------------------------------------------------
+    def gamma1(self, q, p) -> float:
+        """Eq. 32: ``1/5 sum_i p_i ((q_i - qbar_i) / (max_i - min_i))^2``."""
+        u = (np.asarray(q) - self.q_mid) / self.q_span
+        return float(np.sum(p * u * u) / 5.0)
+
+    def grad_gamma1(self, q, p) -> np.ndarray:
+        return 2.0 * p * (np.asarray(q) - self.q_mid) / (self.q_span**2) / 5.0
+
+    # -- gamma_2 ----------------------------------------------------------------------------
+    def target_ops(self, target_pos, R, omega_body) -> tuple[np.ndarray, np.ndarray]:
+        """World positions and velocities of the 25 OPs, (25, 3) each."""
+        local = self.op_local
+        w_world = R @ omega_body
+        pos = target_pos + local @ R.T
+        vel = np.cross(w_world, pos - target_pos)
+        return pos, vel
+
+    def proximity(self, qdot, op_pos, op_vel) -> Proximity:
+        """Nearest-OP geometry at the positions last written to the own model."""
+        cps, jac = self.own.link2_points(self.cp_local)
+        diff = cps[:, None, :] - op_pos[None, :, :]  # (3, 25, 3)
+        dist = np.linalg.norm(diff, axis=2)
+        nearest = np.argsort(dist, axis=1)[:, :N_NEAREST]
+        rows = np.arange(3)[:, None]
+        d = dist[rows, nearest]
+        delta = diff[rows, nearest]  # (3, 2, 3)
+        cp_vel = jac @ qdot  # (3, 3)
+        rel = cp_vel[:, None, :] - op_vel[nearest]
+        rate = np.einsum("jkx,jkx->jk", delta, rel) / d
+        return Proximity(cps, jac, op_pos[nearest], op_vel[nearest], nearest, d, rate)
+
+    @staticmethod
+    def gamma2(prox: Proximity, w) -> float:
+        """Eq. 33: ``sum_j sum_k w_jk / d_jk^2``."""
+        return float(np.sum(w / prox.distance**2))
+
+    def grad_gamma2_at(self, q, op_positions, w) -> np.ndarray:
+        """d gamma_2 / dq at configuration ``q`` for fixed OP positions (3, 2, 3) and weights.
+
+        ``d(1/d^2)/dq = -2 / d^4 (x_CP - x_OP)^T J_CP``; the OPs do not depend on q.
+        """
+        self.own.set_positions(q)
+        cps, jac = self.own.link2_points(self.cp_local)
+        delta = cps[:, None, :] - op_positions  # (3, 2, 3)
+        d2 = np.einsum("jkx,jkx->jk", delta, delta)
+        force = np.einsum("jk,jkx->jx", -2.0 * w / d2**2, delta)  # (3, 3)
+        return np.einsum("jx,jxq->q", force, jac)
+
+    def gradient(self, q, p, op_positions, w) -> np.ndarray:
+        """``d gamma / dq`` (eq. 30's ``-lambda``) with the weights held fixed."""
+        return self.grad_gamma1(q, p) + self.grad_gamma2_at(q, op_positions, w)

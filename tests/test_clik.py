@@ -1,0 +1,130 @@
+"""CLIK (eqs. 24-30): null-space projections, exact Jdot+, convergence, failure modes."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from space_capture.controllers import CLIK, FISCLIK, SingularJacobianError
+from space_capture.envs import load_scenario
+from space_capture.envs.observation import Observation
+from space_capture.errors import ControllerError
+from space_capture.rollout import rollout
+
+
+def _random_obs(rng, env):
+    obs, _ = env.reset()
+    for _ in range(rng.integers(1, 6)):
+        obs, *_ = env.step(rng.normal(scale=20.0, size=5))
+    return obs
+
+
+def test_null_space_projection_and_secondary_acceleration_leave_the_task_alone(rng):
+    env = gym.make("SpaceCapture-v0", scenario="testing").unwrapped
+    ctrl = CLIK()
+    for _ in range(10):
+        o = Observation.parse(_random_obs(rng, env))
+        _, qdd_s = ctrl.accelerations(o)
+        ctrl.own.set_state(o.q, o.qdot)
+        J, Jdot = ctrl.own.ee_jacobian(), ctrl.own.ee_jacobian_dot()
+        pinv, _ = ctrl.pseudo_inverse(J, Jdot)
+        np.testing.assert_allclose(J @ (np.eye(5) - pinv @ J), 0.0, atol=1e-12)
+        assert np.abs(J @ qdd_s).max() <= 1e-9 * max(1.0, np.abs(qdd_s).max())
+        assert np.abs(qdd_s).max() > 1e-6  # the secondary task is active
+
+
+def test_pseudo_inverse_rate_matches_finite_difference(rng):
+    ctrl = CLIK()
+    q, qd = np.array([1.5, -1.0, 0.1, -0.4, -0.6]), rng.normal(scale=0.4, size=5)
+    h = 1e-6
+
+    def pinv_at(qq):
+        ctrl.own.set_state(qq, qd)
+        return ctrl.pseudo_inverse(ctrl.own.ee_jacobian(), ctrl.own.ee_jacobian_dot())
+
+    fd = (pinv_at(q + h * qd)[0] - pinv_at(q - h * qd)[0]) / (2 * h)
+    np.testing.assert_allclose(pinv_at(q)[1], fd, atol=1e-6)
+
+
+def test_lambda_dot_matches_the_change_of_lambda_along_the_motion():
+    import mujoco
+
+    from space_capture.rotations import quat_to_matrix
+
+    env = gym.make("SpaceCapture-v0", scenario="testing", physics_dt=0.001).unwrapped
+    obs, _ = env.reset()
+    for _ in range(5):
+        obs, *_ = env.step(np.zeros(5))
+    ctrl = CLIK()
+    o = Observation.parse(obs)
+    ctrl.accelerations(o)
+    diag = ctrl.diagnostics
+    h = 1e-3
+    env.data.ctrl[:] = 0.0
+    mujoco.mj_step(env.model, env.data)  # zero torque: qdd is O(1), so q(t+h) = q + h qdot + O(h^2)
+    mujoco.mj_forward(env.model, env.data)
+    o1 = Observation.parse(env._get_obs())
+    ops, _ = ctrl.objectives.target_ops(o1.target_position, quat_to_matrix(o1.target_quat), o1.target_omega)
+    lam1 = -ctrl.objectives.gradient(o1.q, diag["p"], ops[diag["op_index"]], diag["w"])
+    np.testing.assert_allclose((lam1 - diag["lambda"]) / h, diag["lambda_dot"], rtol=0.02, atol=1e-5)
+    assert np.abs(diag["lambda_dot"]).max() > 1e-4
+
+
+def test_clik_converges_on_a_static_target():
+    s = load_scenario("training").with_(name="static", target_omega0=(0.0, 0.0, 0.0),
+                                        target_euler0=(0.0, -0.4, 0.0))
+    env = gym.make("SpaceCapture-v0", scenario=s)
+    r = rollout(env, CLIK())
+    assert r.error[0] > 1.0
+    assert r.final_error_m < 2e-3 and r.success
+
+
+@pytest.mark.parametrize("cls", [CLIK, FISCLIK])
+@pytest.mark.parametrize("scenario", ["training", "testing"])
+def test_both_controllers_capture_on_the_paper_scenarios(cls, scenario):
+    r = rollout(gym.make("SpaceCapture-v0", scenario=scenario), cls())
+    assert r.success, r.summary()
+    assert not (r.collided or r.joint_limit_violated or r.diverged)
+
+
+@pytest.mark.parametrize("scenario", ["training", "testing"])
+def test_fis_clik_spends_less_effort_than_clik(scenario):
+    env = gym.make("SpaceCapture-v0", scenario=scenario)
+    assert rollout(env, FISCLIK()).J < rollout(env, CLIK()).J
+
+
+def test_singular_jacobian_raises_unless_damped():
+    ctrl = CLIK()
+    J = np.array([[1.0, 0, 0, 0, 0], [2.0, 0, 0, 0, 0], [0, 0, 1.0, 0, 0]])
+    with pytest.raises(SingularJacobianError, match="singular"):
+        ctrl.pseudo_inverse(J, np.zeros((3, 5)))
+    damped = CLIK(damping=0.05)
+    pinv, pdot = damped.pseudo_inverse(J, np.zeros((3, 5)))
+    assert np.all(np.isfinite(pinv)) and np.all(np.isfinite(pdot))
+
+
+def test_stretched_arm_is_reported_not_nan(rng):
+    # Arm straight along the servicer's radius: J loses rank (module docstring).
+    s = load_scenario("training").with_(q0=(0.0, 0.5, 0.0, 0.0, 0.0))
+    env = gym.make("SpaceCapture-v0", scenario=s)
+    obs, _ = env.reset()
+    with pytest.raises(SingularJacobianError):
+        CLIK()(obs)
+    tau = CLIK(damping=0.05)(obs)
+    assert np.all(np.isfinite(tau))
+    r = rollout(env, CLIK(), catch_errors=True)
+    assert r.diverged and "singular" in r.failure
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"kp": -1.0}, "kp"), ({"kd": [1.0, np.nan, 1.0]}, "kd"), ({"kn": [1.0, 2.0]}, "kn"),
+    ({"p": 0.0}, "p"), ({"w": -0.1}, "w"), ({"damping": -1.0}, "damping"),
+    ({"fd_step": 1.0}, "fd_step"),
+])
+def test_bad_gains_are_rejected_at_construction(kwargs, name):
+    with pytest.raises(ControllerError, match=name):
+        CLIK(**kwargs)
+
+
+def test_controller_rejects_a_bad_observation():
+    with pytest.raises(ControllerError, match="shape"):
+        CLIK()(np.zeros(7))

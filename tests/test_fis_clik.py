@@ -1,0 +1,54 @@
+"""FIS+CLIK: fuzzy weights rise near limits and obstacles; Lambda files load."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from space_capture.controllers import FISCLIK, genes as G, hand_designed_lambda
+from space_capture.controllers.objectives import Proximity
+from space_capture.envs.observation import Observation
+from space_capture.errors import ControllerError
+
+
+def _prox(distance, rate):
+    z = np.zeros((3, 2))
+    return Proximity(np.zeros((3, 3)), np.zeros((3, 3, 5)), np.zeros((3, 2, 3)), np.zeros((3, 2, 3)),
+                     z.astype(int), np.full((3, 2), distance), np.full((3, 2), rate))
+
+
+def _obs(q, qdot):
+    env = gym.make("SpaceCapture-v0").unwrapped
+    obs, _ = env.reset()
+    obs[0:5], obs[5:10] = q, qdot
+    return Observation.parse(obs)
+
+
+def test_joint_limit_weight_rises_from_mid_range_towards_a_limit():
+    ctrl = FISCLIK()
+    half = ctrl.objectives.q_span / 2
+    mids = ctrl.objectives.q_mid
+    ps = [ctrl.weights(_obs(mids + f * half * 0.999, np.zeros(5)), _prox(1.0, 0.0))[0][3]
+          for f in (0.5, 0.75, 0.95)]
+    assert ps[0] < ps[1] < ps[2]
+
+
+def test_collision_weight_rises_as_an_obstacle_comes_close_and_approaches():
+    ctrl = FISCLIK()
+    o = _obs(np.array([1.5, -1.0, 0.0, -0.3, -0.1]), np.zeros(5))
+    far = ctrl.weights(o, _prox(0.6, 0.0))[1][0, 0]
+    near = ctrl.weights(o, _prox(0.1, 0.0))[1][0, 0]
+    closing = ctrl.weights(o, _prox(0.1, -0.4))[1][0, 0]
+    assert far < near < closing
+    assert 0 < far and closing < 2 * ctrl.w[0, 0]
+
+
+def test_from_lambda_loads_a_file_and_keeps_its_meta(tmp_path):
+    path = G.save_lambda(tmp_path / "l.json", hand_designed_lambda(), meta={"J": 1.0})
+    ctrl = FISCLIK.from_lambda(path)
+    np.testing.assert_array_equal(ctrl.lam, hand_designed_lambda())
+    assert ctrl.meta == {"J": 1.0}
+
+
+def test_bad_normalisations_are_rejected():
+    with pytest.raises(ControllerError, match="safe_distance"):
+        FISCLIK(safe_distance=0.0)

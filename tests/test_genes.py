@@ -1,0 +1,76 @@
+"""The Lambda gene table is the single source of the 30-gene layout; files are validated."""
+
+import json
+
+import numpy as np
+import pytest
+
+from space_capture.controllers import genes as G
+from space_capture.controllers.fis import systems_from_lambda
+from space_capture.controllers.fis_clik import hand_designed_lambda
+from space_capture.errors import LambdaError
+
+
+def test_layout_has_30_genes_in_the_papers_blocks():
+    assert G.N_GENES == 30
+    np.testing.assert_array_equal(G.FIS1_MF, range(0, 6))
+    np.testing.assert_array_equal(G.FIS1_RULES, range(6, 15))
+    np.testing.assert_array_equal(G.FIS2_MF, range(15, 21))
+    np.testing.assert_array_equal(G.FIS2_RULES, range(21, 30))
+    assert G.INTEGER.sum() == 18
+    assert len(set(G.GENE_NAMES)) == 30
+
+
+@pytest.mark.parametrize("a", range(3))
+@pytest.mark.parametrize("r", range(3))
+def test_rule_for_angle_a_and_rate_r_is_gene_7_plus_3a_plus_r(a, r):
+    lam = hand_designed_lambda()
+    gene = 7 + 3 * a + r  # 1-based, Table 1
+    lam[G.FIS1_RULES] = 0
+    lam[gene - 1] = 2
+    fis1, _ = systems_from_lambda(lam)
+    assert fis1.rules[a, r] == 2 and fis1.rules.sum() == 2
+    assert G.GENES[gene - 1].name == f"fis1.rule.angle_{G.LEVELS[a]}.rate_{G.LEVELS[r]}"
+
+
+def test_gene_space_follows_the_table():
+    space = G.gene_space()
+    for gene, s in zip(G.GENES, space):
+        if gene.integer:
+            assert s == [0, 1, 2]
+        else:
+            assert s == {"low": gene.low, "high": gene.high}
+
+
+def test_lambda_round_trips_through_json(tmp_path):
+    lam = hand_designed_lambda()
+    path = G.save_lambda(tmp_path / "l.json", lam, meta={"source": "test"})
+    payload = json.loads(path.read_text())
+    assert payload["gene_names"] == list(G.GENE_NAMES)
+    again, meta = G.load_lambda(path)
+    np.testing.assert_array_equal(again, lam)
+    assert meta == {"source": "test"}
+
+
+@pytest.mark.parametrize("mutate, fragment", [
+    (lambda p: p.update({"lambda": p["lambda"][:29]}), "30 genes"),
+    (lambda p: p["lambda"].__setitem__(3, 5.0), "gene 4 (fis1.rate.spread) = 5.0 is outside"),
+    (lambda p: p["lambda"].__setitem__(8, 1.5), "gene 9 (fis1.rule.angle_S.rate_L) = 1.5 must be an integer"),
+    (lambda p: p["lambda"].__setitem__(0, None), "gene 1"),
+    (lambda p: p.pop("lambda"), "'lambda' is missing"),
+    (lambda p: p["gene_names"].__setitem__(2, "bogus"), "gene 3"),
+])
+def test_bad_lambda_files_name_the_gene(tmp_path, mutate, fragment):
+    path = G.save_lambda(tmp_path / "l.json", hand_designed_lambda())
+    payload = json.loads(path.read_text())
+    mutate(payload)
+    path.write_text(json.dumps(payload))
+    with pytest.raises(LambdaError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        G.load_lambda(path)
+
+
+def test_corrupt_lambda_file_fails_clearly(tmp_path):
+    path = tmp_path / "broken.json"
+    path.write_text("{not json")
+    with pytest.raises(LambdaError, match="not valid JSON"):
+        G.load_lambda(path)

@@ -1,0 +1,89 @@
+"""The controller's own model: Jacobians match finite differences, inverse dynamics eq. 10."""
+
+import numpy as np
+import pytest
+
+from space_capture.controllers.kinematics import OwnModel
+from space_capture.envs.paper_dynamics import PaperDynamics
+from space_capture.errors import ControllerError
+
+
+def _state(rng):
+    q = np.array([rng.uniform(-3, 3), rng.uniform(-1.3, 1.3), rng.uniform(-3, 3),
+                  rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)])
+    return q, rng.normal(scale=0.5, size=5)
+
+
+def test_end_effector_jacobian_matches_finite_differences(rng):
+    own = OwnModel()
+    for _ in range(10):
+        q, qd = _state(rng)
+        own.set_state(q, qd)
+        J = own.ee_jacobian()
+        fd = np.zeros((3, 5))
+        for i in range(5):
+            dq = np.zeros(5)
+            dq[i] = 1e-6
+            own.set_positions(q + dq)
+            xp = own.ee_position()
+            own.set_positions(q - dq)
+            fd[:, i] = (xp - own.ee_position()) / 2e-6
+        np.testing.assert_allclose(J, fd, atol=1e-8)
+
+
+def test_jacobian_rate_matches_finite_difference_along_the_motion(rng):
+    own = OwnModel()
+    h = 1e-6
+    for _ in range(10):
+        q, qd = _state(rng)
+        own.set_state(q, qd)
+        Jdot = own.ee_jacobian_dot()
+        own.set_state(q + h * qd, qd)
+        Jp = own.ee_jacobian()
+        own.set_state(q - h * qd, qd)
+        np.testing.assert_allclose(Jdot, (Jp - own.ee_jacobian()) / (2 * h), atol=1e-7)
+
+
+def test_link2_point_jacobians_match_finite_differences(rng):
+    own = OwnModel()
+    x = np.array([0.25, 0.5, 0.75])
+    q, qd = _state(rng)
+    own.set_positions(q)
+    pts, jac = own.link2_points(x)
+    for i in range(5):
+        dq = np.zeros(5)
+        dq[i] = 1e-6
+        own.set_positions(q + dq)
+        pp, _ = own.link2_points(x)
+        own.set_positions(q - dq)
+        pm, _ = own.link2_points(x)
+        np.testing.assert_allclose(jac[:, :, i], (pp - pm) / 2e-6, atol=1e-8)
+
+
+def test_inverse_dynamics_is_h_qdd_plus_c_qdot(rng):
+    own = OwnModel()
+    ref = PaperDynamics(own.params)
+    for _ in range(10):
+        q, qd = _state(rng)
+        qdd = rng.normal(size=5)
+        own.set_state(q, qd)
+        tau = own.inverse_dynamics(qdd)
+        expected = ref.mass_matrix(q) @ qdd + ref.bias(q, qd)
+        np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9)
+
+
+def test_model_error_really_changes_the_torques(rng):
+    exact, wrong = OwnModel(), OwnModel(model_error=0.2, model_error_seed=3)
+    assert wrong.mass_scale != (1.0, 1.0, 1.0)
+    q, qd = _state(rng)
+    for own in (exact, wrong):
+        own.set_state(q, qd)
+    qdd = rng.normal(size=5)
+    assert np.abs(exact.inverse_dynamics(qdd) - wrong.inverse_dynamics(qdd)).max() > 1e-2
+
+
+def test_bad_model_error_is_rejected():
+    with pytest.raises(ControllerError, match="model_error"):
+        OwnModel(model_error=-0.1)
+    with pytest.raises(ControllerError, match="mass_scale"):
+        OwnModel(mass_scale=(1.0, -1.0, 1.0))
