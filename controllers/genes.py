@@ -94,7 +94,7 @@ def validate_lambda(values, source: str = "Lambda") -> np.ndarray:
     if lam.shape != (N_GENES,):
         raise LambdaError(f"{source}: must hold {N_GENES} genes, got shape {lam.shape}")
     for i, (g, v) in enumerate(zip(GENES, lam)):
-        where = f"{source}: gene {i + 1} ({g.name}) = {v!r}"
+        where = f"{source}: gene {i + 1} ({g.name}) = {float(v)!r}"
         if not np.isfinite(v):
             raise LambdaError(f"{where} is not finite")
         if v < g.low or v > g.high:
