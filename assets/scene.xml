@@ -7,7 +7,7 @@
     <headlight diffuse="0.5 0.5 0.5" ambient="0.25 0.25 0.25" specular="0 0 0"/>
     <rgba haze="0.02 0.02 0.05 1"/>
     <global azimuth="-90" elevation="-15" offwidth="1280" offheight="720"/>
-    <quality shadowsize="4096"/>
+    <quality shadowsize="1024"/>
   </visual>
 
   <asset>

@@ -104,16 +104,14 @@ class OwnModel:
         """
         d = self.data
         origin = d.xpos[self.link2]
-        axis = d.xmat[self.link2].reshape(3, 3)[:, 0]
+        x, y, z = d.xmat[self.link2][0::3]  # link 2's local x axis in N
         mujoco.mj_jacBody(self.model, d, self._jacp, self._jacr, self.link2)
         jp, jr = self._jacp[:, self.idx.dof], self._jacr[:, self.idx.dof]
-        r = np.outer(local_x, axis)  # (n, 3)
-        pts = origin + r
-        # (r x) applied to each column of jr: J = jp - r x jr  (v = v_o + w x r)
-        cross = np.stack([r[:, 1, None] * jr[2] - r[:, 2, None] * jr[1],
-                          r[:, 2, None] * jr[0] - r[:, 0, None] * jr[2],
-                          r[:, 0, None] * jr[1] - r[:, 1, None] * jr[0]], axis=1)
-        return pts, jp[None] - cross
+        # every point lies on the axis, r = s a: J = jp - [r]x jr = jp + s (jr^T x a)^T
+        skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+        K = -skew @ jr
+        axis = np.array([x, y, z])
+        return origin + np.outer(local_x, axis), jp[None] + local_x[:, None, None] * K[None]
 
     def point_jacobian(self, point) -> np.ndarray:
         """(3, 5) Jacobian of a world point fixed to link 2."""

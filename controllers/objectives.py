@@ -77,11 +77,10 @@ class Objectives:
     # -- gamma_2 ----------------------------------------------------------------------------
     def target_ops(self, target_pos, R, omega_body) -> tuple[np.ndarray, np.ndarray]:
         """World positions and velocities of the 25 OPs, (25, 3) each."""
-        local = self.op_local
-        w_world = R @ omega_body
-        pos = target_pos + local @ R.T
-        vel = np.cross(w_world, pos - target_pos)
-        return pos, vel
+        arm = self.op_local @ R.T  # OP offsets from the target centre, in N
+        wx, wy, wz = R @ omega_body
+        skew_t = np.array([[0.0, wz, -wy], [-wz, 0.0, wx], [wy, -wx, 0.0]])  # [w]x transposed
+        return target_pos + arm, arm @ skew_t
 
     def proximity(self, qdot, op_pos, op_vel) -> Proximity:
         """Nearest-OP geometry at the positions last written to the own model."""

@@ -12,6 +12,13 @@ Every scenario starts the servicer as in Table 4 and draws, from one
 * optionally a disturbance on the servicer's three attitude coordinates with amplitude
   uniform in ``[0, max_disturbance]`` [N m], frequency in ``[0.01, 0.05]`` [rad/s] and a
   uniform phase.
+
+With ``feasible=True`` (the default) a draw is kept only if a capture is geometrically
+possible at the end of the episode: over the last ``settle`` seconds the capture point
+(from an independent integration of eq. 20) stays within ``reach_margin`` of the arm's
+reach ``rho_0 + 2 rho_1 + 2 rho_2`` and its face looks towards the servicer
+(``n . (-r_C/|r_C|) >= min_facing``). Many random tumbles turn the docking face away,
+where no controller can succeed; those are redrawn.
 """
 
 from __future__ import annotations
@@ -20,6 +27,44 @@ import numpy as np
 
 from space_capture.envs.scenario import Disturbance, Scenario, load_scenario
 from space_capture.errors import ScenarioError
+from space_capture.rotations import euler321_to_quat, quat_to_matrix
+
+MAX_ATTEMPTS = 10_000
+
+
+def capture_point_track(scenario: Scenario, times: np.ndarray, rho3: float = 0.5):
+    """Capture point ``r_C(t)`` and face normal ``n(t)`` in N from eqs. 20-21 (scipy)."""
+    from scipy.integrate import solve_ivp
+
+    I = np.array(scenario.target_inertia or (18.0, 18.0, 18.0))
+
+    def rhs(_, y):
+        w, (qw, qx, qy, qz) = y[:3], y[3:]
+        return np.concatenate([-np.cross(w, I * w) / I, 0.5 * np.array([
+            -qx * w[0] - qy * w[1] - qz * w[2], qw * w[0] + qy * w[2] - qz * w[1],
+            qw * w[1] + qz * w[0] - qx * w[2], qw * w[2] + qx * w[1] - qy * w[0]])])
+
+    y0 = np.concatenate([scenario.target_omega0, euler321_to_quat(scenario.target_euler0)])
+    sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, t_eval=times, rtol=1e-8, atol=1e-10)
+    normals = np.array([quat_to_matrix(q)[:, 2] for q in sol.y[3:].T])
+    return np.asarray(scenario.target_position) + rho3 * normals, normals
+
+
+def is_feasible(scenario: Scenario, reach: float, *, settle: float = 1.5,
+                reach_margin: float = 0.97, min_facing: float = 0.1) -> bool:
+    """Whether a capture is geometrically possible at the end of ``scenario`` (see module)."""
+    times = np.linspace(max(0.0, scenario.duration - settle), scenario.duration, 16)
+    r_c, n = capture_point_track(scenario, times)
+    dist = np.linalg.norm(r_c, axis=1)
+    facing = -np.einsum("ij,ij->i", n, r_c) / dist
+    return bool(np.all(dist <= reach_margin * reach) and np.all(facing >= min_facing))
+
+
+def _reach() -> float:
+    from space_capture.envs.model import PhysicalParameters, load_model
+
+    rho0, rho1, rho2, _ = PhysicalParameters.from_model(load_model(scene=False)).rho
+    return rho0 + 2 * rho1 + 2 * rho2
 
 
 def random_scenario(
@@ -28,12 +73,26 @@ def random_scenario(
     name: str = "random",
     base: Scenario | str = "training",
     max_tilt: float = 0.3,
-    max_rate: float = 0.35,
+    max_rate: float = 0.4,
     anisotropic: bool = True,
     inertia_spread: float = 0.3,
     max_disturbance: float = 0.004,
+    feasible: bool = True,
+    reach: float | None = None,
 ) -> Scenario:
     """Draw one random tumbling scenario (see the module docstring)."""
+    if not feasible:
+        return _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance)
+    reach = _reach() if reach is None else reach
+    for _ in range(MAX_ATTEMPTS):
+        s = _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance)
+        if is_feasible(s, reach):
+            return s
+    raise ScenarioError(f"random_scenario: no feasible scenario in {MAX_ATTEMPTS} draws; "
+                        f"relax max_tilt={max_tilt!r} or max_rate={max_rate!r}")
+
+
+def _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance):
     for key, v in (("max_tilt", max_tilt), ("max_rate", max_rate),
                    ("inertia_spread", inertia_spread), ("max_disturbance", max_disturbance)):
         if not np.isfinite(v) or v < 0:
@@ -76,4 +135,6 @@ def random_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
     if n < 1:
         raise ScenarioError(f"random_suite: n={n!r} must be >= 1")
     rng = np.random.default_rng(seed)
+    if kwargs.get("feasible", True) and "reach" not in kwargs:
+        kwargs["reach"] = _reach()
     return [random_scenario(rng, name=f"random-{seed}-{i:03d}", **kwargs) for i in range(n)]

@@ -43,10 +43,54 @@ def cmd_render(args) -> int:
     result = rollout(env, ctrl, render=True)
     path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
     env.close()
+    if args.snapshot:
+        import imageio.v2 as imageio
+
+        Path(args.snapshot).parent.mkdir(parents=True, exist_ok=True)
+        imageio.imwrite(args.snapshot, result.frames[int(len(result.frames) * args.snapshot_at)])
     log = _log(args)
     log(f"wrote {path} ({len(result.frames)} frames, {args.width}x{args.height}); "
         f"J = {result.J:.4f}, final error = {result.final_error_m:.4f} m")
     _emit_json(dict(result.summary(), video=str(path), frames=len(result.frames)), args.json)
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from space_capture.bench import BenchConfig, run_bench, suite_table, table
+    from space_capture.envs.generator import random_suite
+
+    log = _log(args)
+    scenarios = list(args.scenario or [])
+    if args.suite == "random":
+        scenarios += random_suite(args.n, args.seed)
+    elif args.suite is not None:
+        raise SpaceCaptureError(f"--suite {args.suite!r}: only 'random' is known")
+    if not scenarios:
+        scenarios = ["training", "testing"]
+    config = BenchConfig(lambda_path=args.lambda_path, plots_dir=args.plots, video_dir=args.video,
+                         width=args.width, height=args.height)
+    results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
+                        progress=not args.no_progress, stream=sys.stderr)
+    text = table(results)
+    if args.suite:
+        text = suite_table(results) if not args.scenario else text + "\n\n" + suite_table(
+            [r for r in results if r.scenario.startswith("random-")])
+    log(text)
+    if args.markdown:
+        md = table(results, markdown=True) if not args.suite else suite_table(results, markdown=True)
+        Path(args.markdown).write_text(md + "\n")
+    _emit_json([r.summary() for r in results], args.json)
+    return 0
+
+
+def cmd_fis_plot(args) -> int:
+    from space_capture.controllers import default_lambda, load_lambda
+    from space_capture.plots import plot_fis
+
+    lam = load_lambda(args.lambda_file)[0] if args.lambda_file else default_lambda()
+    path = plot_fis(lam, Path(args.out))
+    _log(args)(f"wrote {path}")
+    _emit_json({"figure": str(path)}, args.json)
     return 0
 
 
@@ -65,8 +109,32 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
+    r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
+    r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
     r.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
     r.set_defaults(func=cmd_render)
+
+    b = sub.add_parser("bench", help="compare controllers on scenarios (the paper's benchmark)")
+    b.add_argument("--scenario", action="append", help="shipped name or TOML path (repeatable)")
+    b.add_argument("--controller", action="append", help="zero, clik, fis-clik (repeatable)")
+    b.add_argument("--suite", default=None, help="'random': scenarios from the seeded generator")
+    b.add_argument("--n", type=int, default=50, help="number of random scenarios")
+    b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
+    b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
+    b.add_argument("--plots", type=Path, default=None, help="write figures to DIR")
+    b.add_argument("--video", type=Path, default=None, help="write one MP4 per run to DIR")
+    b.add_argument("--width", type=int, default=640)
+    b.add_argument("--height", type=int, default=480)
+    b.add_argument("--markdown", default=None, help="write the table as Markdown to FILE")
+    b.add_argument("--json", default=None, help="write the results to FILE ('-' = stdout)")
+    b.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    b.set_defaults(func=cmd_bench)
+
+    f = sub.add_parser("fis-plot", help="plot the MFs and rules of a Lambda")
+    f.add_argument("lambda_file", nargs="?", default=None, help="Lambda JSON (default: shipped)")
+    f.add_argument("--out", default="fis.png", help="output PNG")
+    f.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
+    f.set_defaults(func=cmd_fis_plot)
 
     for extra in _EXTRA_COMMANDS:
         extra(sub)

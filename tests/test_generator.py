@@ -36,3 +36,21 @@ def test_bad_generator_arguments_raise():
         random_suite(3, seed=0, max_rate=-1.0)
     with pytest.raises(ScenarioError, match="n=0"):
         random_suite(0, seed=0)
+
+
+def test_feasible_suite_keeps_the_capture_face_reachable_and_unfiltered_draws_do_not():
+    from space_capture.envs.generator import _reach, is_feasible
+
+    reach = _reach()
+    assert reach == 2.5
+    assert all(is_feasible(s, reach) for s in random_suite(10, seed=9))
+    raw = random_suite(40, seed=9, feasible=False)
+    assert not all(is_feasible(s, reach) for s in raw)
+
+
+def test_paper_scenarios_are_feasible():
+    from space_capture.envs import load_scenario
+    from space_capture.envs.generator import _reach, is_feasible
+
+    assert is_feasible(load_scenario("training"), _reach())
+    assert is_feasible(load_scenario("testing"), _reach())

@@ -1,0 +1,122 @@
+"""The CLIK vs FIS+CLIK benchmark: scenarios x controllers, tables, plots and videos."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from space_capture.controllers import make_controller
+from space_capture.envs.scenario import Scenario, load_scenario
+from space_capture.rollout import RolloutResult, rollout
+
+#: The paper's reported J (Results and Discussion) for its two scenarios.
+PAPER_J = {
+    ("training", "clik"): 29106.5190, ("training", "fis-clik"): 27317.0636,
+    ("testing", "clik"): 23912.2731, ("testing", "fis-clik"): 23599.8533,
+}
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    lambda_path: str | None = None
+    plots_dir: Path | None = None
+    video_dir: Path | None = None
+    width: int = 640
+    height: int = 480
+    camera: str = "overview"
+    success_tolerance: float = 0.02
+
+
+def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: BenchConfig,
+              progress: bool = True, stream=None) -> list[RolloutResult]:
+    """Run every controller on every scenario; write plots and videos if asked."""
+    from tqdm.auto import tqdm
+
+    from space_capture import plots
+    from space_capture.video import write_mp4
+
+    scenarios = [load_scenario(s) for s in scenarios]
+    results: list[RolloutResult] = []
+    render = config.video_dir is not None
+    env = None
+    bar = tqdm(total=len(scenarios) * len(controllers), disable=not progress, file=stream,
+               desc="bench", unit="episode")
+    for scenario in scenarios:
+        if env is None or env.unwrapped.scenario.control_dt != scenario.control_dt:
+            env = gym.make("SpaceCapture-v0", scenario=scenario,
+                           render_mode="rgb_array" if render else None,
+                           width=config.width, height=config.height, camera_name=config.camera)
+        per_scenario = []
+        for name in controllers:
+            ctrl = make_controller(name, lambda_path=config.lambda_path if name == "fis-clik" else None)
+            r = rollout(env, ctrl, scenario=scenario, render=render, catch_errors=True,
+                        success_tolerance=config.success_tolerance)
+            tag = f"{_safe(scenario.name)}_{name}"
+            if render:
+                write_mp4(r.frames, Path(config.video_dir) / f"{tag}.mp4",
+                          fps=env.unwrapped.metadata["render_fps"])
+            if config.plots_dir is not None:
+                d = Path(config.plots_dir)
+                plots.plot_motion(r, d / f"motion_{tag}.png")
+                plots.plot_states(r, d / f"states_{tag}.png")
+                plots.plot_torques(r, d / f"torques_{tag}.png")
+            per_scenario.append(r)
+            bar.set_postfix_str(f"{scenario.name}/{name} J={r.J:.0f}")
+            bar.update()
+        if config.plots_dir is not None:
+            plots.plot_errors(per_scenario, Path(config.plots_dir) / f"error_{_safe(scenario.name)}.png")
+        results.extend(per_scenario)
+    bar.close()
+    if env is not None:
+        env.close()
+    return results
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+
+
+def table(results: list[RolloutResult], markdown: bool = False) -> str:
+    """One row per run: J, its change against CLIK on the same scenario, errors, flags."""
+    base = {r.scenario: r.J for r in results if r.controller == "clik"}
+    head = ["scenario", "controller", "J", "dJ vs clik", "paper J", "final err [m]",
+            "max err last 1 s [m]", "min clearance [m]", "violation", "success"]
+    rows = []
+    for r in results:
+        paper = PAPER_J.get((r.scenario, r.controller))
+        flags = ",".join(f for f, on in (("collided", r.collided), ("limit", r.joint_limit_violated),
+                                         ("diverged", r.diverged)) if on) or "none"
+        dj = (f"{100 * (r.J / base[r.scenario] - 1):+.2f} %"
+              if r.scenario in base and r.controller != "clik" else "")
+        rows.append([r.scenario, r.controller, f"{r.J:.1f}", dj,
+                     f"{paper:.1f}" if paper else "", f"{r.final_error_m:.4f}",
+                     f"{r.max_error_last_1s_m:.4f}", f"{r.min_clearance_m:.3f}", flags,
+                     "yes" if r.success else "no"])
+    return _format(head, rows, markdown)
+
+
+def suite_table(results: list[RolloutResult], markdown: bool = False) -> str:
+    """Per controller: success rate and J's median and IQR over a suite."""
+    head = ["controller", "runs", "success", "J median", "J IQR (25-75 %)", "collided", "limit", "diverged"]
+    rows = []
+    for name in dict.fromkeys(r.controller for r in results):
+        rs = [r for r in results if r.controller == name]
+        J = np.array([r.J for r in rs])
+        q25, q50, q75 = np.percentile(J, [25, 50, 75])
+        rows.append([name, str(len(rs)), f"{100 * np.mean([r.success for r in rs]):.0f} %",
+                     f"{q50:.1f}", f"{q25:.1f}-{q75:.1f}", str(sum(r.collided for r in rs)),
+                     str(sum(r.joint_limit_violated for r in rs)), str(sum(r.diverged for r in rs))])
+    return _format(head, rows, markdown)
+
+
+def _format(head, rows, markdown: bool) -> str:
+    if markdown:
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))]
+                     + [fmt.format(*r) for r in rows])

@@ -1,0 +1,142 @@
+"""Figures like the paper's Figs. 7 and 9-14 (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from space_capture.envs.model import PhysicalParameters, load_model  # noqa: E402
+from space_capture.rotations import euler321_to_matrix, quat_to_matrix, rot_z  # noqa: E402
+
+Q_LABELS = (r"$\phi_s$", r"$\theta_s$", r"$\psi_s$", r"$\theta_1$", r"$\theta_2$")
+_PARAMS: PhysicalParameters | None = None
+
+
+def _params() -> PhysicalParameters:
+    global _PARAMS
+    if _PARAMS is None:
+        _PARAMS = PhysicalParameters.from_model(load_model(scene=False))
+    return _PARAMS
+
+
+def arm_points(q) -> np.ndarray:
+    """Servicer centre, joint 1, joint 2 and end-effector in N (eqs. 1-2) [m], (4, 3)."""
+    rho0, rho1, rho2, _ = _params().rho
+    C = euler321_to_matrix(q[:3])
+    R1 = C @ rot_z(q[3])
+    R2 = R1 @ rot_z(q[4])
+    j1 = C @ np.array([rho0, 0, 0])
+    j2 = j1 + R1 @ np.array([2 * rho1, 0, 0])
+    return np.array([np.zeros(3), j1, j2, j2 + R2 @ np.array([2 * rho2, 0, 0])])
+
+
+def _cube_edges(centre, R, h):
+    corners = np.array([[x, y, z] for x in (-h, h) for y in (-h, h) for z in (-h, h)])
+    world = centre + corners @ R.T
+    for i in range(8):
+        for j in range(i + 1, 8):
+            if np.count_nonzero(corners[i] != corners[j]) == 1:
+                yield world[[i, j]]
+
+
+def plot_motion(result, path: Path, snapshots: int = 6) -> Path:
+    """3-D snapshots of the arm and the target (Figs. 9 and 13)."""
+    p = _params()
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    idx = np.linspace(0, len(result.t) - 1, snapshots).round().astype(int)
+    colours = plt.cm.viridis(np.linspace(0, 1, snapshots))
+    for k, c in zip(idx, colours):
+        pts = arm_points(result.q[k])
+        ax.plot(*pts[1:].T, "-o", color=c, lw=2, ms=3, label=f"t = {result.t[k]:.1f} s")
+        for edge in _cube_edges(p.target_position, quat_to_matrix(result.target_quat[k]), p.rho[3]):
+            ax.plot(*edge.T, color=c, lw=0.6, alpha=0.6)
+        for edge in _cube_edges(np.zeros(3), euler321_to_matrix(result.q[k][:3]), p.rho[0]):
+            ax.plot(*edge.T, color=c, lw=0.4, alpha=0.3)
+    ax.plot(*result.capture_pos.T, "r--", lw=1, label="capture point")
+    ax.plot(*result.ee_pos.T, "k:", lw=1, label="end-effector")
+    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
+           title=f"{result.controller} on {result.scenario}: motion")
+    ax.set_box_aspect((1, 1, 1))
+    lim = np.array([[-0.8, 3.2], [-2.0, 2.0], [-1.5, 2.5]])
+    ax.set_xlim(*lim[0]), ax.set_ylim(*lim[1]), ax.set_zlim(*lim[2])
+    ax.legend(fontsize=7, loc="upper left")
+    return _save(fig, path)
+
+
+def plot_states(result, path: Path) -> Path:
+    """State history q and qdot (Fig. 10)."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for i, lab in enumerate(Q_LABELS):
+        axes[0].plot(result.t, result.q[:, i], label=lab)
+        axes[1].plot(result.t, result.qdot[:, i], label=lab)
+    axes[0].set(ylabel="q [rad]", title=f"{result.controller} on {result.scenario}: states")
+    axes[1].set(ylabel=r"$\dot q$ [rad/s]", xlabel="t [s]")
+    axes[0].legend(ncol=5, fontsize=8)
+    return _save(fig, path)
+
+
+def plot_errors(results, path: Path) -> Path:
+    """Tracking error of several controllers on one scenario (Figs. 11 and 14a)."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for r in results:
+        axes[0].semilogy(r.t, np.maximum(r.error, 1e-6), label=r.controller)
+        for k, comp in enumerate("xyz"):
+            axes[1].plot(r.t, r.error_vec[:, k], label=f"{r.controller} e_{comp}",
+                         ls=("-", "--", ":")[k])
+    axes[0].set(ylabel="|e| [m]", title=f"tracking error on {results[0].scenario}")
+    axes[1].set(ylabel="e [m]", xlabel="t [s]")
+    axes[0].axhline(0.02, color="grey", lw=0.8, ls="--")
+    axes[0].legend()
+    axes[1].legend(ncol=2, fontsize=7)
+    return _save(fig, path)
+
+
+def plot_torques(result, path: Path) -> Path:
+    """Control torques (Figs. 12 and 14b)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    t = result.t[: len(result.tau)]
+    for i, lab in enumerate(Q_LABELS):
+        ax.step(t, result.tau[:, i], where="post", label=r"$\tau$ " + lab)
+    ax.set(xlabel="t [s]", ylabel=r"$\tau$ [N m]",
+           title=f"{result.controller} on {result.scenario}: torques, J = {result.J:.1f}")
+    ax.legend(ncol=5, fontsize=8)
+    return _save(fig, path)
+
+
+def plot_fis(lam, path: Path) -> Path:
+    """MFs of both FISs and their rule tables (Fig. 7, Tables 1-2)."""
+    from space_capture.controllers.fis import UNIVERSE, systems_from_lambda
+    from space_capture.controllers.genes import LEVELS
+
+    fig, axes = plt.subplots(2, 4, figsize=(14, 6))
+    x = np.linspace(*UNIVERSE, 401)
+    names = (("angle", "rate", "p output"), ("distance", "velocity", "w output"))
+    for row, (fis, labels) in enumerate(zip(systems_from_lambda(lam), names)):
+        for col, (mfs, lab) in enumerate(zip((fis.in1, fis.in2, fis.out), labels)):
+            mu = mfs(x)
+            for k, level in enumerate(LEVELS):
+                axes[row, col].plot(x, mu[:, k], label=level)
+            axes[row, col].set(title=f"{fis.name}: {lab}", xlabel="normalised value")
+            axes[row, col].legend(fontsize=8)
+        ax = axes[row, 3]
+        ax.imshow(fis.rules, cmap="viridis", vmin=0, vmax=2)
+        for (i, j), v in np.ndenumerate(fis.rules):
+            ax.text(j, i, LEVELS[v], ha="center", va="center", color="w")
+        ax.set(xticks=range(3), yticks=range(3), xticklabels=LEVELS, yticklabels=LEVELS,
+               xlabel=labels[1], ylabel=labels[0], title=f"{fis.name} rules")
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,62 @@
+"""space-capture bench: the --json contract, tables, plots and a decodable MP4."""
+
+import json
+
+import pytest
+
+from space_capture.bench import table
+from space_capture.cli import main
+from space_capture.envs import load_scenario
+from space_capture.rollout import SUMMARY_KEYS
+from space_capture.video import read_mp4
+
+
+@pytest.fixture
+def short(tmp_path):
+    path = tmp_path / "short.toml"
+    path.write_text(load_scenario("testing").with_(name="short", duration=1.0).to_toml())
+    return str(path)
+
+
+def test_json_to_stdout_holds_only_the_contract_objects(short, capsys):
+    rc = main(["bench", "--scenario", short, "--controller", "clik", "--controller", "fis-clik",
+               "--json", "-"])
+    assert rc == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert [p["controller"] for p in payload] == ["clik", "fis-clik"]
+    for p in payload:
+        assert set(p) == set(SUMMARY_KEYS) and p["scenario"] == "short"
+
+
+def test_bench_video_writes_a_decodable_mp4_and_plots(tmp_path, short):
+    rc = main(["bench", "--scenario", short, "--controller", "fis-clik", "--video", str(tmp_path),
+               "--plots", str(tmp_path), "--width", "160", "--height", "128", "--no-progress"])
+    assert rc == 0
+    frames = read_mp4(tmp_path / "short_fis-clik.mp4")
+    assert frames.shape == (11, 128, 160, 3)
+    for name in ("motion", "states", "torques"):
+        assert (tmp_path / f"{name}_short_fis-clik.png").stat().st_size > 10_000
+    assert (tmp_path / "error_short.png").exists()
+
+
+def test_random_suite_reports_success_rate_and_j_distribution(capsys, tmp_path):
+    md = tmp_path / "suite.md"
+    rc = main(["bench", "--suite", "random", "--n", "2", "--seed", "5", "--controller", "clik",
+               "--no-progress", "--markdown", str(md)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "J median" in out and "success" in out
+    assert md.read_text().startswith("| controller | runs | success |")
+
+
+def test_table_reports_change_against_clik():
+    from space_capture.rollout import RolloutResult
+    import numpy as np
+
+    def fake(ctrl, J):
+        z = np.zeros((1, 3))
+        return RolloutResult("training", ctrl, np.zeros(1), np.zeros((1, 5)), np.zeros((1, 5)),
+                             np.zeros((0, 5)), np.zeros(1), z, z, z, np.zeros((1, 4)), np.ones(1),
+                             None, J, 0.0, 0.0, 1.0, False, False, False, True, 0.1)
+
+    text = table([fake("clik", 100.0), fake("fis-clik", 90.0)])
+    assert "-10.00 %" in text and "29106.5" in text
