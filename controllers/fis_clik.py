@@ -83,12 +83,16 @@ class FISCLIK(CLIK):
                        ("velocity_scale", velocity_scale)):
             if not (np.isfinite(v) and v > 0):
                 raise ControllerError(f"{key}={v!r} must be finite and > 0")
-        self.lam = G.validate_lambda(default_lambda() if lam is None else lam)
-        self.fis1, self.fis2 = systems_from_lambda(self.lam)
+        self.set_lambda(default_lambda() if lam is None else lam)
         self.rate_scale = float(rate_scale)
         self.safe_distance = float(safe_distance)
         self.velocity_scale = float(velocity_scale)
         self.meta: dict = {}
+
+    def set_lambda(self, lam) -> None:
+        """Replace the fuzzy systems (cheap: the MuJoCo model is kept)."""
+        self.lam = G.validate_lambda(lam)
+        self.fis1, self.fis2 = systems_from_lambda(self.lam)
 
     @classmethod
     def from_lambda(cls, path: str | Path, **kwargs) -> "FISCLIK":

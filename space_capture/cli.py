@@ -94,6 +94,42 @@ def cmd_fis_plot(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    import logging
+
+    from space_capture.train import GASettings, Trainer
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    log = _log(args)
+    common = dict(workers=args.workers, dask=args.dask, progress=not args.no_progress,
+                  video=not args.no_video, stream=sys.stderr)
+    if args.resume:
+        trainer = Trainer.resume(args.resume, **common)
+        log(f"resuming {args.resume} at generation {trainer.generation}/{trainer.settings.generations}")
+    else:
+        if args.out is None:
+            raise SpaceCaptureError("train needs --out DIR (or --resume DIR)")
+        settings = GASettings(problem=args.problem, scenario=args.scenario, population=args.population,
+                              generations=args.generations, seed=args.seed,
+                              crossover_probability=args.crossover_probability,
+                              mutation_probability=args.mutation_probability, elitism=args.elitism,
+                              tournament_size=args.tournament_size)
+        if (Path(args.out) / "checkpoint.json").exists():
+            raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} "
+                                    "or another --out")
+        trainer = Trainer(settings, args.out, **common)
+    result = trainer.run()
+    status = "interrupted" if result.interrupted else "done"
+    log(f"{status}: generation {result.generations}/{trainer.settings.generations}, best J = "
+        f"{result.best_J:.4f}, {result.evaluations} evaluations, {result.wall_time_s:.1f} s; "
+        f"outputs in {trainer.out}")
+    _emit_json({"status": status, "generations": result.generations, "best_J": result.best_J,
+                "evaluations": result.evaluations, "wall_time_s": result.wall_time_s,
+                "best": str(trainer.out / "best.json"),
+                "genes": None if result.best_genes is None else result.best_genes.tolist()}, args.json)
+    return 130 if result.interrupted else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from space_capture import __version__
 
@@ -135,6 +171,25 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", default="fis.png", help="output PNG")
     f.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
     f.set_defaults(func=cmd_fis_plot)
+
+    t = sub.add_parser("train", help="tune Lambda (or CLIK's weights) with the paper's GA")
+    t.add_argument("--scenario", default="training", help="shipped name or TOML path")
+    t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
+    t.add_argument("--generations", type=int, default=100)
+    t.add_argument("--population", type=int, default=20)
+    t.add_argument("--elitism", type=int, default=2)
+    t.add_argument("--tournament-size", type=int, default=4)
+    t.add_argument("--crossover-probability", type=float, default=0.8)
+    t.add_argument("--mutation-probability", type=float, default=0.1)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--workers", type=int, default=2, help="1 = serial, N = local process pool")
+    t.add_argument("--dask", default=None, help="scheduler address, or 'local' for a LocalCluster")
+    t.add_argument("--out", default=None, help="output folder")
+    t.add_argument("--resume", default=None, help="continue the run checkpointed in DIR")
+    t.add_argument("--no-video", action="store_true", help="skip best.mp4")
+    t.add_argument("--no-progress", action="store_true")
+    t.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
+    t.set_defaults(func=cmd_train)
 
     for extra in _EXTRA_COMMANDS:
         extra(sub)

@@ -1,0 +1,37 @@
+"""Eq. 34 fitness: deterministic, penalised on collision, limit violation and failure."""
+
+import numpy as np
+
+from space_capture.controllers import hand_designed_lambda
+from space_capture.envs import load_scenario
+from space_capture.train.fitness import PENALTY, evaluate
+
+
+def _scenario_file(tmp_path, name, **changes):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(load_scenario("training").with_(name=name, **changes).to_toml())
+    return str(path)
+
+
+def test_fitness_is_deterministic_and_unpenalised_for_a_good_lambda():
+    a = evaluate(hand_designed_lambda(), "fis-clik", "training")
+    b = evaluate(hand_designed_lambda(), "fis-clik", "training")
+    assert a == b
+    assert not a.penalised and a.J == a.effort and 1e3 < a.J < 1e6
+
+
+def test_forced_collision_is_penalised(tmp_path):
+    path = _scenario_file(tmp_path, "through", q0=(0.0, 0.0, 0.0, 0.0, 0.0))
+    e = evaluate(hand_designed_lambda(), "fis-clik", path)
+    assert e.penalised and e.J >= PENALTY
+
+
+def test_forced_joint_limit_violation_is_penalised(tmp_path):
+    path = _scenario_file(tmp_path, "beyond", q0=(1.5707963267948966, -1.0471975511965976, 0.0, 1.6, -0.1))
+    e = evaluate(hand_designed_lambda(), "clik-weights", path)
+    assert e.penalised and e.J >= PENALTY
+
+
+def test_a_broken_evaluation_scores_the_penalty_instead_of_raising():
+    e = evaluate(np.full(30, np.nan), "fis-clik", "training")
+    assert e.penalised and e.J == PENALTY and "gene 1" in e.failure

@@ -1,0 +1,122 @@
+"""Where fitness evaluations run: in process, in a persistent local pool, or on Dask.
+
+Every backend maps a list of gene vectors to a list of :class:`Evaluation` in order, so
+the GA sees the same numbers whatever runs them. The pool's workers are started once and
+keep their env and models for the whole run (:mod:`space_capture.train.fitness`); only
+the gene vectors (30 floats) travel per evaluation.
+"""
+
+from __future__ import annotations
+
+import abc
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from space_capture.errors import SpaceCaptureError
+from space_capture.train.fitness import Evaluation, evaluate, evaluate_batch
+
+
+class Backend(abc.ABC):
+    name = "backend"
+
+    def __init__(self, problem: str, scenario, penalty: float):
+        self.problem, self.scenario, self.penalty = problem, scenario, penalty
+
+    @abc.abstractmethod
+    def map(self, genes: list[np.ndarray]) -> list[Evaluation]:
+        """Evaluate every gene vector, results in the same order."""
+
+    def close(self) -> None:  # noqa: B027
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class SerialBackend(Backend):
+    """In-process evaluation, for debugging (``--workers 1``)."""
+
+    name = "serial"
+
+    def map(self, genes):
+        return evaluate_batch(list(genes), self.problem, self.scenario, self.penalty)
+
+
+def _chunks(items: list, n: int) -> list[list]:
+    k, r = divmod(len(items), n)
+    out, start = [], 0
+    for i in range(n):
+        stop = start + k + (1 if i < r else 0)
+        if stop > start:
+            out.append(items[start:stop])
+        start = stop
+    return out
+
+
+class PoolBackend(Backend):
+    """A persistent local process pool (``--workers N``), started once per run."""
+
+    name = "pool"
+
+    def __init__(self, problem, scenario, penalty, workers: int):
+        super().__init__(problem, scenario, penalty)
+        if workers < 2:
+            raise SpaceCaptureError(f"workers={workers!r}: a pool needs at least 2 workers")
+        self.workers = workers
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+    def map(self, genes):
+        # one contiguous chunk per worker: few messages, deterministic order
+        chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
+        futures = [self._pool.submit(evaluate_batch, c, self.problem, self.scenario, self.penalty)
+                   for c in chunks]
+        return [e for f in futures for e in f.result()]
+
+    def close(self):
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskBackend(Backend):
+    """Fitness evaluations on a Dask cluster (``--dask ADDRESS`` or ``--dask local``)."""
+
+    name = "dask"
+
+    def __init__(self, problem, scenario, penalty, address: str, workers: int = 2):
+        super().__init__(problem, scenario, penalty)
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError as exc:  # pragma: no cover - depends on the extra
+            raise SpaceCaptureError("--dask needs the [dask] extra: pip install 'space-capture[dask]'") from exc
+        self._cluster = None
+        if address == "local":
+            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                         dashboard_address=None)
+            self.client = Client(self._cluster)
+        else:
+            self.client = Client(address)
+
+    def map(self, genes):
+        arrays = [np.asarray(g, float) for g in genes]
+        futures = self.client.map(evaluate, arrays, problem_name=self.problem, scenario=self.scenario,
+                                  penalty=self.penalty, pure=False)
+        return self.client.gather(futures)
+
+    def close(self):
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_backend(problem: str, scenario, penalty: float, workers: int = 1,
+                 dask: str | None = None) -> Backend:
+    if dask:
+        return DaskBackend(problem, scenario, penalty, dask, workers=max(workers, 1))
+    if workers <= 1:
+        return SerialBackend(problem, scenario, penalty)
+    return PoolBackend(problem, scenario, penalty, workers)

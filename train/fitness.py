@@ -1,0 +1,72 @@
+"""The GA's fitness (eq. 34): ``J = int tau^T tau dt + Delta`` from one rollout.
+
+``Delta = penalty`` (1e9, as in the paper) when the episode violates a joint limit,
+collides, diverges or fails in any other way (an exception in the controller or the
+env is caught, logged and scored ``Delta``: it never aborts a training run). The
+episode stops at the first violation, since the penalty is then certain, so a penalised
+J is the partial effort plus ``Delta``. pygad maximises, so its fitness is ``-J``.
+
+Each process keeps one env and one controller per (problem, scenario) and only swaps the
+genes in (:func:`evaluate`), so nothing heavy is rebuilt or pickled per evaluation.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+log = logging.getLogger("space_capture.train")
+
+PENALTY = 1e9
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    J: float  # eq. 34 with the penalty
+    effort: float  # int tau^T tau dt alone
+    penalised: bool
+    failure: str | None = None
+
+
+_CACHE: dict = {}
+
+
+def _workspace(problem_name: str, scenario):
+    import gymnasium as gym
+
+    import space_capture  # noqa: F401
+    from space_capture.envs.scenario import load_scenario
+    from space_capture.train.problems import get_problem
+
+    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario))
+    if key not in _CACHE:
+        sc = load_scenario(scenario)
+        problem = get_problem(problem_name)
+        env = gym.make("SpaceCapture-v0", scenario=sc)
+        _CACHE[key] = (problem, env, problem.make_controller(), sc)
+    return _CACHE[key]
+
+
+def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY) -> Evaluation:
+    """Score one gene vector on one scenario (deterministic, never raises)."""
+    from space_capture.rollout import rollout
+
+    try:
+        problem, env, ctrl, sc = _workspace(problem_name, scenario)
+        problem.apply(ctrl, genes)
+        r = rollout(env, ctrl, scenario=sc, stop_on_failure=True, catch_errors=True)
+    except Exception as exc:  # noqa: BLE001 - a broken evaluation is scored, not raised
+        log.warning("evaluation failed (%s: %s); scored with the penalty", type(exc).__name__, exc)
+        return Evaluation(penalty, math.nan, True, f"{type(exc).__name__}: {exc}")
+    if r.failure:
+        log.info("rollout failed: %s", r.failure)
+    effort = float(r.J) if np.isfinite(r.J) else 0.0
+    bad = r.failed or not np.isfinite(r.J)
+    return Evaluation(effort + (penalty if bad else 0.0), effort, bad, r.failure)
+
+
+def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PENALTY) -> list[Evaluation]:
+    return [evaluate(g, problem_name, scenario, penalty) for g in batch]

@@ -1,0 +1,301 @@
+"""The genetic algorithm of the paper's Optimization section (eq. 34, Table 4), on pygad.
+
+Table 4 (MATLAB ``ga``) -> pygad:
+
+=====================  ==============================  ======================================
+MATLAB / Table 4       pygad                           difference
+=====================  ==============================  ======================================
+PopulationSize 20      ``sol_per_pop=20``              none
+MaxGenerations 100     ``num_generations=100``         none
+EliteCount 10 % = 2    ``keep_elitism=2``              none
+Tournament, size 4     ``parent_selection_type=        none
+                       "tournament"``, ``K_tournament
+                       =4``
+Scattered crossover    ``crossover_type="scattered"``  none (a uniform random mask per child)
+CrossoverFraction 0.8  ``crossover_probability=0.8``   MATLAB makes 80 % of the non-elite
+                                                       children by crossover and 20 % by
+                                                       mutation alone; pygad crosses each
+                                                       parent pair with probability 0.8 (else
+                                                       copies a parent) and then mutates
+                                                       every child
+Mutation rate 0.1      ``mutation_type="random"``,     per gene, uniform within the gene's
+                       ``mutation_probability=0.1``,   bounds (MATLAB ``mutationuniform``);
+                       ``gene_space`` from the table   pygad also mutates crossover children
+=====================  ==============================  ======================================
+
+The initial population is uniform within the gene bounds (integer genes uniform over
+their values), drawn from ``seed``; with ``seed_default`` its first member is the shipped
+default (FIS+CLIK's default Lambda, or CLIK's default weights), as MATLAB's
+``InitialPopulationMatrix`` allows. pygad maximises, so its fitness is ``-J``.
+
+Everything that decides the result -- the population, both of pygad's random generators
+and the deterministic fitness -- is checkpointed after every generation, so a resumed run
+reaches the same best genes bit for bit, whatever the backend and the number of workers.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from space_capture.errors import CheckpointError, SpaceCaptureError
+from space_capture.train.backends import make_backend
+from space_capture.train.checkpoint import load_checkpoint, save_checkpoint, write_atomic
+from space_capture.train.fitness import PENALTY
+from space_capture.train.problems import get_problem
+
+log = logging.getLogger("space_capture.train")
+CHECKPOINT = "checkpoint.json"
+
+
+@dataclass(frozen=True)
+class GASettings:
+    """The settings of one GA run (Table 4 by default)."""
+
+    problem: str = "fis-clik"
+    scenario: str = "training"
+    population: int = 20
+    generations: int = 100
+    crossover_probability: float = 0.8
+    mutation_probability: float = 0.1
+    elitism: int = 2
+    tournament_size: int = 4
+    crossover: str = "scattered"
+    seed: int = 0
+    penalty: float = PENALTY
+    seed_default: bool = True
+
+    def __post_init__(self):
+        get_problem(self.problem)
+        checks = {
+            "population": self.population >= 4, "generations": self.generations >= 1,
+            "crossover_probability": 0 <= self.crossover_probability <= 1,
+            "mutation_probability": 0 <= self.mutation_probability <= 1,
+            "elitism": 0 <= self.elitism < self.population,
+            "tournament_size": 1 <= self.tournament_size <= self.population,
+            "crossover": self.crossover in ("scattered", "single_point", "two_points", "uniform"),
+            "penalty": np.isfinite(self.penalty) and self.penalty > 0,
+        }
+        for key, ok in checks.items():
+            if not ok:
+                raise SpaceCaptureError(f"GA setting {key}={getattr(self, key)!r} is invalid")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "GASettings":
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise CheckpointError(f"checkpoint settings hold unknown keys {sorted(unknown)}")
+        return cls(**d)
+
+
+def _key(genes) -> str:
+    return np.asarray(genes, dtype=np.float64).tobytes().hex()
+
+
+def _rng_to_json(ga) -> tuple[list, list]:
+    name, keys, pos, has_gauss, cached = ga.numpy_random_generator.get_state()
+    version, internal, gauss = ga.python_random_generator.getstate()
+    return [name, keys.tolist(), int(pos), int(has_gauss), float(cached)], [version, list(internal), gauss]
+
+
+def _rng_from_json(ga, numpy_state, python_state) -> None:
+    name, keys, pos, has_gauss, cached = numpy_state
+    ga.numpy_random_generator.set_state((name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
+    version, internal, gauss = python_state
+    ga.python_random_generator.setstate((version, tuple(internal), gauss))
+
+
+@dataclass
+class TrainResult:
+    best_genes: np.ndarray
+    best_J: float
+    generations: int
+    evaluations: int
+    wall_time_s: float
+    interrupted: bool = False
+
+
+class Trainer:
+    """Runs (or resumes) a GA, writing checkpoints and outputs into ``out_dir``."""
+
+    def __init__(self, settings: GASettings, out_dir: str | Path, workers: int = 2,
+                 dask: str | None = None, progress: bool = True, video: bool = True, stream=None):
+        self.settings = settings
+        self.problem = get_problem(settings.problem)
+        self.out = Path(out_dir)
+        self.workers, self.dask = workers, dask
+        self.progress, self.video, self.stream = progress, video, stream
+        self.cache: dict[str, float] = {}
+        self.history: list[dict] = []
+        self.best: dict = {"J": float("inf"), "genes": None}
+        self.generation = 0
+        self.evaluations = 0
+        self._state: dict | None = None
+
+    # -- resume -------------------------------------------------------------------------
+    @classmethod
+    def resume(cls, out_dir: str | Path, expect: GASettings | None = None, **kwargs) -> "Trainer":
+        """A trainer that continues the run checkpointed in ``out_dir``."""
+        state = load_checkpoint(Path(out_dir) / CHECKPOINT)
+        try:
+            settings = GASettings.from_dict(state["settings"])
+        except (TypeError, SpaceCaptureError) as exc:
+            raise CheckpointError(f"{out_dir}: checkpoint settings are invalid: {exc}") from None
+        if expect is not None and expect != settings:
+            diff = {k: (v, getattr(settings, k)) for k, v in asdict(expect).items()
+                    if getattr(settings, k) != v}
+            raise CheckpointError(f"{out_dir}: checkpoint does not match the requested run: "
+                                  + ", ".join(f"{k}={a!r} (checkpoint has {b!r})" for k, (a, b) in diff.items()))
+        t = cls(settings, out_dir, **kwargs)
+        try:
+            t.cache = {str(k): float(v) for k, v in state["cache"].items()}
+            t.history = list(state["history"])
+            t.best = {"J": float(state["best"]["J"]), "genes": state["best"]["genes"]}
+            t.generation = int(state["generation"])
+            t.evaluations = int(state.get("evaluations", 0))
+            pop = np.array(state["population"], dtype=float)
+            for i, row in enumerate(pop):
+                t.problem.validate(row, source=f"checkpoint population[{i}]")
+        except (TypeError, ValueError, KeyError, AttributeError) as exc:
+            raise CheckpointError(f"{out_dir}: corrupt checkpoint: {exc}") from None
+        t._state = state
+        return t
+
+    # -- the run ------------------------------------------------------------------------
+    def initial_population(self) -> np.ndarray:
+        s, p = self.settings, self.problem
+        rng = np.random.default_rng(s.seed)
+        pop = p.lower + rng.random((s.population, len(p.genes))) * (p.upper - p.lower)
+        ints = p.integer
+        pop[:, ints] = rng.integers(p.lower[ints].astype(int), p.upper[ints].astype(int) + 1,
+                                    size=(s.population, int(ints.sum())))
+        if s.seed_default:
+            pop[0] = self._default_genes()
+        return pop
+
+    def _default_genes(self) -> np.ndarray:
+        if self.problem.name == "fis-clik":
+            from space_capture.controllers import default_lambda
+            return default_lambda()
+        from space_capture.controllers import CLIK
+        c = CLIK()
+        return np.concatenate([c.p, c.w.reshape(-1)])
+
+    def run(self) -> TrainResult:
+        import pygad
+        from tqdm.auto import tqdm
+
+        s, p = self.settings, self.problem
+        self.out.mkdir(parents=True, exist_ok=True)
+        remaining = s.generations - self.generation
+        start = time.perf_counter()
+        if remaining <= 0:
+            log.info("run already complete (%d generations)", self.generation)
+            return self._finish(start, interrupted=False)
+        pop = np.array(self._state["population"]) if self._state else self.initial_population()
+        ga = pygad.GA(
+            num_generations=remaining, num_parents_mating=s.population - s.elitism,
+            fitness_func=self._fitness, fitness_batch_size=s.population, initial_population=pop,
+            gene_type=[int if g.integer else float for g in p.genes], gene_space=p.gene_space(),
+            parent_selection_type="tournament", K_tournament=s.tournament_size,
+            keep_elitism=s.elitism, crossover_type=s.crossover,
+            crossover_probability=s.crossover_probability, mutation_type="random",
+            mutation_probability=s.mutation_probability, mutation_by_replacement=True,
+            random_seed=s.seed, on_generation=self._on_generation, suppress_warnings=True,
+        )
+        if self._state:
+            _rng_from_json(ga, self._state["numpy_rng"], self._state["python_rng"])
+            ga.generations_completed = self.generation
+        self._bar = tqdm(total=s.generations, initial=self.generation, desc="GA", unit="gen",
+                         disable=not self.progress, file=self.stream)
+        self._gen_start = time.perf_counter()
+        self._gen_evals = 0
+        self._last_ga_state: dict | None = None
+        interrupted = False
+        with make_backend(p.name, s.scenario, s.penalty, self.workers, self.dask) as backend:
+            self._backend = backend
+            try:
+                ga.run()
+            except KeyboardInterrupt:
+                interrupted = True
+                self._checkpoint(self._last_ga_state)  # keep the evaluations already done
+                log.warning("interrupted after generation %d; resume with --resume %s",
+                            self.generation, self.out)
+        self._bar.close()
+        return self._finish(start, interrupted)
+
+    def _fitness(self, ga, solutions, indices):
+        sols = np.atleast_2d(np.asarray(solutions, dtype=float))
+        todo = [i for i, g in enumerate(sols) if _key(g) not in self.cache]
+        if todo:
+            results = self._backend.map([sols[i] for i in todo])
+            for i, r in zip(todo, results):
+                self.cache[_key(sols[i])] = float(r.J)
+                self.evaluations += 1
+                self._gen_evals += 1
+                if r.J < self.best["J"]:
+                    self.best = {"J": float(r.J), "genes": sols[i].tolist()}
+        return [-self.cache[_key(g)] for g in sols]
+
+    def _on_generation(self, ga) -> None:
+        self.generation = int(ga.generations_completed)
+        J = -np.asarray(ga.last_generation_fitness, dtype=float)
+        elapsed = time.perf_counter() - self._gen_start
+        self.history.append({"generation": self.generation, "best_J": float(J.min()),
+                             "mean_J": float(J.mean()), "worst_J": float(J.max()),
+                             "evaluations": self._gen_evals,
+                             "evals_per_s": self._gen_evals / elapsed if elapsed > 0 else 0.0})
+        numpy_rng, python_rng = _rng_to_json(ga)
+        self._last_ga_state = {"population": np.asarray(ga.population, float).tolist(),
+                               "fitness": [float(f) for f in ga.last_generation_fitness],
+                               "numpy_rng": numpy_rng, "python_rng": python_rng,
+                               "generation": self.generation}
+        self._checkpoint(self._last_ga_state)
+        self._bar.set_postfix_str(f"best J={self.best['J']:.1f}")
+        self._bar.update()
+        self._gen_start, self._gen_evals = time.perf_counter(), 0
+
+    def _checkpoint(self, ga_state: dict | None) -> None:
+        if ga_state is None:
+            ga_state = self._state
+        if ga_state is None:  # interrupted before the first generation: nothing to resume
+            return
+        save_checkpoint(self.out / CHECKPOINT, {
+            "settings": asdict(self.settings), "generation": ga_state["generation"],
+            "population": ga_state["population"], "fitness": ga_state["fitness"],
+            "numpy_rng": ga_state["numpy_rng"], "python_rng": ga_state["python_rng"],
+            "best": self.best, "history": self.history, "cache": self.cache,
+            "evaluations": self.evaluations,
+        })
+
+    # -- outputs ------------------------------------------------------------------------
+    def _finish(self, start: float, interrupted: bool) -> TrainResult:
+        wall = time.perf_counter() - start
+        best = np.array(self.best["genes"], dtype=float) if self.best["genes"] is not None else None
+        result = TrainResult(best, float(self.best["J"]), self.generation, self.evaluations, wall,
+                             interrupted)
+        if best is not None:
+            self._write_outputs(result)
+        return result
+
+    def _write_outputs(self, result: TrainResult) -> None:
+        from space_capture.train.outputs import write_best, write_fitness_plot, write_video
+
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=["generation", "best_J", "mean_J", "worst_J",
+                                            "evaluations", "evals_per_s"])
+        w.writeheader()
+        w.writerows(self.history)
+        write_atomic(self.out / "history.csv", buf.getvalue())
+        write_best(self.out / "best.json", self.problem, result, self.settings)
+        if self.history:
+            write_fitness_plot(self.out / "fitness.png", self.history, self.settings)
+        if self.video and not result.interrupted:
+            write_video(self.out / "best.mp4", self.problem, result.best_genes, self.settings.scenario)

@@ -1,0 +1,84 @@
+"""What the GA tunes: FIS+CLIK's Lambda (the paper) or CLIK's constant weights (a baseline).
+
+A problem is a gene table plus a way to turn a gene vector into a controller. The
+``fis-clik`` problem uses the 30-gene table of :mod:`space_capture.controllers.genes`. The
+``clik-weights`` problem, beyond the paper, tunes conventional CLIK's constant weights
+``p_i`` (5 genes) and ``w_jk`` (6 genes) with the same GA budget, so that the FIS's benefit
+is measured against a tuned CLIK rather than an arbitrary one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from space_capture.controllers import CLIK, FISCLIK
+from space_capture.controllers import genes as G
+from space_capture.errors import LambdaError
+
+
+@dataclass(frozen=True)
+class Problem:
+    name: str
+    genes: tuple[G.Gene, ...]
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([g.low for g in self.genes])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([g.high for g in self.genes])
+
+    @property
+    def integer(self) -> np.ndarray:
+        return np.array([g.integer for g in self.genes])
+
+    @property
+    def gene_names(self) -> list[str]:
+        return [g.name for g in self.genes]
+
+    def gene_space(self) -> list:
+        return [list(range(int(g.low), int(g.high) + 1)) if g.integer
+                else {"low": g.low, "high": g.high} for g in self.genes]
+
+    def validate(self, values, source: str = "genes") -> np.ndarray:
+        if self.name == "fis-clik":
+            return G.validate_lambda(values, source)
+        x = np.asarray(values, dtype=float)
+        if x.shape != (len(self.genes),):
+            raise LambdaError(f"{source}: must hold {len(self.genes)} genes, got shape {x.shape}")
+        for i, (g, v) in enumerate(zip(self.genes, x)):
+            if not np.isfinite(v) or v < g.low or v > g.high:
+                raise LambdaError(f"{source}: gene {i + 1} ({g.name}) = {float(v)!r} is outside "
+                                  f"its bounds [{g.low}, {g.high}]")
+        return x
+
+    def make_controller(self):
+        """A controller whose genes :meth:`apply` can replace cheaply."""
+        return FISCLIK() if self.name == "fis-clik" else CLIK()
+
+    def apply(self, controller, values) -> None:
+        """Give ``controller`` the genes ``values`` without rebuilding its MuJoCo model."""
+        x = self.validate(values)
+        if self.name == "fis-clik":
+            controller.set_lambda(x)
+        else:
+            controller.p = x[:5].copy()
+            controller.w = x[5:].reshape(3, 2).copy()
+
+
+CLIK_WEIGHT_GENES: tuple[G.Gene, ...] = tuple(
+    [G.Gene(f"clik.p{i + 1}", 0.01, 5.0, False, f"joint-limit weight p_{i + 1} (eq. 32)") for i in range(5)]
+    + [G.Gene(f"clik.w{j + 1}{k + 1}", 0.001, 0.2, False, f"collision weight w_{j + 1}{k + 1} [m^2] (eq. 33)")
+       for j in range(3) for k in range(2)]
+)
+
+PROBLEMS = {"fis-clik": Problem("fis-clik", G.GENES), "clik-weights": Problem("clik-weights", CLIK_WEIGHT_GENES)}
+
+
+def get_problem(name: str) -> Problem:
+    if name not in PROBLEMS:
+        raise LambdaError(f"problem={name!r}: choose one of {sorted(PROBLEMS)}")
+    return PROBLEMS[name]
