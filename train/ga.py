@@ -24,9 +24,9 @@ Mutation rate 0.1      ``mutation_type="random"``,     per gene, uniform within 
 =====================  ==============================  ======================================
 
 The initial population is uniform within the gene bounds (integer genes uniform over
-their values), drawn from ``seed``; with ``seed_default`` its first member is the shipped
-default (FIS+CLIK's default Lambda, or CLIK's default weights), as MATLAB's
-``InitialPopulationMatrix`` allows. pygad maximises, so its fitness is ``-J``.
+their values), drawn from ``seed``; with ``seed_default`` its first member is the
+hand-designed Lambda (or CLIK's default weights), as MATLAB's ``InitialPopulationMatrix``
+allows, so elitism guarantees the result is never worse than the hand design. pygad maximises, so its fitness is ``-J``.
 
 Everything that decides the result -- the population, both of pygad's random generators
 and the deterministic fitness -- is checkpointed after every generation, so a resumed run
@@ -181,9 +181,9 @@ class Trainer:
         return pop
 
     def _default_genes(self) -> np.ndarray:
-        if self.problem.name == "fis-clik":
-            from space_capture.controllers import default_lambda
-            return default_lambda()
+        if self.problem.name == "fis-clik":  # the hand design, fixed in code: the run stays
+            from space_capture.controllers import hand_designed_lambda  # reproducible after
+            return hand_designed_lambda()  # its result ships as the default Lambda
         from space_capture.controllers import CLIK
         c = CLIK()
         return np.concatenate([c.p, c.w.reshape(-1)])
