@@ -9,18 +9,24 @@ from space_capture.controllers.fis_clik import FISCLIK, default_lambda, hand_des
 from space_capture.controllers.genes import GENES, load_lambda, save_lambda, validate_lambda
 from space_capture.errors import ControllerError
 
-CONTROLLERS = ("zero", "clik", "fis-clik")
+CONTROLLERS = ("zero", "clik", "clik-tuned", "fis-clik")
 
 
-def make_controller(name: str, lambda_path=None, **kwargs) -> Controller:
-    """Build a controller by its CLI name (``zero``, ``clik``, ``fis-clik``).
+def make_controller(name: str, lambda_path=None, weights_path=None, **kwargs) -> Controller:
+    """Build a controller by its CLI name (``zero``, ``clik``, ``clik-tuned``, ``fis-clik``).
 
-    ``lambda_path`` selects a Lambda file for ``fis-clik``; ``kwargs`` go to the constructor.
+    ``lambda_path`` selects a Lambda file for ``fis-clik``; ``weights_path`` a weights file
+    for ``clik-tuned`` (default: the shipped ``assets/lambdas/clik_tuned.json``); ``kwargs``
+    go to the constructor.
     """
     if name == "zero":
         return Zero()
     if name == "clik":
         return CLIK(**kwargs)
+    if name == "clik-tuned":
+        from space_capture.assets import LAMBDA_DIR
+
+        return CLIK.from_weights(weights_path or LAMBDA_DIR / "clik_tuned.json", **kwargs)
     if name == "fis-clik":
         return FISCLIK.from_lambda(lambda_path, **kwargs) if lambda_path else FISCLIK(**kwargs)
     raise ControllerError(f"controller={name!r}: unknown, choose one of {list(CONTROLLERS)}")

@@ -85,6 +85,16 @@ class CLIK(Controller):
         self.objectives = Objectives(self.own)
         self.diagnostics: dict = {}
 
+    @classmethod
+    def from_weights(cls, path, **kwargs) -> "CLIK":
+        """CLIK with tuned constant weights from a file written by ``train --problem clik-weights``."""
+        from space_capture.controllers.genes import load_clik_weights
+
+        p, w, meta = load_clik_weights(path)
+        ctrl = cls(p=p, w=w, **kwargs)
+        ctrl.name, ctrl.meta = "clik-tuned", meta
+        return ctrl
+
     # -- weights: constant here, fuzzy in FISCLIK --------------------------------------------
     def weights(self, obs: Observation, prox: Proximity) -> tuple[np.ndarray, np.ndarray]:
         """``(p, w)``: the weights of eqs. 32-33 for this step."""

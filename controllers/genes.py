@@ -77,6 +77,49 @@ FIS1_MF, FIS1_RULES = _block("fis1.", "mf"), _block("fis1.", "rule")
 FIS2_MF, FIS2_RULES = _block("fis2.", "mf"), _block("fis2.", "rule")
 
 
+#: Beyond the paper: conventional CLIK's constant weights p_i (eq. 32) and w_jk (eq. 33),
+#: tuned by the same GA as a fairer baseline for FIS+CLIK.
+CLIK_WEIGHT_GENES: tuple[Gene, ...] = tuple(
+    [Gene(f"clik.p{i + 1}", 0.01, 5.0, False, f"joint-limit weight p_{i + 1} (eq. 32)") for i in range(5)]
+    + [Gene(f"clik.w{j + 1}{k + 1}", 0.001, 0.2, False, f"collision weight w_{j + 1}{k + 1} [m^2] (eq. 33)")
+       for j in range(3) for k in range(2)]
+)
+
+
+def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np.ndarray:
+    """Check a gene vector against any gene table (length, finiteness, bounds, integers)."""
+    try:
+        x = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise LambdaError(f"{source}: must be {len(table)} numbers, got {values!r}") from None
+    if x.shape != (len(table),):
+        raise LambdaError(f"{source}: must hold {len(table)} genes, got shape {x.shape}")
+    for i, (g, v) in enumerate(zip(table, x)):
+        where = f"{source}: gene {i + 1} ({g.name}) = {float(v)!r}"
+        if not np.isfinite(v):
+            raise LambdaError(f"{where} is not finite")
+        if v < g.low or v > g.high:
+            raise LambdaError(f"{where} is outside its bounds [{g.low}, {g.high}]")
+        if g.integer and v != round(v):
+            raise LambdaError(f"{where} must be an integer (a rule consequent 0=S, 1=M, 2=L)")
+    return x
+
+
+def load_clik_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Read a tuned-CLIK weights file (``genes``, ``gene_names``, ``meta``): ``(p, w, meta)``."""
+    path = Path(path)
+    try:
+        payload = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise LambdaError(f"{path}: weights file does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise LambdaError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(payload, dict) or "genes" not in payload:
+        raise LambdaError(f"{path}: key 'genes' is missing")
+    x = validate_genes(payload["genes"], CLIK_WEIGHT_GENES, source=str(path))
+    return x[:5], x[5:].reshape(3, 2), payload.get("meta", {})
+
+
 def gene_space() -> list[dict]:
     """pygad's ``gene_space``: ``{"low", "high"}`` for reals, a range for integers."""
     return [
@@ -87,21 +130,7 @@ def gene_space() -> list[dict]:
 
 def validate_lambda(values, source: str = "Lambda") -> np.ndarray:
     """Check length, finiteness, bounds and integer-ness; return a float array (30,)."""
-    try:
-        lam = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise LambdaError(f"{source}: must be {N_GENES} numbers, got {values!r}") from None
-    if lam.shape != (N_GENES,):
-        raise LambdaError(f"{source}: must hold {N_GENES} genes, got shape {lam.shape}")
-    for i, (g, v) in enumerate(zip(GENES, lam)):
-        where = f"{source}: gene {i + 1} ({g.name}) = {float(v)!r}"
-        if not np.isfinite(v):
-            raise LambdaError(f"{where} is not finite")
-        if v < g.low or v > g.high:
-            raise LambdaError(f"{where} is outside its bounds [{g.low}, {g.high}]")
-        if g.integer and v != round(v):
-            raise LambdaError(f"{where} must be an integer (a rule consequent 0=S, 1=M, 2=L)")
-    return lam
+    return validate_genes(values, GENES, source)
 
 
 def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:

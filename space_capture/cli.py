@@ -67,7 +67,8 @@ def cmd_bench(args) -> int:
         raise SpaceCaptureError(f"--suite {args.suite!r}: only 'random' is known")
     if not scenarios:
         scenarios = ["training", "testing"]
-    config = BenchConfig(lambda_path=args.lambda_path, plots_dir=args.plots, video_dir=args.video,
+    config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
+                         plots_dir=args.plots, video_dir=args.video,
                          width=args.width, height=args.height)
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
                         progress=not args.no_progress, stream=sys.stderr)
@@ -152,11 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="compare controllers on scenarios (the paper's benchmark)")
     b.add_argument("--scenario", action="append", help="shipped name or TOML path (repeatable)")
-    b.add_argument("--controller", action="append", help="zero, clik, fis-clik (repeatable)")
+    b.add_argument("--controller", action="append",
+                   help="zero, clik, clik-tuned, fis-clik (repeatable)")
     b.add_argument("--suite", default=None, help="'random': scenarios from the seeded generator")
     b.add_argument("--n", type=int, default=50, help="number of random scenarios")
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
+    b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")
     b.add_argument("--plots", type=Path, default=None, help="write figures to DIR")
     b.add_argument("--video", type=Path, default=None, help="write one MP4 per run to DIR")
     b.add_argument("--width", type=int, default=640)

@@ -24,7 +24,7 @@ def _obs(q, qdot):
 
 
 def test_joint_limit_weight_rises_from_mid_range_towards_a_limit():
-    ctrl = FISCLIK()
+    ctrl = FISCLIK(hand_designed_lambda())
     half = ctrl.objectives.q_span / 2
     mids = ctrl.objectives.q_mid
     ps = [ctrl.weights(_obs(mids + f * half * 0.999, np.zeros(5)), _prox(1.0, 0.0))[0][3]
@@ -33,7 +33,7 @@ def test_joint_limit_weight_rises_from_mid_range_towards_a_limit():
 
 
 def test_collision_weight_rises_as_an_obstacle_comes_close_and_approaches():
-    ctrl = FISCLIK()
+    ctrl = FISCLIK(hand_designed_lambda())
     o = _obs(np.array([1.5, -1.0, 0.0, -0.3, -0.1]), np.zeros(5))
     far = ctrl.weights(o, _prox(0.6, 0.0))[1][0, 0]
     near = ctrl.weights(o, _prox(0.1, 0.0))[1][0, 0]
@@ -52,3 +52,17 @@ def test_from_lambda_loads_a_file_and_keeps_its_meta(tmp_path):
 def test_bad_normalisations_are_rejected():
     with pytest.raises(ControllerError, match="safe_distance"):
         FISCLIK(safe_distance=0.0)
+
+
+def test_shipped_default_lambda_is_the_papers_ga_run_and_reproduces_its_j():
+    from space_capture.controllers.fis_clik import DEFAULT_LAMBDA_FILE
+    from space_capture.train.fitness import evaluate
+
+    lam, meta = G.load_lambda(DEFAULT_LAMBDA_FILE)
+    s = meta["settings"]
+    assert (s["population"], s["generations"], s["scenario"], s["seed"]) == (20, 100, "training", 0)
+    assert (s["crossover_probability"], s["mutation_probability"], s["elitism"], s["tournament_size"]) \
+        == (0.8, 0.1, 2, 4)
+    e = evaluate(lam, "fis-clik", "training")
+    assert not e.penalised
+    assert e.J == pytest.approx(meta["best_J"], rel=1e-9)

@@ -74,3 +74,18 @@ def test_corrupt_lambda_file_fails_clearly(tmp_path):
     path.write_text("{not json")
     with pytest.raises(LambdaError, match="not valid JSON"):
         G.load_lambda(path)
+
+
+def test_clik_weights_file_loads_into_a_tuned_clik(tmp_path):
+    from space_capture.controllers import CLIK
+
+    genes = [0.5, 1.0, 1.5, 2.0, 2.5, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
+    path = tmp_path / "w.json"
+    path.write_text(json.dumps({"genes": genes, "gene_names": [g.name for g in G.CLIK_WEIGHT_GENES]}))
+    ctrl = CLIK.from_weights(path)
+    np.testing.assert_array_equal(ctrl.p, genes[:5])
+    np.testing.assert_array_equal(ctrl.w, np.reshape(genes[5:], (3, 2)))
+    assert ctrl.name == "clik-tuned"
+    path.write_text(json.dumps({"genes": genes[:10]}))
+    with pytest.raises(LambdaError, match="11 genes"):
+        CLIK.from_weights(path)

@@ -44,16 +44,7 @@ class Problem:
                 else {"low": g.low, "high": g.high} for g in self.genes]
 
     def validate(self, values, source: str = "genes") -> np.ndarray:
-        if self.name == "fis-clik":
-            return G.validate_lambda(values, source)
-        x = np.asarray(values, dtype=float)
-        if x.shape != (len(self.genes),):
-            raise LambdaError(f"{source}: must hold {len(self.genes)} genes, got shape {x.shape}")
-        for i, (g, v) in enumerate(zip(self.genes, x)):
-            if not np.isfinite(v) or v < g.low or v > g.high:
-                raise LambdaError(f"{source}: gene {i + 1} ({g.name}) = {float(v)!r} is outside "
-                                  f"its bounds [{g.low}, {g.high}]")
-        return x
+        return G.validate_genes(values, self.genes, source)
 
     def make_controller(self):
         """A controller whose genes :meth:`apply` can replace cheaply."""
@@ -69,13 +60,8 @@ class Problem:
             controller.w = x[5:].reshape(3, 2).copy()
 
 
-CLIK_WEIGHT_GENES: tuple[G.Gene, ...] = tuple(
-    [G.Gene(f"clik.p{i + 1}", 0.01, 5.0, False, f"joint-limit weight p_{i + 1} (eq. 32)") for i in range(5)]
-    + [G.Gene(f"clik.w{j + 1}{k + 1}", 0.001, 0.2, False, f"collision weight w_{j + 1}{k + 1} [m^2] (eq. 33)")
-       for j in range(3) for k in range(2)]
-)
-
-PROBLEMS = {"fis-clik": Problem("fis-clik", G.GENES), "clik-weights": Problem("clik-weights", CLIK_WEIGHT_GENES)}
+PROBLEMS = {"fis-clik": Problem("fis-clik", G.GENES),
+            "clik-weights": Problem("clik-weights", G.CLIK_WEIGHT_GENES)}
 
 
 def get_problem(name: str) -> Problem:
