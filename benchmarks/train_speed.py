@@ -57,7 +57,8 @@ def main() -> None:
         res_pool = pool.map(lams)
         t_pool = time.perf_counter() - t
     assert [r.J for r in res] == [r.J for r in res_pool], "backends disagree"
-    print(f"{args.episodes} evaluations ({full_episodes} complete, the rest stopped at a violation)")
+    print(f"{args.episodes} random-Lambda evaluations: {full_episodes} ran the whole episode, "
+          f"{args.episodes - full_episodes} stopped early at a violation")
     print(f"serial:    {args.episodes / t_serial:6.1f} episodes/s")
     print(f"2 workers: {args.episodes / t_pool:6.1f} episodes/s  (scaling {t_serial / t_pool:.2f} x)")
 
@@ -74,6 +75,35 @@ def main() -> None:
     t_eval = min(_timed(lambda: serial.map(good)) for _ in range(3)) / len(good)
     print(f"one complete evaluation: {t_eval * 1e3:.1f} ms = {t_eval / t_bare:.1f} x bare MuJoCo "
           f"stepping of the same episode ({t_bare * 1e3:.2f} ms for {n_phys} mj_step)")
+
+    # coarse split of one evaluation: controller calls against the env's step (physics + checks)
+    from space_capture.controllers import FISCLIK
+    from space_capture.rollout import rollout
+
+    class Timed:
+        name = "timed"
+
+        def __init__(self, inner):
+            self.inner, self.spent = inner, 0.0
+
+        def reset(self, scenario=None):
+            self.inner.reset(scenario)
+
+        def __call__(self, obs):
+            t0 = time.perf_counter()
+            out = self.inner(obs)
+            self.spent += time.perf_counter() - t0
+            return out
+
+    timed = Timed(FISCLIK(good[0]))
+    genv = gym.make("SpaceCapture-v0", scenario="training")
+    t0 = time.perf_counter()
+    for _ in range(5):
+        rollout(genv, timed)
+    total = time.perf_counter() - t0
+    print(f"split of an evaluation: controller {100 * timed.spent / total:.0f} %, env step "
+          f"{100 * (total - timed.spent) / total:.0f} % (of which bare mj_step "
+          f"{100 * 5 * t_bare / total:.0f} %)")
 
     prof = cProfile.Profile()
     prof.enable()

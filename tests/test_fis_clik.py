@@ -66,3 +66,10 @@ def test_shipped_default_lambda_is_the_papers_ga_run_and_reproduces_its_j():
     e = evaluate(lam, "fis-clik", "training")
     assert not e.penalised
     assert e.J == pytest.approx(meta["best_J"], rel=1e-9)
+
+
+def test_shipped_hand_designed_file_is_the_hand_design():
+    from space_capture.assets import LAMBDA_DIR
+
+    lam, meta = G.load_lambda(LAMBDA_DIR / "hand_designed.json")
+    np.testing.assert_array_equal(lam, hand_designed_lambda())

@@ -46,11 +46,14 @@ def test_pool_and_dask_backends_agree_with_serial(serial, tmp_path):
     assert dask.best_J == serial.best_J
 
 
-def test_outputs_are_written_and_best_json_loads_into_fisclik(tmp_path):
+def test_outputs_are_written_and_best_json_loads_into_fisclik(tmp_path, capsys):
     out = tmp_path / "run"
     rc = main(["train", "--generations", "2", "--population", "6", "--elitism", "1",
-               "--tournament-size", "2", "--workers", "1", "--out", str(out), "--no-progress"])
+               "--tournament-size", "2", "--workers", "1", "--out", str(out), "--no-progress",
+               "--json", "-"])
     assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["status"] == "done" and summary["generations"] == 2 and len(summary["genes"]) == 30
     for name in ("best.json", "history.csv", "fitness.png", "best.mp4", "checkpoint.json"):
         assert (out / name).stat().st_size > 0, name
     rows = (out / "history.csv").read_text().splitlines()
