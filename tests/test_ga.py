@@ -116,3 +116,24 @@ def test_mismatched_checkpoint_is_rejected(serial, tmp_path):
 def test_bad_settings_are_rejected():
     with pytest.raises(SpaceCaptureError, match="elitism"):
         GASettings(population=4, elitism=4)
+
+
+def test_ctrl_c_writes_the_checkpoint_and_exits_cleanly(tmp_path):
+    out = tmp_path / "int"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "space_capture.cli", "train", "--generations", "200", "--population", "6",
+         "--elitism", "1", "--tournament-size", "2", "--workers", "2", "--out", str(out),
+         "--no-video", "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    ckpt = out / "checkpoint.json"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (ckpt.exists() and json.loads(ckpt.read_text())["generation"] >= 1):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "interrupted after generation" in err and "Traceback" not in err
+    state = json.loads(ckpt.read_text())
+    assert 1 <= state["generation"] < 200
+    resumed = Trainer.resume(out, workers=1, progress=False, video=False)
+    assert resumed.generation == state["generation"]

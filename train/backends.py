@@ -58,6 +58,13 @@ def _chunks(items: list, n: int) -> list[list]:
     return out
 
 
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the main process, which checkpoints and shuts them down."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class PoolBackend(Backend):
     """A persistent local process pool (``--workers N``), started once per run."""
 
@@ -69,7 +76,7 @@ class PoolBackend(Backend):
             raise SpaceCaptureError(f"workers={workers!r}: a pool needs at least 2 workers")
         self.workers = workers
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
 
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
