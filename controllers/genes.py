@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from space_capture.errors import LambdaError
+from space_capture.fileio import read_json, write_atomic
 
 LEVELS = ("S", "M", "L")
 CENTRE_BOUNDS = (0.05, 0.95)
@@ -107,24 +108,18 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
 
 def load_clik_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
     """Read a tuned-CLIK weights file (``genes``, ``gene_names``, ``meta``): ``(p, w, meta)``."""
-    path = Path(path)
-    try:
-        payload = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise LambdaError(f"{path}: weights file does not exist") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise LambdaError(f"{path}: not valid JSON: {exc}") from None
+    payload = read_json(path, LambdaError, "weights file")
     if not isinstance(payload, dict) or "genes" not in payload:
         raise LambdaError(f"{path}: key 'genes' is missing")
     x = validate_genes(payload["genes"], CLIK_WEIGHT_GENES, source=str(path))
     return x[:5], x[5:].reshape(3, 2), payload.get("meta", {})
 
 
-def gene_space() -> list[dict]:
+def gene_space(table: tuple[Gene, ...] = GENES) -> list:
     """pygad's ``gene_space``: ``{"low", "high"}`` for reals, a range for integers."""
     return [
         list(range(int(g.low), int(g.high) + 1)) if g.integer else {"low": g.low, "high": g.high}
-        for g in GENES
+        for g in table
     ]
 
 
@@ -135,31 +130,15 @@ def validate_lambda(values, source: str = "Lambda") -> np.ndarray:
 
 def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:
     """Write a Lambda JSON file (``lambda``, ``gene_names``, ``meta``) atomically."""
-    import os
-    import tempfile
-
     lam = validate_lambda(values)
     payload = {"lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, lam)],
                "gene_names": list(GENE_NAMES), "meta": dict(meta or {})}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(payload, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, json.dumps(payload, indent=2) + "\n")
 
 
 def load_lambda(path: str | Path) -> tuple[np.ndarray, dict]:
     """Read and validate a Lambda JSON file; returns ``(lambda, meta)``."""
-    path = Path(path)
-    try:
-        payload = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise LambdaError(f"{path}: Lambda file does not exist") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise LambdaError(f"{path}: not valid JSON: {exc}") from None
+    payload = read_json(path, LambdaError, "Lambda file")
     if not isinstance(payload, dict) or "lambda" not in payload:
         raise LambdaError(f"{path}: key 'lambda' is missing")
     names = payload.get("gene_names")

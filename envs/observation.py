@@ -72,7 +72,7 @@ class Observation:
 def markdown_table() -> str:
     """The observation table as Markdown rows (used by the env docstring test)."""
     rows = ["| Index | Name | Unit | Description |", "|---|---|---|---|"]
-    for name, size, unit, desc in FIELDS:
+    for name, _size, unit, desc in FIELDS:
         s = SLICES[name]
         rows.append(f"| {s.start}-{s.stop - 1} | `{name}` | {unit} | {desc} |")
     return "\n".join(rows)

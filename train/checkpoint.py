@@ -9,33 +9,16 @@ the history. It is written after every generation to a temporary file and rename
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from space_capture.errors import CheckpointError
+from space_capture.fileio import read_json, write_atomic
 
 FORMAT = "space-capture-ga-checkpoint"
 VERSION = 1
 REQUIRED = ("format", "version", "settings", "generation", "population", "fitness",
             "numpy_rng", "python_rng", "best", "history", "cache")
-
-
-def write_atomic(path: Path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
@@ -46,10 +29,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: no checkpoint to resume from")
-    try:
-        state = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"{path}: corrupt checkpoint (not valid JSON: {exc})") from None
+    state = read_json(path, CheckpointError, "checkpoint")
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a space-capture GA checkpoint")
     if state.get("version") != VERSION:

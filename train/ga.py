@@ -46,7 +46,8 @@ import numpy as np
 
 from space_capture.errors import CheckpointError, SpaceCaptureError
 from space_capture.train.backends import make_backend
-from space_capture.train.checkpoint import load_checkpoint, save_checkpoint, write_atomic
+from space_capture.fileio import write_atomic
+from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
 from space_capture.train.fitness import PENALTY
 from space_capture.train.problems import get_problem
 

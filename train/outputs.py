@@ -26,7 +26,7 @@ def write_best(path: Path, problem, result, settings) -> Path:
     import json
 
     from space_capture.controllers.genes import save_lambda
-    from space_capture.train.checkpoint import write_atomic
+    from space_capture.fileio import write_atomic
 
     meta = {"problem": problem.name, "scenario": settings.scenario, "seed": settings.seed,
             "settings": asdict(settings), "best_J": result.best_J,

@@ -40,8 +40,7 @@ class Problem:
         return [g.name for g in self.genes]
 
     def gene_space(self) -> list:
-        return [list(range(int(g.low), int(g.high) + 1)) if g.integer
-                else {"low": g.low, "high": g.high} for g in self.genes]
+        return G.gene_space(self.genes)
 
     def validate(self, values, source: str = "genes") -> np.ndarray:
         return G.validate_genes(values, self.genes, source)
