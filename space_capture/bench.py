@@ -85,7 +85,7 @@ def table(results: list[RolloutResult], markdown: bool = False) -> str:
     """One row per run: J, its change against CLIK on the same scenario, errors, flags."""
     base = {r.scenario: r.J for r in results if r.controller == "clik"}
     head = ["scenario", "controller", "J", "dJ vs clik", "paper J", "final err [m]",
-            "max err last 1 s [m]", "min clearance [m]", "violation", "success"]
+            "max err last 1 s [m]", "min clearance [m]", "peak torque [N m]", "violation", "success"]
     rows = []
     for r in results:
         paper = PAPER_J.get((r.scenario, r.controller))
@@ -95,7 +95,8 @@ def table(results: list[RolloutResult], markdown: bool = False) -> str:
               if r.scenario in base and r.controller != "clik" else "")
         rows.append([r.scenario, r.controller, f"{r.J:.1f}", dj,
                      f"{paper:.1f}" if paper else "", f"{r.final_error_m:.4f}",
-                     f"{r.max_error_last_1s_m:.4f}", f"{r.min_clearance_m:.3f}", flags,
+                     f"{r.max_error_last_1s_m:.4f}", f"{r.min_clearance_m:.3f}",
+                     f"{np.abs(r.tau).max():.1f}" if len(r.tau) else "", flags,
                      "yes" if r.success else "no"])
     return _format(head, rows, markdown)
 

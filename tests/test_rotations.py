@@ -1,0 +1,28 @@
+"""3-2-1 Euler angles, quaternions and DCMs agree with each other and with scipy."""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from space_capture.rotations import cross3, euler321_rate_matrix, euler321_to_matrix, euler321_to_quat, quat_to_matrix
+
+
+def test_euler_quaternion_and_matrix_agree_with_scipy(rng):
+    for _ in range(50):
+        phi, theta, psi = rng.uniform(-3, 3), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)
+        ref = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()  # intrinsic z-y'-x''
+        np.testing.assert_allclose(euler321_to_matrix([phi, theta, psi]), ref, atol=1e-12)
+        np.testing.assert_allclose(quat_to_matrix(euler321_to_quat([phi, theta, psi])), ref, atol=1e-12)
+
+
+def test_rate_matrix_maps_euler_rates_to_body_rates(rng):
+    e, rates, h = rng.uniform(-1, 1, 3), rng.normal(size=3), 1e-6  # rates: [phi, theta, psi] dots
+    R0 = euler321_to_matrix(e)
+    dR = (euler321_to_matrix(e + h * rates) - euler321_to_matrix(e - h * rates)) / (2 * h)
+    W = R0.T @ dR  # skew matrix of the body rates
+    omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    np.testing.assert_allclose(euler321_rate_matrix(e[0], e[1]) @ rates[::-1], omega, atol=1e-8)
+
+
+def test_cross3_equals_numpy_cross(rng):
+    a, b = rng.normal(size=3), rng.normal(size=3)
+    np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
