@@ -110,7 +110,9 @@ def cmd_train(args) -> int:
     else:
         if args.out is None:
             raise SpaceCaptureError("train needs --out DIR (or --resume DIR)")
-        settings = GASettings(problem=args.problem, scenario=args.scenario, population=args.population,
+        scenarios = args.scenario or ["training"]
+        settings = GASettings(problem=args.problem, scenario=scenarios[0],
+                              extra_scenarios=tuple(scenarios[1:]), population=args.population,
                               generations=args.generations, seed=args.seed,
                               crossover_probability=args.crossover_probability,
                               mutation_probability=args.mutation_probability, elitism=args.elitism,
@@ -129,6 +131,27 @@ def cmd_train(args) -> int:
                 "best": str(trainer.out / "best.json"),
                 "genes": None if result.best_genes is None else result.best_genes.tolist()}, args.json)
     return 130 if result.interrupted else 0
+
+
+def cmd_scenarios(args) -> int:
+    from space_capture.envs.generator import random_suite
+    from space_capture.envs.scenario import shipped_scenarios
+
+    log = _log(args)
+    if args.out is None:
+        log("shipped scenarios: " + ", ".join(shipped_scenarios()))
+        _emit_json({"shipped": shipped_scenarios()}, args.json)
+        return 0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for s in random_suite(args.n, args.seed):
+        path = out / f"{s.name}.toml"
+        path.write_text(s.to_toml())
+        paths.append(str(path))
+    log(f"wrote {len(paths)} random scenarios (seed {args.seed}) to {out}")
+    _emit_json({"written": paths}, args.json)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,7 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.set_defaults(func=cmd_fis_plot)
 
     t = sub.add_parser("train", help="tune Lambda (or CLIK's weights) with the paper's GA")
-    t.add_argument("--scenario", default="training", help="shipped name or TOML path")
+    t.add_argument("--scenario", action="append", default=None,
+                   help="shipped name or TOML path (default training); repeat to sum J over several")
     t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
@@ -194,12 +218,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
     t.set_defaults(func=cmd_train)
 
-    for extra in _EXTRA_COMMANDS:
-        extra(sub)
+    c = sub.add_parser("scenarios", help="list shipped scenarios or write random ones as TOML")
+    c.add_argument("--n", type=int, default=5, help="number of random scenarios")
+    c.add_argument("--seed", type=int, default=0, help="seed of the random suite")
+    c.add_argument("--out", default=None, help="write random-<seed>-<i>.toml files to DIR")
+    c.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
+    c.set_defaults(func=cmd_scenarios)
     return p
-
-
-_EXTRA_COMMANDS: list = []
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -43,3 +43,11 @@ def test_cli_reports_bad_scenario_as_an_error_without_traceback(tmp_path, capsys
     rc = main(["render", "--scenario", str(bad), "--out", str(tmp_path / "x.mp4")])
     err = capsys.readouterr().err
     assert rc == 2 and "control_dt" in err and "Traceback" not in err
+
+
+def test_scenarios_command_writes_loadable_random_scenarios(tmp_path, capsys):
+    rc = main(["scenarios", "--n", "2", "--seed", "7", "--out", str(tmp_path), "--json", "-"])
+    written = json.loads(capsys.readouterr().out)["written"]
+    assert rc == 0 and len(written) == 2
+    from space_capture.envs import random_suite
+    assert load_scenario(written[1]).with_(source="x") == random_suite(2, seed=7)[1].with_(source="x")

@@ -35,3 +35,13 @@ def test_forced_joint_limit_violation_is_penalised(tmp_path):
 def test_a_broken_evaluation_scores_the_penalty_instead_of_raising():
     e = evaluate(np.full(30, np.nan), "fis-clik", "training")
     assert e.penalised and e.J == PENALTY and "gene 1" in e.failure
+
+
+def test_several_scenarios_sum_their_effort_and_share_one_penalty(tmp_path):
+    lam = hand_designed_lambda()
+    a, b = evaluate(lam, "fis-clik", "training"), evaluate(lam, "fis-clik", "testing")
+    both = evaluate(lam, "fis-clik", ("training", "testing"))
+    assert both.J == a.J + b.J and not both.penalised
+    bad = _scenario_file(tmp_path, "through", q0=(0.0, 0.0, 0.0, 0.0, 0.0))
+    mixed = evaluate(lam, "fis-clik", ("training", bad))
+    assert mixed.penalised and PENALTY <= mixed.J < 2 * PENALTY

@@ -137,3 +137,15 @@ def test_ctrl_c_writes_the_checkpoint_and_exits_cleanly(tmp_path):
     assert 1 <= state["generation"] < 200
     resumed = Trainer.resume(out, workers=1, progress=False, video=False)
     assert resumed.generation == state["generation"]
+
+
+def test_multi_scenario_run_checkpoints_and_resumes_its_scenarios(tmp_path):
+    settings = GASettings(population=4, generations=1, elitism=1, tournament_size=2,
+                          extra_scenarios=("testing",))
+    assert settings.scenarios == ("training", "testing")
+    out = tmp_path / "multi"
+    r = Trainer(settings, out, workers=1, progress=False, video=False).run()
+    assert r.best_J > 30000  # the sum of two episodes
+    again = Trainer.resume(out, workers=1, progress=False, video=False)
+    assert again.settings == settings
+    assert FISCLIK.from_lambda(out / "best.json").meta["extra_scenarios"] == ["testing"]

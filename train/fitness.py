@@ -7,7 +7,9 @@ episode stops at the first violation, since the penalty is then certain, so a pe
 J is the partial effort plus ``Delta``. pygad maximises, so its fitness is ``-J``.
 
 Each process keeps one env and one controller per (problem, scenario) and only swaps the
-genes in (:func:`evaluate`), so nothing heavy is rebuilt or pickled per evaluation.
+genes in (:func:`evaluate`), so nothing heavy is rebuilt or pickled per evaluation. Given
+several scenarios, the fitness is the sum of their J (beyond the paper, which trains on
+one), penalised once if any of them fails.
 """
 
 from __future__ import annotations
@@ -51,7 +53,14 @@ def _workspace(problem_name: str, scenario):
 
 
 def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY) -> Evaluation:
-    """Score one gene vector on one scenario (deterministic, never raises)."""
+    """Score one gene vector on one scenario, or on a tuple of scenarios (the sum of their
+    J; penalised if any episode fails). Deterministic; never raises."""
+    if isinstance(scenario, (tuple, list)):
+        parts = [evaluate(genes, problem_name, s, penalty) for s in scenario]
+        bad = [p for p in parts if p.penalised]
+        effort = float(sum(p.effort for p in parts if np.isfinite(p.effort)))
+        return Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad),
+                          bad[0].failure if bad else None)
     from space_capture.rollout import rollout
 
     try:

@@ -71,9 +71,12 @@ class GASettings:
     seed: int = 0
     penalty: float = PENALTY
     seed_default: bool = True
+    #: beyond the paper: more scenarios whose J is added to the fitness (names or TOML paths)
+    extra_scenarios: tuple[str, ...] = ()
 
     def __post_init__(self):
         get_problem(self.problem)
+        object.__setattr__(self, "extra_scenarios", tuple(str(x) for x in self.extra_scenarios))
         checks = {
             "population": self.population >= 4, "generations": self.generations >= 1,
             "crossover_probability": 0 <= self.crossover_probability <= 1,
@@ -86,6 +89,11 @@ class GASettings:
         for key, ok in checks.items():
             if not ok:
                 raise SpaceCaptureError(f"GA setting {key}={getattr(self, key)!r} is invalid")
+
+    @property
+    def scenarios(self):
+        """The fitness scenario(s): one name or path, or a tuple when several are summed."""
+        return (self.scenario, *self.extra_scenarios) if self.extra_scenarios else self.scenario
 
     @classmethod
     def from_dict(cls, d: dict) -> "GASettings":
@@ -220,7 +228,7 @@ class Trainer:
         self._gen_evals = 0
         self._last_ga_state: dict | None = None
         interrupted = False
-        with make_backend(p.name, s.scenario, s.penalty, self.workers, self.dask) as backend:
+        with make_backend(p.name, s.scenarios, s.penalty, self.workers, self.dask) as backend:
             self._backend = backend
             try:
                 ga.run()

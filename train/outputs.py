@@ -28,7 +28,8 @@ def write_best(path: Path, problem, result, settings) -> Path:
     from space_capture.controllers.genes import save_lambda
     from space_capture.fileio import write_atomic
 
-    meta = {"problem": problem.name, "scenario": settings.scenario, "seed": settings.seed,
+    meta = {"problem": problem.name, "scenario": settings.scenario,
+            "extra_scenarios": list(settings.extra_scenarios), "seed": settings.seed,
             "settings": asdict(settings), "best_J": result.best_J,
             "generations": result.generations, "evaluations": result.evaluations,
             "versions": package_versions()}
