@@ -73,3 +73,11 @@ def test_shipped_hand_designed_file_is_the_hand_design():
 
     lam, meta = G.load_lambda(LAMBDA_DIR / "hand_designed.json")
     np.testing.assert_array_equal(lam, hand_designed_lambda())
+
+
+def test_shipped_multi_scenario_lambda_records_its_training_set():
+    from space_capture.assets import LAMBDA_DIR
+
+    lam, meta = G.load_lambda(LAMBDA_DIR / "multi_scenario.json")
+    assert meta["scenario"] == "training" and len(meta["extra_scenarios"]) == 3
+    assert meta["settings"]["generations"] == 100 and meta["settings"]["population"] == 20
