@@ -225,3 +225,12 @@ def test_reset_options_switch_the_scenario(env):
     obs, info = env.reset(options={"scenario": "testing"})
     assert info["scenario"] == "testing" and env.scenario.name == "testing"
     np.testing.assert_allclose(obs[SLICES["target_omega"]], [0.1, -0.3, 0.25])
+
+
+def test_docstring_names_every_constructor_argument():
+    import inspect
+
+    doc = SpaceCaptureEnv.__doc__
+    for name in inspect.signature(SpaceCaptureEnv.__init__).parameters:
+        if name != "self":
+            assert f"``{name}``" in doc, name
