@@ -91,11 +91,6 @@ class OwnModel:
         mujoco.mj_jacDot(self.model, self.data, self._jdot, None, point, self.link2)
         return self._jdot[:, self.idx.dof].copy()
 
-    def point_on_link2(self, local_x: float) -> np.ndarray:
-        """World position of the point ``[local_x, 0, 0]`` of link 2's frame."""
-        d = self.data
-        return d.xpos[self.link2] + d.xmat[self.link2].reshape(3, 3)[:, 0] * local_x
-
     def link2_points(self, local_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (n, 3) and Jacobians (n, 3, 5) of points ``[x, 0, 0]`` of link 2.
 
@@ -113,11 +108,6 @@ class OwnModel:
         axis = np.array([x, y, z])
         return origin + np.outer(local_x, axis), jp[None] + local_x[:, None, None] * K[None]
 
-    def point_jacobian(self, point) -> np.ndarray:
-        """(3, 5) Jacobian of a world point fixed to link 2."""
-        mujoco.mj_jac(self.model, self.data, self._jacp, None, np.asarray(point, float), self.link2)
-        return self._jacp[:, self.idx.dof].copy()
-
     # -- dynamics ---------------------------------------------------------------------------
     def inverse_dynamics(self, qddot) -> np.ndarray:
         """``tau = H(q) qddot + C(q, qdot) qdot`` (eq. 10 without d) by ``mj_rne`` [N m]."""
@@ -126,10 +116,3 @@ class OwnModel:
         self.data.qacc[:] = self._acc
         mujoco.mj_rne(self.model, self.data, 1, self._tau)
         return self._tau[self.idx.dof].copy()
-
-    def mass_matrix(self) -> np.ndarray:
-        """``H_s(q)`` (5, 5) in paper order at the last written state."""
-        mujoco.mj_crb(self.model, self.data)
-        M = np.zeros((self.model.nv, self.model.nv))
-        mujoco.mj_fullM(self.model, self.data, M)
-        return M[np.ix_(self.idx.dof, self.idx.dof)]

@@ -16,9 +16,8 @@ from typing import Any
 import numpy as np
 
 from space_capture.assets import SCENARIO_DIR
+from space_capture.envs.model import N_Q
 from space_capture.errors import ScenarioError
-
-N_Q = 5
 
 # key: (expected length or None for scalar, required)
 _TOP = {"name": (None, True), "duration": (None, True), "control_dt": (None, True)}

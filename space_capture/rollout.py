@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from space_capture.envs.observation import SLICES
 from space_capture.errors import SpaceCaptureError
 
 #: Keys of :meth:`RolloutResult.summary` -- the ``bench --json`` contract.
@@ -99,6 +100,7 @@ def rollout(
         frames.append(env.render())
     collided = violated = diverged = False
     failure = None
+    lo, hi = base.action_space.low, base.action_space.high
     while True:
         try:
             action = np.asarray(controller(obs), dtype=np.float64)
@@ -108,7 +110,6 @@ def rollout(
                 raise
             failure, diverged = f"{type(exc).__name__}: {exc}", True
             break
-        lo, hi = base.action_space.low, base.action_space.high
         taus.append(np.clip(action, lo, hi))
         diag = getattr(controller, "diagnostics", None)
         if diag is not None and "cp_op_distances" in diag:
@@ -144,8 +145,6 @@ def rollout(
 
 
 def _sample(base, obs, info) -> dict[str, np.ndarray | float]:
-    from space_capture.envs.observation import SLICES
-
     ev = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
     return {
         "t": float(base.data.time), "q": obs[SLICES["q"]].copy(),
