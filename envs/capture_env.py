@@ -182,13 +182,12 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.action_space = spaces.Box(
             ctrl[:, 0].astype(np.float32), ctrl[:, 1].astype(np.float32), dtype=np.float32
         )
-        constrained = [PAPER_JOINTS.index(j) for j in CONSTRAINED_JOINTS]
-        joint_ids = [self.model.joint(j).id for j in PAPER_JOINTS]
-        self._limit_rows = np.asarray(constrained)
         self._geom_pairs = [(int(a), int(b)) for a in self.idx.arm_geoms for b in self.idx.target_geoms]
-        self._q_range = self.model.jnt_range[joint_ids].copy()
-        self._limit_checks = [(int(self.idx.qpos[r]), float(self._q_range[r, 0]), float(self._q_range[r, 1]))
-                              for r in self._limit_rows]
+        # (qpos address, min, max) of each eq. 35 joint, as plain numbers for the hot loop
+        self._limit_checks = [
+            (int(self.model.jnt_qposadr[jid]), *map(float, self.model.jnt_range[jid]))
+            for jid in (self.model.joint(j).id for j in CONSTRAINED_JOINTS)
+        ]
         if enforce_joint_limits:
             for j in CONSTRAINED_JOINTS:
                 self.model.jnt_limited[self.model.joint(j).id] = 1

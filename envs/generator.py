@@ -23,6 +23,8 @@ where no controller can succeed; those are redrawn.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from space_capture.envs.scenario import Disturbance, Scenario, load_scenario
@@ -32,11 +34,23 @@ from space_capture.rotations import euler321_to_quat, quat_to_matrix
 MAX_ATTEMPTS = 10_000
 
 
-def capture_point_track(scenario: Scenario, times: np.ndarray, rho3: float = 0.5):
-    """Capture point ``r_C(t)`` and face normal ``n(t)`` in N from eqs. 20-21 (scipy)."""
+@lru_cache(maxsize=1)
+def _params():
+    from space_capture.envs.model import PhysicalParameters, load_model
+
+    return PhysicalParameters.from_model(load_model(scene=False))
+
+
+def target_track(scenario: Scenario, times: np.ndarray, rtol: float = 1e-8, atol: float = 1e-10,
+                 method: str = "RK45"):
+    """Body rates (n, 3) and attitude quaternions (n, 4) of the torque-free target.
+
+    Euler's equations (eq. 20) with the quaternion kinematics, integrated by scipy's
+    ``solve_ivp`` independently of MuJoCo; the inertia defaults to the MJCF's.
+    """
     from scipy.integrate import solve_ivp
 
-    I = np.array(scenario.target_inertia or (18.0, 18.0, 18.0))
+    I = np.array(scenario.target_inertia or _params().inertia[3])
 
     def rhs(_, y):
         w, (qw, qx, qy, qz) = y[:3], y[3:]
@@ -45,14 +59,22 @@ def capture_point_track(scenario: Scenario, times: np.ndarray, rho3: float = 0.5
             qw * w[1] + qz * w[0] - qx * w[2], qw * w[2] + qx * w[1] - qy * w[0]])])
 
     y0 = np.concatenate([scenario.target_omega0, euler321_to_quat(scenario.target_euler0)])
-    sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, t_eval=times, rtol=1e-8, atol=1e-10)
-    normals = np.array([quat_to_matrix(q)[:, 2] for q in sol.y[3:].T])
-    return np.asarray(scenario.target_position) + rho3 * normals, normals
+    sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, t_eval=times, rtol=rtol, atol=atol,
+                    method=method)
+    return sol.y[:3].T, sol.y[3:].T
 
 
-def is_feasible(scenario: Scenario, reach: float, *, settle: float = 1.5,
+def capture_point_track(scenario: Scenario, times: np.ndarray):
+    """Capture point ``r_C(t)`` and face normal ``n(t)`` in N (eqs. 20-21)."""
+    _, quats = target_track(scenario, times)
+    normals = np.array([quat_to_matrix(q)[:, 2] for q in quats])
+    return np.asarray(scenario.target_position) + _params().rho[3] * normals, normals
+
+
+def is_feasible(scenario: Scenario, reach: float | None = None, *, settle: float = 1.5,
                 reach_margin: float = 0.97, min_facing: float = 0.1) -> bool:
     """Whether a capture is geometrically possible at the end of ``scenario`` (see module)."""
+    reach = _reach() if reach is None else reach
     times = np.linspace(max(0.0, scenario.duration - settle), scenario.duration, 16)
     r_c, n = capture_point_track(scenario, times)
     dist = np.linalg.norm(r_c, axis=1)
@@ -61,9 +83,8 @@ def is_feasible(scenario: Scenario, reach: float, *, settle: float = 1.5,
 
 
 def _reach() -> float:
-    from space_capture.envs.model import PhysicalParameters, load_model
-
-    rho0, rho1, rho2, _ = PhysicalParameters.from_model(load_model(scene=False)).rho
+    """The arm's reach from the servicer centre, ``rho_0 + 2 rho_1 + 2 rho_2`` [m]."""
+    rho0, rho1, rho2, _ = _params().rho
     return rho0 + 2 * rho1 + 2 * rho2
 
 
@@ -83,7 +104,6 @@ def random_scenario(
     """Draw one random tumbling scenario (see the module docstring)."""
     if not feasible:
         return _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance)
-    reach = _reach() if reach is None else reach
     for _ in range(MAX_ATTEMPTS):
         s = _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance)
         if is_feasible(s, reach):
@@ -135,6 +155,4 @@ def random_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
     if n < 1:
         raise ScenarioError(f"random_suite: n={n!r} must be >= 1")
     rng = np.random.default_rng(seed)
-    if kwargs.get("feasible", True) and "reach" not in kwargs:
-        kwargs["reach"] = _reach()
     return [random_scenario(rng, name=f"random-{seed}-{i:03d}", **kwargs) for i in range(n)]

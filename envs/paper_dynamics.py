@@ -64,6 +64,13 @@ class PaperDynamics:
         ee = r1 + C @ R1 @ (self.b1 + R2 @ (2 * self.b2))
         return r1, r2, ee
 
+    def frame_points(self, q):
+        """Servicer centre, joint 1, joint 2 and end-effector in N (eqs. 1-2) [m], (4, 3)."""
+        C, _, R1, _, R2, _ = self._rotations(q)
+        j1 = C @ self.a
+        j2 = j1 + C @ R1 @ (2 * self.b1)
+        return np.array([np.zeros(3), j1, j2, j2 + C @ R1 @ R2 @ (2 * self.b2)])
+
     def linear_jacobians(self, q):
         """``L_J_i`` of eq. 15 for bodies 0, 1, 2 and the end-effector, each (3, 5)."""
         C, dC, R1, dR1, R2, dR2 = self._rotations(q)

@@ -52,8 +52,7 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
                            width=config.width, height=config.height, camera_name=config.camera)
         per_scenario = []
         for name in controllers:
-            ctrl = make_controller(name, lambda_path=config.lambda_path if name == "fis-clik" else None,
-                                   weights_path=config.weights_path if name == "clik-tuned" else None)
+            ctrl = make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path)
             r = rollout(env, ctrl, scenario=scenario, render=render, catch_errors=True,
                         success_tolerance=config.success_tolerance)
             tag = f"{_safe(scenario.name)}_{name}"

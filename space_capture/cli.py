@@ -47,7 +47,8 @@ def cmd_render(args) -> int:
         import imageio.v2 as imageio
 
         Path(args.snapshot).parent.mkdir(parents=True, exist_ok=True)
-        imageio.imwrite(args.snapshot, result.frames[int(len(result.frames) * args.snapshot_at)])
+        k = min(int(len(result.frames) * args.snapshot_at), len(result.frames) - 1)
+        imageio.imwrite(args.snapshot, result.frames[k])
     log = _log(args)
     log(f"wrote {path} ({len(result.frames)} frames, {args.width}x{args.height}); "
         f"J = {result.J:.4f}, final error = {result.final_error_m:.4f} m")

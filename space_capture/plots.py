@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from space_capture.envs.model import PhysicalParameters, load_model  # noqa: E402
-from space_capture.rotations import euler321_to_matrix, quat_to_matrix, rot_z  # noqa: E402
+from space_capture.rotations import euler321_to_matrix, quat_to_matrix  # noqa: E402
 
 Q_LABELS = (r"$\phi_s$", r"$\theta_s$", r"$\psi_s$", r"$\theta_1$", r"$\theta_2$")
 _PARAMS: PhysicalParameters | None = None
@@ -26,13 +26,9 @@ def _params() -> PhysicalParameters:
 
 def arm_points(q) -> np.ndarray:
     """Servicer centre, joint 1, joint 2 and end-effector in N (eqs. 1-2) [m], (4, 3)."""
-    rho0, rho1, rho2, _ = _params().rho
-    C = euler321_to_matrix(q[:3])
-    R1 = C @ rot_z(q[3])
-    R2 = R1 @ rot_z(q[4])
-    j1 = C @ np.array([rho0, 0, 0])
-    j2 = j1 + R1 @ np.array([2 * rho1, 0, 0])
-    return np.array([np.zeros(3), j1, j2, j2 + R2 @ np.array([2 * rho2, 0, 0])])
+    from space_capture.envs.paper_dynamics import PaperDynamics
+
+    return PaperDynamics(_params()).frame_points(np.asarray(q, dtype=float))
 
 
 def _cube_edges(centre, R, h):

@@ -81,3 +81,13 @@ def test_servicer_angular_velocity_uses_corrected_eq8(sim, rng):
     printed = euler321_rate_matrix(phi, theta)
     printed[2, 0] = np.cos(phi)
     assert not np.allclose(w_local[:3], printed @ rates, atol=1e-6)
+
+
+def test_frame_points_end_at_the_end_effector_site(sim, rng):
+    m, d, idx, pd = sim
+    q, qd = _random_state(rng)
+    _set(sim, q, qd)
+    pts = pd.frame_points(q)
+    np.testing.assert_allclose(pts[1], d.xpos[m.body("link1").id], atol=1e-12)
+    np.testing.assert_allclose(pts[2], d.xpos[m.body("link2").id], atol=1e-12)
+    np.testing.assert_allclose(pts[3], d.site_xpos[idx.ee_site], atol=1e-12)
