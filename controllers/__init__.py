@@ -12,15 +12,22 @@ from space_capture.errors import ControllerError
 CONTROLLERS = ("zero", "clik", "clik-tuned", "fis-clik")
 
 
-def make_controller(name: str, lambda_path=None, weights_path=None, **kwargs) -> Controller:
+def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="direct",
+                    **kwargs) -> Controller:
     """Build a controller by its CLI name (``zero``, ``clik``, ``clik-tuned``, ``fis-clik``).
 
     ``lambda_path`` selects a Lambda file for ``fis-clik``; ``weights_path`` a weights file
-    for ``clik-tuned`` (default: the shipped ``assets/lambdas/clik_tuned.json``); ``kwargs``
-    go to the constructor.
+    for ``clik-tuned`` (default: the shipped ``assets/lambdas/clik_tuned.json``);
+    ``trajectory`` the primary task's reference of the CLIK family (``"direct"``, the paper,
+    or ``"predictive"``; :mod:`~space_capture.controllers.trajectory`); ``kwargs`` go to the
+    constructor. The zero controller has no reference and ignores ``trajectory``.
     """
+    from space_capture.controllers.trajectory import make_trajectory
+
+    make_trajectory(trajectory)  # reject an unknown name before anything is built
     if name == "zero":
         return Zero()
+    kwargs["trajectory"] = trajectory
     if name == "clik":
         return CLIK(**kwargs)
     if name == "clik-tuned":

@@ -1,7 +1,9 @@
 """Closed-loop inverse kinematics (CLIK) as a torque policy (eqs. 24-33).
 
 Primary task (eq. 26): ``qdd_P = J+ (xdd_d + K_D edot + K_P e - Jdot qdot)`` with
-``J+ = J^T (J J^T)^-1`` (eq. 25), ``e = x_d - x_e`` and ``x_d`` the capture point.
+``J+ = J^T (J J^T)^-1`` (eq. 25) and ``e = x_d - x_e``. In the paper ``x_d`` is the capture
+point; here a :mod:`~space_capture.controllers.trajectory` supplies ``x_d`` and its rates
+(``"direct"``, the default, is the paper's).
 
 Secondary task (eq. 29), exactly as printed:
 ``qdd_S = (I - J+ J)(lambda_dot + K_N edot_N) - (J+ Jdot J+ + Jdot+) J (lambda - qdot)``
@@ -28,6 +30,7 @@ import numpy as np
 from space_capture.controllers.base import Controller
 from space_capture.controllers.kinematics import OwnModel
 from space_capture.controllers.objectives import Objectives, Proximity
+from space_capture.controllers.trajectory import make_trajectory
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
 from space_capture.rotations import quat_to_matrix
@@ -61,13 +64,16 @@ class CLIK(Controller):
             ``damping == 0``.
         fd_step: time step [s] of the central difference for ``lambda_dot``.
         model_error, model_error_seed, mass_scale: see :class:`OwnModel`.
+        trajectory: the primary task's reference, ``"direct"`` (the paper: the capture
+            point), ``"predictive"`` or a :class:`~space_capture.controllers.trajectory.Trajectory`.
     """
 
     name = "clik"
 
     def __init__(self, kp=4.0, kd=4.0, kn=2.0, p=1.0, w=0.05, damping: float = 0.0,
                  singular_threshold: float = 1e-3, fd_step: float = 1e-4,
-                 model_error: float = 0.0, model_error_seed: int = 0, mass_scale=None):
+                 model_error: float = 0.0, model_error_seed: int = 0, mass_scale=None,
+                 trajectory="direct"):
         self.kp = _gain("kp", kp, 3)
         self.kd = _gain("kd", kd, 3, allow_zero=True)
         self.kn = _gain("kn", kn, 5, allow_zero=True)
@@ -82,8 +88,13 @@ class CLIK(Controller):
         self.singular_threshold = float(singular_threshold)
         self.fd_step = float(fd_step)
         self.own = OwnModel(model_error, model_error_seed, mass_scale)
-        self.objectives = Objectives(self.own)
+        self.trajectory = make_trajectory(trajectory)
+        self.objectives = Objectives(self.own, gimbal_onset=self.trajectory.gimbal_onset)
         self.diagnostics: dict = {}
+
+    def reset(self, scenario=None) -> None:
+        """Start an episode: the trajectory re-plans from the first observation."""
+        self.trajectory.reset(scenario, self.own)
 
     @classmethod
     def from_weights(cls, path, **kwargs) -> "CLIK":
@@ -123,14 +134,15 @@ class CLIK(Controller):
         q, qdot = o.q, o.qdot
         own.set_state(q, qdot)
         J, Jdot = own.ee_jacobian(), own.ee_jacobian_dot()
-        e = o.capture_pos - own.ee_position()
-        edot = o.capture_vel - J @ qdot
+        x_d, xdot_d, xddot_d = self.trajectory(o)
+        e = x_d - own.ee_position()
+        edot = xdot_d - J @ qdot
         R = quat_to_matrix(o.target_quat)
         op_pos, op_vel = obj.target_ops(o.target_position, R, o.target_omega)
         prox = obj.proximity(qdot, op_pos, op_vel)
         p, w = self.weights(o, prox)
         pinv, pinv_dot = self.pseudo_inverse(J, Jdot)
-        qdd_p = pinv @ (o.capture_acc + self.kd * edot + self.kp * e - Jdot @ qdot)
+        qdd_p = pinv @ (xddot_d + self.kd * edot + self.kp * e - Jdot @ qdot)
         h = self.fd_step
         lam = -obj.gradient(q, p, prox.op, w)
         lam_dot = -(obj.gradient(q + h * qdot, p, prox.op + h * prox.op_vel, w)
@@ -141,7 +153,8 @@ class CLIK(Controller):
         self.diagnostics = {"cp_op_distances": prox.distance, "cp_op_rates": prox.rate,
                             "op_index": prox.op_index, "p": np.array(p), "w": np.array(w),
                             "lambda": lam, "lambda_dot": lam_dot,
-                            "qdd_primary": qdd_p, "qdd_secondary": qdd_s}
+                            "qdd_primary": qdd_p, "qdd_secondary": qdd_s, "x_d": x_d,
+                            **self.trajectory.info}
         own.set_state(q, qdot)  # the gradients moved the model; restore for inverse dynamics
         return qdd_p, qdd_s
 

@@ -36,9 +36,13 @@ class OwnModel:
         self.data = mujoco.MjData(self.model)
         self.idx = Indices.from_model(self.model)
         self.params = PhysicalParameters.from_model(self.model)
+        self.target_scale = 1.0
         if mass_scale is None and model_error > 0:
             rng = np.random.default_rng(model_error_seed)
             mass_scale = tuple(np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0))
+            # drawn after the SMS factors, so that those stay as they were before the target's
+            per_axis = np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0)
+            self.target_scale = per_axis
         if mass_scale is not None:
             self._perturb(mass_scale)
         self.mass_scale = tuple(float(x) for x in (mass_scale or (1.0, 1.0, 1.0)))
@@ -59,6 +63,14 @@ class OwnModel:
             self.model.body_mass[b] *= k
             self.model.body_inertia[b] *= k
         mujoco.mj_setConst(self.model, self.data)
+
+    def target_inertia(self, scenario=None) -> np.ndarray:
+        """The controller's model of the target's principal moments [kg m^2]: the scenario's
+        (the paper assumes them known), else the MJCF's, times the ``model_error`` factors."""
+        nominal = getattr(scenario, "target_inertia", None)
+        if nominal is None:
+            nominal = self.params.inertia[3]
+        return np.asarray(nominal, dtype=float) * self.target_scale
 
     # -- state ------------------------------------------------------------------------------
     def set_state(self, q, qdot) -> None:

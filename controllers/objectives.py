@@ -10,11 +10,20 @@ CPs sit on link 2's axis at 1/4, 1/2 and 3/4 of its length ``2 rho_2`` (Fig. 5a)
 end-effector itself must reach the target, so it is not a CP. OPs are the target cube's
 5 face centres without the capture face, its 12 edge centres and 8 vertices (Fig. 5b),
 25 in all. The two nearest OPs of each CP are chosen again at each control step.
+
+Beyond the paper, gamma_3 keeps the servicer's pitch away from the 3-2-1 gimbal lock at
+``|theta| = pi/2``, where the mass matrix H_s of eq. 17 is singular and the simulation
+diverges: ``gamma_3 = k_g u^2 / (pi/2 - |theta|)`` with ``u = |theta| - theta_g`` beyond the
+onset ``theta_g`` and 0 before it (C1 at the onset). It is off (``gimbal_onset=None``)
+for the paper's direct trajectory, so those runs are exactly the paper's, and on from
+1 rad for the predictive one (:attr:`Trajectory.gimbal_onset`), whose long holds and
+approaches otherwise drift the servicer into the lock.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,8 +65,10 @@ class Proximity:
 class Objectives:
     """gamma_1, gamma_2 and their gradients on a controller's :class:`OwnModel`."""
 
-    def __init__(self, own: OwnModel):
+    def __init__(self, own: OwnModel, gimbal_onset: float | None = None, gimbal_weight: float = 0.25):
         self.own = own
+        self.gimbal_weight = float(gimbal_weight)  # k_g [rad^2/s]
+        self.gimbal_onset = math.inf if gimbal_onset is None else float(gimbal_onset)  # theta_g [rad]
         p = own.params
         self.q_range = p.q_range
         self.q_mid = p.q_range.mean(axis=1)
@@ -73,6 +84,25 @@ class Objectives:
 
     def grad_gamma1(self, q, p) -> np.ndarray:
         return 2.0 * p * (np.asarray(q) - self.q_mid) / (self.q_span**2) / 5.0
+
+    # -- gamma_3 (beyond the paper) ------------------------------------------------------------
+    def gamma3(self, q) -> float:
+        """The gimbal-lock barrier on the servicer's pitch ``q[1]`` (module docstring)."""
+        a = abs(float(q[1]))
+        if a <= self.gimbal_onset:
+            return 0.0
+        u, b = a - self.gimbal_onset, max(np.pi / 2 - a, 1e-6)
+        return self.gimbal_weight * u * u / b
+
+    def grad_gamma3(self, q) -> np.ndarray | None:
+        """``d gamma_3 / dq``, or ``None`` below the onset (so that nothing is added)."""
+        a = abs(float(q[1]))
+        if a <= self.gimbal_onset:
+            return None
+        u, b = a - self.gimbal_onset, max(np.pi / 2 - a, 1e-6)
+        g = np.zeros(5)
+        g[1] = np.sign(q[1]) * self.gimbal_weight * (2 * u * b + u * u) / (b * b)
+        return g
 
     # -- gamma_2 ----------------------------------------------------------------------------
     def target_ops(self, target_pos, R, omega_body) -> tuple[np.ndarray, np.ndarray]:
@@ -115,4 +145,6 @@ class Objectives:
 
     def gradient(self, q, p, op_positions, w) -> np.ndarray:
         """``d gamma / dq`` (eq. 30's ``-lambda``) with the weights held fixed."""
-        return self.grad_gamma1(q, p) + self.grad_gamma2_at(q, op_positions, w)
+        g = self.grad_gamma1(q, p) + self.grad_gamma2_at(q, op_positions, w)
+        g3 = self.grad_gamma3(q)
+        return g if g3 is None else g + g3

@@ -11,6 +11,7 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
+from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
 from space_capture.envs.scenario import Scenario, load_scenario
@@ -90,6 +91,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     ## Info
     ``effort`` (``tau^T tau dt`` of this step [N^2 m^2 s]), ``J`` (running eq. 34 integral),
+    ``captured``, ``capture_time_s`` [s] (see Capture),
     ``tracking_error`` [m], ``min_clearance`` (least distance between the arm's and the
     target's collision geometry over the step's physics states [m], negative when
     penetrating), ``collided``, ``joint_limit_violated`` (an arm joint outside eq. 35 during
@@ -100,12 +102,21 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ``divergence_speed``, a coordinate beyond the observation bound 1e6, or a MuJoCo
     bad-state warning): the env then restores the last finite state, so the
     observation never holds NaN, and sets ``info["diverged"]``. With
-    ``terminate_on_violation=True`` a collision or joint-limit violation also terminates.
+    ``terminate_on_violation=True`` a collision or joint-limit violation also terminates;
+    with ``terminate_on_capture=True`` the capture does (post-capture detumbling is out of
+    scope).
+
+    ## Capture
+    ``info["captured"]`` becomes True (and stays so) once the end-effector has stayed within
+    2 cm of the capture point with a relative speed of at most 0.05 m/s for 1 s, with no
+    collision, joint-limit violation or divergence before; ``info["capture_time_s"]`` is the
+    end of that second, else ``None`` (:mod:`space_capture.envs.capture`).
 
     ## Arguments
     ``scenario`` (a shipped name, a TOML path or a :class:`Scenario`), ``physics_dt`` [s],
     ``integrator`` (``"RK4"``, ``"Euler"``, ``"implicit"``, ``"implicitfast"``),
     ``enforce_joint_limits`` (make the eq. 35 ranges hard stops), ``terminate_on_violation``,
+    ``terminate_on_capture``,
     ``tracking_weight``, ``effort_weight``, ``violation_penalty``, ``collision_margin`` [m]
     (clearance below which ``collided`` is set), ``divergence_speed`` [rad/s],
     ``render_mode``, ``width``, ``height``, ``camera_name``, ``model_path``.
@@ -113,7 +124,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ``reset(options={"scenario": ...})`` switches the scenario for that episode and after.
 
     ## Version history
-    * v0: initial release.
+    * v0: initial release. Later additions that keep every earlier result: the ``captured``
+      and ``capture_time_s`` info keys and ``terminate_on_capture`` (0.2).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 10}
@@ -125,6 +137,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         integrator: str = "RK4",
         enforce_joint_limits: bool = False,
         terminate_on_violation: bool = False,
+        terminate_on_capture: bool = False,
         tracking_weight: float = 1.0,
         effort_weight: float = 1e-4,
         violation_penalty: float = 100.0,
@@ -138,7 +151,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ):
         utils.EzPickle.__init__(
             self, scenario, physics_dt, integrator, enforce_joint_limits, terminate_on_violation,
-            tracking_weight, effort_weight, violation_penalty, collision_margin, divergence_speed,
+            terminate_on_capture, tracking_weight, effort_weight, violation_penalty, collision_margin, divergence_speed,
             render_mode, width, height, camera_name, model_path,
         )
         self.scenario = load_scenario(scenario)
@@ -165,6 +178,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.collision_margin = float(collision_margin)
         self.divergence_speed = float(divergence_speed)
         self.terminate_on_violation = bool(terminate_on_violation)
+        self.terminate_on_capture = bool(terminate_on_capture)
+        self.capture = CaptureMonitor()
         MujocoEnv.__init__(
             self,
             str(Path(model_path).resolve()) if model_path else str(SCENE_XML),
@@ -244,12 +259,16 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
         self._step_count = 0
         self._J = 0.0
-        return self._get_obs()
+        obs = self._get_obs()
+        self.capture.reset()
+        self.capture.update(0.0, *self._capture_errors(obs))
+        return obs
 
     def _get_reset_info(self) -> dict[str, Any]:
         clearance = self._clearance()
         return {"tracking_error": self.tracking_error(), "min_clearance": clearance,
-                "J": 0.0, "time": 0.0, "scenario": self.scenario.name}
+                "J": 0.0, "time": 0.0, "scenario": self.scenario.name,
+                "captured": self.capture.captured, "capture_time_s": self.capture.capture_time}
 
     def step(self, action):
         tau = self._check_action(action)
@@ -293,6 +312,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         collided = bool(clearance < self.collision_margin) and not diverged
         error = self.tracking_error()
         bad = collided or violated or diverged
+        obs = self._get_obs()
+        captured = self.capture.update(float(d.time), *self._capture_errors(obs), failed=bad)
         info = {
             "effort": effort,
             "J": self._J,
@@ -303,16 +324,19 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             "diverged": diverged,
             "saturated": bool(np.any(applied != tau)),
             "time": float(d.time),
+            "captured": captured,
+            "capture_time_s": self.capture.capture_time,
             "reward_tracking": -self.tracking_weight * error,
             "reward_effort": -self.effort_weight * effort,
             "reward_penalty": -self.violation_penalty if bad else 0.0,
         }
         reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
-        terminated = diverged or (self.terminate_on_violation and (collided or violated))
+        terminated = (diverged or (self.terminate_on_violation and (collided or violated))
+                      or (self.terminate_on_capture and captured))
         truncated = self._step_count >= self.scenario.n_steps and not terminated
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(), float(reward), bool(terminated), bool(truncated), info
+        return obs, float(reward), bool(terminated), bool(truncated), info
 
     # -- helpers --------------------------------------------------------------------------
     def _check_action(self, action) -> np.ndarray:
@@ -336,6 +360,13 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         if np.max(np.abs(d.qvel)) > self.divergence_speed:
             return True
         return bool(np.max(np.abs(d.qpos)) > OBS_BOUND)
+
+    @staticmethod
+    def _capture_errors(obs: np.ndarray) -> tuple[float, float]:
+        """``|x_C - x_e|`` [m] and ``|v_C - v_e|`` [m/s] of an observation (the capture test)."""
+        dx = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
+        dv = obs[SLICES["capture_vel"]] - obs[SLICES["ee_vel"]]
+        return float(np.sqrt(dx @ dx)), float(np.sqrt(dv @ dv))
 
     def _clearance(self) -> float:
         m, d = self.model, self.data
@@ -391,7 +422,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         state["_sim"] = {
             "scenario": self.scenario, "qpos": self.data.qpos.copy(), "qvel": self.data.qvel.copy(),
             "time": self.data.time, "ctrl": self.data.ctrl.copy(), "step": self._step_count,
-            "J": self._J,
+            "J": self._J, "capture": self.capture,
         }
         return state
 
@@ -406,3 +437,4 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             mujoco.mj_forward(self.model, self.data)
             self._last_good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)
             self._step_count, self._J = sim["step"], sim["J"]
+            self.capture = sim.get("capture", self.capture)

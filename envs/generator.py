@@ -84,8 +84,7 @@ def is_feasible(scenario: Scenario, reach: float | None = None, *, settle: float
 
 def _reach() -> float:
     """The arm's reach from the servicer centre, ``rho_0 + 2 rho_1 + 2 rho_2`` [m]."""
-    rho0, rho1, rho2, _ = _params().rho
-    return rho0 + 2 * rho1 + 2 * rho2
+    return _params().reach
 
 
 def random_scenario(
@@ -124,30 +123,38 @@ def _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_
     direction = rng.normal(size=3)
     direction /= np.linalg.norm(direction)
     omega = direction * rng.uniform(0.0, max_rate)
-    inertia = base.target_inertia
-    if anisotropic:
-        nominal = 18.0 if inertia is None else float(np.mean(inertia))
-        while True:
-            moments = nominal * (1.0 + rng.uniform(-inertia_spread, inertia_spread, size=3))
-            a, b, c = moments
-            if a + b >= c and b + c >= a and a + c >= b:
-                break
-        inertia = tuple(float(x) for x in moments)
-    amp = np.zeros(5)
-    freq = np.zeros(5)
-    phase = np.zeros(5)
-    if max_disturbance > 0:
-        amp[:3] = rng.uniform(0.0, max_disturbance, size=3)
-        freq[:3] = rng.uniform(0.01, 0.05, size=3)
-        phase[:3] = rng.uniform(0.0, 2 * np.pi, size=3)
+    inertia = random_inertia(rng, base.target_inertia, inertia_spread) if anisotropic \
+        else base.target_inertia
+    disturbance = random_disturbance(rng, max_disturbance)
     return base.with_(
         name=name,
         target_euler0=tuple(float(x) for x in euler),
         target_omega0=tuple(float(x) for x in omega),
         target_inertia=inertia,
-        disturbance=Disturbance(tuple(amp), tuple(freq), tuple(phase)),
+        disturbance=disturbance,
         source=f"random_scenario({name})",
     )
+
+
+def random_inertia(rng: np.random.Generator, nominal, spread: float) -> tuple[float, ...]:
+    """Principal moments ``m (1 + u_i)``, ``u_i ~ U(-spread, spread)``, with ``m`` the mean of
+    ``nominal`` (18 kg m^2 if ``None``), redrawn until they satisfy the triangle inequality."""
+    m = 18.0 if nominal is None else float(np.mean(nominal))
+    while True:
+        moments = m * (1.0 + rng.uniform(-spread, spread, size=3))
+        a, b, c = moments
+        if a + b >= c and b + c >= a and a + c >= b:
+            return tuple(float(x) for x in moments)
+
+
+def random_disturbance(rng: np.random.Generator, max_amplitude: float) -> Disturbance:
+    """A sinusoidal disturbance on the servicer's attitude coordinates (module docstring)."""
+    amp, freq, phase = np.zeros(5), np.zeros(5), np.zeros(5)
+    if max_amplitude > 0:
+        amp[:3] = rng.uniform(0.0, max_amplitude, size=3)
+        freq[:3] = rng.uniform(0.01, 0.05, size=3)
+        phase[:3] = rng.uniform(0.0, 2 * np.pi, size=3)
+    return Disturbance(tuple(amp), tuple(freq), tuple(phase))
 
 
 def random_suite(n: int, seed: int, **kwargs) -> list[Scenario]:

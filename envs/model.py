@@ -119,6 +119,12 @@ class PhysicalParameters:
     target_position: np.ndarray  # r_T (Fig. 8)
     q_range: np.ndarray  # (5, 2) [min, max] of each paper coordinate (eq. 32, 35)
 
+    @property
+    def reach(self) -> float:
+        """The arm's reach from the servicer centre, ``rho_0 + 2 rho_1 + 2 rho_2`` [m]."""
+        rho0, rho1, rho2, _ = self.rho
+        return rho0 + 2 * rho1 + 2 * rho2
+
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> "PhysicalParameters":
         body = {b: _id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in BODIES}

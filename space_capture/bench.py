@@ -29,6 +29,8 @@ class BenchConfig:
     height: int = 480
     camera: str = "overview"
     success_tolerance: float = 0.02
+    trajectory: str = "direct"  # the CLIK family's reference (--trajectory)
+    until_capture: bool = False  # end each episode at capture (--until-capture)
 
 
 def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: BenchConfig,
@@ -49,13 +51,17 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
         if env is None or env.unwrapped.scenario.control_dt != scenario.control_dt:
             env = gym.make("SpaceCapture-v0", scenario=scenario,
                            render_mode="rgb_array" if render else None,
-                           width=config.width, height=config.height, camera_name=config.camera)
+                           width=config.width, height=config.height, camera_name=config.camera,
+                           terminate_on_capture=config.until_capture)
         per_scenario = []
         for name in controllers:
-            ctrl = make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path)
+            ctrl = make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path,
+                                   trajectory=config.trajectory)
             r = rollout(env, ctrl, scenario=scenario, render=render, catch_errors=True,
                         success_tolerance=config.success_tolerance)
             tag = f"{_safe(scenario.name)}_{name}"
+            if config.trajectory != "direct":
+                tag += f"_{config.trajectory}"
             if render:
                 write_mp4(r.frames, Path(config.video_dir) / f"{tag}.mp4",
                           fps=env.unwrapped.metadata["render_fps"])
@@ -64,6 +70,8 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
                 plots.plot_motion(r, d / f"motion_{tag}.png")
                 plots.plot_states(r, d / f"states_{tag}.png")
                 plots.plot_torques(r, d / f"torques_{tag}.png")
+                if r.phase and r.phase[0] != "direct":
+                    plots.plot_capture_timeline(r, d / f"timeline_{tag}.png")
             per_scenario.append(r)
             bar.set_postfix_str(f"{scenario.name}/{name} J={r.J:.0f}")
             bar.update()
@@ -74,6 +82,30 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
     if env is not None:
         env.close()
     return results
+
+
+def envelope_table(results: list[RolloutResult], labels: dict[str, str], trajectory: str,
+                   markdown: bool = False) -> str:
+    """Per controller on the envelope suite: captures of the tumbles with a clear window,
+    failures over all tumbles, median capture time and J (``labels``: the oracle's verdicts)."""
+    head = ["controller", "trajectory", "tumbles", "clear / marginal / none", "captured (clear)",
+            "captured (marginal)", "collided", "limit", "diverged", "median capture [s]", "J median"]
+    rows = []
+    counts = [sum(v == lab for v in labels.values()) for lab in ("clear", "marginal", "none")]
+    for name in dict.fromkeys(r.controller for r in results):
+        rs = [r for r in results if r.controller == name]
+        cells = []
+        for lab in ("clear", "marginal"):
+            sub = [r for r in rs if labels[r.scenario] == lab]
+            got = sum(r.captured for r in sub)
+            cells.append(f"{got}/{len(sub)} ({100 * got / len(sub):.0f} %)" if sub else "0/0")
+        times = [r.capture_time_s for r in rs if r.captured]
+        rows.append([name, trajectory, str(len(rs)), " / ".join(map(str, counts)), *cells,
+                     str(sum(r.collided for r in rs)), str(sum(r.joint_limit_violated for r in rs)),
+                     str(sum(r.diverged for r in rs)),
+                     f"{np.median(times):.1f}" if times else "-",
+                     f"{np.median([r.J for r in rs]):.1f}"])
+    return _format(head, rows, markdown)
 
 
 def _safe(name: str) -> str:

@@ -38,8 +38,9 @@ def cmd_render(args) -> int:
     from space_capture.video import write_mp4
 
     env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
-                   width=args.width, height=args.height, camera_name=args.camera)
-    ctrl = make_controller(args.controller, lambda_path=args.lambda_path)
+                   width=args.width, height=args.height, camera_name=args.camera,
+                   terminate_on_capture=args.until_capture)
+    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory)
     result = rollout(env, ctrl, render=True)
     path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
     env.close()
@@ -57,22 +58,40 @@ def cmd_render(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from space_capture.bench import BenchConfig, run_bench, suite_table, table
+    from space_capture.bench import BenchConfig, envelope_table, run_bench, suite_table, table
+    from space_capture.envs.envelope import envelope_suite, oracle
     from space_capture.envs.generator import random_suite
 
     log = _log(args)
     scenarios = list(args.scenario or [])
     if args.suite == "random":
         scenarios += random_suite(args.n, args.seed)
+    elif args.suite == "envelope":
+        scenarios += envelope_suite(args.n, args.seed)
     elif args.suite is not None:
-        raise SpaceCaptureError(f"--suite {args.suite!r}: only 'random' is known")
+        raise SpaceCaptureError(f"--suite {args.suite!r}: choose 'random' or 'envelope'")
     if not scenarios:
         scenarios = ["training", "testing"]
     config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
                          plots_dir=args.plots, video_dir=args.video,
-                         width=args.width, height=args.height)
+                         width=args.width, height=args.height, trajectory=args.trajectory,
+                         until_capture=args.until_capture)
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
                         progress=not args.no_progress, stream=sys.stderr)
+    if args.suite == "envelope":
+        verdicts = {s.name: oracle(s) for s in scenarios if not isinstance(s, str)}
+        labels = {k: v.label for k, v in verdicts.items()}
+        env_results = [r for r in results if r.scenario in labels]
+        text = envelope_table(env_results, labels, args.trajectory)
+        log(text)
+        if args.markdown:
+            Path(args.markdown).write_text(envelope_table(env_results, labels, args.trajectory, markdown=True) + "\n")
+        if args.plots is not None:
+            from space_capture.plots import plot_envelope
+
+            plot_envelope(env_results, verdicts, Path(args.plots) / "envelope.png")
+        _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results], args.json)
+        return 0
     text = table(results)
     if args.suite:
         text = suite_table(results) if not args.scenario else text + "\n\n" + suite_table(
@@ -170,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
+    r.add_argument("--trajectory", default="direct", choices=("direct", "predictive"),
+                   help="the CLIK family's reference: the paper's (direct) or the capture planner")
+    r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
     r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
     r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
     r.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
@@ -179,9 +201,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scenario", action="append", help="shipped name or TOML path (repeatable)")
     b.add_argument("--controller", action="append",
                    help="zero, clik, clik-tuned, fis-clik (repeatable)")
-    b.add_argument("--suite", default=None, help="'random': scenarios from the seeded generator")
+    b.add_argument("--suite", default=None,
+                   help="'random': feasible scenarios from the seeded generator; 'envelope': "
+                        "unfiltered 30 s tumbles labelled by the capture-window oracle")
     b.add_argument("--n", type=int, default=50, help="number of random scenarios")
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
+    b.add_argument("--trajectory", default="direct", choices=("direct", "predictive"),
+                   help="the CLIK family's reference: the paper's (direct) or the capture planner")
+    b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
     b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
     b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")
     b.add_argument("--plots", type=Path, default=None, help="write figures to DIR")

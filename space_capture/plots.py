@@ -105,6 +105,90 @@ def plot_torques(result, path: Path) -> Path:
     return _save(fig, path)
 
 
+_PHASE_COLOURS = {"hold": "#9e9e9e", "transfer": "#42a5f5", "dock": "#ffa726", "track": "#66bb6a",
+                  "retreat": "#ab47bc", "withdraw": "#8d6e63", "direct": "#ef5350"}
+
+
+def _window_geometry(result):
+    """Distance to the servicer centre [m] and facing angle [rad] of the run's capture point."""
+    from space_capture.envs.window import geometry
+
+    normals = np.array([quat_to_matrix(q)[:, 2] for q in result.target_quat])
+    return geometry(result.capture_pos, normals)
+
+
+def plot_capture_timeline(result, path: Path) -> Path:
+    """Capture timeline of a planned run: reach, facing, window, phase, tracking error."""
+    from space_capture.envs.window import WindowSpec
+
+    spec, reach = WindowSpec(), _params().reach
+    dist, facing = _window_geometry(result)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True,
+                             gridspec_kw={"height_ratios": [2, 2, 0.6, 2]})
+    t = result.t
+    axes[0].plot(t, dist, label="capture point from servicer centre")
+    axes[0].axhline(spec.reach_fraction * reach, color="k", ls="--", lw=0.8, label="reach margin")
+    axes[0].set(ylabel="distance [m]", title=f"{result.controller} ({result.trajectory}) on "
+                                             f"{result.scenario}: capture timeline")
+    axes[1].plot(t, np.degrees(facing), label="facing angle")
+    axes[1].axhline(np.degrees(spec.max_facing), color="k", ls="--", lw=0.8, label="max facing")
+    axes[1].set(ylabel="facing [deg]")
+    windows = {w for w in result.window if w is not None}
+    for ax in (axes[0], axes[1], axes[3]):
+        for lo, hi in windows:
+            ax.axvspan(lo, hi, color="#66bb6a", alpha=0.12)
+    steps = t[1:len(result.phase) + 1]
+    for k, ph in enumerate(result.phase):
+        axes[2].axvspan(steps[k] - result.t[1] + result.t[0], steps[k], color=_PHASE_COLOURS.get(ph, "w"))
+    axes[2].set(yticks=[], ylabel="phase")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in _PHASE_COLOURS.values()]
+    axes[2].legend(handles, list(_PHASE_COLOURS), ncol=7, fontsize=7, loc="upper center",
+                   bbox_to_anchor=(0.5, -0.1), frameon=False)
+    axes[3].semilogy(t, np.maximum(result.error, 1e-6), label="|x_C - x_e|")
+    if result.x_d is not None:
+        n = len(result.x_d)  # the reference commanded at t_k against the arm at t_k
+        axes[3].semilogy(t[:n], np.maximum(np.linalg.norm(result.x_d - result.ee_pos[:n], axis=1), 1e-6),
+                         label="|x_d - x_e| (reference)", lw=0.8)
+    axes[3].axhline(0.02, color="grey", ls="--", lw=0.8)
+    if result.capture_time_s is not None:
+        for ax in axes:
+            ax.axvline(result.capture_time_s, color="g", lw=1.2)
+    axes[3].set(ylabel="error [m]", xlabel="t [s]")
+    for ax in (axes[0], axes[1], axes[3]):
+        ax.legend(fontsize=7, loc="upper right")
+    return _save(fig, path)
+
+
+def plot_envelope(results, verdicts, path: Path) -> Path:
+    """One row per tumble: the oracle's window and each controller's capture time or failure."""
+    names = list(dict.fromkeys(r.scenario for r in results))
+    ctrls = list(dict.fromkeys(r.controller for r in results))
+    fig, ax = plt.subplots(figsize=(8, max(3.0, 0.12 * len(names) + 1.5)))
+    colours = {"clear": "#66bb6a", "marginal": "#ffca28"}
+    markers = ("o", "s", "^", "D")
+    for row, name in enumerate(names):
+        v = verdicts[name]
+        if v.window is not None:
+            ax.barh(row, v.window.close - v.window.open, left=v.window.open, height=0.7,
+                    color=colours[v.label], alpha=0.6)
+    for c, (ctrl, mk) in enumerate(zip(ctrls, markers, strict=False)):
+        off = (c - (len(ctrls) - 1) / 2) * 0.25
+        for r in (r for r in results if r.controller == ctrl):
+            row = names.index(r.scenario)
+            if r.captured:
+                ax.plot(r.capture_time_s, row + off, mk, color="k", ms=3.5)
+            elif r.failed:
+                ax.plot(r.t[-1], row + off, "x", color="r", ms=5)
+        ax.plot([], [], mk, color="k", ms=4, label=f"{ctrl}: captured")
+    ax.plot([], [], "x", color="r", label="collision / limit / divergence")
+    for lab, col in colours.items():
+        ax.barh([], [], color=col, alpha=0.6, label=f"{lab} window (oracle)")
+    ax.set(xlabel="t [s]", ylabel="tumble", ylim=(-1, len(names)),
+           title=f"tumbling envelope: {len(names)} tumbles")
+    ax.legend(fontsize=7, loc="upper right")
+    return _save(fig, path)
+
+
 def plot_fis(lam, path: Path) -> Path:
     """MFs of both FISs and their rule tables (Fig. 7, Tables 1-2)."""
     from space_capture.controllers.fis import UNIVERSE, systems_from_lambda

@@ -14,7 +14,8 @@ from space_capture.errors import SpaceCaptureError
 #: Keys of :meth:`RolloutResult.summary` -- the ``bench --json`` contract.
 SUMMARY_KEYS = (
     "scenario", "controller", "J", "final_error_m", "max_error_last_1s_m", "min_clearance_m",
-    "collided", "joint_limit_violated", "diverged", "success", "wall_time_s",
+    "collided", "joint_limit_violated", "diverged", "success", "wall_time_s", "captured",
+    "capture_time_s", "trajectory",
 )
 
 
@@ -47,6 +48,13 @@ class RolloutResult:
     wall_time_s: float
     failure: str | None = None  # text of a controller exception, when caught
     frames: list = field(default_factory=list, repr=False)
+    captured: bool = False  # the env's capture test (space_capture.envs.capture)
+    capture_time_s: float | None = None
+    speed_error: np.ndarray | None = None  # |v_C - v_e| [m/s], (n+1,)
+    x_d: np.ndarray | None = None  # the trajectory's reference [m], (n, 3), when reported
+    phase: tuple[str, ...] = ()  # the planner's phase at each control step, (n,)
+    window: tuple[tuple[float, float] | None, ...] = ()  # its window (open, close) [s], (n,)
+    trajectory: str = "direct"  # the controller's reference (controllers.trajectory)
 
     def summary(self) -> dict[str, Any]:
         """The metrics under the ``bench --json`` contract keys (JSON-serialisable)."""
@@ -57,7 +65,9 @@ class RolloutResult:
             "min_clearance_m": float(self.min_clearance_m), "collided": bool(self.collided),
             "joint_limit_violated": bool(self.joint_limit_violated),
             "diverged": bool(self.diverged), "success": bool(self.success),
-            "wall_time_s": float(self.wall_time_s),
+            "wall_time_s": float(self.wall_time_s), "captured": bool(self.captured),
+            "capture_time_s": None if self.capture_time_s is None else float(self.capture_time_s),
+            "trajectory": self.trajectory,
         }
 
     @property
@@ -95,7 +105,7 @@ def rollout(
     controller.reset(base.scenario)
     dt = base.dt
     rows = [_sample(base, obs, info)]
-    taus, dists, frames = [], [], []
+    taus, dists, frames, refs, phases, windows = [], [], [], [], [], []
     if render:
         frames.append(env.render())
     collided = violated = diverged = False
@@ -114,6 +124,10 @@ def rollout(
         diag = getattr(controller, "diagnostics", None)
         if diag is not None and "cp_op_distances" in diag:
             dists.append(np.array(diag["cp_op_distances"]))
+        if diag is not None and "phase" in diag:
+            refs.append(np.array(diag["x_d"]))
+            phases.append(diag["phase"])
+            windows.append(diag["window"])
         rows.append(_sample(base, obs, info))
         if render:
             frames.append(env.render())
@@ -141,12 +155,17 @@ def rollout(
         min_clearance_m=float(np.min(cols["clearance"])), collided=bool(collided),
         joint_limit_violated=bool(violated), diverged=bool(diverged), success=bool(ok),
         wall_time_s=wall, failure=failure, frames=frames,
+        captured=bool(info.get("captured", False)), capture_time_s=info.get("capture_time_s"),
+        speed_error=cols["speed_error"], x_d=np.array(refs) if refs else None,
+        phase=tuple(phases), window=tuple(windows),
+        trajectory=getattr(getattr(controller, "trajectory", None), "name", "direct"),
     )
 
 
 def _sample(base, obs, info) -> dict[str, np.ndarray | float]:
     ev = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
-    return {
+    dv = obs[SLICES["capture_vel"]] - obs[SLICES["ee_vel"]]
+    return {"speed_error": float(np.linalg.norm(dv)),
         "t": float(base.data.time), "q": obs[SLICES["q"]].copy(),
         "qdot": obs[SLICES["qdot"]].copy(), "error": float(np.linalg.norm(ev)), "error_vec": ev,
         "ee_pos": obs[SLICES["ee_pos"]].copy(), "capture_pos": obs[SLICES["capture_pos"]].copy(),

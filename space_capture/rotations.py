@@ -81,3 +81,13 @@ def cross3(a, b) -> np.ndarray:
     a0, a1, a2 = a
     b0, b1, b2 = b
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def quat_to_euler321(quat) -> np.ndarray:
+    """3-2-1 Euler angles ``[phi, theta, psi]`` [rad] of a quaternion (w, x, y, z), the inverse
+    of :func:`euler321_to_quat` (``theta`` in ``[-pi/2, pi/2]``)."""
+    R = quat_to_matrix(quat)
+    phi = np.arctan2(R[2, 1], R[2, 2])
+    theta = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
+    psi = np.arctan2(R[1, 0], R[0, 0])
+    return np.array([phi, theta, psi])

@@ -1,0 +1,342 @@
+"""Desired trajectories ``(x_d, xdot_d, xddot_d)`` for CLIK's primary task (eq. 26).
+
+* :class:`Direct` is the paper: ``x_d`` is the capture point ``r_C`` itself (eq. 26 with
+  ``x_d = r_C``), with its velocity and acceleration from the observation.
+* :class:`Predictive` (beyond the paper) captures across the tumbling envelope without
+  touching the target. It predicts the torque-free tumble (eq. 20,
+  :mod:`~space_capture.controllers.tumble`) with the controller's own model of the target,
+  finds the earliest capture window (:mod:`space_capture.envs.window`), holds a pose that
+  is safe whatever the target's attitude until then, and approaches along the face
+  normal: first to a standoff point above the capture face, synchronised with the tumble,
+  then down the normal to the capture point, arriving with its position and velocity.
+  When the window closes it retreats the same way. It re-plans when the observed attitude
+  drifts from the prediction (disturbance, model error), and holds when no window exists.
+
+Every path is a :class:`Segment`, evaluated on the observed target state; phase changes
+blend from one segment to the next with a quintic (C2) time scaling, so the references
+handed to eq. 26 are smooth.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from space_capture.controllers.tumble import TumblePrediction, euler_acceleration, predict_tumble
+from space_capture.envs.observation import Observation
+from space_capture.envs.window import Window, WindowSpec, find_window, geometry
+from space_capture.errors import ControllerError
+from space_capture.rotations import cross3, quat_to_matrix
+
+TRAJECTORIES = ("direct", "predictive")
+
+#: Planner phases, as reported in ``info["phase"]`` and the rollout histories.
+PHASES = ("direct", "hold", "transfer", "dock", "track", "retreat", "withdraw")
+
+Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+class Trajectory(abc.ABC):
+    """Source of the primary task's reference; ``reset`` once per episode."""
+
+    name = "trajectory"
+    #: onset of the gimbal-lock barrier gamma_3 [rad] this trajectory asks of CLIK's
+    #: secondary task (:mod:`~space_capture.controllers.objectives`); None = off.
+    gimbal_onset: float | None = None
+
+    def reset(self, scenario, own) -> None:  # noqa: B027 - optional hook
+        """Prepare for an episode of ``scenario`` with the controller's :class:`OwnModel`."""
+
+    @abc.abstractmethod
+    def __call__(self, o: Observation) -> Reference:
+        """``(x_d [m], xdot_d [m/s], xddot_d [m/s^2])`` in N for this control step."""
+
+    @property
+    def info(self) -> dict:
+        """The planner's state for ``info`` and the rollout histories."""
+        return {"phase": "direct", "window": None}
+
+
+class Direct(Trajectory):
+    """The paper's reference: the capture point itself."""
+
+    name = "direct"
+
+    def __call__(self, o: Observation) -> Reference:
+        return o.capture_pos, o.capture_vel, o.capture_acc
+
+
+# -- segments ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TargetState:
+    """The observed target, with ``omega_dot`` from the controller's own inertia."""
+
+    centre: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    omega_dot: np.ndarray
+
+
+class Segment(abc.ABC):
+    @abc.abstractmethod
+    def at(self, t: float, s: TargetState) -> Reference:
+        """Position, velocity, acceleration at time ``t`` [s]."""
+
+
+@dataclass(frozen=True)
+class Fixed(Segment):
+    """A point at rest in N."""
+
+    point: np.ndarray
+
+    def at(self, t, s):
+        return self.point, np.zeros(3), np.zeros(3)
+
+
+@dataclass(frozen=True)
+class OnNormal(Segment):
+    """The point at ``height`` [m] above the capture point on the face normal, moving with
+    the target: ``x = r_T + C_NT p`` with ``p = (0, 0, rho_3 + height)``."""
+
+    rho3: float
+    height: float
+
+    def at(self, t, s):
+        p = np.array([0.0, 0.0, self.rho3 + self.height])
+        wxp = cross3(s.omega, p)
+        return (s.centre + s.R @ p, s.R @ wxp,
+                s.R @ (cross3(s.omega_dot, p) + cross3(s.omega, wxp)))
+
+
+def smoothstep(u: float) -> tuple[float, float, float]:
+    """Quintic ``10u^3 - 15u^4 + 6u^5`` and its first two derivatives in ``u``."""
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0, 0.0
+    return (u**3 * (10 - 15 * u + 6 * u * u), 30 * u * u * (1 - u) ** 2,
+            60 * u * (1 - u) * (1 - 2 * u))
+
+
+@dataclass(frozen=True)
+class Blend(Segment):
+    """From segment ``a`` to ``b`` over ``[t0, t0 + duration]``: ``(1 - s) a + s b``."""
+
+    a: Segment
+    b: Segment
+    t0: float
+    duration: float
+
+    def at(self, t, s):
+        if t >= self.t0 + self.duration:
+            return self.b.at(t, s)
+        if t <= self.t0:
+            return self.a.at(t, s)
+        (xa, va, aa), (xb, vb, ab) = self.a.at(t, s), self.b.at(t, s)
+        sg, ds, dds = smoothstep((t - self.t0) / self.duration)
+        ds, dds = ds / self.duration, dds / self.duration**2
+        dx, dv = xb - xa, vb - va
+        return (xa + sg * dx, va + sg * dv + ds * dx, aa + sg * (ab - aa) + 2 * ds * dv + dds * dx)
+
+    def settled(self, t: float) -> Segment:
+        """``b`` once the blend is over, else the blend itself."""
+        return self.b if t >= self.t0 + self.duration - 1e-9 else self
+
+
+def _blend(current: Segment, new: Segment, t0: float, duration: float) -> Segment:
+    if isinstance(current, Blend):
+        current = current.settled(t0)
+    return Blend(current, new, t0, duration) if duration > 0 else new
+
+
+# -- the predictive planner ----------------------------------------------------------------
+class Predictive(Trajectory):
+    """Capture-window prediction, safe hold and approach along the docking axis.
+
+    Args:
+        spec: window thresholds and phase durations (:class:`WindowSpec`).
+        standoff: height of the standoff point above the capture face [m].
+        hold_distance: distance of the hold point from the target centre, on the line from
+            the target to the servicer [m]. With the shipped model it keeps the arm clear of
+            the sphere the tumbling target sweeps.
+        hold_time: duration of the move from the initial pose to the hold point [s].
+        horizon: prediction horizon [s] (capped at the episode's end).
+        replan_tolerance: attitude drift from the prediction that triggers a re-plan [rad].
+        transfer_speed: mean speed of the transfer and the withdrawal [m/s]; they last at
+            least ``spec.transfer_time``.
+    """
+
+    name = "predictive"
+    gimbal_onset = 1.0
+
+    def __init__(self, spec: WindowSpec | None = None, standoff: float = 0.4,
+                 hold_distance: float = 1.15, hold_time: float = 2.0, horizon: float = 30.0,
+                 replan_tolerance: float = 0.02, transfer_speed: float = 0.5):
+        self.spec = spec or WindowSpec()
+        for key, v, low in (("standoff", standoff, 0.0), ("hold_distance", hold_distance, 0.0),
+                            ("hold_time", hold_time, 0.0), ("horizon", horizon, 0.0),
+                            ("replan_tolerance", replan_tolerance, 0.0),
+                            ("transfer_speed", transfer_speed, 0.0)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > low):
+                raise ControllerError(f"predictive trajectory: {key}={v!r} must be a finite number > {low}")
+        self.standoff, self.hold_distance, self.hold_time = float(standoff), float(hold_distance), float(hold_time)
+        self.horizon, self.replan_tolerance = float(horizon), float(replan_tolerance)
+        self.transfer_speed = float(transfer_speed)
+        self._scenario = None
+        self._own = None
+
+    def reset(self, scenario, own) -> None:
+        self._scenario, self._own = scenario, own
+        self.inertia = own.target_inertia(scenario)
+        self.rho3 = own.params.rho[3]
+        self.reach = own.params.reach
+        self.dt = scenario.control_dt if scenario is not None else 0.1
+        self.end = scenario.duration if scenario is not None else math.inf
+        self.t = 0.0
+        self.segment: Segment | None = None
+        self.phase = "hold"
+        self.window: Window | None = None
+        self.prediction: TumblePrediction | None = None
+        self.events: list[tuple[float, str]] = []
+        self.replans = 0
+        self._schedule_end = 0.0
+
+    # -- planning ------------------------------------------------------------------------
+    def _predict(self, o: Observation) -> None:
+        steps = max(2, int(math.ceil(min(self.horizon, self.end - self.t) / self.dt - 1e-9)))
+        self.prediction = predict_tumble(o.target_quat, o.target_omega, self.inertia, self.dt,
+                                         steps, t0=self.t)
+        r_c = o.target_position + self.rho3 * self.prediction.normals()
+        self._dist, self._facing = geometry(r_c, self.prediction.normals())
+
+    def _plan(self, o: Observation) -> None:
+        """Find the earliest window from now and schedule the approach."""
+        self._predict(o)
+        p = self.prediction
+        self.window = find_window(p.times, self._dist, self._facing, self.reach, self.spec,
+                                  t_from=self.t, transfer_time=self._transfer_times(o))
+        self.events = []
+        if self.window is None:
+            return
+        sp, ts = self.spec, self.window.start
+        t_dock = self.window.dock
+        self._transfer = t_dock - ts
+        t_track = t_dock + sp.dock_time
+        self.events = [(ts, "transfer"), (t_dock, "dock"), (t_track, "track")]
+        self._schedule_end = t_track + sp.track_time
+        self._schedule_retreat(self.window)
+
+    def _transfer_times(self, o: Observation) -> np.ndarray:
+        """The transfer's duration for each start on the prediction grid [s]: the way from the
+        reference at the start to the standoff point at ``transfer_speed`` on average, and at
+        least ``spec.transfer_time``."""
+        p = self.prediction
+        standoff = o.target_position + (self.rho3 + self.standoff) * p.normals()
+        ref = np.array([self.segment.at(t, None)[0] for t in p.times])
+        way = np.linalg.norm(standoff - ref, axis=1)
+        return np.maximum(self.spec.transfer_time, way / self.transfer_speed)
+
+    def _schedule_retreat(self, w: Window) -> None:
+        self.events = [e for e in self.events if e[1] not in ("retreat", "withdraw", "hold")]
+        if w.truncated and w.close >= self.end - 1e-9:
+            return  # the episode ends while the window is open
+        sp = self.spec
+        tr = max(w.close - sp.dock_time, self._schedule_end, self.t)
+        self.events += [(tr, "retreat"), (tr + sp.dock_time, "withdraw")]
+
+    def _drifted(self, o: Observation) -> bool:
+        if self.prediction is None:
+            return True
+        q = self.prediction.quat_at(self.t)
+        c = abs(float(np.dot(q, o.target_quat))) / float(np.linalg.norm(o.target_quat))
+        return 2.0 * math.acos(min(1.0, c)) > self.replan_tolerance
+
+    def _replan(self, o: Observation) -> None:
+        self.replans += 1
+        if self.phase == "hold":
+            self._plan(o)
+            return
+        if self.phase not in ("transfer", "dock", "track"):
+            self._predict(o)  # retreating: re-plan once back at the hold point
+            return
+        self._predict(o)
+        times = self.prediction.times
+        ok = (self._dist <= self.spec.reach_fraction * self.reach) & (self._facing <= self.spec.max_facing)
+        t_dock = self.window.dock
+        i_from = int(np.searchsorted(times, max(self.t, t_dock) - 1e-9))
+        i_need = int(np.searchsorted(times, min(self._schedule_end, times[-1]) - 1e-9))
+        if not ok[i_from:i_need + 1].all():
+            self.events = [(self.t, "retreat"), (self.t + self.spec.dock_time, "withdraw")]
+            return
+        hi = i_need
+        while hi < len(times) - 1 and ok[hi + 1]:
+            hi += 1
+        w = self.window
+        self.window = Window(w.start, w.open, float(times[hi]), hi == len(times) - 1)
+        self._schedule_retreat(self.window)
+
+    # -- events ---------------------------------------------------------------------------
+    def _apply(self, name: str, t0: float, target: TargetState) -> None:
+        sp = self.spec
+        cur = self.segment
+        if name == "transfer":
+            self.segment = _blend(cur, OnNormal(self.rho3, self.standoff), t0, self._transfer)
+        elif name == "dock":
+            self.segment = _blend(cur, OnNormal(self.rho3, 0.0), t0, sp.dock_time)
+        elif name == "retreat":
+            self.segment = _blend(cur, OnNormal(self.rho3, self.standoff), t0, sp.dock_time)
+        elif name == "withdraw":  # back to the hold point, as fast as a transfer
+            way = float(np.linalg.norm(cur.at(t0, target)[0] - self.hold))
+            duration = max(sp.transfer_time, way / self.transfer_speed)
+            self.segment = _blend(cur, Fixed(self.hold), t0, duration)
+            self.events.append((t0 + duration, "hold"))
+        self.phase = name
+
+    def __call__(self, o: Observation) -> Reference:
+        if self._own is None:
+            raise ControllerError("predictive trajectory: call the controller's reset(scenario) "
+                                  "before the first step")
+        t = self.t
+        if self.segment is None:  # first step: move from where the arm is to the hold point
+            rt = np.array(o.target_position, dtype=float)
+            self.hold = rt - rt / np.linalg.norm(rt) * self.hold_distance
+            self.segment = Blend(Fixed(np.array(o.ee_pos)), Fixed(self.hold), t, self.hold_time)
+            self._plan(o)
+        elif self._drifted(o):
+            self._replan(o)
+        target = TargetState(np.asarray(o.target_position), quat_to_matrix(o.target_quat),
+                             np.asarray(o.target_omega), euler_acceleration(o.target_omega, self.inertia))
+        while self.events and self.events[0][0] <= t + 1e-9:
+            t0, name = self.events.pop(0)
+            self._apply(name, t0, target)
+            if name == "hold":
+                self._plan(o)
+        if self.phase == "hold" and self.window is None and self.prediction is not None \
+                and t >= self.prediction.times[-1] - self.spec.approach_time - self.spec.track_time \
+                and self.prediction.times[-1] < self.end - 1e-9:
+            self._plan(o)  # the horizon slides on
+        ref = self.segment.at(t, target)
+        self.t = t + self.dt
+        return ref
+
+    @property
+    def info(self) -> dict:
+        w = self.window
+        return {"phase": self.phase,
+                "window": None if w is None else (w.open, w.close),
+                "approach_start": None if w is None else w.start,
+                "no_window": w is None, "replans": self.replans}
+
+
+def make_trajectory(spec) -> Trajectory:
+    """A trajectory from its name (``"direct"``, ``"predictive"``) or an instance."""
+    if isinstance(spec, Trajectory):
+        return spec
+    if spec == "direct":
+        return Direct()
+    if spec == "predictive":
+        return Predictive()
+    raise ControllerError(f"trajectory={spec!r}: unknown, choose one of {list(TRAJECTORIES)}")
