@@ -5,6 +5,7 @@ Prints:
     ratio to bare ``mj_step`` for the same simulated time (one control interval);
   * a whole 5 s FIS+CLIK episode of the training scenario (env + controller) as a ratio to
     the bare physics of that episode (``mj_step`` for the same number of physics steps);
+  * a predictive-trajectory episode against a direct one (the paper's reference);
   * the vectorised FIS against scikit-fuzzy's ``ControlSystemSimulation`` on the same inputs.
 
 Usage: python benchmarks/controller_speed.py [--repeat N]
@@ -20,7 +21,8 @@ import mujoco
 import numpy as np
 
 import space_capture  # noqa: F401
-from space_capture.controllers import CLIK, FISCLIK, default_lambda, systems_from_lambda, to_skfuzzy
+from space_capture.controllers import (CLIK, FISCLIK, default_lambda, make_controller, systems_from_lambda,
+                                      to_skfuzzy)
 from space_capture.rollout import rollout
 
 
@@ -64,6 +66,12 @@ def main() -> None:
         t = best_of(lambda: rollout(gym_env, ctrl), args.repeat)
         print(f"{ctrl.name:>9} episode (env + controller): {t * 1e3:6.1f} ms = "
               f"{t / t_bare:5.2f} x bare physics of the episode")
+    for name in ("clik", "fis-clik"):  # the capture planner against the paper's reference
+        direct, planned = (make_controller(name, trajectory=tr) for tr in ("direct", "predictive"))
+        t_d = best_of(lambda: rollout(gym_env, direct), args.repeat)
+        t_p = best_of(lambda: rollout(gym_env, planned), args.repeat)
+        print(f"{name:>9} episode, predictive / direct trajectory: {t_p * 1e3:6.1f} / {t_d * 1e3:6.1f} ms "
+              f"= {t_p / t_d:4.2f} x")
     t_env = best_of(lambda: rollout(gym_env, _ZeroCached()), args.repeat)
     print(f"     zero episode (env alone):        {t_env * 1e3:6.1f} ms = {t_env / t_bare:5.2f} x bare physics")
 

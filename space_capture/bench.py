@@ -31,6 +31,7 @@ class BenchConfig:
     success_tolerance: float = 0.02
     trajectory: str = "direct"  # the CLIK family's reference (--trajectory)
     until_capture: bool = False  # end each episode at capture (--until-capture)
+    timelines_only: bool = False  # per-run figures: the capture timeline alone (large suites)
 
 
 def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: BenchConfig,
@@ -67,15 +68,16 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
                           fps=env.unwrapped.metadata["render_fps"])
             if config.plots_dir is not None:
                 d = Path(config.plots_dir)
-                plots.plot_motion(r, d / f"motion_{tag}.png")
-                plots.plot_states(r, d / f"states_{tag}.png")
-                plots.plot_torques(r, d / f"torques_{tag}.png")
+                if not config.timelines_only:
+                    plots.plot_motion(r, d / f"motion_{tag}.png")
+                    plots.plot_states(r, d / f"states_{tag}.png")
+                    plots.plot_torques(r, d / f"torques_{tag}.png")
                 if r.phase and r.phase[0] != "direct":
                     plots.plot_capture_timeline(r, d / f"timeline_{tag}.png")
             per_scenario.append(r)
             bar.set_postfix_str(f"{scenario.name}/{name} J={r.J:.0f}")
             bar.update()
-        if config.plots_dir is not None:
+        if config.plots_dir is not None and not config.timelines_only:
             plots.plot_errors(per_scenario, Path(config.plots_dir) / f"error_{_safe(scenario.name)}.png")
         results.extend(per_scenario)
     bar.close()

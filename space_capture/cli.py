@@ -75,7 +75,7 @@ def cmd_bench(args) -> int:
     config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
                          plots_dir=args.plots, video_dir=args.video,
                          width=args.width, height=args.height, trajectory=args.trajectory,
-                         until_capture=args.until_capture)
+                         until_capture=args.until_capture, timelines_only=args.suite == "envelope")
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
                         progress=not args.no_progress, stream=sys.stderr)
     if args.suite == "envelope":

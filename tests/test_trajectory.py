@@ -1,0 +1,85 @@
+"""Desired trajectories (controllers/trajectory.py): the paper's direct reference, smooth
+blends, and a planner that never leads the arm through the target."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from space_capture.controllers import CLIK, make_controller
+from space_capture.controllers.kinematics import OwnModel
+from space_capture.controllers.trajectory import Blend, Direct, Fixed, OnNormal, Predictive, TargetState
+from space_capture.envs.observation import Observation
+from space_capture.envs.scenario import load_scenario
+from space_capture.errors import ControllerError
+from space_capture.rollout import rollout
+
+
+def test_direct_reference_is_the_capture_point_of_the_observation(env):
+    o = Observation.parse(env.reset()[0])
+    x, v, a = Direct()(o)
+    assert x is o.capture_pos and v is o.capture_vel and a is o.capture_acc
+
+
+def test_on_normal_at_zero_height_is_the_capture_point_and_blends_are_c2(env):
+    obs, _ = env.reset()
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(5))
+    o = Observation.parse(obs)
+    own = OwnModel()
+    from space_capture.controllers.tumble import euler_acceleration
+    from space_capture.rotations import quat_to_matrix
+
+    s = TargetState(o.target_position, quat_to_matrix(o.target_quat), o.target_omega,
+                    euler_acceleration(o.target_omega, own.target_inertia(env.scenario)))
+    x, v, a = OnNormal(own.params.rho[3], 0.0).at(0.0, s)
+    np.testing.assert_allclose(x, o.capture_pos, atol=1e-12)
+    np.testing.assert_allclose(v, o.capture_vel, atol=1e-12)
+    np.testing.assert_allclose(a, o.capture_acc, atol=1e-9)
+    # a blend between two moving points: its rates are the derivatives of its position
+    # (the target frame held, so only the time scaling moves)
+    b = Blend(Fixed(np.array([1.0, 0.0, 0.0])), Fixed(np.array([1.5, 0.5, -0.2])), 1.0, 2.0)
+    h = 1e-5
+    for t in (1.1, 1.7, 2.5, 2.95):
+        (x0, v0, a0), (xp, vp, _), (xm, vm, _) = b.at(t, s), b.at(t + h, s), b.at(t - h, s)
+        np.testing.assert_allclose(v0, (xp - xm) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(a0, (vp - vm) / (2 * h), atol=1e-5)
+    for t in (1.0, 3.0):  # rest at both ends
+        assert np.abs(b.at(t, s)[1]).max() < 1e-12 and np.abs(b.at(t, s)[2]).max() < 1e-12
+
+
+def test_unknown_trajectory_and_bad_options_are_rejected():
+    with pytest.raises(ControllerError, match="trajectory='curvy'"):
+        make_controller("clik", trajectory="curvy")
+    with pytest.raises(ControllerError, match="standoff"):
+        Predictive(standoff=-1.0)
+    ctrl = CLIK(trajectory="predictive")
+    with pytest.raises(ControllerError, match="reset"):
+        ctrl(gym.make("SpaceCapture-v0").reset()[0])
+
+
+@pytest.mark.parametrize("name", ["training", "testing"])
+def test_predictive_captures_the_paper_scenarios_without_collision(name):
+    r = rollout(gym.make("SpaceCapture-v0", scenario=name), make_controller("clik", trajectory="predictive"))
+    assert r.captured and not r.failed
+    assert r.trajectory == "predictive" and {"hold", "transfer", "dock", "track"} <= set(r.phase)
+    assert r.min_clearance_m > 0.0
+
+
+def test_planner_never_leads_the_arm_into_tumbles_that_tempt_a_direct_approach():
+    """Tumbles whose capture point sweeps past the arm with the face turned away: the direct
+    reference drives the arm into the target in each; the planner holds where no window
+    exists (and says so), captures where one does, and never touches the target."""
+    from space_capture.envs.envelope import envelope_suite, oracle
+
+    tumbles = envelope_suite(5, 42, duration=10.0)  # seed 42: direct collides in all five
+    for s in tumbles:
+        direct = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller("clik"),
+                         catch_errors=True)
+        planned = rollout(gym.make("SpaceCapture-v0", scenario=s),
+                          make_controller("clik", trajectory="predictive"), catch_errors=True)
+        assert direct.collided, s.name
+        assert not planned.failed and planned.min_clearance_m > 0.0, s.name
+        if oracle(s).label == "none":
+            assert set(planned.phase) == {"hold"} and all(w is None for w in planned.window)
+        if oracle(s).label == "clear":
+            assert planned.captured, s.name

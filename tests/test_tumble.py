@@ -1,0 +1,40 @@
+"""The tumble predictor (controllers/tumble.py) against the env's own target motion."""
+
+import gymnasium as gym
+import numpy as np
+
+from space_capture.controllers.tumble import euler_acceleration, predict_tumble
+from space_capture.envs.envelope import envelope_suite
+from space_capture.envs.observation import SLICES
+
+
+def test_prediction_matches_the_env_target_over_a_whole_episode():
+    s = envelope_suite(1, 11, duration=20.0)[0]
+    env = gym.make("SpaceCapture-v0", scenario=s).unwrapped
+    obs, _ = env.reset()
+    pred = predict_tumble(obs[SLICES["target_quat"]], obs[SLICES["target_omega"]], s.target_inertia,
+                          s.control_dt, s.n_steps)
+    worst = 0.0
+    for k in range(1, s.n_steps + 1):
+        obs, *_ = env.step(np.zeros(5))
+        q = obs[SLICES["target_quat"]]
+        worst = max(worst, 2 * np.arccos(min(1.0, abs(q @ pred.quat[k]))))
+        np.testing.assert_allclose(pred.omega[k], obs[SLICES["target_omega"]], atol=1e-6)
+    assert worst < 1e-5  # rad, over 20 s of an anisotropic tumble
+
+
+def test_prediction_conserves_energy_and_angular_momentum():
+    I = np.array([14.0, 18.0, 22.0])
+    p = predict_tumble([1, 0, 0, 0], [0.1, -0.3, 0.25], I, 0.1, 300)
+    energy = np.einsum("ki,i,ki->k", p.omega, I, p.omega)
+    assert np.ptp(energy) < 1e-8 * energy[0]
+    h_body = p.omega * I
+    # the inertial angular momentum C_NT (I omega) stays fixed
+    from space_capture.rotations import quat_to_matrix
+    h = np.array([quat_to_matrix(q) @ hb for q, hb in zip(p.quat, h_body, strict=True)])
+    assert np.abs(h - h[0]).max() < 1e-6
+
+
+def test_euler_acceleration_is_eq_20():
+    I, w = np.array([14.0, 18.0, 22.0]), np.array([0.1, -0.3, 0.25])
+    np.testing.assert_allclose(euler_acceleration(w, I), np.cross(I * w, w) / I, atol=1e-15)

@@ -1,0 +1,108 @@
+"""Capture windows (envs/window.py) and the envelope oracle (envs/envelope.py)."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from space_capture.envs.envelope import CLEAR_SPEC, envelope_suite, oracle, window_track
+from space_capture.envs.model import Indices, PhysicalParameters, load_model
+from space_capture.envs.window import WindowSpec, find_window, geometry
+from space_capture.errors import ScenarioError, SpaceCaptureError
+from space_capture.rotations import euler321_to_quat
+
+
+def test_geometry_of_a_face_looking_at_the_servicer():
+    dist, facing = geometry(np.array([[2.0, 0.0, 0.0]]), np.array([[-1.0, 0.0, 0.0]]))
+    assert dist[0] == pytest.approx(2.0) and facing[0] == pytest.approx(0.0)
+    _, edge_on = geometry(np.array([[2.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    assert edge_on[0] == pytest.approx(math.pi / 2)
+
+
+def test_window_needs_the_whole_approach_and_tracking_time():
+    spec = WindowSpec(transfer_time=1.0, dock_time=0.5, track_time=1.0)
+    t = np.round(np.arange(0, 10.01, 0.1), 10)
+    facing = np.where((t >= 4.0) & (t <= 6.0), 0.1, 2.0)
+    w = find_window(t, np.full_like(t, 2.0), facing, 2.5, spec)
+    assert w is None  # 2 s of window, 2.5 s of transfer, docking and tracking
+    facing = np.where((t >= 3.0) & (t <= 6.5), 0.1, 2.0)
+    w = find_window(t, np.full_like(t, 2.0), facing, 2.5, spec)
+    assert (w.start, w.dock, w.open, w.close) == pytest.approx((3.0, 4.0, 3.0, 6.5))
+    assert find_window(t, np.full_like(t, 2.4), facing, 2.5, spec) is None  # out of reach
+
+
+def _brute_force_start(t, dist, facing, reach, spec):
+    """Earliest feasible start by explicit loops over every candidate."""
+    dt = t[1] - t[0]
+    n1 = math.ceil(spec.transfer_time / dt - 1e-9)
+    n2 = math.ceil((spec.dock_time + spec.track_time) / dt - 1e-9)
+    for i in range(len(t) - n1 - n2):
+        if all(facing[j] <= spec.transfer_facing for j in range(i, i + n1 + 1)) and all(
+                facing[j] <= spec.max_facing and dist[j] <= spec.reach_fraction * reach
+                for j in range(i + n1, i + n1 + n2 + 1)):
+            return t[i]
+    return None
+
+
+def _mujoco_track(scenario):
+    """The env model's own target motion (MuJoCo RK4 at 1 ms), sampled every control step."""
+    m = load_model(scene=False)
+    m.opt.timestep = 0.001
+    idx, p = Indices.from_model(m), PhysicalParameters.from_model(m)
+    m.body_inertia[idx.target_body] = scenario.target_inertia
+    d = mujoco.MjData(m)
+    mujoco.mj_setConst(m, d)
+    d.qpos[idx.target_qpos:idx.target_qpos + 4] = euler321_to_quat(scenario.target_euler0)
+    d.qvel[idx.target_dof:idx.target_dof + 3] = scenario.target_omega0
+    times = np.round(np.arange(scenario.n_steps + 1) * scenario.control_dt, 10)
+    r_c, normals = [], []
+    for k in range(len(times)):
+        if k:
+            mujoco.mj_step(m, d, int(round(scenario.control_dt / m.opt.timestep)))
+        mujoco.mj_kinematics(m, d)
+        normals.append(d.xmat[idx.target_body].reshape(3, 3)[:, 2].copy())
+        r_c.append(d.site_xpos[idx.capture_site].copy())
+    dist, facing = geometry(np.array(r_c), np.array(normals))
+    return times, dist, facing, p.reach
+
+
+def test_oracle_agrees_with_a_brute_force_check_on_mujoco_motion():
+    labels = set()
+    for s in envelope_suite(12, 7, duration=12.0):
+        t, dist, facing, reach = _mujoco_track(s)
+        clear = _brute_force_start(t, dist, facing, reach, CLEAR_SPEC)
+        nominal = _brute_force_start(t, dist, facing, reach, WindowSpec())
+        expect = "clear" if clear is not None else "marginal" if nominal is not None else "none"
+        got = oracle(s)
+        labels.add(got.label)
+        assert got.label == expect, s.name
+        if got.window is not None:
+            assert got.window.start == pytest.approx(clear if clear is not None else nominal, abs=0.11)
+    assert labels == {"clear", "none"} or len(labels) >= 2  # the sample holds both kinds
+
+
+def test_window_track_is_independent_of_mujoco_but_agrees_with_it():
+    s = envelope_suite(1, 3, duration=10.0)[0]
+    t, dist, facing = window_track(s)
+    t2, dist2, facing2, _ = _mujoco_track(s)
+    np.testing.assert_allclose(dist, dist2, atol=1e-6)
+    np.testing.assert_allclose(facing, facing2, atol=1e-5)
+
+
+def test_envelope_suite_is_deterministic_and_spans_the_envelope():
+    a, b = envelope_suite(30, 5), envelope_suite(30, 5)
+    assert [s.to_toml() for s in a] == [s.to_toml() for s in b]
+    assert envelope_suite(1, 6)[0] != a[0]
+    rates = [np.linalg.norm(s.target_omega0) for s in a]
+    assert min(rates) >= 0.05 and max(rates) <= 0.4 and all(s.duration == 30.0 for s in a)
+    assert all(len(set(s.target_inertia)) == 3 and s.disturbance.active for s in a)
+
+
+def test_bad_arguments_are_rejected_with_their_name():
+    with pytest.raises(ScenarioError, match="min_rate"):
+        envelope_suite(2, 0, min_rate=0.5, max_rate=0.4)
+    with pytest.raises(ScenarioError, match="n="):
+        envelope_suite(0, 0)
+    with pytest.raises(SpaceCaptureError, match="max_facing"):
+        WindowSpec(max_facing=-1.0)
