@@ -89,7 +89,7 @@ class CLIK(Controller):
         self.fd_step = float(fd_step)
         self.own = OwnModel(model_error, model_error_seed, mass_scale)
         self.trajectory = make_trajectory(trajectory)
-        self.objectives = Objectives(self.own, gimbal_onset=self.trajectory.gimbal_onset)
+        self.objectives = Objectives(self.own, barrier_onset=self.trajectory.barrier_onset)
         self.diagnostics: dict = {}
 
     def reset(self, scenario=None) -> None:
@@ -144,9 +144,15 @@ class CLIK(Controller):
         pinv, pinv_dot = self.pseudo_inverse(J, Jdot)
         qdd_p = pinv @ (xddot_d + self.kd * edot + self.kp * e - Jdot @ qdot)
         h = self.fd_step
-        lam = -obj.gradient(q, p, prox.op, w)
-        lam_dot = -(obj.gradient(q + h * qdot, p, prox.op + h * prox.op_vel, w)
-                    - obj.gradient(q - h * qdot, p, prox.op - h * prox.op_vel, w)) / (2 * h)
+        align = self.trajectory.alignment(o)
+        if align is None:
+            fwd = back = cur = None
+        else:  # the face normal moves with the target: n(t +- h) = n +- h ndot
+            (n, ndot, k) = align
+            cur, fwd, back = (n, k), (n + h * ndot, k), (n - h * ndot, k)
+        lam = -obj.gradient(q, p, prox.op, w, cur)
+        lam_dot = -(obj.gradient(q + h * qdot, p, prox.op + h * prox.op_vel, w, fwd)
+                    - obj.gradient(q - h * qdot, p, prox.op - h * prox.op_vel, w, back)) / (2 * h)
         N = np.eye(5) - pinv @ J
         err_n = N @ (lam - qdot)
         qdd_s = N @ (lam_dot + self.kn * err_n) - (pinv @ Jdot @ pinv + pinv_dot) @ J @ (lam - qdot)

@@ -103,6 +103,12 @@ class OwnModel:
         mujoco.mj_jacDot(self.model, self.data, self._jdot, None, point, self.link2)
         return self._jdot[:, self.idx.dof].copy()
 
+    def link2_axis(self) -> tuple[np.ndarray, np.ndarray]:
+        """Link 2's axis (from joint 2 to the end-effector) in N and its rotational Jacobian
+        (3, 5) at the positions last written."""
+        mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, self.link2)
+        return self.data.xmat[self.link2][0::3].copy(), self._jacr[:, self.idx.dof].copy()
+
     def link2_points(self, local_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (n, 3) and Jacobians (n, 3, 5) of points ``[x, 0, 0]`` of link 2.
 

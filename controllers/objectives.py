@@ -11,13 +11,16 @@ end-effector itself must reach the target, so it is not a CP. OPs are the target
 5 face centres without the capture face, its 12 edge centres and 8 vertices (Fig. 5b),
 25 in all. The two nearest OPs of each CP are chosen again at each control step.
 
-Beyond the paper, gamma_3 keeps the servicer's pitch away from the 3-2-1 gimbal lock at
-``|theta| = pi/2``, where the mass matrix H_s of eq. 17 is singular and the simulation
-diverges: ``gamma_3 = k_g u^2 / (pi/2 - |theta|)`` with ``u = |theta| - theta_g`` beyond the
-onset ``theta_g`` and 0 before it (C1 at the onset). It is off (``gimbal_onset=None``)
-for the paper's direct trajectory, so those runs are exactly the paper's, and on from
-1 rad for the predictive one (:attr:`Trajectory.gimbal_onset`), whose long holds and
-approaches otherwise drift the servicer into the lock.
+Beyond the paper, gamma_3 is a barrier at the edges of the coordinate ranges, for the
+coordinates where leaving the range is a failure: the servicer's pitch, whose 3-2-1 gimbal
+lock at ``|theta| = pi/2`` makes the mass matrix H_s of eq. 17 singular (the simulation
+diverges), and the arm joints (eq. 35). With ``c_i`` the centre and ``h_i`` the half-width
+of coordinate i's range, ``a_i = |q_i - c_i|``, onset ``o_i h_i``:
+``gamma_3 = k_b sum_i u_i^2 / (h_i - a_i)``, ``u_i = a_i - o_i h_i`` beyond the onset and
+0 before it (C1 there). It is off (``barrier_onset=None``) for the paper's direct
+trajectory, so those runs are exactly the paper's, and on for the predictive one
+(:attr:`~space_capture.controllers.trajectory.Trajectory.barrier_onset`), whose long holds
+and approaches otherwise drift into the lock or a joint limit.
 """
 
 from __future__ import annotations
@@ -65,10 +68,13 @@ class Proximity:
 class Objectives:
     """gamma_1, gamma_2 and their gradients on a controller's :class:`OwnModel`."""
 
-    def __init__(self, own: OwnModel, gimbal_onset: float | None = None, gimbal_weight: float = 0.25):
+    def __init__(self, own: OwnModel, barrier_onset=None, barrier_weight: float = 0.25):
         self.own = own
-        self.gimbal_weight = float(gimbal_weight)  # k_g [rad^2/s]
-        self.gimbal_onset = math.inf if gimbal_onset is None else float(gimbal_onset)  # theta_g [rad]
+        self.barrier_weight = float(barrier_weight)  # k_b [rad^2/s]
+        half = (own.params.q_range[:, 1] - own.params.q_range[:, 0]) / 2
+        onset = [math.inf if o is None else float(o) for o in (barrier_onset or (None,) * 5)]
+        self.barrier_half = half
+        self.barrier_start = np.asarray(onset) * half  # [rad], inf = no barrier
         p = own.params
         self.q_range = p.q_range
         self.q_mid = p.q_range.mean(axis=1)
@@ -86,23 +92,28 @@ class Objectives:
         return 2.0 * p * (np.asarray(q) - self.q_mid) / (self.q_span**2) / 5.0
 
     # -- gamma_3 (beyond the paper) ------------------------------------------------------------
+    def _barrier(self, q):
+        a = np.abs(np.asarray(q, dtype=float) - self.q_mid)
+        on = a > self.barrier_start
+        if not on.any():
+            return None
+        u = np.where(on, a - self.barrier_start, 0.0)
+        b = np.maximum(self.barrier_half - a, 1e-6)
+        return a, u, b
+
     def gamma3(self, q) -> float:
-        """The gimbal-lock barrier on the servicer's pitch ``q[1]`` (module docstring)."""
-        a = abs(float(q[1]))
-        if a <= self.gimbal_onset:
-            return 0.0
-        u, b = a - self.gimbal_onset, max(np.pi / 2 - a, 1e-6)
-        return self.gimbal_weight * u * u / b
+        """The range barrier (module docstring)."""
+        parts = self._barrier(q)
+        return 0.0 if parts is None else float(self.barrier_weight * np.sum(parts[1] ** 2 / parts[2]))
 
     def grad_gamma3(self, q) -> np.ndarray | None:
-        """``d gamma_3 / dq``, or ``None`` below the onset (so that nothing is added)."""
-        a = abs(float(q[1]))
-        if a <= self.gimbal_onset:
+        """``d gamma_3 / dq``, or ``None`` where no coordinate is past its onset (so that
+        nothing is added)."""
+        parts = self._barrier(q)
+        if parts is None:
             return None
-        u, b = a - self.gimbal_onset, max(np.pi / 2 - a, 1e-6)
-        g = np.zeros(5)
-        g[1] = np.sign(q[1]) * self.gimbal_weight * (2 * u * b + u * u) / (b * b)
-        return g
+        _, u, b = parts
+        return np.sign(np.asarray(q) - self.q_mid) * self.barrier_weight * (2 * u * b + u * u) / (b * b)
 
     # -- gamma_2 ----------------------------------------------------------------------------
     def target_ops(self, target_pos, R, omega_body) -> tuple[np.ndarray, np.ndarray]:
@@ -143,8 +154,24 @@ class Objectives:
         force = np.einsum("jk,jkx->jx", -2.0 * w / d2**2, delta)  # (3, 3)
         return np.einsum("jx,jxq->q", force, jac)
 
-    def gradient(self, q, p, op_positions, w) -> np.ndarray:
-        """``d gamma / dq`` (eq. 30's ``-lambda``) with the weights held fixed."""
+    # -- gamma_4 (beyond the paper) ------------------------------------------------------------
+    def grad_gamma4(self, normal, weight: float) -> np.ndarray:
+        """``d gamma_4 / dq`` of the docking-axis alignment ``gamma_4 = k_a (1 + a . n)``: 0 when
+        link 2's axis ``a`` points into the capture face along its normal ``n``, so that the
+        arm comes down the docking axis rather than across the face. With
+        ``da/dq_i = omega_i x a``: ``d gamma_4/dq = k_a J_rot^T (a x n)``. Uses the positions
+        last written to the own model."""
+        axis, jr = self.own.link2_axis()
+        n = np.asarray(normal, dtype=float)
+        c = np.array([axis[1] * n[2] - axis[2] * n[1], axis[2] * n[0] - axis[0] * n[2],
+                      axis[0] * n[1] - axis[1] * n[0]])
+        return weight * (jr.T @ c)
+
+    def gradient(self, q, p, op_positions, w, align=None) -> np.ndarray:
+        """``d gamma / dq`` (eq. 30's ``-lambda``) with the weights held fixed; ``align``
+        ``(normal, weight)`` adds gamma_4."""
         g = self.grad_gamma1(q, p) + self.grad_gamma2_at(q, op_positions, w)
         g3 = self.grad_gamma3(q)
+        if align is not None:
+            g = g + self.grad_gamma4(*align)
         return g if g3 is None else g + g3

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import abc
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -43,9 +43,10 @@ class Trajectory(abc.ABC):
     """Source of the primary task's reference; ``reset`` once per episode."""
 
     name = "trajectory"
-    #: onset of the gimbal-lock barrier gamma_3 [rad] this trajectory asks of CLIK's
-    #: secondary task (:mod:`~space_capture.controllers.objectives`); None = off.
-    gimbal_onset: float | None = None
+    #: onsets of the range barrier gamma_3, as fractions of each coordinate's half range,
+    #: that this trajectory asks of CLIK's secondary task
+    #: (:mod:`~space_capture.controllers.objectives`); None = off.
+    barrier_onset: tuple | None = None
 
     def reset(self, scenario, own) -> None:  # noqa: B027 - optional hook
         """Prepare for an episode of ``scenario`` with the controller's :class:`OwnModel`."""
@@ -58,6 +59,12 @@ class Trajectory(abc.ABC):
     def info(self) -> dict:
         """The planner's state for ``info`` and the rollout histories."""
         return {"phase": "direct", "window": None}
+
+    def alignment(self, o: Observation):
+        """``(n, ndot, k_a)`` when CLIK's secondary task should align link 2 with the capture
+        face's normal ``n`` (gamma_4 of :mod:`~space_capture.controllers.objectives`), else
+        ``None`` (the paper)."""
+        return None
 
 
 class Direct(Trajectory):
@@ -78,6 +85,17 @@ class TargetState:
     R: np.ndarray
     omega: np.ndarray
     omega_dot: np.ndarray
+
+    def advanced(self, h: float) -> "TargetState":
+        """The state ``h`` [s] later, to third order: ``C_NT exp([omega h + omega_dot h^2/2]x)``."""
+        phi = self.omega * h + 0.5 * self.omega_dot * h * h
+        angle = float(np.linalg.norm(phi))
+        K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+        if angle < 1e-12:
+            E = np.eye(3) + K
+        else:
+            E = np.eye(3) + np.sin(angle) / angle * K + (1 - np.cos(angle)) / angle**2 * (K @ K)
+        return TargetState(self.centre, self.R @ E, self.omega + self.omega_dot * h, self.omega_dot)
 
 
 class Segment(abc.ABC):
@@ -146,10 +164,42 @@ class Blend(Segment):
         return self.b if t >= self.t0 + self.duration - 1e-9 else self
 
 
-def _blend(current: Segment, new: Segment, t0: float, duration: float) -> Segment:
+@dataclass(frozen=True)
+class ArcBlend(Blend):
+    """A blend around the target: the offset from the target centre turns from ``a``'s to
+    ``b``'s direction (slerp) while its length changes linearly, so the path keeps at least
+    the smaller of the two distances from the centre; a straight blend between two points
+    beside the target can cut into the sphere the tumbling target sweeps. Rates by central
+    differences in time on the target state advanced by :meth:`TargetState.advanced`."""
+
+    step: float = 1e-3  # [s]
+
+    def _position(self, t: float, s: TargetState) -> np.ndarray:
+        xa, xb = self.a.at(t, s)[0], self.b.at(t, s)[0]
+        ua, ub = xa - s.centre, xb - s.centre
+        ra, rb = float(np.linalg.norm(ua)), float(np.linalg.norm(ub))
+        da, db = ua / ra, ub / rb
+        sg = smoothstep((t - self.t0) / self.duration)[0]
+        omega = math.acos(max(-1.0, min(1.0, float(da @ db))))
+        if omega < 1e-9:
+            d = da
+        else:
+            d = (math.sin((1 - sg) * omega) * da + math.sin(sg * omega) * db) / math.sin(omega)
+        return s.centre + ((1 - sg) * ra + sg * rb) * d
+
+    def at(self, t, s):
+        if t >= self.t0 + self.duration or t <= self.t0:
+            return super().at(t, s)
+        h = self.step
+        x0 = self._position(t, s)
+        xp, xm = self._position(t + h, s.advanced(h)), self._position(t - h, s.advanced(-h))
+        return x0, (xp - xm) / (2 * h), (xp - 2 * x0 + xm) / (h * h)
+
+
+def _blend(current: Segment, new: Segment, t0: float, duration: float, kind=Blend) -> Segment:
     if isinstance(current, Blend):
         current = current.settled(t0)
-    return Blend(current, new, t0, duration) if duration > 0 else new
+    return kind(current, new, t0, duration) if duration > 0 else new
 
 
 # -- the predictive planner ----------------------------------------------------------------
@@ -170,7 +220,11 @@ class Predictive(Trajectory):
     """
 
     name = "predictive"
-    gimbal_onset = 1.0
+    #: pitch from 1 rad (of pi/2), arm joint 1 from 80 % and joint 2 from 90 % of the range
+    barrier_onset = (None, 2 / math.pi, None, 0.8, 0.9)
+    #: phases in which link 2 is aligned with the docking axis (gamma_4), and its weight [rad/s]
+    align_phases = ("dock", "track", "retreat")
+    align_weight = 2.0
 
     def __init__(self, spec: WindowSpec | None = None, standoff: float = 0.4,
                  hold_distance: float = 1.15, hold_time: float = 2.0, horizon: float = 30.0,
@@ -275,7 +329,7 @@ class Predictive(Trajectory):
         while hi < len(times) - 1 and ok[hi + 1]:
             hi += 1
         w = self.window
-        self.window = Window(w.start, w.open, float(times[hi]), hi == len(times) - 1)
+        self.window = replace(w, close=float(times[hi]), truncated=hi == len(times) - 1)
         self._schedule_retreat(self.window)
 
     # -- events ---------------------------------------------------------------------------
@@ -283,7 +337,7 @@ class Predictive(Trajectory):
         sp = self.spec
         cur = self.segment
         if name == "transfer":
-            self.segment = _blend(cur, OnNormal(self.rho3, self.standoff), t0, self._transfer)
+            self.segment = _blend(cur, OnNormal(self.rho3, self.standoff), t0, self._transfer, ArcBlend)
         elif name == "dock":
             self.segment = _blend(cur, OnNormal(self.rho3, 0.0), t0, sp.dock_time)
         elif name == "retreat":
@@ -291,7 +345,7 @@ class Predictive(Trajectory):
         elif name == "withdraw":  # back to the hold point, as fast as a transfer
             way = float(np.linalg.norm(cur.at(t0, target)[0] - self.hold))
             duration = max(sp.transfer_time, way / self.transfer_speed)
-            self.segment = _blend(cur, Fixed(self.hold), t0, duration)
+            self.segment = _blend(cur, Fixed(self.hold), t0, duration, ArcBlend)
             self.events.append((t0 + duration, "hold"))
         self.phase = name
 
@@ -321,6 +375,20 @@ class Predictive(Trajectory):
         ref = self.segment.at(t, target)
         self.t = t + self.dt
         return ref
+
+    def alignment(self, o: Observation):
+        """Link 2 along the docking axis while docking, tracking and retreating, with a weight
+        that grows over the transfer as the arm nears the standoff point."""
+        if self.phase in self.align_phases:
+            weight = self.align_weight
+        elif self.phase == "transfer" and self.window is not None:
+            start = self.window.dock - self._transfer
+            weight = self.align_weight * smoothstep((self.t - self.dt - start) / self._transfer)[0]
+        else:
+            return None
+        R = quat_to_matrix(o.target_quat)
+        n = R[:, 2]
+        return n, cross3(R @ np.asarray(o.target_omega), n), weight
 
     @property
     def info(self) -> dict:

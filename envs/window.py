@@ -41,8 +41,8 @@ class WindowSpec:
     transfer_facing: float = math.radians(90.0)  # [rad], during the transfer
     reach_fraction: float = 0.92  # of the arm's reach
     transfer_time: float = 1.0  # [s], hold pose to the standoff point (the shortest)
-    dock_time: float = 0.8  # [s], standoff point to the capture point along the normal
-    track_time: float = 1.3  # [s], tracking: the capture second and a settling margin
+    dock_time: float = 1.0  # [s], standoff point to the capture point along the normal
+    track_time: float = 1.2  # [s], tracking: the capture second and a settling margin
 
     def __post_init__(self):
         for key in ("max_facing", "transfer_facing"):
