@@ -17,7 +17,7 @@ lock at ``|theta| = pi/2`` makes the mass matrix H_s of eq. 17 singular (the sim
 diverges), and the arm joints (eq. 35). With ``c_i`` the centre and ``h_i`` the half-width
 of coordinate i's range, ``a_i = |q_i - c_i|``, onset ``o_i h_i``:
 ``gamma_3 = k_b sum_i u_i^2 / (h_i - a_i)``, ``u_i = a_i - o_i h_i`` beyond the onset and
-0 before it (C1 there). It is off (``barrier_onset=None``) for the paper's direct
+0 before it (C1 there); its gradient saturates smoothly at 5 rad/s. It is off (``barrier_onset=None``) for the paper's direct
 trajectory, so those runs are exactly the paper's, and on for the predictive one
 (:attr:`~space_capture.controllers.trajectory.Trajectory.barrier_onset`), whose long holds
 and approaches otherwise drift into the lock or a joint limit.
@@ -71,6 +71,7 @@ class Objectives:
     def __init__(self, own: OwnModel, barrier_onset=None, barrier_weight: float = 0.25):
         self.own = own
         self.barrier_weight = float(barrier_weight)  # k_b [rad^2/s]
+        self.barrier_max = 5.0  # [rad/s], the barrier gradient's saturation
         half = (own.params.q_range[:, 1] - own.params.q_range[:, 0]) / 2
         onset = [math.inf if o is None else float(o) for o in (barrier_onset or (None,) * 5)]
         self.barrier_half = half
@@ -113,7 +114,10 @@ class Objectives:
         if parts is None:
             return None
         _, u, b = parts
-        return np.sign(np.asarray(q) - self.q_mid) * self.barrier_weight * (2 * u * b + u * u) / (b * b)
+        raw = self.barrier_weight * (2 * u * b + u * u) / (b * b)
+        # saturated smoothly at barrier_max: as a null-space velocity (eq. 28) an unbounded
+        # barrier gradient next to the limit would demand unbounded accelerations
+        return np.sign(np.asarray(q) - self.q_mid) * self.barrier_max * np.tanh(raw / self.barrier_max)
 
     # -- gamma_2 ----------------------------------------------------------------------------
     def target_ops(self, target_pos, R, omega_body) -> tuple[np.ndarray, np.ndarray]:

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from space_capture.controllers.tumble import TumblePrediction, euler_acceleration, predict_tumble
+from space_capture.envs.capture import CaptureCriterion
 from space_capture.envs.observation import Observation
 from space_capture.envs.window import Window, WindowSpec, find_window, geometry
 from space_capture.errors import ControllerError
@@ -34,7 +35,7 @@ from space_capture.rotations import cross3, quat_to_matrix
 TRAJECTORIES = ("direct", "predictive")
 
 #: Planner phases, as reported in ``info["phase"]`` and the rollout histories.
-PHASES = ("direct", "hold", "transfer", "dock", "track", "retreat", "withdraw")
+PHASES = ("direct", "hold", "transfer", "align", "dock", "track", "retreat", "withdraw")
 
 Reference = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -149,7 +150,7 @@ class Blend(Segment):
     duration: float
 
     def at(self, t, s):
-        if t >= self.t0 + self.duration:
+        if t >= self.t0 + self.duration - 1e-9:
             return self.b.at(t, s)
         if t <= self.t0:
             return self.a.at(t, s)
@@ -188,7 +189,7 @@ class ArcBlend(Blend):
         return s.centre + ((1 - sg) * ra + sg * rb) * d
 
     def at(self, t, s):
-        if t >= self.t0 + self.duration or t <= self.t0:
+        if t >= self.t0 + self.duration - 1e-9 or t <= self.t0:
             return super().at(t, s)
         h = self.step
         x0 = self._position(t, s)
@@ -225,6 +226,8 @@ class Predictive(Trajectory):
     #: phases in which link 2 is aligned with the docking axis (gamma_4), and its weight [rad/s]
     align_phases = ("dock", "track", "retreat")
     align_weight = 2.0
+    #: the docking waits at the standoff point until link 2 is this close to the normal [rad]
+    align_gate = math.radians(60.0)
 
     def __init__(self, spec: WindowSpec | None = None, standoff: float = 0.4,
                  hold_distance: float = 1.15, hold_time: float = 2.0, horizon: float = 30.0,
@@ -313,7 +316,7 @@ class Predictive(Trajectory):
         if self.phase == "hold":
             self._plan(o)
             return
-        if self.phase not in ("transfer", "dock", "track"):
+        if self.phase not in ("transfer", "align", "dock", "track"):
             self._predict(o)  # retreating: re-plan once back at the hold point
             return
         self._predict(o)
@@ -333,9 +336,32 @@ class Predictive(Trajectory):
         self._schedule_retreat(self.window)
 
     # -- events ---------------------------------------------------------------------------
-    def _apply(self, name: str, t0: float, target: TargetState) -> None:
+    def _aligned(self, o: Observation) -> bool:
+        """Whether link 2 points down the docking axis within ``align_gate``."""
+        self._own.set_positions(o.q)
+        axis, _ = self._own.link2_axis()
+        n = quat_to_matrix(o.target_quat)[:, 2]
+        return math.acos(max(-1.0, min(1.0, -float(axis @ n)))) <= self.align_gate
+
+    def _hold_at_standoff(self, t0: float) -> None:
+        """Postpone the docking by one step while link 2 aligns, if the capture still fits in
+        the window; else give the window up and withdraw."""
+        sp = self.spec
+        if t0 + self.dt + sp.dock_time + CaptureCriterion().hold_time > self.window.close + 1e-9:
+            self.events = [(t0, "withdraw")]
+            return
+        shifted = [(te + self.dt, n) for te, n in self.events if n == "track"]
+        self.events = sorted([(t0 + self.dt, "dock"), *shifted])
+        self._schedule_end += self.dt
+        self._schedule_retreat(self.window)
+        self.phase = "align"
+
+    def _apply(self, name: str, t0: float, target: TargetState, o: Observation) -> None:
         sp = self.spec
         cur = self.segment
+        if name == "dock" and not self._aligned(o):
+            self._hold_at_standoff(t0)
+            return
         if name == "transfer":
             self.segment = _blend(cur, OnNormal(self.rho3, self.standoff), t0, self._transfer, ArcBlend)
         elif name == "dock":
@@ -365,21 +391,32 @@ class Predictive(Trajectory):
                              np.asarray(o.target_omega), euler_acceleration(o.target_omega, self.inertia))
         while self.events and self.events[0][0] <= t + 1e-9:
             t0, name = self.events.pop(0)
-            self._apply(name, t0, target)
+            self._apply(name, t0, target, o)
             if name == "hold":
                 self._plan(o)
         if self.phase == "hold" and self.window is None and self.prediction is not None \
                 and t >= self.prediction.times[-1] - self.spec.approach_time - self.spec.track_time \
                 and self.prediction.times[-1] < self.end - 1e-9:
             self._plan(o)  # the horizon slides on
-        ref = self.segment.at(t, target)
+        ref = self._within_reach(*self.segment.at(t, target))
         self.t = t + self.dt
         return ref
+
+    def _within_reach(self, x, v, a) -> Reference:
+        """Keep the reference inside the reach margin: a retreat while the face turns away can
+        carry the standoff point out of reach, where J is singular. Beyond the margin the
+        point is projected onto it and the radial rates dropped."""
+        r_max = self.spec.reach_fraction * self.reach
+        r = float(np.linalg.norm(x))
+        if r <= r_max:
+            return x, v, a
+        u = x / r
+        return r_max * u, v - (v @ u) * u, a - (a @ u) * u
 
     def alignment(self, o: Observation):
         """Link 2 along the docking axis while docking, tracking and retreating, with a weight
         that grows over the transfer as the arm nears the standoff point."""
-        if self.phase in self.align_phases:
+        if self.phase in self.align_phases or self.phase == "align":
             weight = self.align_weight
         elif self.phase == "transfer" and self.window is not None:
             start = self.window.dock - self._transfer

@@ -105,7 +105,7 @@ def plot_torques(result, path: Path) -> Path:
     return _save(fig, path)
 
 
-_PHASE_COLOURS = {"hold": "#9e9e9e", "transfer": "#42a5f5", "dock": "#ffa726", "track": "#66bb6a",
+_PHASE_COLOURS = {"hold": "#9e9e9e", "transfer": "#42a5f5", "align": "#26c6da", "dock": "#ffa726", "track": "#66bb6a",
                   "retreat": "#ab47bc", "withdraw": "#8d6e63", "direct": "#ef5350"}
 
 
