@@ -68,8 +68,10 @@ def main() -> None:
               f"{t / t_bare:5.2f} x bare physics of the episode")
     for name in ("clik", "fis-clik"):  # the capture planner against the paper's reference
         direct, planned = (make_controller(name, trajectory=tr) for tr in ("direct", "predictive"))
-        t_d = best_of(lambda: rollout(gym_env, direct), args.repeat)
-        t_p = best_of(lambda: rollout(gym_env, planned), args.repeat)
+        t_d = t_p = float("inf")
+        for _ in range(args.repeat):  # interleaved, so that both see the same machine load
+            t_d = min(t_d, best_of(lambda: rollout(gym_env, direct), 1))
+            t_p = min(t_p, best_of(lambda: rollout(gym_env, planned), 1))
         print(f"{name:>9} episode, predictive / direct trajectory: {t_p * 1e3:6.1f} / {t_d * 1e3:6.1f} ms "
               f"= {t_p / t_d:4.2f} x")
     t_env = best_of(lambda: rollout(gym_env, _ZeroCached()), args.repeat)

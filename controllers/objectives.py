@@ -76,6 +76,7 @@ class Objectives:
         onset = [math.inf if o is None else float(o) for o in (barrier_onset or (None,) * 5)]
         self.barrier_half = half
         self.barrier_start = np.asarray(onset) * half  # [rad], inf = no barrier
+        self._barrier_off = not np.isfinite(self.barrier_start).any()
         p = own.params
         self.q_range = p.q_range
         self.q_mid = p.q_range.mean(axis=1)
@@ -94,6 +95,8 @@ class Objectives:
 
     # -- gamma_3 (beyond the paper) ------------------------------------------------------------
     def _barrier(self, q):
+        if self._barrier_off:
+            return None
         a = np.abs(np.asarray(q, dtype=float) - self.q_mid)
         on = a > self.barrier_start
         if not on.any():

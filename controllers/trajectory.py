@@ -307,8 +307,8 @@ class Predictive(Trajectory):
     def _drifted(self, o: Observation) -> bool:
         if self.prediction is None:
             return True
-        q = self.prediction.quat_at(self.t)
-        c = abs(float(np.dot(q, o.target_quat))) / float(np.linalg.norm(o.target_quat))
+        q, p = self.prediction.quat_at(self.t), o.target_quat
+        c = abs(float(q @ p)) / math.sqrt(float(p @ p))
         return 2.0 * math.acos(min(1.0, c)) > self.replan_tolerance
 
     def _replan(self, o: Observation) -> None:

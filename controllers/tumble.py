@@ -36,7 +36,7 @@ class TumblePrediction:
 
     def quat_at(self, t: float) -> np.ndarray:
         """The predicted attitude at ``t`` (nearest grid sample at or before ``t``)."""
-        k = int(np.clip(math.floor((t - self.t0) / self.dt + 1e-9), 0, len(self.quat) - 1))
+        k = min(max(math.floor((t - self.t0) / self.dt + 1e-9), 0), len(self.quat) - 1)
         return self.quat[k]
 
 

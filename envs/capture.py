@@ -69,7 +69,7 @@ class CaptureMonitor:
             if self._since is None:
                 self._since = t
             if t - self._since >= c.hold_time - 1e-9:
-                self.capture_time = float(t)
+                self.capture_time = round(float(t), 9)  # [s], free of the clock's float drift
         else:
             self._since = None
         return self.capture_time is not None

@@ -100,7 +100,7 @@ def envelope_table(results: list[RolloutResult], labels: dict[str, str], traject
         for lab in ("clear", "marginal"):
             sub = [r for r in rs if labels[r.scenario] == lab]
             got = sum(r.captured for r in sub)
-            cells.append(f"{got}/{len(sub)} ({100 * got / len(sub):.0f} %)" if sub else "0/0")
+            cells.append(f"{got}/{len(sub)} ({100 * got / len(sub):.1f} %)" if sub else "0/0")
         times = [r.capture_time_s for r in rs if r.captured]
         rows.append([name, trajectory, str(len(rs)), " / ".join(map(str, counts)), *cells,
                      str(sum(r.collided for r in rs)), str(sum(r.joint_limit_violated for r in rs)),
@@ -131,6 +131,11 @@ def table(results: list[RolloutResult], markdown: bool = False) -> str:
                      f"{r.max_error_last_1s_m:.4f}", f"{r.min_clearance_m:.3f}",
                      f"{np.abs(r.tau).max():.1f}" if len(r.tau) else "", flags,
                      "yes" if r.success else "no"])
+    if any(r.trajectory != "direct" for r in results):  # the paper's tables stay as they were
+        head = [*head, "trajectory", "captured", "capture time [s]"]
+        for row, r in zip(rows, results, strict=True):
+            row += [r.trajectory, "yes" if r.captured else "no",
+                    f"{r.capture_time_s:.1f}" if r.captured else ""]
     return _format(head, rows, markdown)
 
 

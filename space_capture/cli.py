@@ -136,7 +136,7 @@ def cmd_train(args) -> int:
                               generations=args.generations, seed=args.seed,
                               crossover_probability=args.crossover_probability,
                               mutation_probability=args.mutation_probability, elitism=args.elitism,
-                              tournament_size=args.tournament_size)
+                              tournament_size=args.tournament_size, trajectory=args.trajectory)
         if (Path(args.out) / "checkpoint.json").exists():
             raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} "
                                     "or another --out")
@@ -154,6 +154,7 @@ def cmd_train(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
+    from space_capture.envs.envelope import envelope_suite
     from space_capture.envs.generator import random_suite
     from space_capture.envs.scenario import shipped_scenarios
 
@@ -165,11 +166,12 @@ def cmd_scenarios(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for s in random_suite(args.n, args.seed):
+    suite = envelope_suite if args.suite == "envelope" else random_suite
+    for s in suite(args.n, args.seed):
         path = out / f"{s.name}.toml"
         path.write_text(s.to_toml())
         paths.append(str(path))
-    log(f"wrote {len(paths)} random scenarios (seed {args.seed}) to {out}")
+    log(f"wrote {len(paths)} {args.suite} scenarios (seed {args.seed}) to {out}")
     _emit_json({"written": paths}, args.json)
     return 0
 
@@ -230,6 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--scenario", action="append", default=None,
                    help="shipped name or TOML path (default training); repeat to sum J over several")
     t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
+    t.add_argument("--trajectory", default="direct", choices=("direct", "predictive"),
+                   help="the controllers' reference: the paper's (direct) or the capture planner")
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
     t.add_argument("--elitism", type=int, default=2)
@@ -249,7 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("scenarios", help="list shipped scenarios or write random ones as TOML")
     c.add_argument("--n", type=int, default=5, help="number of random scenarios")
     c.add_argument("--seed", type=int, default=0, help="seed of the random suite")
-    c.add_argument("--out", default=None, help="write random-<seed>-<i>.toml files to DIR")
+    c.add_argument("--out", default=None, help="write <suite>-<seed>-<i>.toml files to DIR")
+    c.add_argument("--suite", default="random", choices=("random", "envelope"),
+                   help="the seeded generator: feasible random scenarios or envelope tumbles")
     c.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
     c.set_defaults(func=cmd_scenarios)
     return p

@@ -160,7 +160,8 @@ def plot_capture_timeline(result, path: Path) -> Path:
 
 
 def plot_envelope(results, verdicts, path: Path) -> Path:
-    """One row per tumble: the oracle's window and each controller's capture time or failure."""
+    """One row per tumble: the oracle's earliest window and each controller's capture time or
+    failure (a capture may come in a later window)."""
     names = list(dict.fromkeys(r.scenario for r in results))
     ctrls = list(dict.fromkeys(r.controller for r in results))
     fig, ax = plt.subplots(figsize=(8, max(3.0, 0.12 * len(names) + 1.5)))
@@ -182,7 +183,7 @@ def plot_envelope(results, verdicts, path: Path) -> Path:
         ax.plot([], [], mk, color="k", ms=4, label=f"{ctrl}: captured")
     ax.plot([], [], "x", color="r", label="collision / limit / divergence")
     for lab, col in colours.items():
-        ax.barh([], [], color=col, alpha=0.6, label=f"{lab} window (oracle)")
+        ax.add_patch(plt.Rectangle((0, -10), 0, 0, color=col, alpha=0.6, label=f"{lab}: earliest window (oracle)"))
     ax.set(xlabel="t [s]", ylabel="tumble", ylim=(-1, len(names)),
            title=f"tumbling envelope: {len(names)} tumbles")
     ax.legend(fontsize=7, loc="upper right")

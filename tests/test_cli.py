@@ -51,3 +51,24 @@ def test_scenarios_command_writes_loadable_random_scenarios(tmp_path, capsys):
     assert rc == 0 and len(written) == 2
     from space_capture.envs import random_suite
     assert load_scenario(written[1]).with_(source="x") == random_suite(2, seed=7)[1].with_(source="x")
+
+
+def test_bench_envelope_reports_the_oracle_and_capture_keys(tmp_path, capsys):
+    out = tmp_path / "env.json"
+    md = tmp_path / "env.md"
+    rc = main(["bench", "--suite", "envelope", "--n", "2", "--seed", "4", "--trajectory", "predictive",
+               "--until-capture", "--controller", "clik", "--markdown", str(md), "--json", str(out),
+               "--no-progress"])
+    assert rc == 0
+    rows = json.loads(out.read_text())
+    assert len(rows) == 2 and all(r["trajectory"] == "predictive" for r in rows)
+    assert all(r["window"] in ("clear", "marginal", "none") for r in rows)
+    assert all(isinstance(r["captured"], bool) for r in rows)
+    assert all((r["capture_time_s"] is None) != r["captured"] for r in rows)
+    assert "captured (clear)" in md.read_text()
+    assert "predictive" in capsys.readouterr().out
+
+
+def test_bench_rejects_an_unknown_suite(capsys):
+    assert main(["bench", "--suite", "spiral"]) == 2
+    assert "'random' or 'envelope'" in capsys.readouterr().err

@@ -45,3 +45,10 @@ def test_several_scenarios_sum_their_effort_and_share_one_penalty(tmp_path):
     bad = _scenario_file(tmp_path, "through", q0=(0.0, 0.0, 0.0, 0.0, 0.0))
     mixed = evaluate(lam, "fis-clik", ("training", bad))
     assert mixed.penalised and PENALTY <= mixed.J < 2 * PENALTY
+
+
+def test_fitness_with_the_predictive_trajectory_scores_that_controller():
+    direct = evaluate(hand_designed_lambda(), "fis-clik", "testing")
+    planned = evaluate(hand_designed_lambda(), "fis-clik", "testing", trajectory="predictive")
+    assert not planned.penalised and np.isfinite(planned.J)
+    assert planned.J != direct.J  # another reference, another effort

@@ -21,8 +21,9 @@ from space_capture.train.fitness import Evaluation, evaluate, evaluate_batch
 class Backend(abc.ABC):
     name = "backend"
 
-    def __init__(self, problem: str, scenario, penalty: float):
+    def __init__(self, problem: str, scenario, penalty: float, trajectory: str = "direct"):
         self.problem, self.scenario, self.penalty = problem, scenario, penalty
+        self.trajectory = trajectory
 
     @abc.abstractmethod
     def map(self, genes: list[np.ndarray]) -> list[Evaluation]:
@@ -44,7 +45,7 @@ class SerialBackend(Backend):
     name = "serial"
 
     def map(self, genes):
-        return evaluate_batch(list(genes), self.problem, self.scenario, self.penalty)
+        return evaluate_batch(list(genes), self.problem, self.scenario, self.penalty, self.trajectory)
 
 
 def _chunks(items: list, n: int) -> list[list]:
@@ -70,8 +71,8 @@ class PoolBackend(Backend):
 
     name = "pool"
 
-    def __init__(self, problem, scenario, penalty, workers: int):
-        super().__init__(problem, scenario, penalty)
+    def __init__(self, problem, scenario, penalty, workers: int, trajectory: str = "direct"):
+        super().__init__(problem, scenario, penalty, trajectory)
         if workers < 2:
             raise SpaceCaptureError(f"workers={workers!r}: a pool needs at least 2 workers")
         self.workers = workers
@@ -81,8 +82,8 @@ class PoolBackend(Backend):
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
         chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
-        futures = [self._pool.submit(evaluate_batch, c, self.problem, self.scenario, self.penalty)
-                   for c in chunks]
+        futures = [self._pool.submit(evaluate_batch, c, self.problem, self.scenario, self.penalty,
+                                     self.trajectory) for c in chunks]
         return [e for f in futures for e in f.result()]
 
     def close(self):
@@ -94,8 +95,9 @@ class DaskBackend(Backend):
 
     name = "dask"
 
-    def __init__(self, problem, scenario, penalty, address: str, workers: int = 2):
-        super().__init__(problem, scenario, penalty)
+    def __init__(self, problem, scenario, penalty, address: str, workers: int = 2,
+                 trajectory: str = "direct"):
+        super().__init__(problem, scenario, penalty, trajectory)
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError as exc:  # pragma: no cover - depends on the extra
@@ -111,7 +113,7 @@ class DaskBackend(Backend):
     def map(self, genes):
         arrays = [np.asarray(g, float) for g in genes]
         futures = self.client.map(evaluate, arrays, problem_name=self.problem, scenario=self.scenario,
-                                  penalty=self.penalty, pure=False)
+                                  penalty=self.penalty, trajectory=self.trajectory, pure=False)
         return self.client.gather(futures)
 
     def close(self):
@@ -121,9 +123,9 @@ class DaskBackend(Backend):
 
 
 def make_backend(problem: str, scenario, penalty: float, workers: int = 1,
-                 dask: str | None = None) -> Backend:
+                 dask: str | None = None, trajectory: str = "direct") -> Backend:
     if dask:
-        return DaskBackend(problem, scenario, penalty, dask, workers=max(workers, 1))
+        return DaskBackend(problem, scenario, penalty, dask, workers=max(workers, 1), trajectory=trajectory)
     if workers <= 1:
-        return SerialBackend(problem, scenario, penalty)
-    return PoolBackend(problem, scenario, penalty, workers)
+        return SerialBackend(problem, scenario, penalty, trajectory)
+    return PoolBackend(problem, scenario, penalty, workers, trajectory)

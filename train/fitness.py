@@ -36,27 +36,28 @@ class Evaluation:
 _CACHE: dict = {}
 
 
-def _workspace(problem_name: str, scenario):
+def _workspace(problem_name: str, scenario, trajectory: str = "direct"):
     import gymnasium as gym
 
     import space_capture  # noqa: F401
     from space_capture.envs.scenario import load_scenario
     from space_capture.train.problems import get_problem
 
-    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario))
+    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario), trajectory)
     if key not in _CACHE:
         sc = load_scenario(scenario)
         problem = get_problem(problem_name)
         env = gym.make("SpaceCapture-v0", scenario=sc)
-        _CACHE[key] = (problem, env, problem.make_controller(), sc)
+        _CACHE[key] = (problem, env, problem.make_controller(trajectory), sc)
     return _CACHE[key]
 
 
-def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY) -> Evaluation:
+def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY,
+             trajectory: str = "direct") -> Evaluation:
     """Score one gene vector on one scenario, or on a tuple of scenarios (the sum of their
     J; penalised if any episode fails). Deterministic; never raises."""
     if isinstance(scenario, (tuple, list)):
-        parts = [evaluate(genes, problem_name, s, penalty) for s in scenario]
+        parts = [evaluate(genes, problem_name, s, penalty, trajectory) for s in scenario]
         bad = [p for p in parts if p.penalised]
         effort = float(sum(p.effort for p in parts if np.isfinite(p.effort)))
         return Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad),
@@ -64,7 +65,7 @@ def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY) -> Ev
     from space_capture.rollout import rollout
 
     try:
-        problem, env, ctrl, sc = _workspace(problem_name, scenario)
+        problem, env, ctrl, sc = _workspace(problem_name, scenario, trajectory)
         problem.apply(ctrl, genes)
         r = rollout(env, ctrl, scenario=sc, stop_on_failure=True, catch_errors=True)
     except Exception as exc:  # noqa: BLE001 - a broken evaluation is scored, not raised
@@ -77,5 +78,6 @@ def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY) -> Ev
     return Evaluation(effort + (penalty if bad else 0.0), effort, bad, r.failure)
 
 
-def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PENALTY) -> list[Evaluation]:
-    return [evaluate(g, problem_name, scenario, penalty) for g in batch]
+def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PENALTY,
+                   trajectory: str = "direct") -> list[Evaluation]:
+    return [evaluate(g, problem_name, scenario, penalty, trajectory) for g in batch]

@@ -73,6 +73,8 @@ class GASettings:
     seed_default: bool = True
     #: beyond the paper: more scenarios whose J is added to the fitness (names or TOML paths)
     extra_scenarios: tuple[str, ...] = ()
+    #: beyond the paper: the controllers' reference (controllers.trajectory)
+    trajectory: str = "direct"
 
     def __post_init__(self):
         get_problem(self.problem)
@@ -85,6 +87,7 @@ class GASettings:
             "tournament_size": 1 <= self.tournament_size <= self.population,
             "crossover": self.crossover in ("scattered", "single_point", "two_points", "uniform"),
             "penalty": np.isfinite(self.penalty) and self.penalty > 0,
+            "trajectory": self.trajectory in ("direct", "predictive"),
         }
         for key, ok in checks.items():
             if not ok:
@@ -228,7 +231,7 @@ class Trainer:
         self._gen_evals = 0
         self._last_ga_state: dict | None = None
         interrupted = False
-        with make_backend(p.name, s.scenarios, s.penalty, self.workers, self.dask) as backend:
+        with make_backend(p.name, s.scenarios, s.penalty, self.workers, self.dask, s.trajectory) as backend:
             self._backend = backend
             try:
                 ga.run()
@@ -307,4 +310,5 @@ class Trainer:
         if self.history:
             write_fitness_plot(self.out / "fitness.png", self.history, self.settings)
         if self.video and not result.interrupted:
-            write_video(self.out / "best.mp4", self.problem, result.best_genes, self.settings.scenario)
+            write_video(self.out / "best.mp4", self.problem, result.best_genes, self.settings.scenario,
+                        self.settings.trajectory)

@@ -54,14 +54,14 @@ def write_fitness_plot(path: Path, history: list[dict], settings) -> Path:
     return _save(fig, path)
 
 
-def write_video(path: Path, problem, genes: np.ndarray, scenario: str) -> Path:
+def write_video(path: Path, problem, genes: np.ndarray, scenario: str, trajectory: str = "direct") -> Path:
     import gymnasium as gym
 
     from space_capture.rollout import rollout
     from space_capture.video import write_mp4
 
     env = gym.make("SpaceCapture-v0", scenario=scenario, render_mode="rgb_array")
-    ctrl = problem.make_controller()
+    ctrl = problem.make_controller(trajectory)
     problem.apply(ctrl, genes)
     r = rollout(env, ctrl, render=True, catch_errors=True)
     out = write_mp4(r.frames, path, fps=env.unwrapped.metadata["render_fps"])

@@ -45,9 +45,10 @@ class Problem:
     def validate(self, values, source: str = "genes") -> np.ndarray:
         return G.validate_genes(values, self.genes, source)
 
-    def make_controller(self):
+    def make_controller(self, trajectory: str = "direct"):
         """A controller whose genes :meth:`apply` can replace cheaply."""
-        return FISCLIK() if self.name == "fis-clik" else CLIK()
+        cls = FISCLIK if self.name == "fis-clik" else CLIK
+        return cls(trajectory=trajectory)
 
     def apply(self, controller, values) -> None:
         """Give ``controller`` the genes ``values`` without rebuilding its MuJoCo model."""
