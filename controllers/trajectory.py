@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from space_capture.checks import is_real
 from space_capture.controllers.tumble import TumblePrediction, euler_acceleration, predict_tumble
 from space_capture.envs.capture import CaptureCriterion
 from space_capture.envs.observation import Observation
@@ -210,9 +211,10 @@ class Predictive(Trajectory):
     Args:
         spec: window thresholds and phase durations (:class:`WindowSpec`).
         standoff: height of the standoff point above the capture face [m].
-        hold_distance: distance of the hold point from the target centre, on the line from
-            the target to the servicer [m]. With the shipped model it keeps the arm clear of
-            the sphere the tumbling target sweeps.
+        hold_distance: distance of the hold point from the target centre [m]: first on the
+            line from the target to the servicer, after a withdrawal straight out from where
+            the arm left the face (within the reach margin). With the shipped model it keeps
+            the end-effector clear of the sphere the tumbling target sweeps.
         hold_time: duration of the move from the initial pose to the hold point [s].
         horizon: prediction horizon [s] (capped at the episode's end).
         replan_tolerance: attitude drift from the prediction that triggers a re-plan [rad].
@@ -232,12 +234,14 @@ class Predictive(Trajectory):
     def __init__(self, spec: WindowSpec | None = None, standoff: float = 0.4,
                  hold_distance: float = 1.15, hold_time: float = 2.0, horizon: float = 30.0,
                  replan_tolerance: float = 0.02, transfer_speed: float = 0.5):
+        if spec is not None and not isinstance(spec, WindowSpec):
+            raise ControllerError(f"predictive trajectory: spec={spec!r} must be a WindowSpec")
         self.spec = spec or WindowSpec()
         for key, v, low in (("standoff", standoff, 0.0), ("hold_distance", hold_distance, 0.0),
                             ("hold_time", hold_time, 0.0), ("horizon", horizon, 0.0),
                             ("replan_tolerance", replan_tolerance, 0.0),
                             ("transfer_speed", transfer_speed, 0.0)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > low):
+            if not (is_real(v) and v > low):
                 raise ControllerError(f"predictive trajectory: {key}={v!r} must be a finite number > {low}")
         self.standoff, self.hold_distance, self.hold_time = float(standoff), float(hold_distance), float(hold_time)
         self.horizon, self.replan_tolerance = float(horizon), float(replan_tolerance)
@@ -368,8 +372,13 @@ class Predictive(Trajectory):
             self.segment = _blend(cur, OnNormal(self.rho3, 0.0), t0, sp.dock_time)
         elif name == "retreat":
             self.segment = _blend(cur, OnNormal(self.rho3, self.standoff), t0, sp.dock_time)
-        elif name == "withdraw":  # back to the hold point, as fast as a transfer
-            way = float(np.linalg.norm(cur.at(t0, target)[0] - self.hold))
+        elif name == "withdraw":  # out to hold_distance from the target, as fast as a transfer
+            x0 = cur.at(t0, target)[0]
+            out = x0 - target.centre
+            hold = target.centre + self.hold_distance * out / np.linalg.norm(out)
+            r_max = sp.reach_fraction * self.reach
+            self.hold = hold if np.linalg.norm(hold) <= r_max else hold * r_max / np.linalg.norm(hold)
+            way = float(np.linalg.norm(x0 - self.hold))
             duration = max(sp.transfer_time, way / self.transfer_speed)
             self.segment = _blend(cur, Fixed(self.hold), t0, duration, ArcBlend)
             self.events.append((t0 + duration, "hold"))

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from space_capture.errors import ControllerError
+
 
 @dataclass(frozen=True)
 class TumblePrediction:
@@ -52,9 +54,14 @@ def predict_tumble(quat, omega, inertia, dt: float, n_steps: int, t0: float = 0.
     ``inertia`` holds the principal moments (I_x, I_y, I_z) [kg m^2] of the body frame.
     """
     ix, iy, iz = (float(v) for v in inertia)
+    if not (min(ix, iy, iz) > 0 and math.isfinite(ix + iy + iz)):
+        raise ControllerError(f"predict_tumble: inertia={tuple(inertia)!r} must be 3 positive moments")
     a, b, c = (iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz
     y = [float(v) for v in omega] + [float(v) for v in quat]
     norm = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
+    if not (norm > 0 and math.isfinite(norm) and all(math.isfinite(v) for v in y[:3])):
+        raise ControllerError(f"predict_tumble: quat={tuple(quat)!r} and omega={tuple(omega)!r} must "
+                              "be a non-zero quaternion and finite rates")
     y[3:] = [v / norm for v in y[3:]]
     out = np.empty((n_steps + 1, 7))
     out[0] = y

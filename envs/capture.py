@@ -16,11 +16,11 @@ it online, and :func:`capture_time` replays a recorded history through it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from space_capture.checks import is_real
 from space_capture.errors import SpaceCaptureError
 
 
@@ -35,7 +35,7 @@ class CaptureCriterion:
     def __post_init__(self):
         for key in ("tolerance", "max_speed", "hold_time"):
             v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and v > 0):
                 raise SpaceCaptureError(f"CaptureCriterion: {key}={v!r} must be a finite number > 0")
 
 
@@ -81,11 +81,20 @@ def capture_time(t, distance, speed, failed=None, criterion: CaptureCriterion | 
     ``t``, ``distance`` [m], ``speed`` [m/s] and ``failed`` (bool) hold one entry per sample;
     ``failed[k]`` says whether the step ending at sample ``k`` failed.
     """
-    t, distance, speed = (np.asarray(a, dtype=float) for a in (t, distance, speed))
-    failed = np.zeros(len(t), dtype=bool) if failed is None else np.asarray(failed, dtype=bool)
+    if criterion is not None and not isinstance(criterion, CaptureCriterion):
+        raise SpaceCaptureError(f"capture_time: criterion={criterion!r} must be a CaptureCriterion")
+    try:
+        t, distance, speed = (np.asarray(a, dtype=float) for a in (t, distance, speed))
+    except (TypeError, ValueError):
+        raise SpaceCaptureError("capture_time: t, distance and speed must hold numbers") from None
+    failed = np.zeros(len(t), dtype=bool) if failed is None else np.asarray(failed)
+    if failed.dtype != bool:
+        raise SpaceCaptureError(f"capture_time: failed must hold booleans, got dtype {failed.dtype}")
     if not (t.shape == distance.shape == speed.shape == failed.shape) or t.ndim != 1:
         raise SpaceCaptureError(f"capture_time: t, distance, speed and failed need one shape, got "
                                 f"{t.shape}, {distance.shape}, {speed.shape}, {failed.shape}")
+    if not (np.isfinite(t).all() and (np.diff(t) > 0).all()):
+        raise SpaceCaptureError("capture_time: t must be finite and increasing [s]")
     monitor = CaptureMonitor(criterion)
     for row in zip(t, distance, speed, failed, strict=True):
         if monitor.update(*row):

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from space_capture.checks import is_count, is_real
 from space_capture.envs.generator import _params, random_disturbance, random_inertia, target_track
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.envs.window import Window, WindowSpec, find_window, geometry
@@ -46,7 +47,7 @@ def envelope_scenario(rng: np.random.Generator, *, name: str = "envelope", base:
     """Draw one tumble of the envelope (module docstring)."""
     for key, v in (("min_rate", min_rate), ("max_rate", max_rate), ("duration", duration),
                    ("inertia_spread", inertia_spread), ("max_disturbance", max_disturbance)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+        if not (is_real(v) and v >= 0):
             raise ScenarioError(f"envelope_scenario: {key}={v!r} must be a finite number >= 0")
     if min_rate > max_rate:
         raise ScenarioError(f"envelope_scenario: min_rate={min_rate!r} exceeds max_rate={max_rate!r}")
@@ -68,8 +69,10 @@ def envelope_scenario(rng: np.random.Generator, *, name: str = "envelope", base:
 
 def envelope_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
     """``n`` tumbles from ``seed``, named ``envelope-<seed>-<i>``; deterministic per seed."""
-    if not isinstance(n, int) or n < 1:
+    if not is_count(n) or n < 1:
         raise ScenarioError(f"envelope_suite: n={n!r} must be an integer >= 1")
+    if not is_count(seed):
+        raise ScenarioError(f"envelope_suite: seed={seed!r} must be an integer >= 0")
     rng = np.random.default_rng(seed)
     return [envelope_scenario(rng, name=f"envelope-{seed}-{i:03d}", **kwargs) for i in range(n)]
 

@@ -27,6 +27,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from space_capture.checks import is_count
 from space_capture.envs.scenario import Disturbance, Scenario, load_scenario
 from space_capture.errors import ScenarioError
 from space_capture.rotations import euler321_to_quat, quat_to_matrix
@@ -161,5 +162,7 @@ def random_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
     """``n`` random scenarios from ``seed``, named ``random-<seed>-<i>``; deterministic."""
     if n < 1:
         raise ScenarioError(f"random_suite: n={n!r} must be >= 1")
+    if not is_count(seed):
+        raise ScenarioError(f"random_suite: seed={seed!r} must be an integer >= 0")
     rng = np.random.default_rng(seed)
     return [random_scenario(rng, name=f"random-{seed}-{i:03d}", **kwargs) for i in range(n)]

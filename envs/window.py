@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from space_capture.checks import is_real
 from space_capture.errors import SpaceCaptureError
 
 
@@ -47,14 +48,14 @@ class WindowSpec:
     def __post_init__(self):
         for key in ("max_facing", "transfer_facing"):
             v = getattr(self, key)
-            if not (math.isfinite(v) and 0 < v <= math.pi):
+            if not (is_real(v) and 0 < v <= math.pi):
                 raise SpaceCaptureError(f"WindowSpec: {key}={v!r} must be in (0, pi] rad")
-        if not (math.isfinite(self.reach_fraction) and 0 < self.reach_fraction <= 1):
+        if not (is_real(self.reach_fraction) and 0 < self.reach_fraction <= 1):
             raise SpaceCaptureError(f"WindowSpec: reach_fraction={self.reach_fraction!r} must be in (0, 1]")
         for key in ("transfer_time", "dock_time", "track_time"):
             v = getattr(self, key)
-            if not (math.isfinite(v) and v >= 0):
-                raise SpaceCaptureError(f"WindowSpec: {key}={v!r} must be a finite number >= 0 [s]")
+            if not (is_real(v) and v > 0):
+                raise SpaceCaptureError(f"WindowSpec: {key}={v!r} must be a finite number > 0 [s]")
 
     @property
     def approach_time(self) -> float:
@@ -90,14 +91,27 @@ def find_window(times, distance, facing, reach: float, spec: WindowSpec, t_from:
     approach starting then (a planner that knows how far its arm must travel). Returns
     ``None`` when no approach fits on the track.
     """
+    if not isinstance(spec, WindowSpec):
+        raise SpaceCaptureError(f"find_window: spec={spec!r} must be a WindowSpec")
     t = np.asarray(times, dtype=float)
     if t.ndim != 1 or len(t) < 2:
         raise SpaceCaptureError(f"find_window: times must be a 1-D grid of >= 2 samples, got shape {t.shape}")
     dt = (t[-1] - t[0]) / (len(t) - 1)
+    if not (np.isfinite(t).all() and dt > 0 and np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-9)):
+        raise SpaceCaptureError("find_window: times must be a finite, increasing, uniform grid")
+    distance, facing = np.asarray(distance, dtype=float), np.asarray(facing, dtype=float)
+    if distance.shape != t.shape or facing.shape != t.shape:
+        raise SpaceCaptureError(f"find_window: distance {distance.shape} and facing {facing.shape} "
+                                f"must have the shape of times {t.shape}")
+    if not is_real(reach) or reach <= 0:
+        raise SpaceCaptureError(f"find_window: reach={reach!r} must be a finite number > 0 [m]")
     within = np.asarray(distance) <= spec.reach_fraction * reach
     ok_dock = within & (np.asarray(facing) <= spec.max_facing)
     ok_transfer = np.asarray(facing) <= spec.transfer_facing
     tt = np.full(len(t), spec.transfer_time) if transfer_time is None else np.asarray(transfer_time, float)
+    if tt.shape != t.shape or not (np.isfinite(tt).all() and (tt >= 0).all()):
+        raise SpaceCaptureError(f"find_window: transfer_time must be one finite duration >= 0 per "
+                                f"grid time, got shape {tt.shape}")
     n1 = np.ceil(tt / dt - 1e-9).astype(int)
     n2 = int(math.ceil((spec.dock_time + spec.track_time) / dt - 1e-9))
     first = 0 if t_from is None else int(np.searchsorted(t, t_from - 1e-9))

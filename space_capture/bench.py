@@ -86,8 +86,7 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
     return results
 
 
-def envelope_table(results: list[RolloutResult], labels: dict[str, str], trajectory: str,
-                   markdown: bool = False) -> str:
+def envelope_table(results: list[RolloutResult], labels: dict[str, str], markdown: bool = False) -> str:
     """Per controller on the envelope suite: captures of the tumbles with a clear window,
     failures over all tumbles, median capture time and J (``labels``: the oracle's verdicts)."""
     head = ["controller", "trajectory", "tumbles", "clear / marginal / none", "captured (clear)",
@@ -102,7 +101,7 @@ def envelope_table(results: list[RolloutResult], labels: dict[str, str], traject
             got = sum(r.captured for r in sub)
             cells.append(f"{got}/{len(sub)} ({100 * got / len(sub):.1f} %)" if sub else "0/0")
         times = [r.capture_time_s for r in rs if r.captured]
-        rows.append([name, trajectory, str(len(rs)), " / ".join(map(str, counts)), *cells,
+        rows.append([name, rs[0].trajectory, str(len(rs)), " / ".join(map(str, counts)), *cells,
                      str(sum(r.collided for r in rs)), str(sum(r.joint_limit_violated for r in rs)),
                      str(sum(r.diverged for r in rs)),
                      f"{np.median(times):.1f}" if times else "-",

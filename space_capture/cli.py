@@ -82,10 +82,11 @@ def cmd_bench(args) -> int:
         verdicts = {s.name: oracle(s) for s in scenarios if not isinstance(s, str)}
         labels = {k: v.label for k, v in verdicts.items()}
         env_results = [r for r in results if r.scenario in labels]
-        text = envelope_table(env_results, labels, args.trajectory)
-        log(text)
+        others = [r for r in results if r.scenario not in labels]
+        text = envelope_table(env_results, labels)
+        log(text if not others else table(others) + "\n\n" + text)
         if args.markdown:
-            Path(args.markdown).write_text(envelope_table(env_results, labels, args.trajectory, markdown=True) + "\n")
+            Path(args.markdown).write_text(envelope_table(env_results, labels, markdown=True) + "\n")
         if args.plots is not None:
             from space_capture.plots import plot_envelope
 

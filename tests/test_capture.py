@@ -71,3 +71,14 @@ def test_env_reports_capture_and_ends_the_episode_only_when_asked():
 def test_zero_controller_never_captures():
     r = rollout(gym.make("SpaceCapture-v0", scenario="training"), make_controller("zero"))
     assert not r.captured and r.capture_time_s is None and r.summary()["capture_time_s"] is None
+
+
+def test_replay_rejects_histories_that_are_not_histories():
+    with pytest.raises(SpaceCaptureError, match="increasing"):
+        capture_time([0.0, float("nan"), 2.0], [0.0] * 3, [0.0] * 3)
+    with pytest.raises(SpaceCaptureError, match="numbers"):
+        capture_time(["a"], [0.0], [0.0])
+    with pytest.raises(SpaceCaptureError, match="booleans"):
+        capture_time([0.0, 0.1], [0.0] * 2, [0.0] * 2, failed=["False", "False"])
+    with pytest.raises(SpaceCaptureError, match="tolerance"):
+        CaptureCriterion(tolerance=True)

@@ -52,6 +52,10 @@ def test_unknown_trajectory_and_bad_options_are_rejected():
         make_controller("clik", trajectory="curvy")
     with pytest.raises(ControllerError, match="standoff"):
         Predictive(standoff=-1.0)
+    with pytest.raises(ControllerError, match="standoff=True"):
+        Predictive(standoff=True)
+    with pytest.raises(ControllerError, match="spec='x'"):
+        Predictive(spec="x")
     ctrl = CLIK(trajectory="predictive")
     with pytest.raises(ControllerError, match="reset"):
         ctrl(gym.make("SpaceCapture-v0").reset()[0])

@@ -38,3 +38,14 @@ def test_prediction_conserves_energy_and_angular_momentum():
 def test_euler_acceleration_is_eq_20():
     I, w = np.array([14.0, 18.0, 22.0]), np.array([0.1, -0.3, 0.25])
     np.testing.assert_allclose(euler_acceleration(w, I), np.cross(I * w, w) / I, atol=1e-15)
+
+
+def test_degenerate_inputs_are_rejected_with_the_project_error():
+    import pytest
+
+    from space_capture.errors import ControllerError
+
+    with pytest.raises(ControllerError, match="quat"):
+        predict_tumble([0, 0, 0, 0], [0.1, 0, 0], [18, 18, 18], 0.1, 10)
+    with pytest.raises(ControllerError, match="inertia"):
+        predict_tumble([1, 0, 0, 0], [0.1, 0, 0], [0, 18, 18], 0.1, 10)

@@ -106,3 +106,34 @@ def test_bad_arguments_are_rejected_with_their_name():
         envelope_suite(0, 0)
     with pytest.raises(SpaceCaptureError, match="max_facing"):
         WindowSpec(max_facing=-1.0)
+
+
+@pytest.mark.parametrize("bad", [dict(max_facing=None), dict(dock_time=0.0), dict(track_time=True),
+                                 dict(reach_fraction=1.5), dict(transfer_facing="1")])
+def test_window_spec_rejects_each_bad_field_by_name(bad):
+    (key,) = bad
+    with pytest.raises(SpaceCaptureError, match=key):
+        WindowSpec(**bad)
+
+
+def test_find_window_checks_its_grid_and_arrays():
+    t = np.arange(10) * 0.1
+    with pytest.raises(SpaceCaptureError, match="shape of times"):
+        find_window(t, np.zeros(5), np.zeros(10), 2.5, WindowSpec())
+    with pytest.raises(SpaceCaptureError, match="uniform grid"):
+        find_window(np.zeros(10), np.zeros(10), np.zeros(10), 2.5, WindowSpec())
+    with pytest.raises(SpaceCaptureError, match="transfer_time"):
+        find_window(t, np.zeros(10), np.zeros(10), 2.5, WindowSpec(), transfer_time=0.5)
+    with pytest.raises(SpaceCaptureError, match="spec"):
+        find_window(t, np.zeros(10), np.zeros(10), 2.5, None)
+
+
+def test_suites_reject_a_negative_or_non_integer_seed():
+    from space_capture.envs.generator import random_suite
+
+    with pytest.raises(ScenarioError, match="seed=-1"):
+        envelope_suite(2, -1)
+    with pytest.raises(ScenarioError, match="seed='a'"):
+        envelope_suite(2, "a")
+    with pytest.raises(ScenarioError, match="seed=-1"):
+        random_suite(2, -1)
