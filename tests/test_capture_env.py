@@ -8,6 +8,7 @@ import warnings
 import gymnasium as gym
 import mujoco
 import numpy as np
+from conftest import full_mass_matrix
 import pytest
 from gymnasium.utils.env_checker import check_env
 
@@ -92,7 +93,7 @@ def test_docstring_observation_table_matches_the_layout():
 def _energy_and_momenta(env):
     m, d = env.model, env.data
     M = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, M)
+    full_mass_matrix(m, d, M)
     mujoco.mj_subtreeVel(m, d)
     s = m.body("servicer").id
     L_arm = d.subtree_angmom[s] + m.body_subtreemass[s] * np.cross(d.subtree_com[s], d.subtree_linvel[s])

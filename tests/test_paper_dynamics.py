@@ -2,6 +2,7 @@
 
 import mujoco
 import numpy as np
+from conftest import full_mass_matrix
 import pytest
 
 from space_capture.envs import Indices, PhysicalParameters, load_model
@@ -35,7 +36,7 @@ def test_mujoco_mass_matrix_equals_eq17_at_random_states(sim, rng):
     for _ in range(200):
         q, qd = _random_state(rng)
         _set(sim, q, qd)
-        mujoco.mj_fullM(m, d, M)
+        full_mass_matrix(m, d, M)
         H = pd.mass_matrix(q)
         np.testing.assert_allclose(M[np.ix_(idx.dof, idx.dof)], H, rtol=1e-6, atol=1e-6 * np.abs(H).max())
 
