@@ -4,21 +4,25 @@ from space_capture.envs.capture_env import SpaceCaptureEnv
 from space_capture.envs.generator import random_scenario, random_suite
 from space_capture.envs.model import PAPER_JOINTS, Indices, PhysicalParameters, load_model
 from space_capture.envs.observation import OBS_DIM, Observation
+from space_capture.envs.random_env import SpaceCaptureRandomEnv
 from space_capture.envs.scenario import Disturbance, Scenario, load_scenario, shipped_scenarios
 
 ENV_ID = "SpaceCapture-v0"
+RANDOM_ENV_ID = "SpaceCaptureRandom-v0"
 
 
 def register_envs() -> None:
-    """Register ``SpaceCapture-v0`` with Gymnasium (idempotent)."""
+    """Register ``SpaceCapture-v0`` and ``SpaceCaptureRandom-v0`` with Gymnasium (idempotent)."""
     import gymnasium as gym
 
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="space_capture.envs:SpaceCaptureEnv")
+    if RANDOM_ENV_ID not in gym.registry:
+        gym.register(id=RANDOM_ENV_ID, entry_point="space_capture.envs:SpaceCaptureRandomEnv")
 
 
 __all__ = [
-    "ENV_ID", "OBS_DIM", "PAPER_JOINTS", "Disturbance", "Indices", "Observation",
+    "ENV_ID", "OBS_DIM", "RANDOM_ENV_ID", "SpaceCaptureRandomEnv", "PAPER_JOINTS", "Disturbance", "Indices", "Observation",
     "PhysicalParameters", "Scenario", "SpaceCaptureEnv", "load_model", "load_scenario",
     "random_scenario", "random_suite", "register_envs", "shipped_scenarios",
 ]

@@ -15,7 +15,7 @@ from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
 from space_capture.envs.scenario import Scenario, load_scenario
-from space_capture.errors import ActionError, ScenarioError
+from space_capture.errors import ActionError, EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
 
 _BAD_STATE_WARNINGS = (
@@ -45,8 +45,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     ## Action space
     ``Box(-1000, 1000, (5,), float32)``: the generalised torques ``tau_s`` of eq. 10 in the
-    paper's order. The bounds are the motors' ``ctrlrange`` in the MJCF; a larger value is
-    clamped by the motor and flagged ``saturated`` in ``info``.
+    paper's order. The bounds are the motors' ``ctrlrange`` in the MJCF (or ``torque_limit``);
+    a larger value is clamped by the motor and flagged ``saturated`` in ``info``. With
+    ``normalize_actions=True`` the action is ``Box(-1, 1, (5,), float32)`` instead, mapped
+    linearly onto that range (:meth:`torque_from_action`, :meth:`action_from_torque`).
 
     | Index | Torque | Unit |
     |---|---|---|
@@ -119,16 +121,27 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ``terminate_on_capture``,
     ``tracking_weight``, ``effort_weight``, ``violation_penalty``, ``collision_margin`` [m]
     (clearance below which ``collided`` is set), ``divergence_speed`` [rad/s],
-    ``render_mode``, ``width``, ``height``, ``camera_name``, ``model_path``.
+    ``render_mode`` (``"rgb_array"``, ``"depth_array"``, ``"rgbd_tuple"``, or ``"human"`` where
+    a display exists; without one ``"human"`` raises :class:`~space_capture.errors.EnvError`),
+    ``width``, ``height``, ``camera_name`` (an unknown name is an error), ``model_path``;
+    ``torque_limit`` [N m] (a number or 5 values: the motors' symmetric range; ``None`` keeps
+    the MJCF's +-1000 N m, the paper's; CLIK needs at most 245 N m on the paper's scenarios),
+    ``normalize_actions`` (the action space becomes ``Box(-1, 1)``, mapped linearly onto the
+    motors' range: for RL), ``reset_noise_scale`` (uniform noise of this half-width added to
+    the servicer's and the arm's initial coordinates [rad] and rates [rad/s] at each reset,
+    drawn from ``np_random``; 0 keeps the scenario exact), and Gymnasium v5's ``xml_file``
+    (same as ``model_path``), ``frame_skip`` (must equal ``control_dt / physics_dt``, which
+    sets it), ``default_camera_config``, ``camera_id``, ``max_geom`` and ``visual_options``.
 
     ``reset(options={"scenario": ...})`` switches the scenario for that episode and after.
 
     ## Version history
     * v0: initial release. Later additions that keep every earlier result: the ``captured``
-      and ``capture_time_s`` info keys and ``terminate_on_capture`` (0.2).
+      and ``capture_time_s`` info keys and ``terminate_on_capture``; ``torque_limit``,
+      ``normalize_actions``, ``reset_noise_scale``, ``rgbd_tuple`` and the v5 keywords (0.2).
     """
 
-    metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 10}
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 10}
 
     def __init__(
         self,
@@ -148,12 +161,41 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         height: int = 480,
         camera_name: str | None = "overview",
         model_path: str | Path | None = None,
+        torque_limit=None,
+        normalize_actions: bool = False,
+        reset_noise_scale: float = 0.0,
+        xml_file: str | Path | None = None,
+        frame_skip: int | None = None,
+        default_camera_config: dict | None = None,
+        camera_id: int | None = None,
+        max_geom: int = 1000,
+        visual_options: dict | None = None,
     ):
         utils.EzPickle.__init__(
-            self, scenario, physics_dt, integrator, enforce_joint_limits, terminate_on_violation,
-            terminate_on_capture, tracking_weight, effort_weight, violation_penalty, collision_margin, divergence_speed,
-            render_mode, width, height, camera_name, model_path,
+            self, scenario=scenario, physics_dt=physics_dt, integrator=integrator,
+            enforce_joint_limits=enforce_joint_limits, terminate_on_violation=terminate_on_violation,
+            terminate_on_capture=terminate_on_capture, tracking_weight=tracking_weight,
+            effort_weight=effort_weight, violation_penalty=violation_penalty,
+            collision_margin=collision_margin, divergence_speed=divergence_speed,
+            render_mode=render_mode, width=width, height=height, camera_name=camera_name,
+            model_path=model_path, torque_limit=torque_limit, normalize_actions=normalize_actions,
+            reset_noise_scale=reset_noise_scale, xml_file=xml_file, frame_skip=frame_skip,
+            default_camera_config=default_camera_config, camera_id=camera_id, max_geom=max_geom,
+            visual_options=visual_options,
         )
+        if xml_file is not None and model_path is not None and Path(xml_file) != Path(model_path):
+            raise EnvError(f"xml_file={str(xml_file)!r} and model_path={str(model_path)!r} name two "
+                           "models; give one")
+        model_path = xml_file if xml_file is not None else model_path
+        if render_mode == "human" and not _has_display():
+            raise EnvError("render_mode='human' needs a display ($DISPLAY or $WAYLAND_DISPLAY); "
+                           "use 'rgb_array' (or `space-capture render`) to record videos headless")
+        if not (isinstance(collision_margin, (int, float)) and np.isfinite(collision_margin)):
+            raise EnvError(f"collision_margin={collision_margin!r} must be a finite number [m]")
+        if not (isinstance(divergence_speed, (int, float)) and divergence_speed > 0):
+            raise EnvError(f"divergence_speed={divergence_speed!r} must be a number > 0 [rad/s]")
+        if not (isinstance(reset_noise_scale, (int, float)) and 0 <= reset_noise_scale < 1):
+            raise EnvError(f"reset_noise_scale={reset_noise_scale!r} must be in [0, 1) [rad, rad/s]")
         self.scenario = load_scenario(scenario)
         if not (np.isfinite(physics_dt) and physics_dt > 0):
             raise ScenarioError(f"physics_dt={physics_dt!r} must be a finite positive number")
@@ -166,7 +208,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                 raise ScenarioError(f"{name}={v!r} must be finite and >= 0")
         self._physics_dt = float(physics_dt)
         self._integrator = integrator
-        frame_skip = self._frame_skip_for(self.scenario)
+        steps = self._frame_skip_for(self.scenario)
+        if frame_skip is not None and frame_skip != steps:
+            raise EnvError(f"frame_skip={frame_skip!r} contradicts control_dt / physics_dt = "
+                           f"{self.scenario.control_dt} / {self._physics_dt} = {steps}; set physics_dt "
+                           "instead (frame_skip follows from it)")
         # Per instance: the frame rate follows the scenario's dt, and "human" (a GLFW window)
         # is offered only where a display exists.
         modes = [m for m in self.metadata["render_modes"] if m != "human" or _has_display()]
@@ -180,23 +226,41 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.terminate_on_violation = bool(terminate_on_violation)
         self.terminate_on_capture = bool(terminate_on_capture)
         self.capture = CaptureMonitor()
+        self.reset_noise_scale = float(reset_noise_scale)
+        path = str(Path(model_path).resolve()) if model_path else str(SCENE_XML)
+        if camera_name is not None and camera_id is not None:
+            raise EnvError(f"camera_name={camera_name!r} and camera_id={camera_id!r}: give one")
+        if camera_id is not None:
+            camera_name = None
         MujocoEnv.__init__(
             self,
-            str(Path(model_path).resolve()) if model_path else str(SCENE_XML),
-            frame_skip,
+            path,
+            steps,
             observation_space=spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(OBS_DIM,), dtype=np.float64),
             render_mode=render_mode,
             width=width,
             height=height,
+            camera_id=camera_id,
             camera_name=camera_name,
+            default_camera_config=default_camera_config,
+            max_geom=max_geom,
+            visual_options=visual_options,
         )
         check_public_names(self.model)
+        if camera_name is not None and mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name) < 0:
+            cams = [self.model.camera(i).name for i in range(self.model.ncam)]
+            raise EnvError(f"camera_name={camera_name!r}: the model has no such camera (it has {cams})")
         self.idx = Indices.from_model(self.model)
+        self._set_torque_limit(torque_limit)
         # The motors are declared in paper order; the action maps through idx.actuator anyway.
         ctrl = self.model.actuator_ctrlrange[self.idx.actuator]
-        self.action_space = spaces.Box(
-            ctrl[:, 0].astype(np.float32), ctrl[:, 1].astype(np.float32), dtype=np.float32
-        )
+        self.normalize_actions = bool(normalize_actions)
+        if self.normalize_actions:  # Box(-1, 1) mapped linearly onto each motor's range
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(len(ctrl),), dtype=np.float32)
+        else:
+            self.action_space = spaces.Box(
+                ctrl[:, 0].astype(np.float32), ctrl[:, 1].astype(np.float32), dtype=np.float32
+            )
         self._geom_pairs = [(int(a), int(b)) for a in self.idx.arm_geoms for b in self.idx.target_geoms]
         # (qpos address, min, max) of each eq. 35 joint, as plain numbers for the hot loop
         self._limit_checks = [
@@ -252,6 +316,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             mujoco.mj_setConst(m, d)
         d.qpos[idx.qpos] = s.q0
         d.qvel[idx.dof] = s.qdot0
+        if self.reset_noise_scale > 0:  # v5's reset noise on the servicer and the arm
+            k = self.reset_noise_scale
+            d.qpos[idx.qpos] += self.np_random.uniform(-k, k, size=len(idx.qpos))
+            d.qvel[idx.dof] += self.np_random.uniform(-k, k, size=len(idx.dof))
         d.qpos[idx.target_qpos : idx.target_qpos + 4] = euler321_to_quat(s.target_euler0)
         d.qvel[idx.target_dof : idx.target_dof + 3] = s.target_omega0
         d.time = 0.0
@@ -271,7 +339,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                 "captured": self.capture.captured, "capture_time_s": self.capture.capture_time}
 
     def step(self, action):
-        tau = self._check_action(action)
+        tau = self.torque_from_action(self._check_action(action))
         m, d, idx = self.model, self.data, self.idx
         d.ctrl[idx.actuator] = tau
         lo, hi = m.actuator_ctrlrange[idx.actuator].T
@@ -337,6 +405,40 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), bool(truncated), info
+
+    # -- actions ----------------------------------------------------------------------------
+    def _set_torque_limit(self, torque_limit) -> None:
+        """``torque_limit`` [N m] (a scalar or 5 values, paper order) sets the motors' symmetric
+        ``ctrlrange``; ``None`` keeps the MJCF's (the paper's +-1000 N m)."""
+        if torque_limit is None:
+            return
+        lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (5,)) if np.ndim(torque_limit) == 0 \
+            else np.asarray(torque_limit, dtype=float)
+        if lim.shape != (5,) or not (np.all(np.isfinite(lim)) and np.all(lim > 0)):
+            raise EnvError(f"torque_limit={torque_limit!r} must be a number or 5 numbers > 0 [N m]")
+        self.model.actuator_ctrlrange[self.idx.actuator] = np.stack([-lim, lim], axis=1)
+
+    @property
+    def torque_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The motors' range ``(low, high)`` [N m], paper order."""
+        lo, hi = self.model.actuator_ctrlrange[self.idx.actuator].T
+        return lo.copy(), hi.copy()
+
+    def torque_from_action(self, action: np.ndarray) -> np.ndarray:
+        """Torques [N m] of an action: the action itself, or with ``normalize_actions`` its
+        linear map from [-1, 1] onto the motors' range."""
+        if not self.normalize_actions:
+            return action
+        lo, hi = self.model.actuator_ctrlrange[self.idx.actuator].T
+        return lo + (action + 1.0) * 0.5 * (hi - lo)
+
+    def action_from_torque(self, tau) -> np.ndarray:
+        """The action that applies torques ``tau`` [N m] (a controller's output)."""
+        tau = np.asarray(tau, dtype=np.float64)
+        if not self.normalize_actions:
+            return tau
+        lo, hi = self.model.actuator_ctrlrange[self.idx.actuator].T
+        return 2.0 * (tau - lo) / (hi - lo) - 1.0
 
     # -- helpers --------------------------------------------------------------------------
     def _check_action(self, action) -> np.ndarray:

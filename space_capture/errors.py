@@ -20,6 +20,10 @@ class ScenarioError(SpaceCaptureError, ValueError):
     """A scenario file or object is invalid; the message names the file, key and value."""
 
 
+class EnvError(SpaceCaptureError, ValueError):
+    """An environment was constructed with an invalid or contradictory argument."""
+
+
 class ActionError(SpaceCaptureError, ValueError):
     """An action has the wrong shape or holds a non-finite value."""
 

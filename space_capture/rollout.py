@@ -110,11 +110,11 @@ def rollout(
         frames.append(env.render())
     collided = violated = diverged = False
     failure = None
-    lo, hi = base.action_space.low, base.action_space.high
+    lo, hi = base.torque_bounds
     while True:
         try:
-            action = np.asarray(controller(obs), dtype=np.float64)
-            obs, _, term, trunc, info = env.step(action)
+            action = np.asarray(controller(obs), dtype=np.float64)  # torques [N m]
+            obs, _, term, trunc, info = env.step(base.action_from_torque(action))
         except Exception as exc:  # noqa: BLE001 - reported, optionally re-raised
             if not catch_errors:
                 raise

@@ -14,7 +14,8 @@ from gymnasium.utils.env_checker import check_env
 
 from space_capture.envs import OBS_DIM, SpaceCaptureEnv, load_scenario
 from space_capture.envs.observation import SLICES, markdown_table
-from space_capture.errors import ActionError, ScenarioError
+from space_capture.errors import ActionError, EnvError, ScenarioError
+from space_capture.rollout import rollout
 from space_capture.rotations import quat_to_matrix
 
 DRIFT = load_scenario("training").with_(
@@ -226,3 +227,76 @@ def test_docstring_names_every_constructor_argument():
     for name in inspect.signature(SpaceCaptureEnv.__init__).parameters:
         if name != "self":
             assert f"``{name}``" in doc, name
+
+
+def test_torque_limit_sets_the_motor_range_and_normalised_actions_map_onto_it():
+    env = gym.make("SpaceCapture-v0", torque_limit=[300, 300, 300, 200, 100]).unwrapped
+    np.testing.assert_array_equal(env.action_space.high, [300, 300, 300, 200, 100])
+    norm = gym.make("SpaceCapture-v0", torque_limit=[300, 300, 300, 200, 100], normalize_actions=True).unwrapped
+    assert norm.action_space.low.tolist() == [-1] * 5 and norm.action_space.high.tolist() == [1] * 5
+    np.testing.assert_allclose(norm.torque_from_action(np.array([1, -1, 0, 0.5, 1])), [300, -300, 0, 100, 100])
+    tau = np.array([12.0, -40.0, 3.0, 150.0, -99.0])
+    np.testing.assert_allclose(norm.torque_from_action(norm.action_from_torque(tau)), tau)
+    with pytest.raises(EnvError, match="torque_limit"):
+        gym.make("SpaceCapture-v0", torque_limit=-5)
+
+
+def test_a_controller_gives_the_same_episode_with_normalised_actions():
+    from space_capture.controllers import make_controller
+
+    plain = rollout(gym.make("SpaceCapture-v0", scenario="testing"), make_controller("clik"))
+    norm = rollout(gym.make("SpaceCapture-v0", scenario="testing", normalize_actions=True),
+                   make_controller("clik"))
+    assert norm.J == pytest.approx(plain.J, rel=1e-9)
+    np.testing.assert_allclose(norm.q, plain.q, atol=1e-9)
+
+
+def test_v5_keywords_are_accepted_and_contradictions_rejected():
+    from space_capture.assets import SCENE_XML
+
+    env = gym.make("SpaceCapture-v0", xml_file=str(SCENE_XML), frame_skip=10, max_geom=500,
+                   default_camera_config={"distance": 6.0}, visual_options={}).unwrapped
+    assert env.frame_skip == 10
+    with pytest.raises(EnvError, match="frame_skip=5 contradicts"):
+        gym.make("SpaceCapture-v0", frame_skip=5)
+    with pytest.raises(EnvError, match="camera_name='bogus'"):
+        gym.make("SpaceCapture-v0", camera_name="bogus")
+    with pytest.raises(EnvError, match="collision_margin=nan"):
+        gym.make("SpaceCapture-v0", collision_margin=float("nan"))
+    with pytest.raises(EnvError, match="divergence_speed=0"):
+        gym.make("SpaceCapture-v0", divergence_speed=0)
+
+
+def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(EnvError, match="needs a display"):
+        gym.make("SpaceCapture-v0", render_mode="human")
+
+
+def test_rgbd_tuple_renders_colour_and_depth():
+    env = gym.make("SpaceCapture-v0", render_mode="rgbd_tuple", width=64, height=48)
+    env.reset()
+    rgb, depth = env.render()
+    assert rgb.shape == (48, 64, 3) and depth.shape == (48, 64)
+    env.close()
+
+
+def test_reset_noise_follows_the_seed():
+    env = gym.make("SpaceCapture-v0", reset_noise_scale=0.01).unwrapped
+    a, b, c = env.reset(seed=1)[0], env.reset(seed=2)[0], env.reset(seed=1)[0]
+    np.testing.assert_array_equal(a, c)
+    assert 0 < np.abs(a[:10] - b[:10]).max() <= 0.02
+    exact = gym.make("SpaceCapture-v0").unwrapped
+    np.testing.assert_array_equal(exact.reset(seed=1)[0], exact.reset(seed=2)[0])
+
+
+def test_record_video_wrapper_writes_an_mp4(tmp_path):
+    env = gym.wrappers.RecordVideo(
+        gym.make("SpaceCapture-v0", render_mode="rgb_array", width=160, height=128), str(tmp_path),
+        episode_trigger=lambda e: True)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.zeros(5))
+    env.close()
+    assert [p.suffix for p in tmp_path.iterdir()] == [".mp4"]

@@ -1,0 +1,50 @@
+"""``SpaceCaptureRandom-v0``: a randomised capture task for learning (beyond the paper)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from gymnasium.utils import EzPickle, seeding
+
+from space_capture.envs.capture_env import SpaceCaptureEnv
+from space_capture.errors import EnvError
+
+SUITES = ("envelope", "random")
+
+
+class SpaceCaptureRandomEnv(SpaceCaptureEnv):
+    """:class:`SpaceCaptureEnv` whose every ``reset(seed=...)`` draws a new tumble from
+    ``self.np_random``: one of the tumbling envelope
+    (:func:`~space_capture.envs.envelope.envelope_scenario`, 30 s, unfiltered) by default, or
+    of the feasible random suite (:func:`~space_capture.envs.generator.random_scenario`, 5 s)
+    with ``suite="random"``. The same seed gives the same episode, different seeds different
+    ones; ``reset(options={"scenario": ...})`` still runs a given scenario. Every other
+    argument is :class:`SpaceCaptureEnv`'s.
+
+    ## Version history
+    * v0: initial release (0.2).
+    """
+
+    def __init__(self, suite: str = "envelope", **kwargs):
+        if suite not in SUITES:
+            raise EnvError(f"suite={suite!r} must be one of {list(SUITES)}")
+        super().__init__(**kwargs)
+        EzPickle.__init__(self, suite=suite, **kwargs)
+        self.suite = suite
+        self._base = self.scenario  # every draw starts from the constructor's scenario
+
+    def _draw(self):
+        if self.suite == "envelope":
+            from space_capture.envs.envelope import envelope_scenario
+
+            return envelope_scenario(self.np_random, name="random-task", base=self._base)
+        from space_capture.envs.generator import random_scenario
+
+        return random_scenario(self.np_random, name="random-task", base=self._base)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options and "scenario" in options:
+            return super().reset(seed=seed, options=options)
+        if seed is not None:  # seed first, so that the draw itself follows the seed
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        return super().reset(options=dict(options or {}, scenario=self._draw()))

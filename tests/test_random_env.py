@@ -1,0 +1,51 @@
+"""SpaceCaptureRandom-v0: seeded draws, one episode per seed, Gymnasium's checker."""
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from space_capture.errors import EnvError
+
+
+def _episode(env, seed, steps=5):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        out.append(env.step(np.zeros(5))[0])
+    return np.array(out)
+
+
+def test_same_seed_same_episode_other_seed_other_episode():
+    env = gym.make("SpaceCaptureRandom-v0")
+    a, b, c = _episode(env, 0), _episode(env, 123), _episode(env, 0)
+    np.testing.assert_array_equal(a, c)
+    assert np.abs(a - b).max() > 0.1
+    assert env.unwrapped.scenario.duration == 30.0
+
+
+def test_random_suite_and_explicit_scenario_are_honoured():
+    env = gym.make("SpaceCaptureRandom-v0", suite="random")
+    env.reset(seed=1)
+    assert env.unwrapped.scenario.duration == 5.0
+    env.reset(options={"scenario": "testing"})
+    assert env.unwrapped.scenario.name == "testing"
+    with pytest.raises(EnvError, match="suite='spiral'"):
+        gym.make("SpaceCaptureRandom-v0", suite="spiral")
+
+
+def test_normalised_random_task_passes_check_env_without_advisories():
+    env = gym.make("SpaceCaptureRandom-v0", normalize_actions=True).unwrapped
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env, skip_render_check=True)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_random_env_pickles_with_its_suite():
+    env = gym.make("SpaceCaptureRandom-v0", suite="random").unwrapped
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.suite == "random"
