@@ -87,7 +87,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     * ``reward_tracking = -tracking_weight * |x_C - x_e|`` [1/m],
     * ``reward_effort = -effort_weight * tau^T tau dt`` (the step's share of J, eq. 34),
     * ``reward_penalty = -violation_penalty`` on a step with a collision, a joint-limit
-      violation or divergence, else 0.
+      violation or divergence, else 0; on a step whose failure ends the episode
+      (divergence, or a violation with ``terminate_on_violation``) it is
+      ``-worst_step_cost() * (steps left + 1)`` instead, so that no failure is ever cheaper
+      than any continuation without one (:meth:`worst_step_cost` bounds one step's cost).
 
     Each term is in ``info``.
 
@@ -398,13 +401,23 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             "reward_effort": -self.effort_weight * effort,
             "reward_penalty": -self.violation_penalty if bad else 0.0,
         }
+        failed_out = diverged or (self.terminate_on_violation and (collided or violated))
+        if failed_out:  # a failure that ends the episode pays for every step it skips
+            info["reward_penalty"] = -self.worst_step_cost() * (self.scenario.n_steps - self._step_count + 1)
         reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
-        terminated = (diverged or (self.terminate_on_violation and (collided or violated))
-                      or (self.terminate_on_capture and captured))
+        terminated = failed_out or (self.terminate_on_capture and captured)
         truncated = self._step_count >= self.scenario.n_steps and not terminated
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def worst_step_cost(self) -> float:
+        """An upper bound of one step's cost that does not end the episode: the violation
+        penalty, the tracking term at 6 m (farther than the arm and the capture point can be
+        apart) and the effort at full torque on every motor."""
+        lo, hi = self.torque_bounds
+        full = float(np.sum(np.maximum(lo * lo, hi * hi))) * self.dt
+        return self.violation_penalty + self.tracking_weight * 6.0 + self.effort_weight * full
 
     # -- actions ----------------------------------------------------------------------------
     def _set_torque_limit(self, torque_limit) -> None:

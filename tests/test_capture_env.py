@@ -300,3 +300,18 @@ def test_record_video_wrapper_writes_an_mp4(tmp_path):
         env.step(np.zeros(5))
     env.close()
     assert [p.suffix for p in tmp_path.iterdir()] == [".mp4"]
+
+
+def test_a_divergence_costs_more_than_any_continuation_could():
+    env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
+    env.reset()
+    env.step(np.zeros(5))
+    env.data.qvel[:] = 1e6  # beyond divergence_speed: the next step diverges
+    _, reward, terminated, _, info = env.step(np.zeros(5))
+    assert terminated and info["diverged"]
+    steps_left = env.scenario.n_steps - 2
+    assert reward < -env.worst_step_cost() * steps_left
+    # and the bound holds: a violating, saturating step costs less than worst_step_cost
+    env.reset()
+    _, r, _, _, info = env.step(np.full(5, 1000.0))
+    assert -r < env.worst_step_cost()
