@@ -293,13 +293,13 @@ def test_reset_noise_follows_the_seed():
 
 def test_record_video_wrapper_writes_an_mp4(tmp_path):
     env = gym.wrappers.RecordVideo(
-        gym.make("SpaceCapture-v0", render_mode="rgb_array", width=160, height=128), str(tmp_path),
-        episode_trigger=lambda e: True)
+        gym.make("SpaceCapture-v0", render_mode="rgb_array", width=160, height=128),
+        str(tmp_path / "videos"), episode_trigger=lambda e: True)
     env.reset(seed=0)
     for _ in range(5):
         env.step(np.zeros(5))
     env.close()
-    assert [p.suffix for p in tmp_path.iterdir()] == [".mp4"]
+    assert [p.suffix for p in (tmp_path / "videos").iterdir()] == [".mp4"]
 
 
 def test_a_divergence_costs_more_than_any_continuation_could():
