@@ -330,6 +330,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
         self._step_count = 0
         self._J = 0.0
+        self._terminated = False
         obs = self._get_obs()
         self.capture.reset()
         self.capture.update(0.0, *self._capture_errors(obs))
@@ -342,6 +343,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                 "captured": self.capture.captured, "capture_time_s": self.capture.capture_time}
 
     def step(self, action):
+        if getattr(self, "_terminated", False):
+            raise EnvError("step() after the episode terminated (divergence, a violation with "
+                           "terminate_on_violation, or a capture with terminate_on_capture): call reset()")
         tau = self.torque_from_action(self._check_action(action))
         m, d, idx = self.model, self.data, self.idx
         d.ctrl[idx.actuator] = tau
@@ -406,6 +410,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             info["reward_penalty"] = -self.worst_step_cost() * (self.scenario.n_steps - self._step_count + 1)
         reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
         terminated = failed_out or (self.terminate_on_capture and captured)
+        self._terminated = bool(terminated)
         truncated = self._step_count >= self.scenario.n_steps and not terminated
         if self.render_mode == "human":
             self.render()

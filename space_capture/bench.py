@@ -124,7 +124,7 @@ def table(results: list[RolloutResult], markdown: bool = False) -> str:
         flags = ",".join(f for f, on in (("collided", r.collided), ("limit", r.joint_limit_violated),
                                          ("diverged", r.diverged)) if on) or "none"
         dj = (f"{100 * (r.J / base[r.scenario] - 1):+.2f} %"
-              if r.scenario in base and r.controller != "clik" else "")
+              if base.get(r.scenario, 0.0) > 0 and r.controller != "clik" else "")
         rows.append([r.scenario, r.controller, f"{r.J:.1f}", dj,
                      f"{paper:.1f}" if paper else "", f"{r.final_error_m:.4f}",
                      f"{r.max_error_last_1s_m:.4f}", f"{r.min_clearance_m:.3f}",

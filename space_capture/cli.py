@@ -25,6 +25,28 @@ def _emit_json(payload, dest: str | None) -> None:
         Path(dest).write_text(text + "\n")
 
 
+def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse an output path before any work is done: a directory, a missing parent that
+    cannot be made, or a wrong extension."""
+    if path is None or path == "-":
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise SpaceCaptureError(f"{what} {str(p)!r} is a directory; give a file name")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise SpaceCaptureError(f"{what} {str(p)!r} must end in {' or '.join(suffixes)}")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SpaceCaptureError(f"{what} {str(p)!r}: cannot create its folder ({exc.strerror})") from None
+
+
+def _check_size(width: int, height: int) -> None:
+    for key, v in (("--width", width), ("--height", height)):
+        if not 16 <= v <= 8192:
+            raise SpaceCaptureError(f"{key} {v} must be between 16 and 8192 pixels")
+
+
 def _log(args) -> "callable":
     stream = sys.stderr if getattr(args, "json", None) == "-" else sys.stdout
     return lambda *a: print(*a, file=stream)
@@ -37,6 +59,14 @@ def cmd_render(args) -> int:
     from space_capture.rollout import rollout
     from space_capture.video import write_mp4
 
+    import math
+
+    _check_size(args.width, args.height)
+    _check_output(args.out, "--out", (".mp4",))
+    _check_output(args.snapshot, "--snapshot", (".png", ".jpg", ".jpeg"))
+    _check_output(args.json, "--json")
+    if not (math.isfinite(args.snapshot_at) and 0.0 <= args.snapshot_at <= 1.0):
+        raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
     env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
                    width=args.width, height=args.height, camera_name=args.camera,
                    terminate_on_capture=args.until_capture)
@@ -63,6 +93,9 @@ def cmd_bench(args) -> int:
     from space_capture.envs.generator import random_suite
 
     log = _log(args)
+    _check_size(args.width, args.height)
+    _check_output(args.markdown, "--markdown")
+    _check_output(args.json, "--json")
     scenarios = list(args.scenario or [])
     if args.suite == "random":
         scenarios += random_suite(args.n, args.seed)
@@ -85,23 +118,23 @@ def cmd_bench(args) -> int:
         others = [r for r in results if r.scenario not in labels]
         text = envelope_table(env_results, labels)
         log(text if not others else table(others) + "\n\n" + text)
+        _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results], args.json)
         if args.markdown:
             Path(args.markdown).write_text(envelope_table(env_results, labels, markdown=True) + "\n")
         if args.plots is not None:
             from space_capture.plots import plot_envelope
 
             plot_envelope(env_results, verdicts, Path(args.plots) / "envelope.png")
-        _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results], args.json)
         return 0
     text = table(results)
     if args.suite:
         text = suite_table(results) if not args.scenario else text + "\n\n" + suite_table(
             [r for r in results if r.scenario.startswith("random-")])
     log(text)
+    _emit_json([r.summary() for r in results], args.json)
     if args.markdown:
         md = table(results, markdown=True) if not args.suite else suite_table(results, markdown=True)
         Path(args.markdown).write_text(md + "\n")
-    _emit_json([r.summary() for r in results], args.json)
     return 0
 
 

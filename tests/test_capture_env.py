@@ -315,3 +315,15 @@ def test_a_divergence_costs_more_than_any_continuation_could():
     env.reset()
     _, r, _, _, info = env.step(np.full(5, 1000.0))
     assert -r < env.worst_step_cost()
+
+
+def test_stepping_after_termination_raises_instead_of_teleporting():
+    env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
+    env.reset()
+    env.data.qvel[:] = 1e6
+    _, _, terminated, _, _ = env.step(np.zeros(5))
+    assert terminated
+    with pytest.raises(EnvError, match="call reset"):
+        env.step(np.zeros(5))
+    env.reset()
+    assert env.step(np.zeros(5))[4]["time"] == pytest.approx(0.1)

@@ -72,3 +72,26 @@ def test_bench_envelope_reports_the_oracle_and_capture_keys(tmp_path, capsys):
 def test_bench_rejects_an_unknown_suite(capsys):
     assert main(["bench", "--suite", "spiral"]) == 2
     assert "'random' or 'envelope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["render", "--width", "0"], "--width 0"),
+    (["render", "--out", "."], "is a directory"),
+    (["render", "--out", "x.avi"], "must end in .mp4"),
+    (["render", "--snapshot-at", "nan"], "--snapshot-at nan"),
+    (["bench", "--markdown", "/proc/none/x.md"], "cannot create its folder"),
+])
+def test_bad_outputs_are_refused_before_any_episode(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1  # one line, no traceback
+
+
+def test_bench_survives_a_degenerate_row_and_writes_its_json(tmp_path):
+    straight = load_scenario("training").with_(name="straight", q0=(1.5707963267948966, -1.0471975511965976, 0.0, 0.0, 0.0))
+    path = tmp_path / "straight.toml"
+    path.write_text(straight.to_toml())
+    out = tmp_path / "r.json"
+    assert main(["bench", "--scenario", str(path), "--json", str(out), "--no-progress"]) == 0
+    rows = json.loads(out.read_text())
+    assert [r["controller"] for r in rows] == ["clik", "fis-clik"]
