@@ -165,6 +165,11 @@ def cmd_train(args) -> int:
         if args.out is None:
             raise SpaceCaptureError("train needs --out DIR (or --resume DIR)")
         scenarios = args.scenario or ["training"]
+        from space_capture.envs.scenario import load_scenario
+
+        for spec in scenarios:  # every scenario loads before the first evaluation
+            load_scenario(spec)
+        _check_output(Path(args.out) / "best.json", "--out")
         settings = GASettings(problem=args.problem, scenario=scenarios[0],
                               extra_scenarios=tuple(scenarios[1:]), population=args.population,
                               generations=args.generations, seed=args.seed,

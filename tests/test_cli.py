@@ -95,3 +95,16 @@ def test_bench_survives_a_degenerate_row_and_writes_its_json(tmp_path):
     assert main(["bench", "--scenario", str(path), "--json", str(out), "--no-progress"]) == 0
     rows = json.loads(out.read_text())
     assert [r["controller"] for r in rows] == ["clik", "fis-clik"]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--scenario", "/nonexistent.toml"], "does not exist"),
+    (["--scenario", "training", "--scenario", "typo.toml"], "typo.toml"),
+    (["--seed", "-1"], "seed=-1"),
+])
+def test_train_refuses_bad_scenarios_and_settings_before_any_evaluation(tmp_path, extra, message, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), "--generations", "1", "--population", "4",
+                 "--workers", "1", "--no-video", "--no-progress", *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert not (out / "best.json").exists()

@@ -27,14 +27,21 @@ def test_forced_collision_is_penalised(tmp_path):
 
 
 def test_forced_joint_limit_violation_is_penalised(tmp_path):
-    path = _scenario_file(tmp_path, "beyond", q0=(1.5707963267948966, -1.0471975511965976, 0.0, 1.6, -0.1))
-    e = evaluate(hand_designed_lambda(), "clik-weights", path)
-    assert e.penalised and e.J >= PENALTY
+    weights = np.concatenate([np.ones(5), np.full(6, 0.05)])  # CLIK's own p and w: 11 genes
+    beyond = _scenario_file(tmp_path, "beyond", q0=(1.5707963267948966, -1.0471975511965976, 0.0, 1.6, -0.1))
+    e = evaluate(weights, "clik-weights", beyond)  # starts past the eq. 35 limit of joint 1
+    assert e.penalised and e.J >= PENALTY and e.failure is None
 
 
-def test_a_broken_evaluation_scores_the_penalty_instead_of_raising():
-    e = evaluate(np.full(30, np.nan), "fis-clik", "training")
-    assert e.penalised and e.J == PENALTY and "gene 1" in e.failure
+def test_what_is_not_an_episode_outcome_stops_the_run():
+    import pytest
+
+    from space_capture.errors import LambdaError, ScenarioError
+
+    with pytest.raises(LambdaError, match="gene 1"):
+        evaluate(np.full(30, np.nan), "fis-clik", "training")
+    with pytest.raises(ScenarioError, match="nonexistent"):
+        evaluate(hand_designed_lambda(), "fis-clik", "/nonexistent.toml")
 
 
 def test_several_scenarios_sum_their_effort_and_share_one_penalty(tmp_path):

@@ -2,7 +2,9 @@
 
 ``Delta = penalty`` (1e9, as in the paper) when the episode violates a joint limit,
 collides, diverges or fails in any other way (an exception in the controller or the
-env is caught, logged and scored ``Delta``: it never aborts a training run). The
+env during the episode is caught, logged and scored ``Delta``: it never aborts a training
+run). What is not an episode outcome -- a scenario that cannot be loaded, a gene vector
+the problem rejects -- raises the project's error and stops the run. The
 episode stops at the first violation, since the penalty is then certain, so a penalised
 J is the partial effort plus ``Delta``. pygad maximises, so its fitness is ``-J``.
 
@@ -64,13 +66,12 @@ def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY,
                           bad[0].failure if bad else None)
     from space_capture.rollout import rollout
 
-    try:
-        problem, env, ctrl, sc = _workspace(problem_name, scenario, trajectory)
-        problem.apply(ctrl, genes)
-        r = rollout(env, ctrl, scenario=sc, stop_on_failure=True, catch_errors=True)
-    except Exception as exc:  # noqa: BLE001 - a broken evaluation is scored, not raised
-        log.warning("evaluation failed (%s: %s); scored with the penalty", type(exc).__name__, exc)
-        return Evaluation(penalty, math.nan, True, f"{type(exc).__name__}: {exc}")
+    # Loading the scenario and applying the genes are not episode outcomes: a failure there
+    # (an unloadable file, a gene vector the problem rejects) stops the run with its message.
+    problem, env, ctrl, sc = _workspace(problem_name, scenario, trajectory)
+    problem.apply(ctrl, genes)
+    # The episode itself never raises: a controller or env failure is a penalised outcome.
+    r = rollout(env, ctrl, scenario=sc, stop_on_failure=True, catch_errors=True)
     if r.failure:
         log.info("rollout failed: %s", r.failure)
     effort = float(r.J) if np.isfinite(r.J) else 0.0

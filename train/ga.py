@@ -88,6 +88,7 @@ class GASettings:
             "crossover": self.crossover in ("scattered", "single_point", "two_points", "uniform"),
             "penalty": np.isfinite(self.penalty) and self.penalty > 0,
             "trajectory": self.trajectory in ("direct", "predictive"),
+            "seed": isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
         }
         for key, ok in checks.items():
             if not ok:
