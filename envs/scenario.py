@@ -38,6 +38,39 @@ def _vec(v) -> tuple[float, ...]:
     return tuple(float(x) for x in v)
 
 
+#: Admissible ranges of the scenario fields (beyond them a file is refused with the key and
+#: the value): ``key: (low, high, what the bound is on)``. Wide enough for any study of this
+#: system, narrow enough that no episode overflows, runs for hours or leaves the arm's world.
+RANGES: dict[str, tuple[float, float, str]] = {
+    "duration": (0.0, 600.0, "value [s]"),
+    "control_dt": (0.0, 1.0, "value [s]"),
+    "servicer.q0": (-4 * math.pi, 4 * math.pi, "each entry [rad]"),
+    "servicer.qdot0": (-5.0, 5.0, "each entry [rad/s]"),
+    "target.position": (1.0, 5.0, "norm [m]"),
+    "target.euler0": (-4 * math.pi, 4 * math.pi, "each entry [rad]"),
+    "target.omega0": (0.0, 2.0, "norm [rad/s]"),
+    "target.inertia": (0.1, 1e4, "each entry [kg m^2]"),
+    "disturbance.amplitude": (-100.0, 100.0, "each entry [N m]"),
+    "disturbance.frequency": (-100.0, 100.0, "each entry [rad/s]"),
+    "disturbance.phase": (-4 * math.pi, 4 * math.pi, "each entry [rad]"),
+}
+
+
+def _check_range(src: str, key: str, value) -> None:
+    lo, hi, what = RANGES[key]
+    if what.startswith("norm"):
+        x = math.sqrt(sum(v * v for v in value))
+        ok = lo <= x <= hi
+    elif what.startswith("value"):
+        ok = lo < value <= hi
+    else:
+        ok = all(lo <= v <= hi for v in value)
+    if not ok:
+        interval = f"({lo}, {hi}]" if what.startswith("value") else f"[{lo}, {hi}]"
+        _fail(src, key, list(value) if isinstance(value, tuple) else value,
+              f"outside the admissible range: {what} in {interval}")
+
+
 @dataclass(frozen=True)
 class Disturbance:
     """``d_i(t) = amplitude_i sin(frequency_i t + phase_i)`` [N m], paper order (eq. 10)."""
@@ -154,6 +187,10 @@ def _validate(s: Scenario) -> None:
             _fail(src, key, list(v), f"must have length {n}, got {len(v)}")
         if not all(math.isfinite(x) for x in v):
             _fail(src, key, list(v), "must hold finite numbers")
+    _check_range(src, "duration", s.duration)
+    _check_range(src, "control_dt", s.control_dt)
+    for key, (v, _n) in vectors.items():
+        _check_range(src, key, tuple(v))
     if s.target_inertia is not None:
         a, b, c = s.target_inertia
         if min(a, b, c) <= 0 or a + b < c or b + c < a or a + c < b:
@@ -169,7 +206,10 @@ def _read_vec(src, sec, key, raw, n):
         _fail(src, full, raw, f"must have length {n}, got {len(raw)}")
     if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw):
         _fail(src, full, raw, "must hold numbers")
-    return _vec(raw)
+    try:
+        return _vec(raw)
+    except OverflowError:
+        _fail(src, full, raw, "holds an integer too large for a float")
 
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
@@ -187,6 +227,10 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     for key in ("duration", "control_dt"):
         if not isinstance(data[key], (int, float)) or isinstance(data[key], bool):
             _fail(source, key, data[key], "must be a number")
+        try:
+            float(data[key])
+        except OverflowError:
+            _fail(source, key, data[key], "is an integer too large for a float")
     sections: dict[str, dict[str, tuple[float, ...]]] = {}
     for sec, keys in _SECTIONS.items():
         if sec not in data:

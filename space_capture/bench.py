@@ -10,6 +10,7 @@ import numpy as np
 
 from space_capture.controllers import make_controller
 from space_capture.envs.scenario import Scenario, load_scenario
+from space_capture.errors import ScenarioError
 from space_capture.rollout import RolloutResult, rollout
 
 #: The paper's reported J (Results and Discussion) for its two scenarios.
@@ -43,6 +44,12 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
     from space_capture.video import write_mp4
 
     scenarios = [load_scenario(s) for s in scenarios]
+    seen: dict[str, str] = {}
+    for s in scenarios:  # rows, figures and the dJ column are keyed by the name
+        if s.name in seen:
+            raise ScenarioError(f"{s.source}: key 'name' = {s.name!r}: already used by {seen[s.name]}; "
+                                "scenarios in one bench need distinct names")
+        seen[s.name] = s.source
     results: list[RolloutResult] = []
     render = config.video_dir is not None
     env = None

@@ -60,3 +60,16 @@ def test_table_reports_change_against_clik():
 
     text = table([fake("clik", 100.0), fake("fis-clik", 90.0)])
     assert "-10.00 %" in text and "29106.5" in text
+
+
+def test_two_scenarios_with_one_name_are_refused(tmp_path):
+    import pytest
+
+    from space_capture.bench import BenchConfig, run_bench
+    from space_capture.envs import load_scenario
+    from space_capture.errors import ScenarioError
+
+    twin = tmp_path / "twin.toml"
+    twin.write_text(load_scenario("testing").with_(name="training").to_toml())
+    with pytest.raises(ScenarioError, match="already used"):
+        run_bench(["training", str(twin)], ["clik"], BenchConfig(), progress=False)

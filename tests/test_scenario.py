@@ -82,3 +82,23 @@ def test_scenario_is_frozen():
     s = load_scenario("training")
     with pytest.raises(AttributeError):
         s.duration = 1.0
+
+
+@pytest.mark.parametrize("changes, key", [
+    (dict(target_omega0=(0.0, 1e300, 0.0)), "target.omega0"),
+    (dict(duration=1e9), "duration"),
+    (dict(target_position=(0.5, 0.0, 0.0)), "target.position"),
+    (dict(target_inertia=(1e6, 1e6, 1e6)), "target.inertia"),
+    (dict(qdot0=(0.0, 0.0, 0.0, 50.0, 0.0)), "servicer.qdot0"),
+])
+def test_fields_outside_their_physical_range_are_refused_by_name(changes, key):
+    with pytest.raises(ScenarioError, match=f"'{key}'.*admissible range"):
+        load_scenario("training").with_(**changes)
+
+
+def test_an_integer_too_large_for_a_float_is_a_scenario_error(tmp_path):
+    text = load_scenario("training").to_toml().replace("duration = 5.0", "duration = " + "9" * 400)
+    path = tmp_path / "huge.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match="too large for a float"):
+        load_scenario(path)
