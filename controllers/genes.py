@@ -142,6 +142,8 @@ def load_lambda(path: str | Path) -> tuple[np.ndarray, dict]:
     if not isinstance(payload, dict) or "lambda" not in payload:
         raise LambdaError(f"{path}: key 'lambda' is missing")
     names = payload.get("gene_names")
+    if names is not None and (not isinstance(names, list) or not all(isinstance(n, str) for n in names)):
+        raise LambdaError(f"{path}: key 'gene_names' = {names!r} must be a list of names")
     if names is not None and list(names) != list(GENE_NAMES):
         bad = next((i for i, (a, b) in enumerate(zip(names, GENE_NAMES)) if a != b), len(GENE_NAMES))
         got = names[bad] if bad < len(names) else None

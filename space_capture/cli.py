@@ -142,6 +142,7 @@ def cmd_fis_plot(args) -> int:
     from space_capture.controllers import default_lambda, load_lambda
     from space_capture.plots import plot_fis
 
+    _check_output(args.out, "--out", (".png", ".pdf", ".svg", ".jpg"))
     lam = load_lambda(args.lambda_file)[0] if args.lambda_file else default_lambda()
     path = plot_fis(lam, Path(args.out))
     _log(args)(f"wrote {path}")
@@ -203,7 +204,12 @@ def cmd_scenarios(args) -> int:
         _emit_json({"shipped": shipped_scenarios()}, args.json)
         return 0
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise SpaceCaptureError(f"--out {str(out)!r} is a file; scenarios writes into a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SpaceCaptureError(f"--out {str(out)!r}: cannot create the folder ({exc.strerror})") from None
     paths = []
     suite = envelope_suite if args.suite == "envelope" else random_suite
     for s in suite(args.n, args.seed):

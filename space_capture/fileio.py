@@ -18,6 +18,7 @@ def write_atomic(path: str | Path, text: str) -> Path:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -26,12 +27,24 @@ def write_atomic(path: str | Path, text: str) -> Path:
     return path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def read_json(path: str | Path, error: type[Exception], what: str):
     """Parse a JSON file, raising ``error`` with the path for a missing or corrupt file."""
     path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: {what} is a directory, not a file")
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
         raise error(f"{path}: {what} does not exist") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise error(f"{path}: corrupt {what} (not valid JSON: {exc})") from None
+    except RecursionError:
+        raise error(f"{path}: corrupt {what} (nested too deeply)") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None

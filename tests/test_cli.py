@@ -108,3 +108,13 @@ def test_train_refuses_bad_scenarios_and_settings_before_any_evaluation(tmp_path
                  "--workers", "1", "--no-video", "--no-progress", *extra]) == 2
     assert message in capsys.readouterr().err
     assert not (out / "best.json").exists()
+
+
+def test_more_bad_paths_get_one_line(tmp_path, capsys):
+    afile = tmp_path / "a.txt"
+    afile.write_text("x")
+    assert main(["scenarios", "--out", str(afile)]) == 2
+    assert main(["fis-plot", "--out", str(tmp_path / "x.xyz")]) == 2
+    assert main(["fis-plot", str(tmp_path), "--out", str(tmp_path / "f.png")]) == 2  # a folder as Lambda
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(line.startswith("space-capture") for line in err)

@@ -89,3 +89,32 @@ def test_clik_weights_file_loads_into_a_tuned_clik(tmp_path):
     path.write_text(json.dumps({"genes": genes[:10]}))
     with pytest.raises(LambdaError, match="11 genes"):
         CLIK.from_weights(path)
+
+
+def test_lambda_files_with_odd_structure_raise_lambda_errors(tmp_path):
+    import json
+
+    import pytest
+
+    from space_capture.controllers import load_lambda
+    from space_capture.errors import LambdaError
+
+    odd = tmp_path / "odd.json"
+    odd.write_text(json.dumps({"lambda": [0.5] * 30, "gene_names": 7}))
+    with pytest.raises(LambdaError, match="gene_names"):
+        load_lambda(odd)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(LambdaError, match="nested too deeply|not valid JSON"):
+        load_lambda(deep)
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    from space_capture.controllers import hand_designed_lambda, save_lambda
+
+    path = save_lambda(tmp_path / "l.json", hand_designed_lambda())
+    mask = os.umask(0)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
