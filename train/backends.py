@@ -66,6 +66,33 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _worker_init(parent: int) -> None:
+    """Ignore Ctrl-C, and die with the trainer whatever signal ended it: the kernel's
+    parent-death signal on Linux, and everywhere a watchdog that polls the parent."""
+    import os
+    import sys
+    import threading
+    import time
+
+    _ignore_sigint()
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:  # pragma: no cover - an exotic libc
+            pass
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
+
+
 class PoolBackend(Backend):
     """A persistent local process pool (``--workers N``), started once per run."""
 
@@ -76,8 +103,12 @@ class PoolBackend(Backend):
         if workers < 2:
             raise SpaceCaptureError(f"workers={workers!r}: a pool needs at least 2 workers")
         self.workers = workers
-        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+        # spawn: the workers are the trainer's own children (no forkserver to outlive it)
+        import os
+
+        ctx = mp.get_context("spawn")
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                                         initargs=(os.getpid(),))
 
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
@@ -87,6 +118,10 @@ class PoolBackend(Backend):
         return [e for f in futures for e in f.result()]
 
     def close(self):
+        # the workers' half-done evaluations are worthless once the run stops: end them now,
+        # so that neither a second Ctrl-C nor interpreter exit waits on them
+        for proc in list(getattr(self._pool, "_processes", {}).values()):
+            proc.terminate()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 

@@ -239,8 +239,11 @@ class Trainer:
             except KeyboardInterrupt:
                 interrupted = True
                 self._checkpoint(self._last_ga_state)  # keep the evaluations already done
-                log.warning("interrupted after generation %d; resume with --resume %s",
-                            self.generation, self.out)
+                if (self.out / CHECKPOINT).exists():
+                    log.warning("interrupted after generation %d; resume with --resume %s",
+                                self.generation, self.out)
+                else:
+                    log.warning("interrupted before the first generation ended: nothing to resume")
         self._bar.close()
         return self._finish(start, interrupted)
 
