@@ -247,7 +247,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             camera_name=camera_name,
             default_camera_config=default_camera_config,
             max_geom=max_geom,
-            visual_options=visual_options,
+            visual_options={} if visual_options is None else visual_options,  # gymnasium 1.1 needs a dict
         )
         check_public_names(self.model)
         if camera_name is not None and mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name) < 0:
