@@ -9,7 +9,6 @@ from space_capture.controllers import CLIK, make_controller
 from space_capture.controllers.kinematics import OwnModel
 from space_capture.controllers.trajectory import Blend, Direct, Fixed, OnNormal, Predictive, TargetState
 from space_capture.envs.observation import Observation
-from space_capture.envs.scenario import load_scenario
 from space_capture.errors import ControllerError
 from space_capture.rollout import rollout
 
@@ -40,7 +39,7 @@ def test_on_normal_at_zero_height_is_the_capture_point_and_blends_are_c2(env):
     b = Blend(Fixed(np.array([1.0, 0.0, 0.0])), Fixed(np.array([1.5, 0.5, -0.2])), 1.0, 2.0)
     h = 1e-5
     for t in (1.1, 1.7, 2.5, 2.95):
-        (x0, v0, a0), (xp, vp, _), (xm, vm, _) = b.at(t, s), b.at(t + h, s), b.at(t - h, s)
+        (_, v0, a0), (xp, vp, _), (xm, vm, _) = b.at(t, s), b.at(t + h, s), b.at(t - h, s)
         np.testing.assert_allclose(v0, (xp - xm) / (2 * h), atol=1e-6)
         np.testing.assert_allclose(a0, (vp - vm) / (2 * h), atol=1e-5)
     for t in (1.0, 3.0):  # rest at both ends

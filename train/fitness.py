@@ -17,7 +17,6 @@ one), penalised once if any of them fails.
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 
 import numpy as np
