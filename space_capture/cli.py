@@ -150,6 +150,27 @@ def cmd_fis_plot(args) -> int:
     return 0
 
 
+#: train flags that a checkpoint fixes, and the GASettings field each sets
+_RUN_FLAGS = {"problem": "problem", "generations": "generations", "population": "population",
+              "elitism": "elitism", "tournament_size": "tournament_size",
+              "crossover_probability": "crossover_probability",
+              "mutation_probability": "mutation_probability", "seed": "seed", "trajectory": "trajectory"}
+
+
+def _refuse_contradicting_flags(args, settings) -> None:
+    """``--resume`` continues the checkpointed run: a flag given with another value than the
+    checkpoint's is an error rather than silently ignored."""
+    parser = args.parser
+    bad = [f"--{flag.replace('_', '-')} {getattr(args, flag)!r} (checkpoint: {getattr(settings, field)!r})"
+           for flag, field in _RUN_FLAGS.items()
+           if getattr(args, flag) != parser.get_default(flag) and getattr(args, flag) != getattr(settings, field)]
+    if args.scenario and list(args.scenario) != [settings.scenario, *settings.extra_scenarios]:
+        bad.append(f"--scenario {args.scenario!r} (checkpoint: "
+                   f"{[settings.scenario, *settings.extra_scenarios]!r})")
+    if bad:
+        raise SpaceCaptureError(f"--resume {args.resume}: flags contradict the checkpoint: " + "; ".join(bad))
+
+
 def cmd_train(args) -> int:
     import logging
 
@@ -161,6 +182,7 @@ def cmd_train(args) -> int:
                   video=not args.no_video, stream=sys.stderr)
     if args.resume:
         trainer = Trainer.resume(args.resume, **common)
+        _refuse_contradicting_flags(args, trainer.settings)
         log(f"resuming {args.resume} at generation {trainer.generation}/{trainer.settings.generations}")
     else:
         if args.out is None:
@@ -293,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-video", action="store_true", help="skip best.mp4")
     t.add_argument("--no-progress", action="store_true")
     t.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
-    t.set_defaults(func=cmd_train)
+    t.set_defaults(func=cmd_train, parser=t)
 
     c = sub.add_parser("scenarios", help="list shipped scenarios or write random ones as TOML")
     c.add_argument("--n", type=int, default=5, help="number of random scenarios")

@@ -40,7 +40,34 @@ def test_bad_checkpoints_are_rejected(tmp_path, mutate, fragment):
     path = tmp_path / "checkpoint.json"
     save_checkpoint(path, STATE)
     state = json.loads(path.read_text())
+    state.pop("digest")  # a checkpoint from before digests: its structure is still checked
     mutate(state)
     path.write_text(json.dumps(state))
     with pytest.raises(CheckpointError, match=fragment):
         load_checkpoint(path)
+
+
+def test_an_edited_checkpoint_is_refused(tmp_path):
+    path = tmp_path / "checkpoint.json"
+    save_checkpoint(path, STATE)
+    payload = json.loads(path.read_text())
+    payload["settings"]["seed"] = 9  # hand-edited seed
+    path.write_text(json.dumps(payload))
+    with pytest.raises(CheckpointError, match="was edited"):
+        load_checkpoint(path)
+
+
+@pytest.mark.parametrize("key, value", [("settings", [1, 2]), ("numpy_rng", "x"), ("cache", [])])
+def test_structurally_corrupt_checkpoints_are_checkpoint_errors(tmp_path, key, value):
+    path = tmp_path / "checkpoint.json"
+    state = dict(STATE, **{key: value})
+    path.write_text(json.dumps({"format": "space-capture-ga-checkpoint", "version": 1, **state}))
+    with pytest.raises(CheckpointError, match=key):
+        load_checkpoint(path)
+
+
+def test_truncated_rng_state_is_a_checkpoint_error():
+    from space_capture.train.ga import _rng_from_json
+
+    with pytest.raises(CheckpointError, match="random generators"):
+        _rng_from_json(None, ["MT19937", [1, 2]], [3])

@@ -118,3 +118,26 @@ def test_more_bad_paths_get_one_line(tmp_path, capsys):
     assert main(["fis-plot", str(tmp_path), "--out", str(tmp_path / "f.png")]) == 2  # a folder as Lambda
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("space-capture") for line in err)
+
+
+def test_resume_refuses_flags_that_contradict_the_checkpoint(tmp_path, capsys):
+    out = tmp_path / "run"
+    base = ["train", "--out", str(out), "--generations", "1", "--population", "4", "--workers", "1",
+            "--no-video", "--no-progress"]
+    assert main(base) == 0
+    rc = main(["train", "--resume", str(out), "--seed", "9", "--scenario", "testing", "--no-video",
+               "--no-progress", "--workers", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--seed 9 (checkpoint: 0)" in err and "--scenario" in err
+
+
+def test_a_second_trainer_on_the_same_folder_is_refused(tmp_path, capsys):
+    import fcntl
+
+    out = tmp_path / "run"
+    out.mkdir()
+    with open(out / ".lock", "a+") as held:  # as a running trainer holds it
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        rc = main(["train", "--out", str(out), "--generations", "1", "--population", "4",
+                   "--workers", "1", "--no-video", "--no-progress"])
+    assert rc == 2 and "another trainer" in capsys.readouterr().err

@@ -109,6 +109,10 @@ def test_mismatched_checkpoint_is_rejected(serial, tmp_path):
     state = json.loads((out / "checkpoint.json").read_text())
     state["population"][0][0] = 99.0
     (out / "checkpoint.json").write_text(json.dumps(state))
+    with pytest.raises(CheckpointError, match="was edited"):
+        Trainer.resume(out)
+    state.pop("digest")  # without a digest (an older checkpoint) the genes are still checked
+    (out / "checkpoint.json").write_text(json.dumps(state))
     with pytest.raises(CheckpointError, match="gene 1"):
         Trainer.resume(out)
 

@@ -8,6 +8,7 @@ the history. It is written after every generation to a temporary file and rename
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -21,8 +22,17 @@ REQUIRED = ("format", "version", "settings", "generation", "population", "fitnes
             "numpy_rng", "python_rng", "best", "history", "cache")
 
 
+def _digest(payload: dict[str, Any]) -> str:
+    body = {k: v for k, v in payload.items() if k != "digest"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
-    write_atomic(path, json.dumps({"format": FORMAT, "version": VERSION, **state}))
+    """Write the state with a SHA-256 digest of its contents, so that an edited checkpoint
+    (a changed seed or scenario, say) is refused instead of misreported."""
+    payload = {"format": FORMAT, "version": VERSION, **state}
+    payload["digest"] = _digest(payload)
+    write_atomic(path, json.dumps(payload))
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -37,6 +47,14 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     missing = [k for k in REQUIRED if k not in state]
     if missing:
         raise CheckpointError(f"{path}: corrupt checkpoint, missing keys {missing}")
+    if "digest" in state and state["digest"] != _digest(state):
+        raise CheckpointError(f"{path}: the checkpoint was edited: its contents no longer match "
+                              "its digest; resume only from the checkpoint the trainer wrote")
+    for key, kind in (("settings", dict), ("population", list), ("fitness", list), ("best", dict),
+                      ("history", list), ("cache", dict), ("numpy_rng", list), ("python_rng", list)):
+        if not isinstance(state[key], kind):
+            raise CheckpointError(f"{path}: corrupt checkpoint, key {key!r} must be a JSON "
+                                  f"{'object' if kind is dict else 'array'}")
     pop, fit = state["population"], state["fitness"]
     n = state["settings"].get("population")
     if not (isinstance(pop, list) and len(pop) == n and len(fit) == n):

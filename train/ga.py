@@ -35,6 +35,7 @@ reaches the same best genes bit for bit, whatever the backend and the number of 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import logging
@@ -119,10 +120,31 @@ def _rng_to_json(ga) -> tuple[list, list]:
 
 
 def _rng_from_json(ga, numpy_state, python_state) -> None:
-    name, keys, pos, has_gauss, cached = numpy_state
-    ga.numpy_random_generator.set_state((name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
-    version, internal, gauss = python_state
-    ga.python_random_generator.setstate((version, tuple(internal), gauss))
+    try:
+        name, keys, pos, has_gauss, cached = numpy_state
+        ga.numpy_random_generator.set_state((name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
+        version, internal, gauss = python_state
+        ga.python_random_generator.setstate((version, tuple(internal), gauss))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise CheckpointError(f"corrupt checkpoint: the random generators' state cannot be "
+                              f"restored ({exc})") from None
+
+
+@contextlib.contextmanager
+def _locked(out: Path):
+    """Hold ``out/.lock`` for the run: a second trainer on the same folder is refused."""
+    import fcntl
+
+    with open(out / ".lock", "a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SpaceCaptureError(f"{out}: another trainer is running in this folder "
+                                    "(its .lock is held); wait for it or use another --out") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 @dataclass
@@ -207,6 +229,10 @@ class Trainer:
 
         s, p = self.settings, self.problem
         self.out.mkdir(parents=True, exist_ok=True)
+        with _locked(self.out):
+            return self._run(s, p, pygad, tqdm)
+
+    def _run(self, s, p, pygad, tqdm) -> TrainResult:
         remaining = s.generations - self.generation
         start = time.perf_counter()
         if remaining <= 0:
