@@ -243,6 +243,13 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def _add_trajectory(parser) -> None:
+    from space_capture.controllers.trajectory import TRAJECTORIES
+
+    parser.add_argument("--trajectory", default="direct", choices=TRAJECTORIES,
+                        help="the CLIK family's reference: the paper's (direct) or the capture planner")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from space_capture import __version__
 
@@ -258,8 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
-    r.add_argument("--trajectory", default="direct", choices=("direct", "predictive"),
-                   help="the CLIK family's reference: the paper's (direct) or the capture planner")
+    _add_trajectory(r)
     r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
     r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
     r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
@@ -275,8 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "unfiltered 30 s tumbles labelled by the capture-window oracle")
     b.add_argument("--n", type=int, default=50, help="number of random scenarios")
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
-    b.add_argument("--trajectory", default="direct", choices=("direct", "predictive"),
-                   help="the CLIK family's reference: the paper's (direct) or the capture planner")
+    _add_trajectory(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
     b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
     b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")
@@ -299,8 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--scenario", action="append", default=None,
                    help="shipped name or TOML path (default training); repeat to sum J over several")
     t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
-    t.add_argument("--trajectory", default="direct", choices=("direct", "predictive"),
-                   help="the controllers' reference: the paper's (direct) or the capture planner")
+    _add_trajectory(t)
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
     t.add_argument("--elitism", type=int, default=2)

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from space_capture.controllers.trajectory import TRAJECTORIES
 from space_capture.errors import CheckpointError, SpaceCaptureError
 from space_capture.train.backends import make_backend
 from space_capture.fileio import write_atomic
@@ -88,7 +89,7 @@ class GASettings:
             "tournament_size": 1 <= self.tournament_size <= self.population,
             "crossover": self.crossover in ("scattered", "single_point", "two_points", "uniform"),
             "penalty": np.isfinite(self.penalty) and self.penalty > 0,
-            "trajectory": self.trajectory in ("direct", "predictive"),
+            "trajectory": self.trajectory in TRAJECTORIES,
             "seed": isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
         }
         for key, ok in checks.items():
