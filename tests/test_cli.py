@@ -27,12 +27,17 @@ def test_render_writes_an_mp4_whose_frames_show_the_tumbling_target(tmp_path, sh
     assert frames.shape == (11, 128, 160, 3)  # reset frame + 10 control steps
     diff = np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean()
     assert diff > 0.5
+    other = tmp_path / "overview.mp4"  # the camera is honoured: another camera, another view
+    assert main(["render", "--scenario", str(short_scenario), "--out", str(other),
+                 "--width", "160", "--height", "128", "--camera", "overview"]) == 0
+    assert np.abs(read_mp4(other)[0].astype(int) - frames[0].astype(int)).mean() > 5
 
 
 def test_render_json_to_stdout_is_pure_json(tmp_path, short_scenario, capsys):
     out = tmp_path / "c.mp4"
-    main(["render", "--scenario", str(short_scenario), "--out", str(out), "--width", "64",
-          "--height", "48", "--json", "-"])
+    rc = main(["render", "--scenario", str(short_scenario), "--out", str(out), "--width", "64",
+               "--height", "48", "--json", "-"])
+    assert rc == 0
     payload = json.loads(capsys.readouterr().out)
     assert payload["frames"] == 11 and payload["video"] == str(out)
 
