@@ -41,8 +41,7 @@ class OwnModel:
             rng = np.random.default_rng(model_error_seed)
             mass_scale = tuple(np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0))
             # drawn after the SMS factors, so that those stay as they were before the target's
-            per_axis = np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0)
-            self.target_scale = per_axis
+            self.target_scale = np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0)
         if mass_scale is not None:
             self._perturb(mass_scale)
         self.mass_scale = tuple(float(x) for x in (mass_scale or (1.0, 1.0, 1.0)))

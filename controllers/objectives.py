@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from space_capture.controllers.kinematics import OwnModel
+from space_capture.rotations import cross3
 
 CP_FRACTIONS = (0.25, 0.5, 0.75)
 N_NEAREST = 2
@@ -103,12 +104,7 @@ class Objectives:
             return None
         u = np.where(on, a - self.barrier_start, 0.0)
         b = np.maximum(self.barrier_half - a, 1e-6)
-        return a, u, b
-
-    def gamma3(self, q) -> float:
-        """The range barrier (module docstring)."""
-        parts = self._barrier(q)
-        return 0.0 if parts is None else float(self.barrier_weight * np.sum(parts[1] ** 2 / parts[2]))
+        return u, b
 
     def grad_gamma3(self, q) -> np.ndarray | None:
         """``d gamma_3 / dq``, or ``None`` where no coordinate is past its onset (so that
@@ -116,7 +112,7 @@ class Objectives:
         parts = self._barrier(q)
         if parts is None:
             return None
-        _, u, b = parts
+        u, b = parts
         raw = self.barrier_weight * (2 * u * b + u * u) / (b * b)
         # saturated smoothly at barrier_max: as a null-space velocity (eq. 28) an unbounded
         # barrier gradient next to the limit would demand unbounded accelerations
@@ -169,10 +165,7 @@ class Objectives:
         ``da/dq_i = omega_i x a``: ``d gamma_4/dq = k_a J_rot^T (a x n)``. Uses the positions
         last written to the own model."""
         axis, jr = self.own.link2_axis()
-        n = np.asarray(normal, dtype=float)
-        c = np.array([axis[1] * n[2] - axis[2] * n[1], axis[2] * n[0] - axis[0] * n[2],
-                      axis[0] * n[1] - axis[1] * n[0]])
-        return weight * (jr.T @ c)
+        return weight * (jr.T @ cross3(axis, np.asarray(normal, dtype=float)))
 
     def gradient(self, q, p, op_positions, w, align=None) -> np.ndarray:
         """``d gamma / dq`` (eq. 30's ``-lambda``) with the weights held fixed; ``align``

@@ -226,7 +226,7 @@ class Predictive(Trajectory):
     #: pitch from 1 rad (of pi/2), arm joint 1 from 80 % and joint 2 from 90 % of the range
     barrier_onset = (None, 2 / math.pi, None, 0.8, 0.9)
     #: phases in which link 2 is aligned with the docking axis (gamma_4), and its weight [rad/s]
-    align_phases = ("dock", "track", "retreat")
+    align_phases = ("align", "dock", "track", "retreat")
     align_weight = 2.0
     #: the docking waits at the standoff point until link 2 is this close to the normal [rad]
     align_gate = math.radians(60.0)
@@ -246,11 +246,10 @@ class Predictive(Trajectory):
         self.standoff, self.hold_distance, self.hold_time = float(standoff), float(hold_distance), float(hold_time)
         self.horizon, self.replan_tolerance = float(horizon), float(replan_tolerance)
         self.transfer_speed = float(transfer_speed)
-        self._scenario = None
         self._own = None
 
     def reset(self, scenario, own) -> None:
-        self._scenario, self._own = scenario, own
+        self._own = own
         self.inertia = own.target_inertia(scenario)
         self.rho3 = own.params.rho[3]
         self.reach = own.params.reach
@@ -270,8 +269,8 @@ class Predictive(Trajectory):
         steps = max(2, int(math.ceil(min(self.horizon, self.end - self.t) / self.dt - 1e-9)))
         self.prediction = predict_tumble(o.target_quat, o.target_omega, self.inertia, self.dt,
                                          steps, t0=self.t)
-        r_c = o.target_position + self.rho3 * self.prediction.normals()
-        self._dist, self._facing = geometry(r_c, self.prediction.normals())
+        normals = self.prediction.normals()
+        self._dist, self._facing = geometry(o.target_position + self.rho3 * normals, normals)
 
     def _plan(self, o: Observation) -> None:
         """Find the earliest window from now and schedule the approach."""
@@ -320,12 +319,11 @@ class Predictive(Trajectory):
         if self.phase == "hold":
             self._plan(o)
             return
-        if self.phase not in ("transfer", "align", "dock", "track"):
-            self._predict(o)  # retreating: re-plan once back at the hold point
-            return
         self._predict(o)
+        if self.phase not in ("transfer", "align", "dock", "track"):
+            return  # retreating: re-plan once back at the hold point
         times = self.prediction.times
-        ok = (self._dist <= self.spec.reach_fraction * self.reach) & (self._facing <= self.spec.max_facing)
+        ok = (self._dist <= self.r_max) & (self._facing <= self.spec.max_facing)
         t_dock = self.window.dock
         i_from = int(np.searchsorted(times, max(self.t, t_dock) - 1e-9))
         i_need = int(np.searchsorted(times, min(self._schedule_end, times[-1]) - 1e-9))
@@ -340,11 +338,11 @@ class Predictive(Trajectory):
         self._schedule_retreat(self.window)
 
     # -- events ---------------------------------------------------------------------------
-    def _aligned(self, o: Observation) -> bool:
+    def _aligned(self, o: Observation, target: TargetState) -> bool:
         """Whether link 2 points down the docking axis within ``align_gate``."""
         self._own.set_positions(o.q)
         axis, _ = self._own.link2_axis()
-        n = quat_to_matrix(o.target_quat)[:, 2]
+        n = target.R[:, 2]
         return math.acos(max(-1.0, min(1.0, -float(axis @ n)))) <= self.align_gate
 
     def _hold_at_standoff(self, t0: float) -> None:
@@ -363,7 +361,7 @@ class Predictive(Trajectory):
     def _apply(self, name: str, t0: float, target: TargetState, o: Observation) -> None:
         sp = self.spec
         cur = self.segment
-        if name == "dock" and not self._aligned(o):
+        if name == "dock" and not self._aligned(o, target):
             self._hold_at_standoff(t0)
             return
         if name == "transfer":
@@ -376,8 +374,7 @@ class Predictive(Trajectory):
             x0 = cur.at(t0, target)[0]
             out = x0 - target.centre
             hold = target.centre + self.hold_distance * out / np.linalg.norm(out)
-            r_max = sp.reach_fraction * self.reach
-            self.hold = hold if np.linalg.norm(hold) <= r_max else hold * r_max / np.linalg.norm(hold)
+            self.hold = hold if np.linalg.norm(hold) <= self.r_max else hold * self.r_max / np.linalg.norm(hold)
             way = float(np.linalg.norm(x0 - self.hold))
             duration = max(sp.transfer_time, way / self.transfer_speed)
             self.segment = _blend(cur, Fixed(self.hold), t0, duration, ArcBlend)
@@ -396,8 +393,9 @@ class Predictive(Trajectory):
             self._plan(o)
         elif self._drifted(o):
             self._replan(o)
-        target = TargetState(np.asarray(o.target_position), quat_to_matrix(o.target_quat),
-                             np.asarray(o.target_omega), euler_acceleration(o.target_omega, self.inertia))
+        self._target = target = TargetState(
+            np.asarray(o.target_position), quat_to_matrix(o.target_quat), np.asarray(o.target_omega),
+            euler_acceleration(o.target_omega, self.inertia))
         while self.events and self.events[0][0] <= t + 1e-9:
             t0, name = self.events.pop(0)
             self._apply(name, t0, target, o)
@@ -415,26 +413,30 @@ class Predictive(Trajectory):
         """Keep the reference inside the reach margin: a retreat while the face turns away can
         carry the standoff point out of reach, where J is singular. Beyond the margin the
         point is projected onto it and the radial rates dropped."""
-        r_max = self.spec.reach_fraction * self.reach
         r = float(np.linalg.norm(x))
-        if r <= r_max:
+        if r <= self.r_max:
             return x, v, a
         u = x / r
-        return r_max * u, v - (v @ u) * u, a - (a @ u) * u
+        return self.r_max * u, v - (v @ u) * u, a - (a @ u) * u
+
+    @property
+    def r_max(self) -> float:
+        """The reach margin [m]: ``spec.reach_fraction`` of the arm's reach."""
+        return self.spec.reach_fraction * self.reach
 
     def alignment(self, o: Observation):
         """Link 2 along the docking axis while docking, tracking and retreating, with a weight
         that grows over the transfer as the arm nears the standoff point."""
-        if self.phase in self.align_phases or self.phase == "align":
+        if self.phase in self.align_phases:
             weight = self.align_weight
         elif self.phase == "transfer" and self.window is not None:
             start = self.window.dock - self._transfer
             weight = self.align_weight * smoothstep((self.t - self.dt - start) / self._transfer)[0]
         else:
             return None
-        R = quat_to_matrix(o.target_quat)
-        n = R[:, 2]
-        return n, cross3(R @ np.asarray(o.target_omega), n), weight
+        s = self._target  # this step's, from __call__ on the same observation
+        n = s.R[:, 2]
+        return n, cross3(s.R @ s.omega, n), weight
 
     @property
     def info(self) -> dict:

@@ -229,6 +229,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.terminate_on_violation = bool(terminate_on_violation)
         self.terminate_on_capture = bool(terminate_on_capture)
         self.capture = CaptureMonitor()
+        self._terminated = False
         self.reset_noise_scale = float(reset_noise_scale)
         path = str(Path(model_path).resolve()) if model_path else str(SCENE_XML)
         if camera_name is not None and camera_id is not None:
@@ -343,7 +344,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                 "captured": self.capture.captured, "capture_time_s": self.capture.capture_time}
 
     def step(self, action):
-        if getattr(self, "_terminated", False):
+        if self._terminated:
             raise EnvError("step() after the episode terminated (divergence, a violation with "
                            "terminate_on_violation, or a capture with terminate_on_capture): call reset()")
         tau = self.torque_from_action(self._check_action(action))
@@ -447,7 +448,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         linear map from [-1, 1] onto the motors' range."""
         if not self.normalize_actions:
             return action
-        lo, hi = self.model.actuator_ctrlrange[self.idx.actuator].T
+        lo, hi = self.torque_bounds
         return lo + (action + 1.0) * 0.5 * (hi - lo)
 
     def action_from_torque(self, tau) -> np.ndarray:
@@ -455,7 +456,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         tau = np.asarray(tau, dtype=np.float64)
         if not self.normalize_actions:
             return tau
-        lo, hi = self.model.actuator_ctrlrange[self.idx.actuator].T
+        lo, hi = self.torque_bounds
         return 2.0 * (tau - lo) / (hi - lo) - 1.0
 
     # -- helpers --------------------------------------------------------------------------

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from space_capture.checks import is_count, is_real
-from space_capture.envs.generator import _params, random_disturbance, random_inertia, target_track
+from space_capture.envs.generator import _params, capture_point_track, random_disturbance, random_inertia
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.envs.window import Window, WindowSpec, find_window, geometry
 from space_capture.errors import ScenarioError
-from space_capture.rotations import quat_to_euler321, quat_to_matrix
+from space_capture.rotations import quat_to_euler321
 
 LABELS = ("clear", "marginal", "none")
 
@@ -90,9 +90,7 @@ def window_track(scenario: Scenario, dt: float | None = None):
     independent integration of eq. 20 (scipy), sampled every ``dt`` (the control step)."""
     dt = scenario.control_dt if dt is None else dt
     times = np.arange(int(round(scenario.duration / dt)) + 1) * dt
-    _, quats = target_track(scenario, times)
-    normals = np.array([quat_to_matrix(q)[:, 2] for q in quats])
-    r_c = np.asarray(scenario.target_position) + _params().rho[3] * normals
+    r_c, normals = capture_point_track(scenario, times)
     dist, facing = geometry(r_c, normals)
     return times, dist, facing
 
