@@ -150,20 +150,18 @@ def cmd_fis_plot(args) -> int:
     return 0
 
 
-#: train flags that a checkpoint fixes, and the GASettings field each sets
-_RUN_FLAGS = {"problem": "problem", "generations": "generations", "population": "population",
-              "elitism": "elitism", "tournament_size": "tournament_size",
-              "crossover_probability": "crossover_probability",
-              "mutation_probability": "mutation_probability", "seed": "seed", "trajectory": "trajectory"}
+#: train flags that a checkpoint fixes (each names its GASettings field)
+_RUN_FLAGS = ("problem", "generations", "population", "elitism", "tournament_size",
+              "crossover_probability", "mutation_probability", "seed", "trajectory")
 
 
 def _refuse_contradicting_flags(args, settings) -> None:
     """``--resume`` continues the checkpointed run: a flag given with another value than the
     checkpoint's is an error rather than silently ignored."""
     parser = args.parser
-    bad = [f"--{flag.replace('_', '-')} {getattr(args, flag)!r} (checkpoint: {getattr(settings, field)!r})"
-           for flag, field in _RUN_FLAGS.items()
-           if getattr(args, flag) != parser.get_default(flag) and getattr(args, flag) != getattr(settings, field)]
+    bad = [f"--{flag.replace('_', '-')} {getattr(args, flag)!r} (checkpoint: {getattr(settings, flag)!r})"
+           for flag in _RUN_FLAGS
+           if getattr(args, flag) != parser.get_default(flag) and getattr(args, flag) != getattr(settings, flag)]
     if args.scenario and list(args.scenario) != [settings.scenario, *settings.extra_scenarios]:
         bad.append(f"--scenario {args.scenario!r} (checkpoint: "
                    f"{[settings.scenario, *settings.extra_scenarios]!r})")
