@@ -25,15 +25,16 @@ switches to damped least squares, ``J+ = J^T (J J^T + damping^2 I)^-1`` (then
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from space_capture.controllers.base import Controller
-from space_capture.controllers.kinematics import OwnModel
+from space_capture.controllers.kinematics import OwnModel, RowModels
 from space_capture.controllers.objectives import Objectives, Proximity
-from space_capture.controllers.trajectory import make_trajectory
-from space_capture.envs.observation import Observation
+from space_capture.controllers.trajectory import Direct, make_trajectory
+from space_capture.envs.observation import OBS_DIM, SLICES, Observation
 from space_capture.errors import ControllerError
-from space_capture.rotations import quat_to_matrix
 
 
 class SingularJacobianError(ControllerError):
@@ -88,13 +89,52 @@ class CLIK(Controller):
         self.singular_threshold = float(singular_threshold)
         self.fd_step = float(fd_step)
         self.own = OwnModel(model_error, model_error_seed, mass_scale)
+        self._models = RowModels(self.own)
         self.trajectory = make_trajectory(trajectory)
         self.objectives = Objectives(self.own, barrier_onset=self.trajectory.barrier_onset)
         self.diagnostics: dict = {}
+        self.row_errors: list = []
 
     def reset(self, scenario=None) -> None:
-        """Start an episode: the trajectory re-plans from the first observation."""
-        self.trajectory.reset(scenario, self.own)
+        """Start an episode: the trajectory re-plans from the first observation.
+
+        ``scenario`` is one scenario (any number of rows follows it) or a list/tuple of n
+        scenarios, one per row of the (n, 35) observations to come; each row then has its
+        own copy of the trajectory (the predictive planner is stateful per episode).
+        """
+        if isinstance(scenario, (list, tuple)):
+            if not scenario:
+                raise ControllerError("reset: scenarios=[] must hold at least one scenario")
+            self._scenario, self._shared = None, False
+            self._rows = [self.trajectory] + [copy.copy(self.trajectory) for _ in scenario[1:]]
+            for traj, s in zip(self._rows, scenario):
+                traj.reset(s, self.own)
+        else:
+            self._scenario, self._shared = scenario, True
+            self.trajectory.reset(scenario, self.own)
+            self._rows = [self.trajectory]
+        self._steps = 0
+
+    def _trajectories(self, n: int) -> list:
+        """The n rows' trajectories; after ``reset(scenario)`` with one scenario they are made
+        at the first step (the direct trajectory is stateless and serves any n)."""
+        rows = getattr(self, "_rows", None)
+        if rows is None:  # no reset: the predictive planner raises its own error at n = 1
+            if n > 1 and not isinstance(self.trajectory, Direct):
+                raise ControllerError(f"{self.name}: call reset(scenario) or reset(scenarios) "
+                                      f"before the first step")
+            rows = [self.trajectory]
+        if len(rows) == n:
+            return rows
+        if isinstance(self.trajectory, Direct):
+            return [self.trajectory] * n
+        if not (self._shared and self._steps == 0):
+            raise ControllerError(f"{self.name}: {n} observation rows, but the episode has {len(rows)}; "
+                                  f"call reset(scenarios) with one scenario per row")
+        self._rows = [self.trajectory] + [copy.copy(self.trajectory) for _ in range(n - 1)]
+        for traj in self._rows[1:]:
+            traj.reset(self._scenario, self.own)
+        return self._rows
 
     @classmethod
     def from_weights(cls, path, **kwargs) -> "CLIK":
@@ -108,66 +148,202 @@ class CLIK(Controller):
 
     # -- weights: constant here, fuzzy in FISCLIK --------------------------------------------
     def weights(self, obs: Observation, prox: Proximity) -> tuple[np.ndarray, np.ndarray]:
-        """``(p, w)``: the weights of eqs. 32-33 for this step."""
+        """``(p, w)``: the weights of eqs. 32-33 for this step ((5,), (3, 2), or with the
+        leading axis of ``p`` and ``w`` where they are given per row)."""
         return self.p, self.w
 
     # -- the control law --------------------------------------------------------------------
     def pseudo_inverse(self, J: np.ndarray, Jdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``J+`` (eq. 25, or damped) and its exact time derivative."""
-        JJt = J @ J.T
+        """``J+`` (eq. 25, or damped) and its exact time derivative, for ``J`` (3, 5) or
+        (n, 3, 5); raises :class:`SingularJacobianError` where ``J`` is singular."""
+        pinv, pinv_dot, smin = self._pseudo_inverse_rows(np.asarray(J)[None] if np.ndim(J) == 2 else J,
+                                                         np.asarray(Jdot)[None] if np.ndim(J) == 2 else Jdot)
+        bad = self._singular(smin)
+        if bad is not None:
+            raise SingularJacobianError(bad[0] or next(m for m in bad if m))
+        return (pinv[0], pinv_dot[0]) if np.ndim(J) == 2 else (pinv, pinv_dot)
+
+    def _singular(self, smin) -> list | None:
+        """Per row, the singular-Jacobian message or None; None where every row is regular."""
+        if self.damping > 0 or np.all(smin >= self.singular_threshold):
+            return None
+        return [None if s >= self.singular_threshold else
+                f"end-effector Jacobian is singular: smallest singular value {s:.3g} m "
+                f"< singular_threshold={self.singular_threshold}; use damping > 0" for s in smin]
+
+    def _pseudo_inverse_rows(self, J, Jdot):
+        """``J+``, its rate (n, 5, 3) and the smallest singular value of each ``J`` [m]."""
+        Jt, Jdot_t = np.swapaxes(J, 1, 2), np.swapaxes(Jdot, 1, 2)
+        JJt = J @ Jt
         if self.damping > 0:
             JJt = JJt + self.damping**2 * np.eye(3)
+            smin = np.full(len(J), np.inf)
         else:
-            smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
-            if not smin >= self.singular_threshold:
-                raise SingularJacobianError(
-                    f"end-effector Jacobian is singular: smallest singular value {smin:.3g} m "
-                    f"< singular_threshold={self.singular_threshold}; use damping > 0")
+            smin = np.sqrt(np.maximum(np.linalg.eigvalsh(JJt)[:, 0], 0.0))
+            # a singular row is reported, not inverted (its torques become NaN or raise)
+            JJt = np.where((smin >= self.singular_threshold)[:, None, None], JJt, np.eye(3))
         A = np.linalg.inv(JJt)
-        pinv = J.T @ A
-        pinv_dot = Jdot.T @ A - pinv @ (Jdot @ J.T + J @ Jdot.T) @ A
-        return pinv, pinv_dot
+        pinv = Jt @ A
+        pinv_dot = Jdot_t @ A - pinv @ (Jdot @ Jt + J @ Jdot_t) @ A
+        return pinv, pinv_dot, smin
 
     def accelerations(self, o: Observation) -> tuple[np.ndarray, np.ndarray]:
-        """``(qdd_P, qdd_S)`` of eqs. 26 and 29 for a parsed observation."""
-        own, obj = self.own, self.objectives
-        q, qdot = o.q, o.qdot
-        own.set_state(q, qdot)
-        J, Jdot = own.ee_jacobian(), own.ee_jacobian_dot()
-        x_d, xdot_d, xddot_d = self.trajectory(o)
-        e = x_d - own.ee_position()
-        edot = xdot_d - J @ qdot
-        R = quat_to_matrix(o.target_quat)
-        op_pos, op_vel = obj.target_ops(o.target_position, R, o.target_omega)
-        prox = obj.proximity(qdot, op_pos, op_vel)
-        p, w = self.weights(o, prox)
-        pinv, pinv_dot = self.pseudo_inverse(J, Jdot)
-        qdd_p = pinv @ (xddot_d + self.kd * edot + self.kp * e - Jdot @ qdot)
-        h = self.fd_step
-        align = self.trajectory.alignment(o)
-        if align is None:
-            fwd = back = cur = None
-        else:  # the face normal moves with the target: n(t +- h) = n +- h ndot
-            (n, ndot, k) = align
-            cur, fwd, back = (n, k), (n + h * ndot, k), (n - h * ndot, k)
-        lam = -obj.gradient(q, p, prox.op, w, cur)
-        lam_dot = -(obj.gradient(q + h * qdot, p, prox.op + h * prox.op_vel, w, fwd)
-                    - obj.gradient(q - h * qdot, p, prox.op - h * prox.op_vel, w, back)) / (2 * h)
-        N = np.eye(5) - pinv @ J
-        err_n = N @ (lam - qdot)
-        qdd_s = N @ (lam_dot + self.kn * err_n) - (pinv @ Jdot @ pinv + pinv_dot) @ J @ (lam - qdot)
-        self.diagnostics = {"cp_op_distances": prox.distance, "cp_op_rates": prox.rate,
-                            "op_index": prox.op_index, "p": np.array(p), "w": np.array(w),
-                            "lambda": lam, "lambda_dot": lam_dot,
-                            "qdd_primary": qdd_p, "qdd_secondary": qdd_s, "x_d": x_d,
-                            **self.trajectory.info}
-        own.set_state(q, qdot)  # the gradients moved the model; restore for inverse dynamics
+        """``(qdd_P, qdd_S)`` of eqs. 26 and 29 for a parsed observation ((5,) each), or for
+        one whose fields have a leading axis of n rows ((n, 5) each; singular rows NaN)."""
+        single = np.ndim(o.q) == 1
+        rows = _as_rows(o) if single else o
+        qdd_p, qdd_s, diag, errors = self._accelerations_rows(rows, self._trajectories(len(rows.q)))
+        if single:
+            if errors[0]:
+                raise SingularJacobianError(errors[0])
+            self.diagnostics = _first_row(diag)
+            return qdd_p[0], qdd_s[0]
+        self.diagnostics = diag
         return qdd_p, qdd_s
 
+    def _accelerations_rows(self, o: Observation, trajectories: list):
+        """The control law for n rows at once: ``(qdd_P, qdd_S, diagnostics, errors)``."""
+        own, obj, rows = self.own, self.objectives, self._models
+        n = len(o.q)
+        q, qdot = o.q, o.qdot
+        kin = rows.states(q, qdot)
+        J, Jdot = kin.J, kin.Jdot
+        singles = [Observation(**{f: getattr(o, f)[i] for f in Observation.__dataclass_fields__})
+                   for i in range(n)] if not isinstance(self.trajectory, Direct) else None
+        if singles is None:
+            x_d, xdot_d, xddot_d = o.capture_pos, o.capture_vel, o.capture_acc
+        else:
+            refs = [tr(oi) for tr, oi in zip(trajectories, singles)]
+            x_d, xdot_d, xddot_d = (np.array([r[k] for r in refs], dtype=float) for k in range(3))
+        self._steps = getattr(self, "_steps", 0) + 1
+        e = x_d - kin.ee
+        edot = xdot_d - _mv(J, qdot)
+        R = quat_to_matrix_rows(o.target_quat)
+        op_pos, op_vel = obj.target_ops(o.target_position, R, o.target_omega)
+        prox = obj.proximity(qdot, op_pos, op_vel, kin.link2.points(obj.cp_local))
+        p, w = self.weights(o, prox)
+        p, w = _per_row("p", p, n, (5,)), _per_row("w", w, n, (3, 2))
+        pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
+        qdd_p = _mv(pinv, xddot_d + self.kd * edot + self.kp * e - _mv(Jdot, qdot))
+        h = self.fd_step
+        aligns = [None] * n if singles is None else [tr.alignment(oi) for tr, oi in zip(trajectories, singles)]
+        # the face normal moves with the target: n(t +- h) = n +- h ndot
+        cur = [None if a is None else (a[0], a[2]) for a in aligns]
+        fwd = [None if a is None else (a[0] + h * a[1], a[2]) for a in aligns]
+        back = [None if a is None else (a[0] - h * a[1], a[2]) for a in aligns]
+        lam = -obj.gradient_rows(q, p, prox.op, w, kin.link2, cur)
+        qf, qb = q + h * qdot, q - h * qdot
+        lam_dot = -(obj.gradient_rows(qf, p, prox.op + h * prox.op_vel, w, rows.link2_frames(qf), fwd)
+                    - obj.gradient_rows(qb, p, prox.op - h * prox.op_vel, w, rows.link2_frames(qb), back)) / (2 * h)
+        N = np.eye(5) - pinv @ J
+        err_n = _mv(N, lam - qdot)
+        qdd_s = _mv(N, lam_dot + self.kn * err_n) - _mv((pinv @ Jdot @ pinv + pinv_dot) @ J, lam - qdot)
+        infos = [tr.info for tr in trajectories]
+        diag = {"cp_op_distances": prox.distance, "cp_op_rates": prox.rate,
+                "op_index": prox.op_index, "p": np.array(p), "w": np.array(w),
+                "lambda": lam, "lambda_dot": lam_dot,
+                "qdd_primary": qdd_p, "qdd_secondary": qdd_s, "x_d": x_d,
+                **{k: [info[k] for info in infos] for k in infos[0]}}
+        return qdd_p, qdd_s, diag, self._singular(smin) or [None] * n
+
     def __call__(self, observation) -> np.ndarray:
-        o = Observation.parse(observation)
-        qdd_p, qdd_s = self.accelerations(o)
-        tau = self.own.inverse_dynamics(qdd_p + qdd_s)
-        if not np.all(np.isfinite(tau)):
-            raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q!r}")
+        """Torques [N m]: (5,) for an observation (35,), (n, 5) for observations (n, 35).
+
+        For one observation a singular Jacobian raises :class:`SingularJacobianError` and
+        non-finite torques raise :class:`ControllerError`. For n rows nothing is raised
+        for a bad row: its torques are NaN and ``row_errors[i]`` holds the message (else
+        None); ``diagnostics`` then holds every entry with a leading n axis (the
+        trajectory's ``info`` entries as lists of n).
+        """
+        arr = np.asarray(observation, dtype=np.float64)
+        if arr.ndim == 1:
+            o = Observation.parse(arr)
+            qdd_p, qdd_s = self.accelerations(o)
+            self.row_errors = [None]
+            tau = self._models.inverse_dynamics((qdd_p + qdd_s)[None])[0]
+            if not np.all(np.isfinite(tau)):
+                raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q!r}")
+            return tau
+        o, errors = parse_rows(arr)
+        good = np.array([e is None for e in errors])
+        tau = np.full((len(arr), 5), np.nan)
+        if good.any():
+            trajectories = self._trajectories(len(arr))
+            sub = Observation(**{f: getattr(o, f)[good] for f in Observation.__dataclass_fields__})
+            qdd_p, qdd_s, diag, errs = self._accelerations_rows(
+                sub, [t for t, g in zip(trajectories, good) if g])
+            tau_good = self._models.inverse_dynamics(qdd_p + qdd_s)
+            for i, msg, t in zip(np.flatnonzero(good), errs, tau_good):
+                if msg is None and not np.all(np.isfinite(t)):
+                    msg = f"{self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
+                errors[i] = msg
+                tau[i] = np.nan if msg else t
+            self.diagnostics = _scatter(diag, good)
+        else:
+            self.diagnostics = {}
+        self.row_errors = errors
         return tau
+
+
+def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Row-wise matrix-vector products: (n, a, b) times (n, b) -> (n, a)."""
+    return (A @ x[:, :, None])[:, :, 0]
+
+
+def _per_row(name: str, value, n: int, shape: tuple) -> np.ndarray:
+    """A weight given once (``shape``) or per row ((n,) + ``shape``), as (n,) + ``shape``."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == shape:
+        return np.broadcast_to(arr, (n,) + shape)
+    if arr.shape != (n,) + shape:
+        raise ControllerError(f"{name} has shape {arr.shape}; {n} observation rows need {shape} "
+                              f"or {(n,) + shape}")
+    return arr
+
+
+def _as_rows(o: Observation) -> Observation:
+    return Observation(**{f: np.asarray(getattr(o, f))[None] for f in Observation.__dataclass_fields__})
+
+
+def _first_row(diag: dict) -> dict:
+    return {k: v[0] for k, v in diag.items()}
+
+
+def _scatter(diag: dict, good: np.ndarray) -> dict:
+    """Diagnostics of the good rows placed into all rows (NaN / None for the others)."""
+    idx = np.flatnonzero(good)
+    out = {}
+    for k, v in diag.items():
+        if isinstance(v, list):
+            full = [None] * len(good)
+            for i, x in zip(idx, v):
+                full[i] = x
+        else:
+            v = np.asarray(v)
+            full = np.full((len(good),) + v.shape[1:], -1 if v.dtype.kind == "i" else np.nan,
+                           dtype=v.dtype if v.dtype.kind == "i" else float)
+            full[idx] = v
+        out[k] = full
+    return out
+
+
+def parse_rows(arr: np.ndarray) -> tuple[Observation, list]:
+    """Observations (n, 35) as an :class:`Observation` with (n, k) fields, and per row the
+    error message of a non-finite observation (else None)."""
+    if arr.ndim != 2 or arr.shape[1] != OBS_DIM:
+        raise ControllerError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {arr.shape}")
+    errors = []
+    for row in arr:
+        bad = [n for n, s in SLICES.items() if not np.all(np.isfinite(row[s]))]
+        errors.append(f"observation fields {bad} hold non-finite values" if bad else None)
+    return Observation(**{name: arr[:, s] for name, s in SLICES.items()}), errors
+
+
+def quat_to_matrix_rows(quat: np.ndarray) -> np.ndarray:
+    """DCMs (n, 3, 3) of quaternions (n, 4) (w, x, y, z), each normalised first."""
+    quat = np.asarray(quat, dtype=float)
+    w, x, y, z = (quat / np.sqrt(np.einsum("ni,ni->n", quat, quat))[:, None]).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], axis=1)

@@ -71,6 +71,7 @@ class MamdaniFIS:
     """A 2-input, 1-output Mamdani system with a 3x3 rule table of output MF indices.
 
     ``rules[a, b]`` is the consequent (0=S, 1=M, 2=L) of "if input1 is a and input2 is b".
+    Inference is the one-row case of :class:`FISBank`.
     """
 
     in1: MFSet
@@ -78,84 +79,124 @@ class MamdaniFIS:
     out: MFSet
     rules: np.ndarray
     name: str = "fis"
-    _knots: np.ndarray = field(init=False, repr=False, compare=False)
-    _consequent_rules: list = field(init=False, repr=False, compare=False)
-    _edge_at: tuple = field(init=False, repr=False, compare=False)
-    _edge_level: np.ndarray = field(init=False, repr=False, compare=False)
+    _bank: "FISBank" = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         rules = np.asarray(self.rules)
         if rules.shape != (3, 3) or not np.isin(rules, (0, 1, 2)).all():
             raise FISError(f"{self.name}: rules must be a 3x3 table of 0, 1, 2, got {self.rules!r}")
         object.__setattr__(self, "rules", rules.astype(int))
-        object.__setattr__(self, "_knots", _fixed_knots(self.out))
-        lo, hi = UNIVERSE
-        c, sp = self.out.centre, self.out.spread
-        # edge k reaches level s at y = offset_k + slope_k * s
-        offset = np.array([c, c - sp, c + sp, c])
-        slope = np.array([-(c - lo), sp, -sp, hi - c])
-        object.__setattr__(self, "_edge_at", (np.tile(offset, 3), np.tile(slope, 3)))
-        object.__setattr__(self, "_edge_level", np.repeat(np.arange(3), 4))
-        masks = np.zeros((9, 3), dtype=bool)
-        masks[np.arange(9), rules.reshape(9)] = True
-        object.__setattr__(self, "_consequent_rules", [np.flatnonzero(masks[:, k]) for k in range(3)])
+        object.__setattr__(self, "_bank", FISBank.stack([self]))
 
     def __call__(self, x1, x2) -> np.ndarray:
         """Crisp outputs in the universe for inputs of any matching shape (clipped)."""
-        x1 = np.asarray(x1, dtype=float)
-        x2 = np.asarray(x2, dtype=float)
-        if np.isnan(x1).any() or np.isnan(x2).any():
-            raise FISError(f"{self.name}: NaN input (input1={x1!r}, input2={x2!r})")
-        shape = np.broadcast_shapes(x1.shape, x2.shape)
-        if x1.shape != shape or x2.shape != shape:
-            x1, x2 = np.broadcast_to(x1, shape), np.broadcast_to(x2, shape)
-        x1 = np.minimum(np.maximum(x1.ravel(), UNIVERSE[0]), UNIVERSE[1])
-        x2 = np.minimum(np.maximum(x2.ravel(), UNIVERSE[0]), UNIVERSE[1])
-        fire = np.minimum(self.in1(x1)[:, :, None], self.in2(x2)[:, None, :]).reshape(-1, 9)
-        strength = np.zeros((fire.shape[0], 3))  # max over the rules of each consequent
-        for k, idx in enumerate(self._consequent_rules):
-            if idx.size:
-                strength[:, k] = fire[:, idx].max(axis=1)
-        return self.defuzzify(strength).reshape(shape)
+        x1, x2 = _checked_inputs(self.name, x1, x2)
+        shape = x1.shape
+        return self._bank(x1.reshape(1, -1), x2.reshape(1, -1)).reshape(shape)
 
     def defuzzify(self, strength: np.ndarray) -> np.ndarray:
-        """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (n, 3).
-
-        The aggregate is piecewise linear with kinks only at the MF corners, the crossings
-        of two MFs (both input-independent) and the points where an MF edge crosses a cut
-        level; sampled at exactly those points, the polyline centroid is the exact centroid.
-        """
+        """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (n, 3)."""
+        strength = np.asarray(strength, dtype=float)
         n = len(strength)
-        knots = self._knots
-        y = np.empty((n, knots.size + 12))
-        y[:, : knots.size] = knots
-        # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level
-        y[:, knots.size :] = self._edge_at[0] + self._edge_at[1] * strength[:, self._edge_level]
-        np.maximum(y, UNIVERSE[0], out=y)
-        np.minimum(y, UNIVERSE[1], out=y)
-        y.sort(axis=1)
-        # max_k min(s_k, MF_k(y)); the cut s_k <= 1 already caps each MF at 1
+        return _defuzzify(strength, np.full(n, self.out.centre), np.full(n, self.out.spread))
+
+
+@dataclass(frozen=True)
+class FISBank:
+    """R Mamdani systems of the same structure evaluated together (a GA population, or one
+    system): row r has the MF parameters ``params[r] = (c1, s1, c2, s2, c_out, s_out)`` and
+    the rule table ``rules[r]`` (3, 3). Built from validated systems by :meth:`stack`.
+    """
+
+    params: np.ndarray  # (R, 6)
+    rules: np.ndarray  # (R, 3, 3) consequent indices
+    name: str = "fis"
+
+    @classmethod
+    def stack(cls, systems) -> "FISBank":
+        systems = list(systems)
+        params = np.array([[f.in1.centre, f.in1.spread, f.in2.centre, f.in2.spread,
+                            f.out.centre, f.out.spread] for f in systems], dtype=float)
+        return cls(params, np.array([f.rules for f in systems], dtype=int), systems[0].name)
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    def __call__(self, x1, x2) -> np.ndarray:
+        """Crisp outputs (n, k) for inputs (n, k) (clipped): row i by system i, or every row
+        by the only system (R = 1)."""
+        x1, x2 = _checked_inputs(self.name, x1, x2)
+        if x1.ndim != 2 or len(self) not in (1, x1.shape[0]):
+            raise FISError(f"{self.name}: inputs of shape {x1.shape} need (n, k) with n = {len(self)}")
+        n, k = x1.shape
+        par = np.broadcast_to(self.params[:, None, :], (n, k, 6)).reshape(-1, 6)
+        rules = np.broadcast_to(self.rules.reshape(-1, 1, 9), (n, k, 9)).reshape(-1, 9)
         lo, hi = UNIVERSE
-        c, sp = self.out.centre, self.out.spread
-        s0, s1, s2 = strength[:, 0:1], strength[:, 1:2], strength[:, 2:3]
-        mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))),
-                        np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
-        np.maximum(mu, np.minimum(s2, (y - c) * (1.0 / (hi - c))), out=mu)
-        np.maximum(mu, 0.0, out=mu)
-        return _centroid_rows(y, mu)
+        u = np.minimum(np.maximum(x1.ravel(), lo), hi)
+        v = np.minimum(np.maximum(x2.ravel(), lo), hi)
+        fire = np.minimum(_memberships(u, par[:, 0], par[:, 1])[:, :, None],
+                          _memberships(v, par[:, 2], par[:, 3])[:, None, :]).reshape(-1, 9)
+        # max over the rules of each consequent (0 where none concludes it; fire >= 0)
+        strength = np.stack([np.where(rules == j, fire, 0.0).max(axis=1) for j in range(3)], axis=1)
+        return _defuzzify(strength, par[:, 4], par[:, 5]).reshape(n, k)
 
 
-def _fixed_knots(mfs: MFSet) -> np.ndarray:
-    """MF corners and pairwise MF crossings of an output variable (input-independent)."""
+def _checked_inputs(name, x1, x2) -> tuple[np.ndarray, np.ndarray]:
+    x1 = np.asarray(x1, dtype=float)
+    x2 = np.asarray(x2, dtype=float)
+    if np.isnan(x1).any() or np.isnan(x2).any():
+        raise FISError(f"{name}: NaN input (input1={x1!r}, input2={x2!r})")
+    shape = np.broadcast_shapes(x1.shape, x2.shape)
+    return np.broadcast_to(x1, shape), np.broadcast_to(x2, shape)
+
+
+def _memberships(x: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Memberships (m, 3) in S, M, L of inputs (m,) with per-input MF parameters (m,)."""
     lo, hi = UNIVERSE
-    c, s = mfs.centre, mfs.spread
-    pts = list(mfs.corners())
-    # S = (c - y)/(c - lo) meets M's rising edge 1 - (c - y)/s; L meets M's falling edge.
-    pts.append(c - s * (c - lo) / (c - lo + s) * 1.0)
-    pts.append(c + s * (hi - c) / (hi - c + s))
-    pts.append(c)  # S and L meet (at zero) in c
-    pts = np.clip(np.array(pts), lo, hi)
-    return np.unique(pts)
+    out = np.empty(x.shape + (3,))
+    out[:, 0] = (c - x) / (c - lo)
+    out[:, 1] = 1.0 - np.abs(x - c) / s
+    out[:, 2] = (x - c) / (hi - c)
+    np.maximum(out, 0.0, out=out)
+    return np.minimum(out, 1.0, out=out)
+
+
+#: the cut level (S, M, L) of each of the 12 edge points of :func:`_defuzzify`
+_EDGE_LEVEL = np.repeat(np.arange(3), 4)
+
+
+def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarray:
+    """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (m, 3) and
+    per-row output MF parameters ``c``, ``sp`` (m,).
+
+    The aggregate is piecewise linear with kinks only at the MF corners, the crossings
+    of two MFs (both input-independent) and the points where an MF edge crosses a cut
+    level; sampled at exactly those points, the polyline centroid is the exact centroid
+    (a point that occurs twice adds a segment of zero width, which adds nothing).
+    """
+    lo, hi = UNIVERSE
+    c, sp = c[:, None], sp[:, None]
+    y = np.empty((len(strength), 20))
+    # MF corners; S meets M's rising edge, L meets M's falling edge; S and L meet (at 0) in c
+    y[:, 0:1], y[:, 1:2], y[:, 2:3], y[:, 3:4], y[:, 4:5] = lo, c - sp, c, c + sp, hi
+    y[:, 5:6] = c - sp * (c - lo) / (c - lo + sp) * 1.0
+    y[:, 6:7] = c + sp * (hi - c) / (hi - c + sp)
+    y[:, 7:8] = c
+    # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level:
+    # edge k reaches level s at y = offset_k + slope_k * s
+    offset = np.hstack([c, c - sp, c + sp, c])
+    slope = np.hstack([-(c - lo), sp, -sp, hi - c])
+    y[:, 8:] = np.tile(offset, 3) + np.tile(slope, 3) * strength[:, _EDGE_LEVEL]
+    np.maximum(y, lo, out=y)
+    np.minimum(y, hi, out=y)
+    y.sort(axis=1)
+    # max_k min(s_k, MF_k(y)); the cut s_k <= 1 already caps each MF at 1
+    s0, s1, s2 = strength[:, 0:1], strength[:, 1:2], strength[:, 2:3]
+    mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))),
+                    np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
+    np.maximum(mu, np.minimum(s2, (y - c) * (1.0 / (hi - c))), out=mu)
+    np.maximum(mu, 0.0, out=mu)
+    return _centroid_rows(y, mu)
 
 
 def _centroid_rows(x: np.ndarray, mu: np.ndarray) -> np.ndarray:

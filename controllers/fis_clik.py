@@ -24,7 +24,7 @@ import numpy as np
 from space_capture.assets import LAMBDA_DIR
 from space_capture.controllers import genes as G
 from space_capture.controllers.clik import CLIK
-from space_capture.controllers.fis import systems_from_lambda
+from space_capture.controllers.fis import FISBank, systems_from_lambda
 from space_capture.controllers.objectives import Proximity
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
@@ -90,9 +90,21 @@ class FISCLIK(CLIK):
         self.meta: dict = {}
 
     def set_lambda(self, lam) -> None:
-        """Replace the fuzzy systems (cheap: the MuJoCo model is kept)."""
-        self.lam = G.validate_lambda(lam)
-        self.fis1, self.fis2 = systems_from_lambda(self.lam)
+        """Replace the fuzzy systems (cheap: the MuJoCo model is kept).
+
+        ``lam`` is one Lambda (30,) for every row, or one per row (n, 30) for observations
+        (n, 35) (the GA's population); ``fis1`` and ``fis2`` are then banks of n systems.
+        """
+        arr = np.asarray(lam, dtype=float) if not isinstance(lam, (str, bytes)) else lam
+        if np.ndim(arr) == 2:
+            if len(arr) == 0:
+                raise ControllerError("set_lambda: lam of shape (0, 30) holds no Lambda")
+            self.lam = np.stack([G.validate_lambda(row, f"lam[{i}]") for i, row in enumerate(arr)])
+            systems = [systems_from_lambda(row) for row in self.lam]
+        else:
+            self.lam = G.validate_lambda(lam)
+            systems = [systems_from_lambda(self.lam)]
+        self.fis1, self.fis2 = (FISBank.stack(s[k] for s in systems) for k in range(2))
 
     @classmethod
     def from_lambda(cls, path: str | Path, **kwargs) -> "FISCLIK":
@@ -102,17 +114,20 @@ class FISCLIK(CLIK):
         ctrl.meta = meta
         return ctrl
 
-    def fis_inputs(self, o: Observation, prox: Proximity):
-        obj = self.objectives
-        offset = o.q - obj.q_mid
-        angle = 2.0 * np.abs(offset) / obj.q_span
-        rate = 0.5 + 0.5 * o.qdot * np.sign(offset) / self.rate_scale
-        distance = prox.distance.reshape(-1) / self.safe_distance
-        velocity = 0.5 - 0.5 * prox.rate.reshape(-1) / self.velocity_scale
-        return angle, rate, distance, velocity
-
     def weights(self, o: Observation, prox: Proximity) -> tuple[np.ndarray, np.ndarray]:
-        angle, rate, distance, velocity = self.fis_inputs(o, prox)
+        """``(p, w)`` of eqs. 32-33 from FIS1 and FIS2: (5,), (3, 2) for one observation,
+        (n, 5), (n, 3, 2) for n rows (row i by Lambda row i where Lambda is per row)."""
+        single = np.ndim(o.q) == 1
+        q, qdot = np.atleast_2d(o.q), np.atleast_2d(o.qdot)
+        n = len(q)
+        if len(self.fis1) not in (1, n):
+            raise ControllerError(f"{self.name}: {len(self.fis1)} Lambda rows for {n} observation rows")
+        obj = self.objectives
+        offset = q - obj.q_mid
+        angle = 2.0 * np.abs(offset) / obj.q_span
+        rate = 0.5 + 0.5 * qdot * np.sign(offset) / self.rate_scale
+        distance = np.asarray(prox.distance).reshape(n, -1) / self.safe_distance
+        velocity = 0.5 - 0.5 * np.asarray(prox.rate).reshape(n, -1) / self.velocity_scale
         p = self.p * (self.fis1(angle, rate) + 0.5)
-        w = self.w * (self.fis2(distance, velocity).reshape(3, 2) + 0.5)
-        return p, w
+        w = self.w * (self.fis2(distance, velocity).reshape(n, 3, 2) + 0.5)
+        return (p[0], w[0]) if single else (p, w)

@@ -8,6 +8,8 @@ errors the paper mentions.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
@@ -133,3 +135,105 @@ class OwnModel:
         self.data.qacc[:] = self._acc
         mujoco.mj_rne(self.model, self.data, 1, self._tau)
         return self._tau[self.idx.dof].copy()
+
+
+@dataclass(frozen=True)
+class Link2Frames:
+    """Link 2's origin (n, 3) [m], axis (n, 3) in N, and its body Jacobians ``jp``, ``jr``
+    (n, 3, 5) at n configurations."""
+
+    origin: np.ndarray
+    axis: np.ndarray
+    jp: np.ndarray
+    jr: np.ndarray
+
+    def points(self, local_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (n, m, 3) and Jacobians (n, m, 3, 5) of points ``[x, 0, 0]`` of link 2.
+
+        Every point lies on the axis, ``r = s a``: ``J_point = J_origin - [r]x J_rot``.
+        """
+        x, y, z = self.axis[:, 0], self.axis[:, 1], self.axis[:, 2]
+        zero = np.zeros_like(x)
+        skew = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                         np.stack([-y, x, zero], -1)], axis=1)
+        K = -skew @ self.jr
+        pos = self.origin[:, None, :] + local_x[None, :, None] * self.axis[:, None, :]
+        return pos, self.jp[:, None] + local_x[None, :, None, None] * K[:, None]
+
+
+@dataclass(frozen=True)
+class RowKinematics:
+    """The own model at n states (q, qdot): end-effector position (n, 3) [m], ``J_e`` and
+    ``dJ_e/dt`` (n, 3, 5), and link 2's frames (:class:`Link2Frames`)."""
+
+    ee: np.ndarray
+    J: np.ndarray
+    Jdot: np.ndarray
+    link2: Link2Frames
+
+
+class RowModels:
+    """One ``MjData`` per row of a batch on an :class:`OwnModel`'s ``MjModel``: each row's
+    state stays written from :meth:`states` to :meth:`inverse_dynamics`, so the inverse
+    dynamics need no second forward pass. Configurations that are only visited (the
+    ``lambda_dot`` differences) use the own model's ``MjData``."""
+
+    def __init__(self, own: OwnModel):
+        self.own = own
+        self.datas: list = []
+
+    def _rows(self, n: int) -> list:
+        while len(self.datas) < n:
+            self.datas.append(mujoco.MjData(self.own.model))
+        return self.datas[:n]
+
+    def states(self, q: np.ndarray, qdot: np.ndarray) -> RowKinematics:
+        """Write n states (n, 5) (paper order) and read the kinematics of each."""
+        own, m = self.own, self.own.model
+        n = len(q)
+        dof, site, body = own.idx.dof, own.idx.ee_site, own.link2
+        ee, J, Jdot = np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
+        origin, axis, jp, jr = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
+        jacp, jacr = own._jacp, own._jacr
+        for i, d in enumerate(self._rows(n)):
+            d.qpos[own.idx.qpos] = q[i]
+            d.qvel[dof] = qdot[i]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
+            ee[i] = d.site_xpos[site]
+            mujoco.mj_jacSite(m, d, jacp, None, site)
+            J[i] = jacp[:, dof]
+            mujoco.mj_jacDot(m, d, jacp, None, d.site_xpos[site], body)
+            Jdot[i] = jacp[:, dof]
+            mujoco.mj_jacBody(m, d, jacp, jacr, body)
+            jp[i], jr[i] = jacp[:, dof], jacr[:, dof]
+            origin[i], axis[i] = d.xpos[body], d.xmat[body][0::3]
+        return RowKinematics(ee, J, Jdot, Link2Frames(origin, axis, jp, jr))
+
+    def link2_frames(self, q: np.ndarray) -> Link2Frames:
+        """Link 2's frames at n configurations (n, 5), through the own model's ``MjData``."""
+        own = self.own
+        n = len(q)
+        origin, axis, jp, jr = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
+        d, body, dof = own.data, own.link2, own.idx.dof
+        for i in range(n):
+            own.set_positions(q[i])
+            mujoco.mj_jacBody(own.model, d, own._jacp, own._jacr, body)
+            jp[i], jr[i] = own._jacp[:, dof], own._jacr[:, dof]
+            origin[i], axis[i] = d.xpos[body], d.xmat[body][0::3]
+        return Link2Frames(origin, axis, jp, jr)
+
+    def inverse_dynamics(self, qddot: np.ndarray) -> np.ndarray:
+        """``tau = H(q) qddot + C(q, qdot) qdot`` (eq. 10 without d) [N m], (n, 5), by
+        ``mj_rne`` at the states last written by :meth:`states`."""
+        own, m = self.own, self.own.model
+        tau = np.empty((len(qddot), 5))
+        acc, out, dof = own._acc, own._tau, own.idx.dof
+        for i, d in enumerate(self._rows(len(qddot))):
+            acc[:] = 0.0
+            acc[dof] = qddot[i]
+            d.qacc[:] = acc
+            mujoco.mj_rne(m, d, 1, out)
+            tau[i] = out[dof]
+        return tau

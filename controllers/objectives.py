@@ -120,25 +120,40 @@ class Objectives:
 
     # -- gamma_2 ----------------------------------------------------------------------------
     def target_ops(self, target_pos, R, omega_body) -> tuple[np.ndarray, np.ndarray]:
-        """World positions and velocities of the 25 OPs, (25, 3) each."""
-        arm = self.op_local @ R.T  # OP offsets from the target centre, in N
-        wx, wy, wz = R @ omega_body
-        skew_t = np.array([[0.0, wz, -wy], [-wz, 0.0, wx], [wy, -wx, 0.0]])  # [w]x transposed
-        return target_pos + arm, arm @ skew_t
+        """World positions and velocities of the 25 OPs, (25, 3) each; with a leading axis
+        on every argument ((n, 3), (n, 3, 3), (n, 3)), (n, 25, 3) each."""
+        R = np.asarray(R, dtype=float)
+        arm = self.op_local @ np.swapaxes(R, -1, -2)  # OP offsets from the target centre, in N
+        w = (R @ np.asarray(omega_body, dtype=float)[..., None])[..., 0]
+        wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
+        zero = np.zeros_like(wx)
+        skew_t = np.stack([np.stack([zero, wz, -wy], -1), np.stack([-wz, zero, wx], -1),
+                           np.stack([wy, -wx, zero], -1)], axis=-2)  # [w]x transposed
+        return np.asarray(target_pos, dtype=float)[..., None, :] + arm, arm @ skew_t
 
-    def proximity(self, qdot, op_pos, op_vel) -> Proximity:
-        """Nearest-OP geometry at the positions last written to the own model."""
-        cps, jac = self.own.link2_points(self.cp_local)
-        diff = cps[:, None, :] - op_pos[None, :, :]  # (3, 25, 3)
-        dist = np.linalg.norm(diff, axis=2)
-        nearest = np.argsort(dist, axis=1)[:, :N_NEAREST]
-        rows = np.arange(3)[:, None]
-        d = dist[rows, nearest]
-        delta = diff[rows, nearest]  # (3, 2, 3)
-        cp_vel = jac @ qdot  # (3, 3)
-        rel = cp_vel[:, None, :] - op_vel[nearest]
-        rate = np.einsum("jkx,jkx->jk", delta, rel) / d
-        return Proximity(cps, jac, op_pos[nearest], op_vel[nearest], nearest, d, rate)
+    def proximity(self, qdot, op_pos, op_vel, points=None) -> Proximity:
+        """Nearest-OP geometry. Single: at the positions last written to the own model.
+        Rows: ``qdot`` (n, 5), ``op_pos``/``op_vel`` (n, 25, 3) and ``points``, the CPs and
+        their Jacobians ((n, 3, 3), (n, 3, 3, 5)) from
+        :meth:`~space_capture.controllers.kinematics.Link2Frames.points`; every field of the
+        result then has a leading n axis."""
+        if points is None:
+            cps, jac = self.own.link2_points(self.cp_local)
+            prox = self.proximity(np.asarray(qdot)[None], np.asarray(op_pos)[None],
+                                  np.asarray(op_vel)[None], (cps[None], jac[None]))
+            return Proximity(*(np.asarray(getattr(prox, f))[0] for f in Proximity.__dataclass_fields__))
+        cps, jac = points
+        diff = cps[:, :, None, :] - op_pos[:, None, :, :]  # (n, 3, 25, 3)
+        dist = np.linalg.norm(diff, axis=3)
+        nearest = np.argsort(dist, axis=2)[:, :, :N_NEAREST]  # (n, 3, 2)
+        d = np.take_along_axis(dist, nearest, axis=2)
+        delta = np.take_along_axis(diff, nearest[..., None], axis=2)  # (n, 3, 2, 3)
+        rows = np.arange(len(cps))[:, None, None]
+        op, opv = op_pos[rows, nearest], op_vel[rows, nearest]
+        cp_vel = (jac @ qdot[:, None, :, None])[..., 0]  # (n, 3, 3)
+        rel = cp_vel[:, :, None, :] - opv
+        rate = np.einsum("njkx,njkx->njk", delta, rel) / d
+        return Proximity(cps, jac, op, opv, nearest, d, rate)
 
     @staticmethod
     def gamma2(prox: Proximity, w) -> float:
@@ -146,16 +161,24 @@ class Objectives:
         return float(np.sum(w / prox.distance**2))
 
     def grad_gamma2_at(self, q, op_positions, w) -> np.ndarray:
-        """d gamma_2 / dq at configuration ``q`` for fixed OP positions (3, 2, 3) and weights.
+        """d gamma_2 / dq at configuration ``q`` for fixed OP positions (3, 2, 3) and weights
+        (the one-row case of :meth:`grad_gamma2_rows`)."""
+        self.own.set_positions(q)
+        cps, jac = self.own.link2_points(self.cp_local)
+        return self.grad_gamma2_rows(cps[None], jac[None], np.asarray(op_positions)[None],
+                                     np.asarray(w, dtype=float)[None])[0]
+
+    @staticmethod
+    def grad_gamma2_rows(cps, jac, op_positions, w) -> np.ndarray:
+        """d gamma_2 / dq (n, 5) for CPs (n, 3, 3) with Jacobians (n, 3, 3, 5), fixed OP
+        positions (n, 3, 2, 3) and weights (n, 3, 2).
 
         ``d(1/d^2)/dq = -2 / d^4 (x_CP - x_OP)^T J_CP``; the OPs do not depend on q.
         """
-        self.own.set_positions(q)
-        cps, jac = self.own.link2_points(self.cp_local)
-        delta = cps[:, None, :] - op_positions  # (3, 2, 3)
-        d2 = np.einsum("jkx,jkx->jk", delta, delta)
-        force = np.einsum("jk,jkx->jx", -2.0 * w / d2**2, delta)  # (3, 3)
-        return np.einsum("jx,jxq->q", force, jac)
+        delta = cps[:, :, None, :] - op_positions  # (n, 3, 2, 3)
+        d2 = np.einsum("njkx,njkx->njk", delta, delta)
+        force = np.einsum("njk,njkx->njx", -2.0 * w / d2**2, delta)  # (n, 3, 3)
+        return np.einsum("njx,njxq->nq", force, jac)
 
     # -- gamma_4 (beyond the paper) ------------------------------------------------------------
     def grad_gamma4(self, normal, weight: float) -> np.ndarray:
@@ -167,11 +190,41 @@ class Objectives:
         axis, jr = self.own.link2_axis()
         return weight * (jr.T @ cross3(axis, np.asarray(normal, dtype=float)))
 
+    @staticmethod
+    def grad_gamma4_rows(frames, normal, weight) -> np.ndarray:
+        """:meth:`grad_gamma4` for n rows: link 2's frames, normals (n, 3), weights (n,)."""
+        axis = frames.axis
+        c = np.stack([axis[:, 1] * normal[:, 2] - axis[:, 2] * normal[:, 1],
+                      axis[:, 2] * normal[:, 0] - axis[:, 0] * normal[:, 2],
+                      axis[:, 0] * normal[:, 1] - axis[:, 1] * normal[:, 0]], axis=1)
+        return weight[:, None] * (np.swapaxes(frames.jr, 1, 2) @ c[:, :, None])[..., 0]
+
     def gradient(self, q, p, op_positions, w, align=None) -> np.ndarray:
         """``d gamma / dq`` (eq. 30's ``-lambda``) with the weights held fixed; ``align``
-        ``(normal, weight)`` adds gamma_4."""
-        g = self.grad_gamma1(q, p) + self.grad_gamma2_at(q, op_positions, w)
+        ``(normal, weight)`` adds gamma_4 (the one-row case of :meth:`gradient_rows`)."""
+        self.own.set_positions(q)
+        frames = self.own_frames()
+        return self.gradient_rows(np.asarray(q, dtype=float)[None], np.asarray(p, dtype=float)[None],
+                                  np.asarray(op_positions)[None], np.asarray(w, dtype=float)[None],
+                                  frames, [align])[0]
+
+    def own_frames(self):
+        """Link 2's frame at the positions last written to the own model, as one row."""
+        from space_capture.controllers.kinematics import Link2Frames
+
+        origin = self.own.data.xpos[self.own.link2].copy()
+        axis, jr = self.own.link2_axis()
+        return Link2Frames(origin[None], axis[None], self.own._jacp[:, self.own.idx.dof][None], jr[None])
+
+    def gradient_rows(self, q, p, op_positions, w, frames, aligns=None) -> np.ndarray:
+        """``d gamma / dq`` (n, 5) at configurations ``q`` (n, 5) with link 2's ``frames``
+        there, weights ``p`` (n, 5), ``w`` (n, 3, 2) and OP positions (n, 3, 2, 3) held
+        fixed; ``aligns``, a list of n ``(normal, weight)`` or ``None``, adds gamma_4."""
+        cps, jac = frames.points(self.cp_local)
+        g = self.grad_gamma1(q, p) + self.grad_gamma2_rows(cps, jac, op_positions, w)
         g3 = self.grad_gamma3(q)
-        if align is not None:
-            g = g + self.grad_gamma4(*align)
+        if aligns is not None and any(a is not None for a in aligns):
+            normal = np.array([np.zeros(3) if a is None else a[0] for a in aligns], dtype=float)
+            weight = np.array([0.0 if a is None else a[1] for a in aligns], dtype=float)
+            g = g + self.grad_gamma4_rows(frames, normal, weight)
         return g if g3 is None else g + g3

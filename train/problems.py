@@ -51,13 +51,17 @@ class Problem:
         return cls(trajectory=trajectory)
 
     def apply(self, controller, values) -> None:
-        """Give ``controller`` the genes ``values`` without rebuilding its MuJoCo model."""
-        x = self.validate(values)
+        """Give ``controller`` the genes ``values`` without rebuilding its MuJoCo model:
+        one gene vector (k,) for every row, or one per row (n, k) for a batched controller
+        (each row validated with the same messages)."""
+        arr = np.asarray(values, dtype=float) if np.ndim(values) == 2 else None
+        x = np.stack([self.validate(row) for row in arr]) if arr is not None and len(arr) \
+            else self.validate(values)
         if self.name == "fis-clik":
             controller.set_lambda(x)
         else:
-            controller.p = x[:5].copy()
-            controller.w = x[5:].reshape(3, 2).copy()
+            controller.p = x[..., :5].copy()
+            controller.w = x[..., 5:].reshape(x.shape[:-1] + (3, 2)).copy()
 
 
 PROBLEMS = {"fis-clik": Problem("fis-clik", G.GENES),
