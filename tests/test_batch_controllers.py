@@ -1,0 +1,156 @@
+"""Batched controllers: one (n, 35) call equals n single calls, row by row, to 1e-9."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from space_capture.controllers import CLIK, FISCLIK, SingularJacobianError, genes as G, make_controller
+from space_capture.controllers.fis import FISBank, systems_from_lambda
+from space_capture.envs import envelope_suite, load_scenario, random_suite
+from space_capture.errors import ControllerError, FISError, LambdaError
+from train.problems import get_problem
+
+
+def _random_lambda(rng):
+    lam = G.LOWER + rng.random(G.N_GENES) * (G.UPPER - G.LOWER)
+    lam[G.INTEGER] = np.round(lam[G.INTEGER])
+    return lam
+
+
+def _side_by_side(make, scenarios, batch, steps, configure=None):
+    """Step one env per scenario with n single controllers and the batched one on the same
+    observations; return the largest torque difference and the number of steps compared."""
+    envs = [gym.make("SpaceCapture-v0", scenario=s) for s in scenarios]
+    singles = [make(i) for i in range(len(scenarios))]
+    obs = np.array([env.reset()[0] for env in envs])
+    for ctrl, s in zip(singles, scenarios):
+        ctrl.reset(s)
+    batch.reset(list(scenarios))
+    worst, done = 0.0, 0
+    for _ in range(steps):
+        tau = np.array([ctrl(o) for ctrl, o in zip(singles, obs)])
+        tau_b = batch(obs)
+        assert batch.row_errors == [None] * len(envs)
+        worst = max(worst, float(np.max(np.abs(tau_b - tau) / (1.0 + np.abs(tau)))))
+        for ctrl in singles[:1]:  # the single diagnostics are the batch's first row
+            for key in ("cp_op_distances", "x_d", "lambda"):
+                np.testing.assert_allclose(batch.diagnostics[key][0], ctrl.diagnostics[key], atol=1e-9)
+            assert batch.diagnostics["phase"][0] == ctrl.diagnostics["phase"]
+        out = [env.step(t) for env, t in zip(envs, tau)]
+        done += 1
+        if any(o[2] or o[3] for o in out):
+            break
+        obs = np.array([o[0] for o in out])
+    return worst, done
+
+
+def test_fis_clik_with_a_lambda_per_row_equals_single_controllers_on_paper_and_random_scenarios():
+    rng = np.random.default_rng(3)
+    scenarios = [load_scenario("training"), load_scenario("testing"), *random_suite(3, seed=11)]
+    lams = np.array([_random_lambda(rng) for _ in scenarios])
+    batch = FISCLIK(lams)
+    worst, steps = _side_by_side(lambda i: FISCLIK(lams[i]), scenarios, batch, 50)
+    assert steps == 50 and worst < 1e-9
+
+
+def test_clik_with_weights_per_row_equals_single_controllers():
+    rng = np.random.default_rng(4)
+    scenarios = [load_scenario("testing"), *random_suite(2, seed=12)]
+    genes = np.array([[rng.uniform(g.low, g.high) for g in G.CLIK_WEIGHT_GENES] for _ in scenarios])
+    problem = get_problem("clik-weights")
+    batch = CLIK()
+    problem.apply(batch, genes)
+    assert batch.p.shape == (3, 5) and batch.w.shape == (3, 3, 2)
+
+    def single(i):
+        ctrl = CLIK()
+        problem.apply(ctrl, genes[i])
+        return ctrl
+
+    worst, steps = _side_by_side(single, scenarios, batch, 50)
+    assert steps == 50 and worst < 1e-9
+
+
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_predictive_trajectory_rows_plan_alone_and_equal_single_controllers(name):
+    scenarios = envelope_suite(3, seed=5)
+    batch = make_controller(name, trajectory="predictive")
+    worst, steps = _side_by_side(lambda i: make_controller(name, trajectory="predictive"),
+                                 scenarios, batch, 120)
+    assert steps > 60 and worst < 1e-9
+    phases = {p for p in batch.diagnostics["phase"]}
+    assert len(batch.diagnostics["phase"]) == 3 and phases <= {"hold", "transfer", "align", "dock",
+                                                                 "track", "retreat", "withdraw"}
+
+
+def test_one_scenario_serves_any_number_of_rows():
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset()
+    ctrl = FISCLIK()
+    ctrl.reset(load_scenario("training"))
+    tau = ctrl(np.stack([obs, obs, obs]))
+    single = FISCLIK()
+    single.reset(load_scenario("training"))
+    assert tau.shape == (3, 5)
+    np.testing.assert_allclose(tau, np.broadcast_to(single(obs), (3, 5)), rtol=1e-12, atol=1e-12)
+    assert ctrl.diagnostics["cp_op_distances"].shape == (3, 3, 2) and ctrl.diagnostics["x_d"].shape == (3, 3)
+
+
+def test_a_singular_row_gives_nan_torques_and_a_row_error_not_an_exception():
+    stretched = load_scenario("training").with_(q0=(0.0, 0.5, 0.0, 0.0, 0.0))
+    good = gym.make("SpaceCapture-v0", scenario="training").reset()[0]
+    bad = gym.make("SpaceCapture-v0", scenario=stretched).reset()[0]
+    nan_obs = good.copy()
+    nan_obs[12] = np.nan
+    ctrl = CLIK()
+    tau = ctrl(np.stack([good, bad, nan_obs, good]))
+    assert np.isnan(tau[1]).all() and np.isnan(tau[2]).all()
+    assert ctrl.row_errors[0] is None and ctrl.row_errors[3] is None
+    assert "singular" in ctrl.row_errors[1] and "non-finite" in ctrl.row_errors[2]
+    np.testing.assert_allclose(tau[0], CLIK()(good), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(tau[0], tau[3])
+    with pytest.raises(SingularJacobianError, match="singular"):  # one observation still raises
+        CLIK()(bad)
+    with pytest.raises(ControllerError, match="non-finite"):
+        CLIK()(nan_obs)
+
+
+def test_bad_shapes_and_mismatched_rows_are_refused():
+    obs = gym.make("SpaceCapture-v0", scenario="training").reset()[0]
+    with pytest.raises(ControllerError, match="shape"):
+        CLIK()(np.zeros((2, 7)))
+    rng = np.random.default_rng(0)
+    ctrl = FISCLIK(np.array([_random_lambda(rng) for _ in range(3)]))
+    with pytest.raises(ControllerError, match="3 Lambda rows for 2"):
+        ctrl(np.stack([obs, obs]))
+    clik = CLIK()
+    clik.p = np.ones((4, 5))
+    with pytest.raises(ControllerError, match="p has shape"):
+        clik(np.stack([obs, obs]))
+    planned = make_controller("clik", trajectory="predictive")
+    planned.reset([load_scenario("training")] * 2)
+    with pytest.raises(ControllerError, match="reset"):
+        planned(np.stack([obs, obs, obs]))
+
+
+def test_lambda_and_gene_rows_are_validated_row_by_row():
+    lam = np.stack([G.LOWER, G.LOWER])
+    lam[1, 0] = 99.0
+    with pytest.raises(LambdaError, match=r"lam\[1\]"):
+        FISCLIK(lam)
+    genes = np.ones((2, 11)) * 0.05
+    genes[1, 0] = -1.0
+    with pytest.raises(LambdaError):
+        get_problem("clik-weights").apply(CLIK(), genes)
+
+
+def test_a_bank_of_systems_equals_each_system_alone():
+    rng = np.random.default_rng(7)
+    systems = [systems_from_lambda(_random_lambda(rng))[1] for _ in range(4)]
+    bank = FISBank.stack(systems)
+    x1, x2 = rng.uniform(-1, 2, (4, 6)), rng.uniform(-1, 2, (4, 6))
+    out = bank(x1, x2)
+    for i, f in enumerate(systems):
+        np.testing.assert_array_equal(out[i], f(x1[i], x2[i]))
+    with pytest.raises(FISError, match="need"):
+        bank(x1[:3], x2[:3])
