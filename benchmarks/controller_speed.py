@@ -6,15 +6,30 @@ Prints:
   * a whole 5 s FIS+CLIK episode of the training scenario (env + controller) as a ratio to
     the bare physics of that episode (``mj_step`` for the same number of physics steps);
   * a predictive-trajectory episode against a direct one (the paper's reference);
-  * the vectorised FIS against scikit-fuzzy's ``ControlSystemSimulation`` on the same inputs.
+  * the vectorised FIS against scikit-fuzzy's ``ControlSystemSimulation`` on the same inputs;
+  * the batched controllers: the amortised cost of one episode in a batch of N = 20
+    (FIS+CLIK with a Lambda per row, as a GA population, and CLIK: the N-row controller
+    over the episode's observations, divided by N, plus the bare physics of one episode)
+    as a ratio to bare physics, and the same 20 rows by 20 single calls;
+  * a single episode (env + controller, as above) against the single path of a baseline
+    revision (default: the commit before the batched controllers), each in a fresh
+    process on a copy of that revision, alternated so that both see the same load.
 
-Usage: python benchmarks/controller_speed.py [--repeat N]
+Usage: python benchmarks/controller_speed.py [--repeat N] [--baseline REV]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from io import BytesIO
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -35,10 +50,25 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
+ROOT = Path(__file__).resolve().parents[1]
+#: the last commit whose controllers took one observation at a time
+BASELINE = "d863949"
+BATCH = 20
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--baseline", default=BASELINE, help="git revision of the single path to compare with")
+    ap.add_argument("--single-episode", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat={args.repeat} must be >= 1")
+    if args.single_episode:  # child mode: one line of episode times [ms]
+        gym_env = gym.make("SpaceCapture-v0", scenario="training")
+        times = [best_of(lambda: rollout(gym_env, c), args.repeat) for c in (CLIK(), FISCLIK())]
+        print(" ".join(f"{t * 1e3:.4f}" for t in times))
+        return
 
     env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
     m, d = env.model, env.data
@@ -96,6 +126,105 @@ def main() -> None:
     t_np = best_of(lambda: [fis1(u, v) for u, v in zip(a1, a2)], args.repeat) / a1.size
     print(f"FIS1 per evaluation: scikit-fuzzy {t_sk * 1e6:.0f} us, vectorised numpy (5 inputs "
           f"per call) {t_np * 1e6:.1f} us: speed-up {t_sk / t_np:.0f} x")
+
+    batched(env, t_bare, args.repeat)
+    single_against_baseline(args.baseline, args.repeat)
+
+
+def record_batch(ctrl, scenario, n: int) -> np.ndarray:
+    """The observations (steps, n, 35) of n lockstep episodes of ``scenario`` under the
+    n-row controller ``ctrl`` (a row that ends keeps its last observation)."""
+    envs = [gym.make("SpaceCapture-v0", scenario=scenario).unwrapped for _ in range(n)]
+    obs = np.array([e.reset()[0] for e in envs])
+    ctrl.reset([scenario] * n)
+    alive, out = np.ones(n, bool), []
+    for _ in range(scenario.n_steps):
+        out.append(obs.copy())
+        tau = ctrl(obs)
+        for i in np.flatnonzero(alive):
+            o, _, term, trunc, _ = envs[i].step(tau[i])
+            obs[i] = o
+            alive[i] = not (term or trunc)
+    return np.array(out)
+
+
+def batched(env, t_bare: float, repeat: int) -> None:
+    """Amortised episode cost at N = BATCH against bare physics, and against single calls."""
+    from space_capture.controllers import genes as G
+
+    rng = np.random.default_rng(0)
+    lams = G.LOWER + rng.random((BATCH, G.N_GENES)) * (G.UPPER - G.LOWER)
+    lams[:, G.INTEGER] = np.round(lams[:, G.INTEGER])
+    scenario = env.scenario
+    for name, batch, singles in (
+        ("fis-clik", FISCLIK(lams), [FISCLIK(lam) for lam in lams]),
+        ("clik", CLIK(), [CLIK() for _ in range(BATCH)]),
+    ):
+        obs = record_batch(batch, scenario, BATCH)
+
+        def run_batch():
+            batch.reset([scenario] * BATCH)
+            for o in obs:
+                batch(o)
+
+        def run_singles():
+            for c in singles:
+                c.reset(scenario)
+            for o in obs:
+                for c, row in zip(singles, o):
+                    c(row)
+
+        t_b = t_s = float("inf")
+        for _ in range(repeat):  # interleaved, so that both see the same machine load
+            t_b = min(t_b, best_of(run_batch, 1))
+            t_s = min(t_s, best_of(run_singles, 1))
+        steps = len(obs) * BATCH
+        amortised = t_b / BATCH + t_bare
+        print(f"{name:>9} batched N = {BATCH}: {t_b / steps * 1e6:6.1f} us per row and control step "
+              f"({t_s / steps * 1e6:6.1f} us as {BATCH} single calls: {t_s / t_b:4.1f} x); "
+              f"amortised episode (controller / {BATCH} + bare physics) {amortised * 1e3:5.2f} ms = "
+              f"{amortised / t_bare:4.2f} x bare physics")
+
+
+def baseline_tree(rev: str, where: Path) -> Path:
+    """A copy of revision ``rev`` laid out as the installed package (pyproject's package-dir)."""
+    blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "space_capture", "envs",
+                           "controllers", "train", "assets", "benchmarks"],
+                          check=True, capture_output=True).stdout
+    src = where / "src"
+    with tarfile.open(fileobj=BytesIO(blob)) as tar:
+        tar.extractall(src, filter="data")
+    pkg = where / "pkg" / "space_capture"
+    shutil.copytree(src / "space_capture", pkg)
+    for sub in ("envs", "controllers", "train", "assets"):
+        shutil.copytree(src / sub, pkg / sub)
+    return src / "benchmarks" / "controller_speed.py"
+
+
+def _child(script: Path, pythonpath: str | None, repeat: int) -> list[float]:
+    env = dict(os.environ)
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath
+    code = ("import sys, runpy; sys.argv = [sys.argv[1], '--single-episode', '--repeat', sys.argv[2]]; "
+            "import space_capture; assert space_capture.__file__.startswith(sys.argv[3]), space_capture.__file__; "
+            "runpy.run_path(sys.argv[1], run_name='__main__')")
+    root = pythonpath or str(ROOT)
+    out = subprocess.run([sys.executable, "-c", code, str(script), str(repeat), root],
+                         check=True, capture_output=True, text=True, env=env).stdout
+    return [float(x) for x in out.split()]
+
+
+def single_against_baseline(rev: str, repeat: int) -> None:
+    """The single episode (env + controller) now against ``rev``'s single path."""
+    with tempfile.TemporaryDirectory() as tmp:
+        old_script = baseline_tree(rev, Path(tmp))
+        old = new = [float("inf")] * 2
+        for _ in range(3):  # alternated fresh processes, best of each
+            old = [min(a, b) for a, b in zip(old, _child(old_script, str(Path(tmp) / "pkg"), repeat))]
+            new = [min(a, b) for a, b in zip(new, _child(Path(__file__).resolve(), None, repeat))]
+    for name, t_old, t_new in zip(("clik", "fis-clik"), old, new):
+        print(f"{name:>9} single episode, this tree / {rev}: {t_new:6.1f} / {t_old:6.1f} ms = "
+              f"{t_new / t_old:4.2f} x")
 
 
 class _ZeroCached:

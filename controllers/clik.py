@@ -273,8 +273,9 @@ class CLIK(Controller):
             qdd_p, qdd_s, diag, errs = self._accelerations_rows(
                 sub, [t for t, g in zip(trajectories, good) if g])
             tau_good = self._models.inverse_dynamics(qdd_p + qdd_s)
-            for i, msg, t in zip(np.flatnonzero(good), errs, tau_good):
-                if msg is None and not np.all(np.isfinite(t)):
+            finite = np.isfinite(tau_good).all(axis=1)
+            for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite):
+                if msg is None and not ok:
                     msg = f"{self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
                 errors[i] = msg
                 tau[i] = np.nan if msg else t
@@ -332,10 +333,11 @@ def parse_rows(arr: np.ndarray) -> tuple[Observation, list]:
     error message of a non-finite observation (else None)."""
     if arr.ndim != 2 or arr.shape[1] != OBS_DIM:
         raise ControllerError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {arr.shape}")
-    errors = []
-    for row in arr:
-        bad = [n for n, s in SLICES.items() if not np.all(np.isfinite(row[s]))]
-        errors.append(f"observation fields {bad} hold non-finite values" if bad else None)
+    finite = np.isfinite(arr)
+    errors = [None] * len(arr)
+    for i in np.flatnonzero(~finite.all(axis=1)):
+        bad = [n for n, s in SLICES.items() if not finite[i, s].all()]
+        errors[i] = f"observation fields {bad} hold non-finite values"
     return Observation(**{name: arr[:, s] for name, s in SLICES.items()}), errors
 
 
@@ -343,7 +345,8 @@ def quat_to_matrix_rows(quat: np.ndarray) -> np.ndarray:
     """DCMs (n, 3, 3) of quaternions (n, 4) (w, x, y, z), each normalised first."""
     quat = np.asarray(quat, dtype=float)
     w, x, y, z = (quat / np.sqrt(np.einsum("ni,ni->n", quat, quat))[:, None]).T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], axis=1)
+    R = np.empty((len(quat), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R

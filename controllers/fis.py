@@ -97,8 +97,7 @@ class MamdaniFIS:
     def defuzzify(self, strength: np.ndarray) -> np.ndarray:
         """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (n, 3)."""
         strength = np.asarray(strength, dtype=float)
-        n = len(strength)
-        return _defuzzify(strength, np.full(n, self.out.centre), np.full(n, self.out.spread))
+        return _defuzzify(strength, np.array(self.out.centre), np.array(self.out.spread))
 
 
 @dataclass(frozen=True)
@@ -111,6 +110,11 @@ class FISBank:
     params: np.ndarray  # (R, 6)
     rules: np.ndarray  # (R, 3, 3) consequent indices
     name: str = "fis"
+    _consequent: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        # _consequent[r, 0, rule, k]: whether rule (a, b) of system r concludes k
+        object.__setattr__(self, "_consequent", (self.rules.reshape(-1, 1, 9, 1) == np.arange(3)).astype(float))
 
     @classmethod
     def stack(cls, systems) -> "FISBank":
@@ -128,17 +132,15 @@ class FISBank:
         x1, x2 = _checked_inputs(self.name, x1, x2)
         if x1.ndim != 2 or len(self) not in (1, x1.shape[0]):
             raise FISError(f"{self.name}: inputs of shape {x1.shape} need (n, k) with n = {len(self)}")
-        n, k = x1.shape
-        par = np.broadcast_to(self.params[:, None, :], (n, k, 6)).reshape(-1, 6)
-        rules = np.broadcast_to(self.rules.reshape(-1, 1, 9), (n, k, 9)).reshape(-1, 9)
         lo, hi = UNIVERSE
-        u = np.minimum(np.maximum(x1.ravel(), lo), hi)
-        v = np.minimum(np.maximum(x2.ravel(), lo), hi)
-        fire = np.minimum(_memberships(u, par[:, 0], par[:, 1])[:, :, None],
-                          _memberships(v, par[:, 2], par[:, 3])[:, None, :]).reshape(-1, 9)
+        par = self.params[:, None, :]  # (R, 1, 6): broadcasts over the k inputs
+        u = np.minimum(np.maximum(x1, lo), hi)
+        v = np.minimum(np.maximum(x2, lo), hi)
+        fire = np.minimum(_memberships(u, par[:, :, 0], par[:, :, 1])[..., :, None],
+                          _memberships(v, par[:, :, 2], par[:, :, 3])[..., None, :])
         # max over the rules of each consequent (0 where none concludes it; fire >= 0)
-        strength = np.stack([np.where(rules == j, fire, 0.0).max(axis=1) for j in range(3)], axis=1)
-        return _defuzzify(strength, par[:, 4], par[:, 5]).reshape(n, k)
+        strength = (fire.reshape(fire.shape[:2] + (9, 1)) * self._consequent).max(axis=2)
+        return _defuzzify(strength, par[:, :, 4], par[:, :, 5])
 
 
 def _checked_inputs(name, x1, x2) -> tuple[np.ndarray, np.ndarray]:
@@ -146,28 +148,26 @@ def _checked_inputs(name, x1, x2) -> tuple[np.ndarray, np.ndarray]:
     x2 = np.asarray(x2, dtype=float)
     if np.isnan(x1).any() or np.isnan(x2).any():
         raise FISError(f"{name}: NaN input (input1={x1!r}, input2={x2!r})")
-    shape = np.broadcast_shapes(x1.shape, x2.shape)
-    return np.broadcast_to(x1, shape), np.broadcast_to(x2, shape)
+    if x1.shape != x2.shape:
+        shape = np.broadcast_shapes(x1.shape, x2.shape)
+        x1, x2 = np.broadcast_to(x1, shape), np.broadcast_to(x2, shape)
+    return x1, x2
 
 
 def _memberships(x: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Memberships (m, 3) in S, M, L of inputs (m,) with per-input MF parameters (m,)."""
+    """Memberships ``x.shape + (3,)`` in S, M, L; ``c``, ``s`` broadcast against ``x``."""
     lo, hi = UNIVERSE
     out = np.empty(x.shape + (3,))
-    out[:, 0] = (c - x) / (c - lo)
-    out[:, 1] = 1.0 - np.abs(x - c) / s
-    out[:, 2] = (x - c) / (hi - c)
+    out[..., 0] = (c - x) / (c - lo)
+    out[..., 1] = 1.0 - np.abs(x - c) / s
+    out[..., 2] = (x - c) / (hi - c)
     np.maximum(out, 0.0, out=out)
     return np.minimum(out, 1.0, out=out)
 
 
-#: the cut level (S, M, L) of each of the 12 edge points of :func:`_defuzzify`
-_EDGE_LEVEL = np.repeat(np.arange(3), 4)
-
-
 def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarray:
-    """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (m, 3) and
-    per-row output MF parameters ``c``, ``sp`` (m,).
+    """Centroid of ``max_k min(strength_k, MF_k(y))`` for strengths (..., 3) and output MF
+    parameters ``c``, ``sp`` that broadcast against ``strength[..., 0]``.
 
     The aggregate is piecewise linear with kinks only at the MF corners, the crossings
     of two MFs (both input-independent) and the points where an MF edge crosses a cut
@@ -175,23 +175,28 @@ def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarra
     (a point that occurs twice adds a segment of zero width, which adds nothing).
     """
     lo, hi = UNIVERSE
-    c, sp = c[:, None], sp[:, None]
-    y = np.empty((len(strength), 20))
+    shape = strength.shape[:-1]
+    c, sp = np.asarray(c)[..., None], np.asarray(sp)[..., None]
+    y = np.empty(shape + (5, 4))
     # MF corners; S meets M's rising edge, L meets M's falling edge; S and L meet (at 0) in c
-    y[:, 0:1], y[:, 1:2], y[:, 2:3], y[:, 3:4], y[:, 4:5] = lo, c - sp, c, c + sp, hi
-    y[:, 5:6] = c - sp * (c - lo) / (c - lo + sp) * 1.0
-    y[:, 6:7] = c + sp * (hi - c) / (hi - c + sp)
-    y[:, 7:8] = c
-    # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level:
+    knots = y[..., :2, :]
+    knots[..., 0, 0:1], knots[..., 0, 1:2], knots[..., 0, 2:3], knots[..., 0, 3:4] = lo, c - sp, c, c + sp
+    knots[..., 1, 0:1] = hi
+    knots[..., 1, 1:2] = c - sp * (c - lo) / (c - lo + sp) * 1.0
+    knots[..., 1, 2:3] = c + sp * (hi - c) / (hi - c + sp)
+    knots[..., 1, 3:4] = c
+    # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level s:
     # edge k reaches level s at y = offset_k + slope_k * s
-    offset = np.hstack([c, c - sp, c + sp, c])
-    slope = np.hstack([-(c - lo), sp, -sp, hi - c])
-    y[:, 8:] = np.tile(offset, 3) + np.tile(slope, 3) * strength[:, _EDGE_LEVEL]
+    offset, slope = np.empty(shape + (1, 4)), np.empty(shape + (1, 4))
+    offset[..., 0, 0:1], offset[..., 0, 1:2], offset[..., 0, 2:3], offset[..., 0, 3:4] = c, c - sp, c + sp, c
+    slope[..., 0, 0:1], slope[..., 0, 1:2], slope[..., 0, 2:3], slope[..., 0, 3:4] = -(c - lo), sp, -sp, hi - c
+    y[..., 2:, :] = offset + slope * strength[..., :, None]
+    y = y.reshape(shape + (20,))
     np.maximum(y, lo, out=y)
     np.minimum(y, hi, out=y)
-    y.sort(axis=1)
+    y.sort(axis=-1)
     # max_k min(s_k, MF_k(y)); the cut s_k <= 1 already caps each MF at 1
-    s0, s1, s2 = strength[:, 0:1], strength[:, 1:2], strength[:, 2:3]
+    s0, s1, s2 = strength[..., 0:1], strength[..., 1:2], strength[..., 2:3]
     mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))),
                     np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
     np.maximum(mu, np.minimum(s2, (y - c) * (1.0 / (hi - c))), out=mu)
@@ -205,13 +210,13 @@ def _centroid_rows(x: np.ndarray, mu: np.ndarray) -> np.ndarray:
     Per segment: area ``dx (y1 + y2) / 2`` and first moment
     ``dx (y1 (2 x1 + x2) + y2 (x1 + 2 x2)) / 6``.
     """
-    x1, x2 = x[:, :-1], x[:, 1:]
-    y1, y2 = mu[:, :-1], mu[:, 1:]
+    x1, x2 = x[..., :-1], x[..., 1:]
+    y1, y2 = mu[..., :-1], mu[..., 1:]
     dx = x2 - x1
     ysum = y1 + y2
-    area = np.einsum("ij,ij->i", dx, ysum)
+    area = np.einsum("...j,...j->...", dx, ysum)
     # y1 (2 x1 + x2) + y2 (x1 + 2 x2) = (x1 + x2)(y1 + y2) + x1 y1 + x2 y2
-    moment = np.einsum("ij,ij->i", dx, (x1 + x2) * ysum + x1 * y1 + x2 * y2)
+    moment = np.einsum("...j,...j->...", dx, (x1 + x2) * ysum + x1 * y1 + x2 * y2)
     return moment / (3.0 * area)
 
 

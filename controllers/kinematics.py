@@ -152,11 +152,10 @@ class Link2Frames:
 
         Every point lies on the axis, ``r = s a``: ``J_point = J_origin - [r]x J_rot``.
         """
-        x, y, z = self.axis[:, 0], self.axis[:, 1], self.axis[:, 2]
-        zero = np.zeros_like(x)
-        skew = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
-                         np.stack([-y, x, zero], -1)], axis=1)
-        K = -skew @ self.jr
+        x, y, z = self.axis[:, 0:1], self.axis[:, 1:2], self.axis[:, 2:3]
+        jx, jy, jz = self.jr[:, 0], self.jr[:, 1], self.jr[:, 2]
+        K = np.empty_like(self.jr)  # -[a]x J_rot: column by column, J_rot_i x a
+        K[:, 0], K[:, 1], K[:, 2] = z * jy - y * jz, x * jz - z * jx, y * jx - x * jy
         pos = self.origin[:, None, :] + local_x[None, :, None] * self.axis[:, None, :]
         return pos, self.jp[:, None] + local_x[None, :, None, None] * K[:, None]
 

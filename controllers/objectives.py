@@ -125,11 +125,11 @@ class Objectives:
         R = np.asarray(R, dtype=float)
         arm = self.op_local @ np.swapaxes(R, -1, -2)  # OP offsets from the target centre, in N
         w = (R @ np.asarray(omega_body, dtype=float)[..., None])[..., 0]
-        wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
-        zero = np.zeros_like(wx)
-        skew_t = np.stack([np.stack([zero, wz, -wy], -1), np.stack([-wz, zero, wx], -1),
-                           np.stack([wy, -wx, zero], -1)], axis=-2)  # [w]x transposed
-        return np.asarray(target_pos, dtype=float)[..., None, :] + arm, arm @ skew_t
+        wx, wy, wz = w[..., 0:1], w[..., 1:2], w[..., 2:3]
+        ax, ay, az = arm[..., 0], arm[..., 1], arm[..., 2]
+        vel = np.empty_like(arm)  # omega x arm
+        vel[..., 0], vel[..., 1], vel[..., 2] = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+        return np.asarray(target_pos, dtype=float)[..., None, :] + arm, vel
 
     def proximity(self, qdot, op_pos, op_vel, points=None) -> Proximity:
         """Nearest-OP geometry. Single: at the positions last written to the own model.
@@ -193,10 +193,10 @@ class Objectives:
     @staticmethod
     def grad_gamma4_rows(frames, normal, weight) -> np.ndarray:
         """:meth:`grad_gamma4` for n rows: link 2's frames, normals (n, 3), weights (n,)."""
-        axis = frames.axis
-        c = np.stack([axis[:, 1] * normal[:, 2] - axis[:, 2] * normal[:, 1],
-                      axis[:, 2] * normal[:, 0] - axis[:, 0] * normal[:, 2],
-                      axis[:, 0] * normal[:, 1] - axis[:, 1] * normal[:, 0]], axis=1)
+        a, c = frames.axis, np.empty_like(normal)
+        c[:, 0] = a[:, 1] * normal[:, 2] - a[:, 2] * normal[:, 1]
+        c[:, 1] = a[:, 2] * normal[:, 0] - a[:, 0] * normal[:, 2]
+        c[:, 2] = a[:, 0] * normal[:, 1] - a[:, 1] * normal[:, 0]
         return weight[:, None] * (np.swapaxes(frames.jr, 1, 2) @ c[:, :, None])[..., 0]
 
     def gradient(self, q, p, op_positions, w, align=None) -> np.ndarray:

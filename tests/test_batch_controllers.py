@@ -8,7 +8,7 @@ from space_capture.controllers import CLIK, FISCLIK, SingularJacobianError, gene
 from space_capture.controllers.fis import FISBank, systems_from_lambda
 from space_capture.envs import envelope_suite, load_scenario, random_suite
 from space_capture.errors import ControllerError, FISError, LambdaError
-from train.problems import get_problem
+from space_capture.train.problems import get_problem
 
 
 def _random_lambda(rng):
