@@ -70,6 +70,7 @@ def main() -> None:
         print(" ".join(f"{t * 1e3:.4f}" for t in times))
         return
 
+    warm_up = jit_warm_up()
     env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
     m, d = env.model, env.data
     n_phys = env.frame_skip * env.scenario.n_steps
@@ -121,14 +122,39 @@ def main() -> None:
             sim.input["angle"], sim.input["rate"] = a, b
             sim.compute()
 
+    from space_capture.controllers import fis_jit
+
     a1, a2 = np.ascontiguousarray(x[..., 0]), np.ascontiguousarray(x[..., 1])
     t_sk = best_of(sk, args.repeat) / x[..., 0].size
+    jit, fis_jit.ENABLED = fis_jit.ENABLED, False
     t_np = best_of(lambda: [fis1(u, v) for u, v in zip(a1, a2)], args.repeat) / a1.size
+    fis_jit.ENABLED = jit
     print(f"FIS1 per evaluation: scikit-fuzzy {t_sk * 1e6:.0f} us, vectorised numpy (5 inputs "
           f"per call) {t_np * 1e6:.1f} us: speed-up {t_sk / t_np:.0f} x")
+    if jit:
+        t_jit = best_of(lambda: [fis1(u, v) for u, v in zip(a1, a2)], args.repeat) / a1.size
+        print(f"FIS1 per evaluation, numba kernel (5 inputs per call): {t_jit * 1e6:.2f} us = "
+              f"{t_np / t_jit:.0f} x the numpy path")
 
+    print(warm_up)
     batched(env, t_bare, args.repeat)
     single_against_baseline(args.baseline, args.repeat)
+
+
+def jit_warm_up() -> str:
+    """The first FIS call of the process (numba compiles its kernel there) against the second."""
+    from space_capture.controllers import fis_jit
+
+    fis1, _ = systems_from_lambda(default_lambda())
+    x = np.full(5, 0.3)
+    t0 = time.perf_counter()
+    fis1(x, x)
+    first = time.perf_counter() - t0
+    then = best_of(lambda: fis1(x, x), 20)
+    if not fis_jit.ENABLED:
+        return "numba: not installed or SPACE_CAPTURE_NUMBA=0; the FIS runs on numpy"
+    return (f"numba: the FIS kernel compiles in the first call of a process: {first:.2f} s "
+            f"(then {then * 1e6:.1f} us per call of 5 inputs)")
 
 
 def record_batch(ctrl, scenario, n: int) -> np.ndarray:
@@ -155,11 +181,16 @@ def batched(env, t_bare: float, repeat: int) -> None:
     rng = np.random.default_rng(0)
     lams = G.LOWER + rng.random((BATCH, G.N_GENES)) * (G.UPPER - G.LOWER)
     lams[:, G.INTEGER] = np.round(lams[:, G.INTEGER])
+    from space_capture.controllers import fis_jit
+
     scenario = env.scenario
-    for name, batch, singles in (
-        ("fis-clik", FISCLIK(lams), [FISCLIK(lam) for lam in lams]),
-        ("clik", CLIK(), [CLIK() for _ in range(BATCH)]),
-    ):
+    jit = fis_jit.ENABLED
+    cases = [("fis-clik", jit, FISCLIK(lams), [FISCLIK(lam) for lam in lams]),
+             ("clik", jit, CLIK(), [CLIK() for _ in range(BATCH)])]
+    if jit:
+        cases.insert(1, ("fis-clik", False, FISCLIK(lams), [FISCLIK(lam) for lam in lams]))
+    for name, use_jit, batch, singles in cases:
+        fis_jit.ENABLED = use_jit
         obs = record_batch(batch, scenario, BATCH)
 
         def run_batch():
@@ -180,16 +211,19 @@ def batched(env, t_bare: float, repeat: int) -> None:
             t_s = min(t_s, best_of(run_singles, 1))
         steps = len(obs) * BATCH
         amortised = t_b / BATCH + t_bare
-        print(f"{name:>9} batched N = {BATCH}: {t_b / steps * 1e6:6.1f} us per row and control step "
+        fis_jit.ENABLED = jit
+        label = f"{name} ({'numba' if use_jit else 'numpy'} FIS)" if name == "fis-clik" else name
+        print(f"{label:>20} batched N = {BATCH}: {t_b / steps * 1e6:6.1f} us per row and control step "
               f"({t_s / steps * 1e6:6.1f} us as {BATCH} single calls: {t_s / t_b:4.1f} x); "
               f"amortised episode (controller / {BATCH} + bare physics) {amortised * 1e3:5.2f} ms = "
               f"{amortised / t_bare:4.2f} x bare physics")
 
 
 def baseline_tree(rev: str, where: Path) -> Path:
-    """A copy of revision ``rev`` laid out as the installed package (pyproject's package-dir)."""
+    """A copy of revision ``rev`` laid out as the installed package (pyproject's package-dir);
+    returns the folder to put on PYTHONPATH."""
     blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "space_capture", "envs",
-                           "controllers", "train", "assets", "benchmarks"],
+                           "controllers", "train", "assets"],
                           check=True, capture_output=True).stdout
     src = where / "src"
     with tarfile.open(fileobj=BytesIO(blob)) as tar:
@@ -198,18 +232,24 @@ def baseline_tree(rev: str, where: Path) -> Path:
     shutil.copytree(src / "space_capture", pkg)
     for sub in ("envs", "controllers", "train", "assets"):
         shutil.copytree(src / sub, pkg / sub)
-    return src / "benchmarks" / "controller_speed.py"
+    return pkg.parent
 
 
-def _child(script: Path, pythonpath: str | None, repeat: int) -> list[float]:
+def _child(script: Path, pythonpath: str | None, repeat: int, numba: bool = True) -> list[float]:
     env = dict(os.environ)
+    if not numba:
+        env["SPACE_CAPTURE_NUMBA"] = "0"
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
-    code = ("import sys, runpy; sys.argv = [sys.argv[1], '--single-episode', '--repeat', sys.argv[2]]; "
-            "import space_capture; assert space_capture.__file__.startswith(sys.argv[3]), space_capture.__file__; "
-            "runpy.run_path(sys.argv[1], run_name='__main__')")
+    # a copy of another revision is found through PYTHONPATH only without the editable install's finder
+    code = ("import sys, runpy; root = sys.argv[3]; sys.argv = [sys.argv[1], '--single-episode', '--repeat', sys.argv[2]]; "
+            + ("sys.meta_path[:] = [f for f in sys.meta_path if not getattr(f, '__module__', '').startswith('__editable__')]; "
+               if pythonpath else "")
+            + "import space_capture; assert space_capture.__file__.startswith(root), space_capture.__file__; "
+            "runpy.run_path(sys.argv[0], run_name='__main__')")
     root = pythonpath or str(ROOT)
-    out = subprocess.run([sys.executable, "-c", code, str(script), str(repeat), root],
+    # run from outside this tree: "python -c" puts the working directory first on sys.path
+    out = subprocess.run([sys.executable, "-c", code, str(script), str(repeat), root], cwd=tempfile.gettempdir(),
                          check=True, capture_output=True, text=True, env=env).stdout
     return [float(x) for x in out.split()]
 
@@ -217,14 +257,15 @@ def _child(script: Path, pythonpath: str | None, repeat: int) -> list[float]:
 def single_against_baseline(rev: str, repeat: int) -> None:
     """The single episode (env + controller) now against ``rev``'s single path."""
     with tempfile.TemporaryDirectory() as tmp:
-        old_script = baseline_tree(rev, Path(tmp))
-        old = new = [float("inf")] * 2
+        old_path, script = str(baseline_tree(rev, Path(tmp))), Path(__file__).resolve()
+        old = new = plain = [float("inf")] * 2
         for _ in range(3):  # alternated fresh processes, best of each
-            old = [min(a, b) for a, b in zip(old, _child(old_script, str(Path(tmp) / "pkg"), repeat))]
-            new = [min(a, b) for a, b in zip(new, _child(Path(__file__).resolve(), None, repeat))]
-    for name, t_old, t_new in zip(("clik", "fis-clik"), old, new):
-        print(f"{name:>9} single episode, this tree / {rev}: {t_new:6.1f} / {t_old:6.1f} ms = "
-              f"{t_new / t_old:4.2f} x")
+            old = [min(a, b) for a, b in zip(old, _child(script, old_path, repeat))]
+            new = [min(a, b) for a, b in zip(new, _child(script, None, repeat))]
+            plain = [min(a, b) for a, b in zip(plain, _child(script, None, repeat, False))]
+    for name, t_old, t_new, t_plain in zip(("clik", "fis-clik"), old, new, plain):
+        print(f"{name:>9} single episode (env + controller), this tree / {rev}: {t_new:6.1f} / {t_old:6.1f} ms "
+              f"= {t_new / t_old:4.2f} x (numpy FIS: {t_plain:6.1f} ms = {t_plain / t_old:4.2f} x)")
 
 
 class _ZeroCached:

@@ -220,7 +220,8 @@ class CLIK(Controller):
         edot = xdot_d - _mv(J, qdot)
         R = quat_to_matrix_rows(o.target_quat)
         op_pos, op_vel = obj.target_ops(o.target_position, R, o.target_omega)
-        prox = obj.proximity(qdot, op_pos, op_vel, kin.link2.points(obj.cp_local))
+        cp_points = kin.link2.points(obj.cp_local)
+        prox = obj.proximity(qdot, op_pos, op_vel, cp_points)
         p, w = self.weights(o, prox)
         p, w = _per_row("p", p, n, (5,)), _per_row("w", w, n, (3, 2))
         pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
@@ -231,7 +232,7 @@ class CLIK(Controller):
         cur = [None if a is None else (a[0], a[2]) for a in aligns]
         fwd = [None if a is None else (a[0] + h * a[1], a[2]) for a in aligns]
         back = [None if a is None else (a[0] - h * a[1], a[2]) for a in aligns]
-        lam = -obj.gradient_rows(q, p, prox.op, w, kin.link2, cur)
+        lam = -obj.gradient_rows(q, p, prox.op, w, kin.link2, cur, cp_points)
         qf, qb = q + h * qdot, q - h * qdot
         lam_dot = -(obj.gradient_rows(qf, p, prox.op + h * prox.op_vel, w, rows.link2_frames(qf), fwd)
                     - obj.gradient_rows(qb, p, prox.op - h * prox.op_vel, w, rows.link2_frames(qb), back)) / (2 * h)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from space_capture.controllers import genes as G
+from space_capture.controllers import fis_jit, genes as G
 from space_capture.errors import FISError
 
 UNIVERSE = (-0.5, 1.5)
@@ -132,6 +132,12 @@ class FISBank:
         x1, x2 = _checked_inputs(self.name, x1, x2)
         if x1.ndim != 2 or len(self) not in (1, x1.shape[0]):
             raise FISError(f"{self.name}: inputs of shape {x1.shape} need (n, k) with n = {len(self)}")
+        if fis_jit.ENABLED:
+            return fis_jit.infer(x1, x2, self.params, self.rules)
+        return self.infer_numpy(x1, x2)
+
+    def infer_numpy(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+        """The numpy path of :meth:`__call__` (checked inputs (n, k)); without numba the only one."""
         lo, hi = UNIVERSE
         par = self.params[:, None, :]  # (R, 1, 6): broadcasts over the k inputs
         u = np.minimum(np.maximum(x1, lo), hi)

@@ -146,9 +146,8 @@ class Objectives:
         diff = cps[:, :, None, :] - op_pos[:, None, :, :]  # (n, 3, 25, 3)
         dist = np.linalg.norm(diff, axis=3)
         nearest = np.argsort(dist, axis=2)[:, :, :N_NEAREST]  # (n, 3, 2)
-        d = np.take_along_axis(dist, nearest, axis=2)
-        delta = np.take_along_axis(diff, nearest[..., None], axis=2)  # (n, 3, 2, 3)
-        rows = np.arange(len(cps))[:, None, None]
+        rows, cp = np.arange(len(cps))[:, None, None], np.arange(3)[None, :, None]
+        d, delta = dist[rows, cp, nearest], diff[rows, cp, nearest]  # (n, 3, 2), (n, 3, 2, 3)
         op, opv = op_pos[rows, nearest], op_vel[rows, nearest]
         cp_vel = (jac @ qdot[:, None, :, None])[..., 0]  # (n, 3, 3)
         rel = cp_vel[:, :, None, :] - opv
@@ -216,11 +215,12 @@ class Objectives:
         axis, jr = self.own.link2_axis()
         return Link2Frames(origin[None], axis[None], self.own._jacp[:, self.own.idx.dof][None], jr[None])
 
-    def gradient_rows(self, q, p, op_positions, w, frames, aligns=None) -> np.ndarray:
+    def gradient_rows(self, q, p, op_positions, w, frames, aligns=None, points=None) -> np.ndarray:
         """``d gamma / dq`` (n, 5) at configurations ``q`` (n, 5) with link 2's ``frames``
         there, weights ``p`` (n, 5), ``w`` (n, 3, 2) and OP positions (n, 3, 2, 3) held
-        fixed; ``aligns``, a list of n ``(normal, weight)`` or ``None``, adds gamma_4."""
-        cps, jac = frames.points(self.cp_local)
+        fixed; ``aligns``, a list of n ``(normal, weight)`` or ``None``, adds gamma_4;
+        ``points``, the CPs and their Jacobians where already known."""
+        cps, jac = frames.points(self.cp_local) if points is None else points
         g = self.grad_gamma1(q, p) + self.grad_gamma2_rows(cps, jac, op_positions, w)
         g3 = self.grad_gamma3(q)
         if aligns is not None and any(a is not None for a in aligns):

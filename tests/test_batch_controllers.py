@@ -154,3 +154,17 @@ def test_a_bank_of_systems_equals_each_system_alone():
         np.testing.assert_array_equal(out[i], f(x1[i], x2[i]))
     with pytest.raises(FISError, match="need"):
         bank(x1[:3], x2[:3])
+
+
+def test_numba_kernel_equals_the_numpy_path_to_1e_12():
+    pytest.importorskip("numba")
+    from space_capture.controllers import fis_jit
+
+    rng = np.random.default_rng(8)
+    for k in range(2):
+        systems = [systems_from_lambda(_random_lambda(rng))[k] for _ in range(5)]
+        for bank in (FISBank.stack(systems), FISBank.stack(systems[:1])):
+            x1, x2 = rng.uniform(-1, 2, (5, 6)), rng.uniform(-1, 2, (5, 6))
+            x1[0, :2], x2[1, :2] = -0.5, 1.5  # the universe's edges
+            np.testing.assert_allclose(fis_jit.infer(x1, x2, bank.params, bank.rules),
+                                       bank.infer_numpy(x1, x2), rtol=0, atol=1e-12)
