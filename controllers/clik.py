@@ -220,8 +220,7 @@ class CLIK(Controller):
         edot = xdot_d - _mv(J, qdot)
         R = quat_to_matrix_rows(o.target_quat)
         op_pos, op_vel = obj.target_ops(o.target_position, R, o.target_omega)
-        cp_points = kin.link2.points(obj.cp_local)
-        prox = obj.proximity(qdot, op_pos, op_vel, cp_points)
+        prox = obj.proximity(qdot, op_pos, op_vel, kin.link2.points(obj.cp_local))
         p, w = self.weights(o, prox)
         p, w = _per_row("p", p, n, (5,)), _per_row("w", w, n, (3, 2))
         pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
@@ -232,7 +231,7 @@ class CLIK(Controller):
         cur = [None if a is None else (a[0], a[2]) for a in aligns]
         fwd = [None if a is None else (a[0] + h * a[1], a[2]) for a in aligns]
         back = [None if a is None else (a[0] - h * a[1], a[2]) for a in aligns]
-        lam = -obj.gradient_rows(q, p, prox.op, w, kin.link2, cur, cp_points)
+        lam = -obj.gradient_rows(q, p, prox.op, w, kin.link2, cur)
         qf, qb = q + h * qdot, q - h * qdot
         lam_dot = -(obj.gradient_rows(qf, p, prox.op + h * prox.op_vel, w, rows.link2_frames(qf), fwd)
                     - obj.gradient_rows(qb, p, prox.op - h * prox.op_vel, w, rows.link2_frames(qb), back)) / (2 * h)
@@ -343,11 +342,18 @@ def parse_rows(arr: np.ndarray) -> tuple[Observation, list]:
 
 
 def quat_to_matrix_rows(quat: np.ndarray) -> np.ndarray:
-    """DCMs (n, 3, 3) of quaternions (n, 4) (w, x, y, z), each normalised first."""
+    """DCMs (n, 3, 3) of quaternions (n, 4) (w, x, y, z), each normalised first:
+    ``C = (w^2 - v.v) I + 2 v v^T + 2 w [v]x``."""
     quat = np.asarray(quat, dtype=float)
-    w, x, y, z = (quat / np.sqrt(np.einsum("ni,ni->n", quat, quat))[:, None]).T
-    R = np.empty((len(quat), 3, 3))
-    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    u = quat / np.sqrt(np.einsum("ni,ni->n", quat, quat))[:, None]
+    w, v = u[:, 0], u[:, 1:]
+    R = 2.0 * v[:, :, None] * v[:, None, :]
+    wv = 2.0 * w[:, None] * v
+    R[:, _SKEW_ROW, _SKEW_COL] += wv
+    R[:, _SKEW_COL, _SKEW_ROW] -= wv
+    R[:, _DIAG, _DIAG] += (w * w - np.einsum("ni,ni->n", v, v))[:, None]
     return R
+
+
+#: [v]x holds +v_k at (2, 1), (0, 2), (1, 0) for k = 0, 1, 2, and -v_k at the transposed places
+_SKEW_ROW, _SKEW_COL, _DIAG = np.array([2, 0, 1]), np.array([1, 2, 0]), np.arange(3)

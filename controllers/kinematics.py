@@ -152,12 +152,17 @@ class Link2Frames:
 
         Every point lies on the axis, ``r = s a``: ``J_point = J_origin - [r]x J_rot``.
         """
+        pos = self.origin[:, None, :] + local_x[None, :, None] * self.axis[:, None, :]
+        return pos, self.jp[:, None] + local_x[None, :, None, None] * self.axis_jacobian()[:, None]
+
+    def axis_jacobian(self) -> np.ndarray:
+        """``d a / dq`` (n, 3, 5) of the unit axis ``a``: ``-[a]x J_rot``, column i
+        ``J_rot_i x a``; a point ``s a`` from the origin has the Jacobian ``jp + s da/dq``."""
         x, y, z = self.axis[:, 0:1], self.axis[:, 1:2], self.axis[:, 2:3]
         jx, jy, jz = self.jr[:, 0], self.jr[:, 1], self.jr[:, 2]
-        K = np.empty_like(self.jr)  # -[a]x J_rot: column by column, J_rot_i x a
+        K = np.empty_like(self.jr)
         K[:, 0], K[:, 1], K[:, 2] = z * jy - y * jz, x * jz - z * jx, y * jx - x * jy
-        pos = self.origin[:, None, :] + local_x[None, :, None] * self.axis[:, None, :]
-        return pos, self.jp[:, None] + local_x[None, :, None, None] * K[:, None]
+        return K
 
 
 @dataclass(frozen=True)

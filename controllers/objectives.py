@@ -163,21 +163,24 @@ class Objectives:
         """d gamma_2 / dq at configuration ``q`` for fixed OP positions (3, 2, 3) and weights
         (the one-row case of :meth:`grad_gamma2_rows`)."""
         self.own.set_positions(q)
-        cps, jac = self.own.link2_points(self.cp_local)
-        return self.grad_gamma2_rows(cps[None], jac[None], np.asarray(op_positions)[None],
+        return self.grad_gamma2_rows(self.own_frames(), np.asarray(op_positions)[None],
                                      np.asarray(w, dtype=float)[None])[0]
 
-    @staticmethod
-    def grad_gamma2_rows(cps, jac, op_positions, w) -> np.ndarray:
-        """d gamma_2 / dq (n, 5) for CPs (n, 3, 3) with Jacobians (n, 3, 3, 5), fixed OP
+    def grad_gamma2_rows(self, frames, op_positions, w) -> np.ndarray:
+        """d gamma_2 / dq (n, 5) with link 2's ``frames`` at n configurations, fixed OP
         positions (n, 3, 2, 3) and weights (n, 3, 2).
 
-        ``d(1/d^2)/dq = -2 / d^4 (x_CP - x_OP)^T J_CP``; the OPs do not depend on q.
+        ``d(1/d^2)/dq = -2 / d^4 (x_CP - x_OP)^T J_CP``; the OPs do not depend on q. With
+        the CPs at ``s_j`` along link 2's axis, ``J_CP_j = jp + s_j da/dq``, so the sum over
+        the CPs needs only two products: ``(sum_j f_j) jp + (sum_j s_j f_j) da/dq``.
         """
+        s = self.cp_local
+        cps = frames.origin[:, None, :] + s[None, :, None] * frames.axis[:, None, :]
         delta = cps[:, :, None, :] - op_positions  # (n, 3, 2, 3)
         d2 = np.einsum("njkx,njkx->njk", delta, delta)
         force = np.einsum("njk,njkx->njx", -2.0 * w / d2**2, delta)  # (n, 3, 3)
-        return np.einsum("njx,njxq->nq", force, jac)
+        return (np.einsum("nx,nxq->nq", force.sum(axis=1), frames.jp)
+                + np.einsum("nx,nxq->nq", np.einsum("j,njx->nx", s, force), frames.axis_jacobian()))
 
     # -- gamma_4 (beyond the paper) ------------------------------------------------------------
     def grad_gamma4(self, normal, weight: float) -> np.ndarray:
@@ -215,13 +218,11 @@ class Objectives:
         axis, jr = self.own.link2_axis()
         return Link2Frames(origin[None], axis[None], self.own._jacp[:, self.own.idx.dof][None], jr[None])
 
-    def gradient_rows(self, q, p, op_positions, w, frames, aligns=None, points=None) -> np.ndarray:
+    def gradient_rows(self, q, p, op_positions, w, frames, aligns=None) -> np.ndarray:
         """``d gamma / dq`` (n, 5) at configurations ``q`` (n, 5) with link 2's ``frames``
         there, weights ``p`` (n, 5), ``w`` (n, 3, 2) and OP positions (n, 3, 2, 3) held
-        fixed; ``aligns``, a list of n ``(normal, weight)`` or ``None``, adds gamma_4;
-        ``points``, the CPs and their Jacobians where already known."""
-        cps, jac = frames.points(self.cp_local) if points is None else points
-        g = self.grad_gamma1(q, p) + self.grad_gamma2_rows(cps, jac, op_positions, w)
+        fixed; ``aligns``, a list of n ``(normal, weight)`` or ``None``, adds gamma_4."""
+        g = self.grad_gamma1(q, p) + self.grad_gamma2_rows(frames, op_positions, w)
         g3 = self.grad_gamma3(q)
         if aligns is not None and any(a is not None for a in aligns):
             normal = np.array([np.zeros(3) if a is None else a[0] for a in aligns], dtype=float)

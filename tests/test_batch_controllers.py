@@ -168,3 +168,13 @@ def test_numba_kernel_equals_the_numpy_path_to_1e_12():
             x1[0, :2], x2[1, :2] = -0.5, 1.5  # the universe's edges
             np.testing.assert_allclose(fis_jit.infer(x1, x2, bank.params, bank.rules),
                                        bank.infer_numpy(x1, x2), rtol=0, atol=1e-12)
+
+
+def test_row_dcms_equal_the_single_quaternion_conversion(rng):
+    from space_capture.controllers.clik import quat_to_matrix_rows
+    from space_capture.rotations import quat_to_matrix
+
+    quats = rng.normal(size=(8, 4))
+    R = quat_to_matrix_rows(quats)
+    for q, Ri in zip(quats, R):
+        np.testing.assert_allclose(Ri, quat_to_matrix(q), atol=1e-15)

@@ -87,3 +87,30 @@ def test_bad_model_error_is_rejected():
         OwnModel(model_error=-0.1)
     with pytest.raises(ControllerError, match="mass_scale"):
         OwnModel(mass_scale=(1.0, -1.0, 1.0))
+
+
+def test_row_models_equal_the_single_model_row_by_row(rng):
+    from space_capture.controllers.kinematics import RowModels
+
+    own = OwnModel(model_error=0.2, model_error_seed=3)
+    rows = RowModels(own)
+    q = np.array([0.1, -0.2, 0.3, -0.5, -0.4]) + rng.normal(scale=0.3, size=(4, 5))
+    qd, qdd = rng.normal(size=(4, 5)), rng.normal(size=(4, 5))
+    kin = rows.states(q, qd)
+    frames = rows.link2_frames(q + 0.01)
+    tau = rows.inverse_dynamics(qdd)
+    local = np.array([0.1, 0.3])
+    pos, jac = kin.link2.points(local)
+    for i in range(4):
+        own.set_state(q[i], qd[i])
+        np.testing.assert_array_equal(kin.ee[i], own.ee_position())
+        np.testing.assert_array_equal(kin.J[i], own.ee_jacobian())
+        np.testing.assert_array_equal(kin.Jdot[i], own.ee_jacobian_dot())
+        np.testing.assert_allclose(tau[i], own.inverse_dynamics(qdd[i]), rtol=1e-12, atol=1e-12)
+        p1, j1 = own.link2_points(local)
+        np.testing.assert_allclose(pos[i], p1, atol=1e-12)
+        np.testing.assert_allclose(jac[i], j1, atol=1e-12)
+        own.set_positions(q[i] + 0.01)
+        axis, jr = own.link2_axis()
+        np.testing.assert_array_equal(frames.axis[i], axis)
+        np.testing.assert_array_equal(frames.jr[i], jr)
