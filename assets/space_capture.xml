@@ -106,6 +106,15 @@
     <motor name="arm_joint2_motor" joint="arm_joint2"/>
   </actuator>
 
+  <!-- The arm's clearance from the target, one sensor per collision-geom pair: the
+       signed distance [m] (negative when penetrating), capped at the cutoff, equal to
+       mj_geomDistance(..., distmax=cutoff). Contacts are off, so these are how the env
+       detects a collision; a sensor reads the state at the start of each physics step. -->
+  <sensor>
+    <distance name="clearance_link1_target" geom1="link1_collision" geom2="target_collision" cutoff="10"/>
+    <distance name="clearance_link2_target" geom1="link2_collision" geom2="target_collision" cutoff="10"/>
+  </sensor>
+
   <!-- qpos order: yaw, pitch, roll, theta1, theta2, target quaternion (w x y z).
        home = the paper's training start (Table 4): q_s(0) = [pi/2, -pi/3, 0, -0.3, -0.1]. -->
   <keyframe>

@@ -17,7 +17,8 @@ def register_envs() -> None:
     import gymnasium as gym
 
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="space_capture.envs:SpaceCaptureEnv")
+        gym.register(id=ENV_ID, entry_point="space_capture.envs:SpaceCaptureEnv",
+                     vector_entry_point="space_capture.envs.vector_env:SpaceCaptureVectorEnv")
     if RANDOM_ENV_ID not in gym.registry:
         gym.register(id=RANDOM_ENV_ID, entry_point="space_capture.envs:SpaceCaptureRandomEnv")
 

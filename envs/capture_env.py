@@ -11,18 +11,12 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
-from space_capture.envs.capture import CaptureMonitor
+from space_capture.envs import core
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
-from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
+from space_capture.envs.observation import OBS_BOUND, OBS_DIM
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import ActionError, EnvError, ScenarioError
-from space_capture.rotations import cross3, euler321_to_quat
 
-_BAD_STATE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-)
 _INTEGRATORS = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                 "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
@@ -228,8 +222,6 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.divergence_speed = float(divergence_speed)
         self.terminate_on_violation = bool(terminate_on_violation)
         self.terminate_on_capture = bool(terminate_on_capture)
-        self.capture = CaptureMonitor()
-        self._terminated = False
         self.reset_noise_scale = float(reset_noise_scale)
         path = str(Path(model_path).resolve()) if model_path else str(SCENE_XML)
         if camera_name is not None and camera_id is not None:
@@ -265,20 +257,19 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self.action_space = spaces.Box(
                 ctrl[:, 0].astype(np.float32), ctrl[:, 1].astype(np.float32), dtype=np.float32
             )
-        self._geom_pairs = [(int(a), int(b)) for a in self.idx.arm_geoms for b in self.idx.target_geoms]
-        # (qpos address, min, max) of each eq. 35 joint, as plain numbers for the hot loop
-        self._limit_checks = [
-            (int(self.model.jnt_qposadr[jid]), *map(float, self.model.jnt_range[jid]))
-            for jid in (self.model.joint(j).id for j in CONSTRAINED_JOINTS)
-        ]
         if enforce_joint_limits:
             for j in CONSTRAINED_JOINTS:
                 self.model.jnt_limited[self.model.joint(j).id] = 1
         self._default_target_inertia = self.model.body_inertia[self.idx.target_body].copy()
-        self._cap_local = self.model.site_pos[self.idx.capture_site].copy()
         self._jac = np.zeros((3, self.model.nv))
-        self._step_count = 0
-        self._J = 0.0
+        self.semantics = core.Semantics(
+            frame_skip=self.frame_skip, collision_margin=self.collision_margin,
+            divergence_speed=self.divergence_speed, tracking_weight=self.tracking_weight,
+            effort_weight=self.effort_weight, violation_penalty=self.violation_penalty,
+            terminate_on_violation=self.terminate_on_violation,
+            terminate_on_capture=self.terminate_on_capture)
+        self._lockstep = core.Lockstep([self.model], [self.data], self.idx, self.semantics)
+        self._episode = core.Episode(self.scenario)
 
     # -- simulation set-up -------------------------------------------------------------
     def _frame_skip_for(self, scenario: Scenario) -> int:
@@ -309,32 +300,16 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return super().reset(seed=seed, options=options)
 
     def reset_model(self) -> np.ndarray:
-        s, m, d, idx = self.scenario, self.model, self.data, self.idx
-        inertia = s.target_inertia if s.target_inertia is not None else self._default_target_inertia
-        if not (np.array_equal(m.body_inertia[idx.target_body], inertia)
-                and np.array_equal(m.body_pos[idx.target_body], s.target_position)):
-            m.body_inertia[idx.target_body] = inertia
-            m.body_pos[idx.target_body] = s.target_position
-            # MuJoCo derives constants from these at compile time; without mj_setConst the
-            # mass matrix would keep the old inertia while the bias forces use the new one.
-            mujoco.mj_setConst(m, d)
-        d.qpos[idx.qpos] = s.q0
-        d.qvel[idx.dof] = s.qdot0
+        noise = None
         if self.reset_noise_scale > 0:  # v5's reset noise on the servicer and the arm
-            k = self.reset_noise_scale
-            d.qpos[idx.qpos] += self.np_random.uniform(-k, k, size=len(idx.qpos))
-            d.qvel[idx.dof] += self.np_random.uniform(-k, k, size=len(idx.dof))
-        d.qpos[idx.target_qpos : idx.target_qpos + 4] = euler321_to_quat(s.target_euler0)
-        d.qvel[idx.target_dof : idx.target_dof + 3] = s.target_omega0
-        d.time = 0.0
-        mujoco.mj_forward(m, d)
-        self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
-        self._step_count = 0
-        self._J = 0.0
-        self._terminated = False
+            k, idx = self.reset_noise_scale, self.idx
+            noise = (self.np_random.uniform(-k, k, size=len(idx.qpos)),
+                     self.np_random.uniform(-k, k, size=len(idx.dof)))
+        self._episode = core.reset_row(self.model, self.data, self.idx, self.scenario,
+                                       self._default_target_inertia, noise)
+        self._lockstep.mark_good(0)
         obs = self._get_obs()
-        self.capture.reset()
-        self.capture.update(0.0, *self._capture_errors(obs))
+        self._episode.capture.update(0.0, *core.capture_errors(obs))
         return obs
 
     def _get_reset_info(self) -> dict[str, Any]:
@@ -343,87 +318,32 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                 "J": 0.0, "time": 0.0, "scenario": self.scenario.name,
                 "captured": self.capture.captured, "capture_time_s": self.capture.capture_time}
 
+    @property
+    def capture(self):
+        """This episode's :class:`~space_capture.envs.capture.CaptureMonitor`."""
+        return self._episode.capture
+
     def step(self, action):
-        if self._terminated:
+        if self._episode.terminated:
             raise EnvError("step() after the episode terminated (divergence, a violation with "
                            "terminate_on_violation, or a capture with terminate_on_capture): call reset()")
         tau = self.torque_from_action(self._check_action(action))
-        m, d, idx = self.model, self.data, self.idx
-        d.ctrl[idx.actuator] = tau
-        lo, hi = m.actuator_ctrlrange[idx.actuator].T
-        applied = np.clip(tau, lo, hi)
-        warnings0 = sum(d.warning[w].number for w in _BAD_STATE_WARNINGS)
         disturbance = self.scenario.disturbance if self.scenario.disturbance.active else None
-        clearance, violated = np.inf, False
-        (a1, lo1, hi1), (a2, lo2, hi2) = self._limit_checks
-        pairs = self._geom_pairs
-        # One physics step at a time: the disturbance is re-evaluated at each step, and the
-        # clearance and the joint ranges are checked at every physics state, so that a
-        # brief collision or violation between two control instants is not missed.
-        for _ in range(self.frame_skip):
-            if disturbance is not None:
-                d.qfrc_applied[idx.dof] = disturbance(d.time)
-            mujoco.mj_step(m, d)
-            mujoco.mj_kinematics(m, d)
-            for g1, g2 in pairs:
-                c = mujoco.mj_geomDistance(m, d, g1, g2, 10.0, None)
-                if c < clearance:
-                    clearance = c
-            if not (lo1 < d.qpos[a1] < hi1 and lo2 < d.qpos[a2] < hi2):
-                violated = True
-        diverged = self._is_diverged(warnings0)
-        if diverged:  # back to the last finite state, so that obs and info never hold NaN
-            d.qpos[:], d.qvel[:], d.time = self._last_good
-            d.qfrc_applied[:] = 0.0
-            d.ctrl[:] = 0.0
-            violated = False
-        mujoco.mj_forward(m, d)
-        if not diverged:
-            self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
-        clearance = self._clearance() if diverged else min(clearance, self._clearance())
-        self._step_count += 1
-        dt = self.dt
-        effort = float(applied @ applied) * dt if not diverged else 0.0
-        self._J += effort
-        collided = bool(clearance < self.collision_margin) and not diverged
-        error = self.tracking_error()
-        bad = collided or violated or diverged
+        (clearance,), (violated,), (diverged,) = self._lockstep.advance(
+            [0], tau[None], [disturbance])
         obs = self._get_obs()
-        captured = self.capture.update(float(d.time), *self._capture_errors(obs), failed=bad)
-        info = {
-            "effort": effort,
-            "J": self._J,
-            "tracking_error": error,
-            "min_clearance": float(clearance),
-            "collided": collided,
-            "joint_limit_violated": bool(violated),
-            "diverged": diverged,
-            "saturated": bool(np.any(applied != tau)),
-            "time": float(d.time),
-            "captured": captured,
-            "capture_time_s": self.capture.capture_time,
-            "reward_tracking": -self.tracking_weight * error,
-            "reward_effort": -self.effort_weight * effort,
-            "reward_penalty": -self.violation_penalty if bad else 0.0,
-        }
-        failed_out = diverged or (self.terminate_on_violation and (collided or violated))
-        if failed_out:  # a failure that ends the episode pays for every step it skips
-            info["reward_penalty"] = -self.worst_step_cost() * (self.scenario.n_steps - self._step_count + 1)
-        reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
-        terminated = failed_out or (self.terminate_on_capture and captured)
-        self._terminated = bool(terminated)
-        truncated = self._step_count >= self.scenario.n_steps and not terminated
+        lo, hi = self.torque_bounds
+        reward, terminated, truncated, info = core.outcome(
+            self.semantics, self._episode, self.data, self.idx, obs, tau, lo, hi, self.dt,
+            float(clearance), bool(violated), bool(diverged))
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(terminated), bool(truncated), info
+        return obs, reward, terminated, truncated, info
 
     def worst_step_cost(self) -> float:
-        """An upper bound of one step's cost that does not end the episode: the violation
-        penalty, the tracking term at 6 m (farther than the arm and the capture point can be
-        apart) and the effort at full torque on every motor."""
-        lo, hi = self.torque_bounds
-        full = float(np.sum(np.maximum(lo * lo, hi * hi))) * self.dt
-        return self.violation_penalty + self.tracking_weight * 6.0 + self.effort_weight * full
+        """An upper bound of one step's cost that does not end the episode
+        (:func:`~space_capture.envs.core.worst_step_cost`)."""
+        return core.worst_step_cost(self.semantics, *self.torque_bounds, self.dt)
 
     # -- actions ----------------------------------------------------------------------------
     def _set_torque_limit(self, torque_limit) -> None:
@@ -472,26 +392,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             raise ActionError(f"action holds non-finite torques {bad}")
         return tau
 
-    def _is_diverged(self, warnings0: int) -> bool:
-        d = self.data
-        if sum(d.warning[w].number for w in _BAD_STATE_WARNINGS) > warnings0:
-            return True
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            return True
-        if np.max(np.abs(d.qvel)) > self.divergence_speed:
-            return True
-        return bool(np.max(np.abs(d.qpos)) > OBS_BOUND)
-
-    @staticmethod
-    def _capture_errors(obs: np.ndarray) -> tuple[float, float]:
-        """``|x_C - x_e|`` [m] and ``|v_C - v_e|`` [m/s] of an observation (the capture test)."""
-        dx = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
-        dv = obs[SLICES["capture_vel"]] - obs[SLICES["ee_vel"]]
-        return float(np.sqrt(dx @ dx)), float(np.sqrt(dv @ dv))
-
     def _clearance(self) -> float:
-        m, d = self.model, self.data
-        return float(min(mujoco.mj_geomDistance(m, d, a, b, 10.0, None) for a, b in self._geom_pairs))
+        """The arm's clearance from the target [m] at the current (forwarded) state."""
+        return float(self.data.sensordata[self._lockstep.sensors].min())
 
     def q(self) -> np.ndarray:
         """Generalised coordinates in paper order [rad]."""
@@ -502,48 +405,24 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     def tracking_error(self) -> float:
         """``|x_C - x_e|`` [m] at the current state."""
-        d = self.data
-        return float(np.linalg.norm(d.site_xpos[self.idx.capture_site] - d.site_xpos[self.idx.ee_site]))
+        return core.tracking_error(self.data, self.idx)
 
     def capture_kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Capture point position, velocity and acceleration in N.
-
-        Velocity is ``C_NT (omega_T x p)`` with ``p = [0, 0, rho_3]``: eq. 22 prints the cross
-        product as ``p x omega_T``, which has the wrong sign (``v = omega x r``). The
-        acceleration is ``C_NT (omega_dot x p + omega x (omega x p))`` with ``omega_dot`` from
-        the target's Euler equations as integrated by MuJoCo (``qacc``).
-        """
-        d, idx = self.data, self.idx
-        R = d.xmat[idx.target_body].reshape(3, 3)
-        w = d.qvel[idx.target_dof : idx.target_dof + 3]
-        wdot = d.qacc[idx.target_dof : idx.target_dof + 3]
-        p = self._cap_local
-        wxp = cross3(w, p)
-        return (d.site_xpos[idx.capture_site].copy(), R @ wxp,
-                R @ (cross3(wdot, p) + cross3(w, wxp)))
+        """Capture point position, velocity and acceleration in N
+        (:func:`~space_capture.envs.core.capture_kinematics`)."""
+        return core.capture_kinematics(self.model, self.data, self.idx)
 
     def _get_obs(self) -> np.ndarray:
-        m, d, idx = self.model, self.data, self.idx
-        obs = np.empty(OBS_DIM)
-        obs[SLICES["q"]] = d.qpos[idx.qpos]
-        obs[SLICES["qdot"]] = d.qvel[idx.dof]
-        obs[SLICES["target_quat"]] = d.qpos[idx.target_qpos : idx.target_qpos + 4]
-        obs[SLICES["target_omega"]] = d.qvel[idx.target_dof : idx.target_dof + 3]
-        obs[SLICES["target_position"]] = d.xpos[idx.target_body]
-        pos, vel, acc = self.capture_kinematics()
-        obs[SLICES["capture_pos"]], obs[SLICES["capture_vel"]], obs[SLICES["capture_acc"]] = pos, vel, acc
-        mujoco.mj_jacSite(m, d, self._jac, None, idx.ee_site)
-        obs[SLICES["ee_pos"]] = d.site_xpos[idx.ee_site]
-        obs[SLICES["ee_vel"]] = self._jac @ d.qvel
-        return obs
+        return core.observe(self.model, self.data, self.idx, self._jac)
 
     # -- pickling: constructor arguments (EzPickle) plus the simulation state ------------
     def __getstate__(self):
         state = utils.EzPickle.__getstate__(self)
+        ep = self._episode
         state["_sim"] = {
             "scenario": self.scenario, "qpos": self.data.qpos.copy(), "qvel": self.data.qvel.copy(),
-            "time": self.data.time, "ctrl": self.data.ctrl.copy(), "step": self._step_count,
-            "J": self._J, "capture": self.capture,
+            "time": self.data.time, "ctrl": self.data.ctrl.copy(), "step": ep.step,
+            "J": ep.J, "capture": ep.capture,
         }
         return state
 
@@ -556,6 +435,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self.data.qpos[:], self.data.qvel[:] = sim["qpos"], sim["qvel"]
             self.data.time, self.data.ctrl[:] = sim["time"], sim["ctrl"]
             mujoco.mj_forward(self.model, self.data)
-            self._last_good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)
-            self._step_count, self._J = sim["step"], sim["J"]
-            self.capture = sim.get("capture", self.capture)
+            self._lockstep.mark_good(0)
+            ep = self._episode
+            ep.step, ep.J = sim["step"], sim["J"]
+            ep.capture = sim.get("capture", ep.capture)
