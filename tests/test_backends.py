@@ -1,4 +1,5 @@
-"""Pool workers: any Ctrl-C sequence ends the trainer quickly, and workers die with it."""
+"""Pool workers: any Ctrl-C sequence ends the trainer quickly, and workers die with it; an
+unreachable Dask scheduler is one clear error within its timeout."""
 
 import os
 import signal
@@ -8,7 +9,7 @@ import time
 
 import pytest
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 
 
 def _trainer(out):
@@ -50,6 +51,7 @@ def _wait_for_workers(p, out, n=2, timeout=60.0):
     raise AssertionError("the trainer never started its workers")
 
 
+@linux_only
 def test_two_quick_ctrl_c_end_the_pool_trainer_within_seconds(tmp_path):
     p = _trainer(tmp_path / "run")
     kids = _wait_for_workers(p, tmp_path / "run")
@@ -61,6 +63,7 @@ def test_two_quick_ctrl_c_end_the_pool_trainer_within_seconds(tmp_path):
     assert not any(_alive(k) for k in kids)
 
 
+@linux_only
 def test_workers_die_with_a_killed_trainer(tmp_path):
     p = _trainer(tmp_path / "run")
     kids = _wait_for_workers(p, tmp_path / "run")
@@ -70,3 +73,50 @@ def test_workers_die_with_a_killed_trainer(tmp_path):
     while time.time() < deadline and any(_alive(k) for k in kids):
         time.sleep(0.1)
     assert not any(_alive(k) for k in kids)
+
+
+def _closed_port() -> int:
+    """A localhost port with nothing listening on it."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_an_unreachable_dask_scheduler_is_a_project_error_naming_the_address():
+    from space_capture.errors import SpaceCaptureError
+    from space_capture.train.backends import DaskBackend
+
+    address = f"tcp://127.0.0.1:{_closed_port()}"
+    with pytest.raises(SpaceCaptureError, match=f"--dask '{address}': no Dask scheduler answered within 0.5 s"):
+        DaskBackend("fis-clik", "training", 1e9, address, timeout=0.5)
+
+
+@pytest.mark.parametrize("address, fragment", [("notanaddress", "not a scheduler address")])
+def test_a_malformed_dask_address_is_a_project_error(address, fragment):
+    from space_capture.errors import SpaceCaptureError
+    from space_capture.train.backends import DaskBackend
+
+    with pytest.raises(SpaceCaptureError, match=fragment):
+        DaskBackend("fis-clik", "training", 1e9, address, timeout=0.5)
+
+
+@pytest.mark.parametrize("timeout", [0.0, -1.0, float("nan")])
+def test_a_non_positive_dask_timeout_is_refused(timeout):
+    from space_capture.errors import SpaceCaptureError
+    from space_capture.train.backends import DaskBackend
+
+    with pytest.raises(SpaceCaptureError, match="--dask-timeout"):
+        DaskBackend("fis-clik", "training", 1e9, "tcp://127.0.0.1:1", timeout=timeout)
+
+
+def test_train_with_an_unreachable_dask_exits_2_with_one_line_and_no_result(tmp_path, capsys):
+    from space_capture.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["train", "--out", str(out), "--generations", "1", "--population", "4", "--no-video",
+               "--no-progress", "--dask", f"tcp://127.0.0.1:{_closed_port()}", "--dask-timeout", "0.5"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "no Dask scheduler answered" in err
+    assert not (out / "best.json").exists() and not (out / "checkpoint.json").exists()

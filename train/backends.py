@@ -14,6 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from space_capture.checks import is_real
 from space_capture.errors import SpaceCaptureError
 from space_capture.train.fitness import Evaluation, evaluate, evaluate_batch
 
@@ -125,14 +126,23 @@ class PoolBackend(Backend):
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+#: How long a trainer waits for a Dask scheduler to answer (``--dask-timeout``) [s].
+DASK_TIMEOUT_S = 10.0
+
+
 class DaskBackend(Backend):
-    """Fitness evaluations on a Dask cluster (``--dask ADDRESS`` or ``--dask local``)."""
+    """Fitness evaluations on a Dask cluster (``--dask ADDRESS`` or ``--dask local``).
+
+    A scheduler that does not answer within ``timeout`` [s] is a :class:`SpaceCaptureError`
+    naming the address, raised before any evaluation."""
 
     name = "dask"
 
     def __init__(self, problem, scenario, penalty, address: str, workers: int = 2,
-                 trajectory: str = "direct"):
+                 trajectory: str = "direct", timeout: float = DASK_TIMEOUT_S):
         super().__init__(problem, scenario, penalty, trajectory)
+        if not (is_real(timeout) and timeout > 0):
+            raise SpaceCaptureError(f"--dask-timeout {timeout!r} must be a positive number of seconds")
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError as exc:  # pragma: no cover - depends on the extra
@@ -143,7 +153,7 @@ class DaskBackend(Backend):
                                          dashboard_address=None)
             self.client = Client(self._cluster)
         else:
-            self.client = Client(address)
+            self.client = _connect(Client, address, timeout)
 
     def map(self, genes):
         arrays = [np.asarray(g, float) for g in genes]
@@ -157,10 +167,23 @@ class DaskBackend(Backend):
             self._cluster.close()
 
 
+def _connect(client_cls, address: str, timeout: float):
+    """A Dask client on ``address``, or one line saying why not within ``timeout`` [s]."""
+    try:
+        return client_cls(address, timeout=timeout)
+    except (OSError, TimeoutError) as exc:  # refused, unreachable, no answer in time
+        raise SpaceCaptureError(f"--dask {address!r}: no Dask scheduler answered within "
+                                f"{timeout:g} s ({type(exc).__name__})") from None
+    except (ValueError, TypeError) as exc:  # a malformed address
+        raise SpaceCaptureError(f"--dask {address!r}: not a scheduler address ({exc})") from None
+
+
 def make_backend(problem: str, scenario, penalty: float, workers: int = 1,
-                 dask: str | None = None, trajectory: str = "direct") -> Backend:
+                 dask: str | None = None, trajectory: str = "direct",
+                 dask_timeout: float = DASK_TIMEOUT_S) -> Backend:
     if dask:
-        return DaskBackend(problem, scenario, penalty, dask, workers=max(workers, 1), trajectory=trajectory)
+        return DaskBackend(problem, scenario, penalty, dask, workers=max(workers, 1), trajectory=trajectory,
+                           timeout=dask_timeout)
     if workers <= 1:
         return SerialBackend(problem, scenario, penalty, trajectory)
     return PoolBackend(problem, scenario, penalty, workers, trajectory)
