@@ -10,7 +10,7 @@ import numpy as np
 
 from space_capture.controllers import make_controller
 from space_capture.envs.scenario import Scenario, load_scenario
-from space_capture.errors import ScenarioError
+from space_capture.errors import OutputError, ScenarioError
 from space_capture.rollout import RolloutResult, rollout
 
 #: The paper's reported J (Results and Discussion) for its two scenarios.
@@ -36,8 +36,22 @@ class BenchConfig:
 
 
 def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: BenchConfig,
-              progress: bool = True, stream=None) -> list[RolloutResult]:
-    """Run every controller on every scenario; write plots and videos if asked."""
+              progress: bool = True, stream=None,
+              output_errors: list[str] | None = None) -> list[RolloutResult]:
+    """Run every controller on every scenario; write plots and videos if asked.
+
+    A figure or video that cannot be written (:class:`OutputError`) stops the bench, unless
+    ``output_errors`` is given: then its message is appended there and the runs go on, so
+    that no result is lost to one full or read-only folder."""
+
+    def save(write, *args, **kwargs) -> None:
+        try:
+            write(*args, **kwargs)
+        except OutputError as exc:
+            if output_errors is None:
+                raise
+            output_errors.append(str(exc))
+
     from tqdm.auto import tqdm
 
     from space_capture import plots
@@ -71,21 +85,21 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
             if config.trajectory != "direct":
                 tag += f"_{config.trajectory}"
             if render:
-                write_mp4(r.frames, Path(config.video_dir) / f"{tag}.mp4",
-                          fps=env.unwrapped.metadata["render_fps"])
+                save(write_mp4, r.frames, Path(config.video_dir) / f"{tag}.mp4",
+                     fps=env.unwrapped.metadata["render_fps"])
             if config.plots_dir is not None:
                 d = Path(config.plots_dir)
                 if not config.timelines_only:
-                    plots.plot_motion(r, d / f"motion_{tag}.png")
-                    plots.plot_states(r, d / f"states_{tag}.png")
-                    plots.plot_torques(r, d / f"torques_{tag}.png")
+                    save(plots.plot_motion, r, d / f"motion_{tag}.png")
+                    save(plots.plot_states, r, d / f"states_{tag}.png")
+                    save(plots.plot_torques, r, d / f"torques_{tag}.png")
                 if r.phase and r.phase[0] != "direct":
-                    plots.plot_capture_timeline(r, d / f"timeline_{tag}.png")
+                    save(plots.plot_capture_timeline, r, d / f"timeline_{tag}.png")
             per_scenario.append(r)
             bar.set_postfix_str(f"{scenario.name}/{name} J={r.J:.0f}")
             bar.update()
         if config.plots_dir is not None and not config.timelines_only:
-            plots.plot_errors(per_scenario, Path(config.plots_dir) / f"error_{_safe(scenario.name)}.png")
+            save(plots.plot_errors, per_scenario, Path(config.plots_dir) / f"error_{_safe(scenario.name)}.png")
         results.extend(per_scenario)
     bar.close()
     if env is not None:

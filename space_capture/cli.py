@@ -11,7 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-from space_capture.errors import SpaceCaptureError
+from space_capture.errors import OutputError, SpaceCaptureError
+from space_capture.fileio import atomic_path, ensure_writable_dir, write_atomic
 
 
 def _emit_json(payload, dest: str | None) -> None:
@@ -21,13 +22,12 @@ def _emit_json(payload, dest: str | None) -> None:
     if dest == "-":
         sys.stdout.write(text + "\n")
     else:
-        Path(dest).parent.mkdir(parents=True, exist_ok=True)
-        Path(dest).write_text(text + "\n")
+        write_atomic(dest, text + "\n", "JSON output")
 
 
 def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
-    """Refuse an output path before any work is done: a directory, a missing parent that
-    cannot be made, or a wrong extension."""
+    """Refuse an output file before any work is done: a directory, a wrong extension, or a
+    folder that cannot be made or written in (read-only, full, not a folder)."""
     if path is None or path == "-":
         return
     p = Path(path)
@@ -39,6 +39,26 @@ def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SpaceCaptureError(f"{what} {str(p)!r}: cannot create its folder ({exc.strerror})") from None
+    ensure_writable_dir(p.parent, f"{what} {str(p)!r}: its folder")
+
+
+def _check_output_dir(path, what: str) -> None:
+    """Refuse an output folder that cannot be made or written in, before any work is done."""
+    if path is not None:
+        ensure_writable_dir(path, what)
+
+
+def _write_all(writes, failed: list[str]) -> None:
+    """Attempt every write even when one fails, so that one full or read-only path loses
+    no other result; then raise the first failure (one line) if any write failed."""
+    for write in writes:
+        try:
+            write()
+        except OutputError as exc:
+            failed.append(str(exc))
+    if failed:
+        more = f" (and {len(failed) - 1} more output(s) not written)" if len(failed) > 1 else ""
+        raise OutputError(failed[0] + more)
 
 
 def _check_size(width: int, height: int) -> None:
@@ -71,15 +91,17 @@ def cmd_render(args) -> int:
                    width=args.width, height=args.height, camera_name=args.camera,
                    terminate_on_capture=args.until_capture)
     ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory)
-    result = rollout(env, ctrl, render=True)
-    path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
-    env.close()
+    try:
+        result = rollout(env, ctrl, render=True)
+        path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
+    finally:
+        env.close()
     if args.snapshot:
         import imageio.v2 as imageio
 
-        Path(args.snapshot).parent.mkdir(parents=True, exist_ok=True)
         k = min(int(len(result.frames) * args.snapshot_at), len(result.frames) - 1)
-        imageio.imwrite(args.snapshot, result.frames[k])
+        with atomic_path(args.snapshot, "snapshot") as tmp:
+            imageio.imwrite(tmp, result.frames[k])
     log = _log(args)
     log(f"wrote {path} ({len(result.frames)} frames, {args.width}x{args.height}); "
         f"J = {result.J:.4f}, final error = {result.final_error_m:.4f} m")
@@ -96,6 +118,8 @@ def cmd_bench(args) -> int:
     _check_size(args.width, args.height)
     _check_output(args.markdown, "--markdown")
     _check_output(args.json, "--json")
+    _check_output_dir(args.plots, "--plots")
+    _check_output_dir(args.video, "--video")
     scenarios = list(args.scenario or [])
     if args.suite == "random":
         scenarios += random_suite(args.n, args.seed)
@@ -109,8 +133,9 @@ def cmd_bench(args) -> int:
                          plots_dir=args.plots, video_dir=args.video,
                          width=args.width, height=args.height, trajectory=args.trajectory,
                          until_capture=args.until_capture, timelines_only=args.suite == "envelope")
+    failed: list[str] = []  # figures and videos that could not be written: reported at the end
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
-                        progress=not args.no_progress, stream=sys.stderr)
+                        progress=not args.no_progress, stream=sys.stderr, output_errors=failed)
     if args.suite == "envelope":
         verdicts = {s.name: oracle(s) for s in scenarios if not isinstance(s, str)}
         labels = {k: v.label for k, v in verdicts.items()}
@@ -118,23 +143,26 @@ def cmd_bench(args) -> int:
         others = [r for r in results if r.scenario not in labels]
         text = envelope_table(env_results, labels)
         log(text if not others else table(others) + "\n\n" + text)
-        _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results], args.json)
-        if args.markdown:
-            Path(args.markdown).write_text(envelope_table(env_results, labels, markdown=True) + "\n")
-        if args.plots is not None:
-            from space_capture.plots import plot_envelope
+        from space_capture.plots import plot_envelope
 
-            plot_envelope(env_results, verdicts, Path(args.plots) / "envelope.png")
+        _write_all([
+            lambda: _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results],
+                               args.json),
+            lambda: args.markdown and write_atomic(
+                args.markdown, envelope_table(env_results, labels, markdown=True) + "\n", "Markdown table"),
+            lambda: args.plots is not None and plot_envelope(env_results, verdicts,
+                                                             Path(args.plots) / "envelope.png"),
+        ], failed)
         return 0
     text = table(results)
     if args.suite:
         text = suite_table(results) if not args.scenario else text + "\n\n" + suite_table(
             [r for r in results if r.scenario.startswith("random-")])
     log(text)
-    _emit_json([r.summary() for r in results], args.json)
-    if args.markdown:
-        md = table(results, markdown=True) if not args.suite else suite_table(results, markdown=True)
-        Path(args.markdown).write_text(md + "\n")
+    md = table(results, markdown=True) if not args.suite else suite_table(results, markdown=True)
+    _write_all([lambda: _emit_json([r.summary() for r in results], args.json),
+                lambda: args.markdown and write_atomic(args.markdown, md + "\n", "Markdown table")],
+               failed)
     return 0
 
 
@@ -176,11 +204,13 @@ def cmd_train(args) -> int:
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     log = _log(args)
-    common = dict(workers=args.workers, dask=args.dask, progress=not args.no_progress,
+    common = dict(workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout,
+                  progress=not args.no_progress,
                   video=not args.no_video, stream=sys.stderr)
     if args.resume:
         trainer = Trainer.resume(args.resume, **common)
         _refuse_contradicting_flags(args, trainer.settings)
+        ensure_writable_dir(args.resume, "--resume")
         log(f"resuming {args.resume} at generation {trainer.generation}/{trainer.settings.generations}")
     else:
         if args.out is None:
@@ -230,11 +260,12 @@ def cmd_scenarios(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SpaceCaptureError(f"--out {str(out)!r}: cannot create the folder ({exc.strerror})") from None
+    ensure_writable_dir(out, "--out")
     paths = []
     suite = envelope_suite if args.suite == "envelope" else random_suite
     for s in suite(args.n, args.seed):
         path = out / f"{s.name}.toml"
-        path.write_text(s.to_toml())
+        write_atomic(path, s.to_toml(), "scenario file")
         paths.append(str(path))
     log(f"wrote {len(paths)} {args.suite} scenarios (seed {args.seed}) to {out}")
     _emit_json({"written": paths}, args.json)
@@ -250,6 +281,7 @@ def _add_trajectory(parser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from space_capture import __version__
+    from space_capture.train.backends import DASK_TIMEOUT_S
 
     p = argparse.ArgumentParser(prog="space-capture", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"space-capture {__version__}")
@@ -312,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--workers", type=int, default=2, help="1 = serial, N = local process pool")
     t.add_argument("--dask", default=None, help="scheduler address, or 'local' for a LocalCluster")
+    t.add_argument("--dask-timeout", type=float, default=DASK_TIMEOUT_S,
+                   help=f"seconds to wait for the --dask scheduler (default {DASK_TIMEOUT_S:g})")
     t.add_argument("--out", default=None, help="output folder")
     t.add_argument("--resume", default=None, help="continue the run checkpointed in DIR")
     t.add_argument("--no-video", action="store_true", help="skip best.mp4")

@@ -215,9 +215,13 @@ def plot_fis(lam, path: Path) -> Path:
 
 
 def _save(fig, path: Path) -> Path:
+    from space_capture.fileio import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        fig.tight_layout()
+        with atomic_path(path, "figure") as tmp:  # renamed over path once complete
+            fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)
     return path

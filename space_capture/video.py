@@ -10,12 +10,14 @@ import numpy as np
 
 def write_mp4(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
     """Write RGB frames (H, W, 3) uint8 to an H.264 MP4; returns the path."""
+    from space_capture.fileio import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
-                            macro_block_size=16, ffmpeg_log_level="error") as writer:
-        for frame in frames:
-            writer.append_data(np.asarray(frame, dtype=np.uint8))
+    with atomic_path(path, "video") as tmp:  # ffmpeg writes beside it; renamed when complete
+        with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7,
+                                macro_block_size=16, ffmpeg_log_level="error") as writer:
+            for frame in frames:
+                writer.append_data(np.asarray(frame, dtype=np.uint8))
     return path
 
 

@@ -1,6 +1,7 @@
 """The space-capture command line: render writes a decodable MP4 of a tumbling target."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -146,3 +147,111 @@ def test_a_second_trainer_on_the_same_folder_is_refused(tmp_path, capsys):
         rc = main(["train", "--out", str(out), "--generations", "1", "--population", "4",
                    "--workers", "1", "--no-video", "--no-progress"])
     assert rc == 2 and "another trainer" in capsys.readouterr().err
+
+
+def _unwritable(monkeypatch):
+    """Folders named ``ro`` read as read-only to the probe (root ignores permissions, so a
+    chmod cannot show it), and no episode or training may start."""
+    import errno
+    import tempfile
+    from pathlib import Path
+
+    real = tempfile.TemporaryFile
+
+    def fail(*a, dir=None, **k):
+        if "ro" in Path(dir).parts:
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+        return real(*a, dir=dir, **k)
+
+    def no_work(*a, **k):
+        raise AssertionError("work started before the output was checked")
+
+    monkeypatch.setattr("space_capture.fileio.tempfile.TemporaryFile", fail)
+    monkeypatch.setattr("space_capture.bench.rollout", no_work)  # first: importing bench binds rollout
+    monkeypatch.setattr("space_capture.rollout.rollout", no_work)
+    monkeypatch.setattr("space_capture.bench.run_bench", no_work)
+    monkeypatch.setattr("space_capture.train.Trainer.run", no_work)
+
+
+@pytest.mark.parametrize("argv", [
+    ["train", "--out", "{d}/ro", "--generations", "1", "--population", "4", "--workers", "1"],
+    ["bench", "--json", "{d}/ro/r.json"],
+    ["bench", "--markdown", "{d}/ro/r.md"],
+    ["bench", "--plots", "{d}/ro/plots"],
+    ["bench", "--video", "{d}/ro"],
+    ["render", "--out", "{d}/ro/v.mp4"],
+    ["render", "--out", "{d}/ok/v.mp4", "--snapshot", "{d}/ro/s.png"],
+    ["render", "--out", "{d}/ok/v.mp4", "--json", "{d}/ro/s.json"],
+    ["scenarios", "--out", "{d}/ro"],
+])
+def test_a_read_only_or_full_output_is_refused_before_any_work(tmp_path, monkeypatch, capsys, argv):
+    _unwritable(monkeypatch)
+    assert main([a.format(d=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Read-only file system" in err and str(tmp_path / "ro") in err
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores file permissions")
+def test_a_chmod_read_only_out_is_refused(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        assert main(["bench", "--json", str(ro / "r.json")]) == 2
+        assert main(["scenarios", "--out", str(ro)]) == 2
+    finally:
+        ro.chmod(0o755)
+    assert capsys.readouterr().err.count("Permission denied") == 2
+
+
+def test_a_full_disk_at_write_time_keeps_the_other_outputs(tmp_path, short_scenario, monkeypatch, capsys):
+    """The Markdown table hits a full disk: the JSON is still written, and one line says so."""
+    import errno
+
+    from space_capture import fileio
+
+    real_replace = fileio.os.replace
+
+    def replace(src, dst):
+        if str(dst).endswith(".md"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(fileio.os, "replace", replace)
+    out, md = tmp_path / "r.json", tmp_path / "r.md"
+    rc = main(["bench", "--scenario", str(short_scenario), "--controller", "zero", "--json", str(out),
+               "--markdown", str(md), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and f"{md}: cannot write the Markdown table" in err
+    assert json.loads(out.read_text())[0]["controller"] == "zero"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json", "short.toml"]  # no half file
+
+
+def test_a_figure_that_cannot_be_written_loses_no_result(tmp_path, short_scenario, monkeypatch, capsys):
+    from space_capture.errors import OutputError
+
+    def full(result, path):
+        raise OutputError(f"{path}: cannot write the figure (No space left on device)")
+
+    monkeypatch.setattr("space_capture.plots.plot_motion", full)
+    out = tmp_path / "r.json"
+    rc = main(["bench", "--scenario", str(short_scenario), "--controller", "zero", "--controller", "clik",
+               "--json", str(out), "--plots", str(tmp_path / "plots"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "motion_short_zero.png" in err and "1 more" in err
+    assert [r["controller"] for r in json.loads(out.read_text())] == ["zero", "clik"]
+    assert (tmp_path / "plots" / "states_short_clik.png").is_file()  # the other figures were written
+
+
+def test_a_checkpoint_that_cannot_be_written_stops_training_with_one_line(tmp_path, short_scenario,
+                                                                          monkeypatch, capsys):
+    from space_capture.errors import OutputError
+
+    def full(path, state):
+        raise OutputError(f"{path}: cannot write the output (No space left on device)")
+
+    monkeypatch.setattr("space_capture.train.ga.save_checkpoint", full)
+    rc = main(["train", "--out", str(tmp_path / "run"), "--scenario", str(short_scenario),
+               "--generations", "1", "--population", "4", "--workers", "1", "--no-video", "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "checkpoint.json: cannot write" in err

@@ -47,13 +47,18 @@ import numpy as np
 
 from space_capture.controllers.trajectory import TRAJECTORIES
 from space_capture.errors import CheckpointError, SpaceCaptureError
-from space_capture.train.backends import make_backend
+from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
 from space_capture.fileio import write_atomic
 from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
 from space_capture.train.fitness import PENALTY
 from space_capture.train.problems import get_problem
 
 log = logging.getLogger("space_capture.train")
+#: pygad logs every exception of a run with its traceback before re-raising it; the trainer
+#: reports those itself (one line from the CLI), so pygad's own logger stays silent.
+_pygad_log = logging.getLogger("space_capture.train.pygad")
+_pygad_log.addHandler(logging.NullHandler())
+_pygad_log.propagate = False
 CHECKPOINT = "checkpoint.json"
 
 
@@ -162,11 +167,12 @@ class Trainer:
     """Runs (or resumes) a GA, writing checkpoints and outputs into ``out_dir``."""
 
     def __init__(self, settings: GASettings, out_dir: str | Path, workers: int = 2,
-                 dask: str | None = None, progress: bool = True, video: bool = True, stream=None):
+                 dask: str | None = None, progress: bool = True, video: bool = True, stream=None,
+                 dask_timeout: float = DASK_TIMEOUT_S):
         self.settings = settings
         self.problem = get_problem(settings.problem)
         self.out = Path(out_dir)
-        self.workers, self.dask = workers, dask
+        self.workers, self.dask, self.dask_timeout = workers, dask, dask_timeout
         self.progress, self.video, self.stream = progress, video, stream
         self.cache: dict[str, float] = {}
         self.history: list[dict] = []
@@ -249,6 +255,7 @@ class Trainer:
             crossover_probability=s.crossover_probability, mutation_type="random",
             mutation_probability=s.mutation_probability, mutation_by_replacement=True,
             random_seed=s.seed, on_generation=self._on_generation, suppress_warnings=True,
+            logger=_pygad_log,
         )
         if self._state:
             _rng_from_json(ga, self._state["numpy_rng"], self._state["python_rng"])
@@ -259,7 +266,8 @@ class Trainer:
         self._gen_evals = 0
         self._last_ga_state: dict | None = None
         interrupted = False
-        with make_backend(p.name, s.scenarios, s.penalty, self.workers, self.dask, s.trajectory) as backend:
+        with make_backend(p.name, s.scenarios, s.penalty, self.workers, self.dask, s.trajectory,
+                          self.dask_timeout) as backend:
             self._backend = backend
             try:
                 ga.run()
@@ -336,8 +344,8 @@ class Trainer:
                                             "evaluations", "evals_per_s"])
         w.writeheader()
         w.writerows(self.history)
-        write_atomic(self.out / "history.csv", buf.getvalue())
-        write_best(self.out / "best.json", self.problem, result, self.settings)
+        write_best(self.out / "best.json", self.problem, result, self.settings)  # the result first
+        write_atomic(self.out / "history.csv", buf.getvalue(), "history")
         if self.history:
             write_fitness_plot(self.out / "fitness.png", self.history, self.settings)
         if self.video and not result.interrupted:

@@ -1,0 +1,92 @@
+"""Outputs are atomic: a failed write (full disk, read-only folder) leaves the old file or
+none, no temporary file, and an OutputError naming the path."""
+
+import errno
+import os
+import stat
+
+import pytest
+
+from space_capture.errors import OutputError, SpaceCaptureError
+from space_capture.fileio import atomic_path, ensure_writable_dir, write_atomic
+
+as_root = os.geteuid() == 0 if hasattr(os, "geteuid") else False
+
+
+def _raise(err: int):
+    def fail(*args, **kwargs):
+        raise OSError(err, os.strerror(err))
+    return fail
+
+
+def test_output_error_is_a_project_error_and_an_os_error():
+    assert issubclass(OutputError, SpaceCaptureError) and issubclass(OutputError, OSError)
+
+
+@pytest.mark.parametrize("err", [errno.ENOSPC, errno.EROFS, errno.EACCES])
+def test_a_failed_write_keeps_the_old_file_and_names_the_path(tmp_path, monkeypatch, err):
+    path = tmp_path / "r.json"
+    write_atomic(path, "old")
+    monkeypatch.setattr("space_capture.fileio.os.fsync", _raise(err))
+    with pytest.raises(OutputError, match=f"{path}: cannot write the JSON output \\({os.strerror(err)}\\)"):
+        write_atomic(path, "new", "JSON output")
+    assert path.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+def test_a_failed_rename_leaves_no_file_at_all(tmp_path, monkeypatch):
+    monkeypatch.setattr("space_capture.fileio.os.replace", _raise(errno.ENOSPC))
+    with pytest.raises(OutputError, match="No space left on device"):
+        write_atomic(tmp_path / "new.md", "text")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_path_keeps_the_suffix_and_renames_only_on_success(tmp_path):
+    target = tmp_path / "fig.png"
+    with atomic_path(target) as tmp:
+        assert tmp.suffix == ".png" and tmp.parent == tmp_path and tmp != target
+        tmp.write_bytes(b"png")
+    assert target.read_bytes() == b"png"
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_bytes(b"half")
+        raise RuntimeError("the writer failed")
+    assert target.read_bytes() == b"png" and [p.name for p in tmp_path.iterdir()] == ["fig.png"]
+
+
+def test_written_files_get_the_usual_mode_not_mkstemps_0600(tmp_path):
+    mask = os.umask(0o022)
+    try:
+        path = write_atomic(tmp_path / "x.txt", "x")
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+def test_ensure_writable_dir_makes_the_folder(tmp_path):
+    assert ensure_writable_dir(tmp_path / "a" / "b").is_dir()
+
+
+def test_ensure_writable_dir_refuses_a_file(tmp_path):
+    f = tmp_path / "f"
+    f.write_text("x")
+    with pytest.raises(OutputError, match="is a file, not a folder"):
+        ensure_writable_dir(f, "--out")
+
+
+def test_ensure_writable_dir_refuses_a_full_or_read_only_folder(tmp_path, monkeypatch):
+    monkeypatch.setattr("space_capture.fileio.tempfile.TemporaryFile", _raise(errno.EROFS))
+    with pytest.raises(OutputError, match="--out .*: cannot write there \\(Read-only file system\\)"):
+        ensure_writable_dir(tmp_path, "--out")
+
+
+@pytest.mark.skipif(as_root, reason="root ignores file permissions")
+def test_ensure_writable_dir_refuses_a_read_only_folder_for_real(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        with pytest.raises(OutputError, match="Permission denied"):
+            ensure_writable_dir(ro, "--out")
+        with pytest.raises(OutputError, match="Permission denied"):
+            write_atomic(ro / "x.json", "{}")
+    finally:
+        ro.chmod(0o755)
