@@ -133,7 +133,7 @@ def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:
     lam = validate_lambda(values)
     payload = {"lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, lam)],
                "gene_names": list(GENE_NAMES), "meta": dict(meta or {})}
-    return write_atomic(path, json.dumps(payload, indent=2) + "\n")
+    return write_atomic(path, json.dumps(payload, indent=2) + "\n", "Lambda file")
 
 
 def load_lambda(path: str | Path) -> tuple[np.ndarray, dict]:

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from space_capture.errors import OutputError, SpaceCaptureError
-from space_capture.fileio import atomic_path, ensure_writable_dir, write_atomic
+from space_capture.fileio import atomic_path, ensure_writable_dir, ensure_writable_file, write_atomic
 
 
 def _emit_json(payload, dest: str | None) -> None:
@@ -39,7 +39,7 @@ def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SpaceCaptureError(f"{what} {str(p)!r}: cannot create its folder ({exc.strerror})") from None
-    ensure_writable_dir(p.parent, f"{what} {str(p)!r}: its folder")
+    ensure_writable_file(p, what)
 
 
 def _check_output_dir(path, what: str) -> None:

@@ -8,6 +8,7 @@ never half a file, and raises :class:`~space_capture.errors.OutputError` naming 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
@@ -17,8 +18,36 @@ from pathlib import Path
 from space_capture.errors import OutputError
 
 
-def _reason(exc: OSError) -> str:
-    return exc.strerror or str(exc) or type(exc).__name__
+def _reason(exc: OSError, folder: Path | None = None) -> str:
+    """The system's reason in one line; a writer whose pipe broke (ffmpeg) on a full disk
+    says so."""
+    text = exc.strerror or (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+    if folder is not None and exc.errno != errno.ENOSPC:
+        try:
+            st = os.statvfs(folder)
+            if st.f_bavail * st.f_frsize < 1 << 20:
+                text += "; the disk is full"
+        except OSError:
+            pass
+    return text
+
+
+def _special(path: Path) -> bool:
+    """An existing path that is not a regular file (``/dev/null``, a FIFO): written in place,
+    never replaced by a rename."""
+    return path.exists() and not path.is_file() and not path.is_dir()
+
+
+def ensure_writable_file(path: str | Path, what: str = "output") -> Path:
+    """Probe, before any work, that the file ``path`` can be written: its folder is made and
+    accepts a new file, or ``path`` is a writable device such as ``/dev/null``."""
+    path = Path(path)
+    if _special(path):
+        if not os.access(path, os.W_OK):
+            raise OutputError(f"{what} {str(path)!r}: cannot write there (Permission denied)")
+        return path
+    ensure_writable_dir(path.parent, f"{what} {str(path)!r}: its folder")
+    return path
 
 
 def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:
@@ -42,6 +71,12 @@ def atomic_path(path: str | Path, what: str = "output") -> Iterator[Path]:
     extension still work); on success rename it over ``path``, on any failure remove it.
     An ``OSError`` of the write becomes :class:`OutputError` naming ``path``."""
     path = Path(path)
+    if _special(path):
+        try:
+            yield path
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write the {what} ({_reason(exc)})") from None
+        return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
@@ -53,7 +88,7 @@ def atomic_path(path: str | Path, what: str = "output") -> Iterator[Path]:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         os.replace(tmp, path)
     except OSError as exc:
-        raise OutputError(f"{path}: cannot write the {what} ({_reason(exc)})") from None
+        raise OutputError(f"{path}: cannot write the {what} ({_reason(exc, path.parent)})") from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -65,7 +100,8 @@ def write_atomic(path: str | Path, text: str, what: str = "output") -> Path:
     with atomic_path(path, what) as tmp, open(tmp, "w") as fh:
         fh.write(text)
         fh.flush()
-        os.fsync(fh.fileno())
+        if tmp != path:  # a device such as /dev/null is written in place and cannot fsync
+            os.fsync(fh.fileno())
     return path
 
 

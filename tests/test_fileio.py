@@ -4,11 +4,12 @@ none, no temporary file, and an OutputError naming the path."""
 import errno
 import os
 import stat
+from pathlib import Path
 
 import pytest
 
 from space_capture.errors import OutputError, SpaceCaptureError
-from space_capture.fileio import atomic_path, ensure_writable_dir, write_atomic
+from space_capture.fileio import atomic_path, ensure_writable_dir, ensure_writable_file, write_atomic
 
 as_root = os.geteuid() == 0 if hasattr(os, "geteuid") else False
 
@@ -90,3 +91,23 @@ def test_ensure_writable_dir_refuses_a_read_only_folder_for_real(tmp_path):
             write_atomic(ro / "x.json", "{}")
     finally:
         ro.chmod(0o755)
+
+
+def test_a_device_is_written_in_place_never_replaced(tmp_path):
+    devnull = Path(os.devnull)
+    assert write_atomic(devnull, "discarded") == devnull
+    assert devnull.is_char_device() and ensure_writable_file(devnull) == devnull
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full")
+def test_a_full_device_is_an_output_error_and_stays_a_device():
+    with pytest.raises(OutputError, match="/dev/full: cannot write the output \\(No space left on device\\)"):
+        write_atomic("/dev/full", "x" * 100_000)
+    assert Path("/dev/full").is_char_device()
+
+
+def test_ensure_writable_file_probes_the_folder(tmp_path, monkeypatch):
+    assert ensure_writable_file(tmp_path / "new" / "x.json") == tmp_path / "new" / "x.json"
+    monkeypatch.setattr("space_capture.fileio.tempfile.TemporaryFile", _raise(errno.ENOSPC))
+    with pytest.raises(OutputError, match="--json .*: its folder .*No space left on device"):
+        ensure_writable_file(tmp_path / "y.json", "--json")

@@ -32,7 +32,7 @@ def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
     (a changed seed or scenario, say) is refused instead of misreported."""
     payload = {"format": FORMAT, "version": VERSION, **state}
     payload["digest"] = _digest(payload)
-    write_atomic(path, json.dumps(payload))
+    write_atomic(path, json.dumps(payload), "checkpoint")
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
