@@ -17,6 +17,7 @@ three triangles.
 from __future__ import annotations
 
 import json
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,11 +89,24 @@ CLIK_WEIGHT_GENES: tuple[Gene, ...] = tuple(
 
 
 def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np.ndarray:
-    """Check a gene vector against any gene table (length, finiteness, bounds, integers)."""
+    """Check a gene vector against any gene table (length, finiteness, bounds, integers).
+
+    It must be an array of real numbers or a list of them: strings, booleans and nested
+    lists are refused rather than converted."""
+    if isinstance(values, np.ndarray):
+        if values.dtype.kind not in "iuf":
+            raise LambdaError(f"{source}: must be {len(table)} numbers, got an array of {values.dtype}")
+    elif not isinstance(values, (list, tuple)):
+        raise LambdaError(f"{source}: must be a list of {len(table)} numbers, got {_short(values)}")
+    else:
+        for i, v in enumerate(values):
+            if not (isinstance(v, numbers.Real) and not isinstance(v, bool)):
+                name = f" ({table[i].name})" if i < len(table) else ""
+                raise LambdaError(f"{source}: gene {i + 1}{name} = {_short(v)} is not a number")
     try:
         x = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise LambdaError(f"{source}: must be {len(table)} numbers, got {values!r}") from None
+    except OverflowError:
+        raise LambdaError(f"{source}: holds an integer too large for a float") from None
     if x.shape != (len(table),):
         raise LambdaError(f"{source}: must hold {len(table)} genes, got shape {x.shape}")
     for i, (g, v) in enumerate(zip(table, x)):
@@ -104,6 +118,11 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
         if g.integer and v != round(v):
             raise LambdaError(f"{where} must be an integer (a rule consequent 0=S, 1=M, 2=L)")
     return x
+
+
+def _short(value, limit: int = 120) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def load_clik_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:

@@ -34,6 +34,11 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def _short(value, limit: int = 120) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     """A 3-DOF servicer with a 2-link arm capturing a tumbling target (zero gravity).
 
@@ -461,10 +466,18 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     # -- helpers --------------------------------------------------------------------------
     def _check_action(self, action) -> np.ndarray:
+        raw = action if isinstance(action, np.ndarray) else None
+        if raw is None:
+            try:  # a list or scalar: numbers only, never strings, booleans or None
+                raw = np.asarray(action)
+            except (TypeError, ValueError, OverflowError):
+                raw = np.asarray(None)
+        if raw.dtype.kind not in "iuf":  # complex, bool, str, bytes, dates, objects
+            raise ActionError(f"action must be 5 numbers [N m] (real, not {raw.dtype}), got {_short(action)}")
         try:
-            tau = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ActionError(f"action must be 5 numbers [N m], got {action!r}") from None
+            tau = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise ActionError(f"action must be 5 numbers [N m], got {_short(action)}") from None
         if tau.shape != (5,):
             raise ActionError(f"action must have shape (5,) [N m, paper order], got shape {tau.shape}")
         if not np.all(np.isfinite(tau)):

@@ -168,6 +168,10 @@ def _validate(s: Scenario) -> None:
         v = getattr(s, key)
         if not math.isfinite(v) or v <= 0:
             _fail(src, key, v, "must be a finite positive number")
+    _check_range(src, "duration", s.duration)
+    _check_range(src, "control_dt", s.control_dt)
+    if not math.isfinite(s.duration / s.control_dt):
+        _fail(src, "control_dt", s.control_dt, f"too small for duration={s.duration}")
     if abs(s.duration / s.control_dt - s.n_steps) > 1e-9 * s.n_steps:
         _fail(src, "duration", s.duration, f"must be a whole number of control_dt={s.control_dt}")
     vectors = {
@@ -187,8 +191,6 @@ def _validate(s: Scenario) -> None:
             _fail(src, key, list(v), f"must have length {n}, got {len(v)}")
         if not all(math.isfinite(x) for x in v):
             _fail(src, key, list(v), "must hold finite numbers")
-    _check_range(src, "duration", s.duration)
-    _check_range(src, "control_dt", s.control_dt)
     for key, (v, _n) in vectors.items():
         _check_range(src, key, tuple(v))
     if s.target_inertia is not None:
@@ -214,6 +216,8 @@ def _read_vec(src, sec, key, raw, n):
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
     """Validate a nested dict in the scenario file format and build a :class:`Scenario`."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: a scenario must be a table of keys, got {type(data).__name__}")
     allowed = set(_TOP) | set(_SECTIONS)
     for key in data:
         if key not in allowed:

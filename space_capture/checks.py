@@ -7,9 +7,14 @@ import numbers
 
 
 def is_real(value) -> bool:
-    """A finite real number (numpy scalars included), not a bool."""
-    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
-            and math.isfinite(float(value)))
+    """A finite real number (numpy scalars included), not a bool, nor an integer too large
+    for a float."""
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # an integer too large for a float
+        return False
 
 
 def is_count(value) -> bool:

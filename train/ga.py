@@ -39,14 +39,19 @@ import contextlib
 import csv
 import io
 import logging
+import random
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from types import SimpleNamespace
+
+import numbers
 
 import numpy as np
 
+from space_capture.checks import is_count, is_real
 from space_capture.controllers.trajectory import TRAJECTORIES
-from space_capture.errors import CheckpointError, SpaceCaptureError
+from space_capture.errors import CheckpointError, LambdaError, SpaceCaptureError
 from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
 from space_capture.fileio import write_atomic
 from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
@@ -84,6 +89,7 @@ class GASettings:
     trajectory: str = "direct"
 
     def __post_init__(self):
+        self._check_types()
         get_problem(self.problem)
         object.__setattr__(self, "extra_scenarios", tuple(str(x) for x in self.extra_scenarios))
         checks = {
@@ -100,6 +106,25 @@ class GASettings:
         for key, ok in checks.items():
             if not ok:
                 raise SpaceCaptureError(f"GA setting {key}={getattr(self, key)!r} is invalid")
+
+    def _check_types(self) -> None:
+        """Each field of its declared kind (a checkpoint is untrusted JSON): integers, real
+        numbers, strings, a flag and a list of scenario names."""
+        kinds = {"problem": str, "scenario": str, "crossover": str, "trajectory": str,
+                 "population": "int", "generations": "int", "elitism": "int", "tournament_size": "int",
+                 "seed": "int", "crossover_probability": "real", "mutation_probability": "real",
+                 "penalty": "real", "seed_default": bool}
+        for key, kind in kinds.items():
+            v = getattr(self, key)
+            ok = (isinstance(v, numbers.Integral) and not isinstance(v, bool) if kind == "int"
+                  else is_real(v) if kind == "real" else isinstance(v, kind))
+            if not ok:
+                raise SpaceCaptureError(f"GA setting {key}={v!r} is invalid: must be "
+                                        f"{'an integer' if kind == 'int' else 'a real number' if kind == 'real' else kind.__name__}")
+        if not (isinstance(self.extra_scenarios, (list, tuple))
+                and all(isinstance(x, (str, Path)) for x in self.extra_scenarios)):
+            raise SpaceCaptureError(f"GA setting extra_scenarios={self.extra_scenarios!r} is invalid: "
+                                    "must be a list of scenario names or paths")
 
     @property
     def scenarios(self):
@@ -131,9 +156,45 @@ def _rng_from_json(ga, numpy_state, python_state) -> None:
         ga.numpy_random_generator.set_state((name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
         version, internal, gauss = python_state
         ga.python_random_generator.setstate((version, tuple(internal), gauss))
-    except (TypeError, ValueError, OverflowError) as exc:
+    except (TypeError, ValueError, OverflowError, IndexError, KeyError) as exc:
         raise CheckpointError(f"corrupt checkpoint: the random generators' state cannot be "
                               f"restored ({exc})") from None
+
+
+HISTORY_FIELDS = ("generation", "best_J", "mean_J", "worst_J", "evaluations", "evals_per_s")
+
+
+def _check_state(state: dict, settings: GASettings, problem, where: str) -> None:
+    """Every field of a checkpoint of its kind and consistent with the settings, so that
+    a resumed run never fails half-way on what it restored."""
+    def bad(key, why):
+        raise CheckpointError(f"{where}: {key} {why}")
+
+    gen = state["generation"]
+    if not (is_count(gen) and gen <= settings.generations):
+        bad("generation", f"= {gen!r} must be a whole number in [0, {settings.generations}]")
+    if not is_count(state.get("evaluations", 0)):
+        bad("evaluations", f"= {state.get('evaluations')!r} must be a whole number")
+    best = state["best"]
+    if set(best) != {"J", "genes"} or not (is_real(best["J"]) or best["J"] == float("inf")):
+        bad("best", f"= {str(best)[:80]} must hold a J and genes")
+    try:
+        for i, row in enumerate(state["population"]):
+            problem.validate(row, source=f"{where}: population[{i}]")
+        if best["genes"] is not None:
+            problem.validate(best["genes"], source=f"{where}: best genes")
+    except LambdaError as exc:
+        raise CheckpointError(str(exc)) from None
+    if not all(is_real(f) for f in state["fitness"]):
+        bad("fitness", "must hold real numbers")
+    if not all(isinstance(k, str) and is_real(v) for k, v in state["cache"].items()):
+        bad("cache", "must map gene keys to real numbers")
+    if not all(isinstance(h, dict) and tuple(h) == HISTORY_FIELDS and all(is_real(v) for v in h.values())
+               for h in state["history"]):
+        bad("history", f"must be a list of {{{', '.join(HISTORY_FIELDS)}}} records")
+    # restoring the generators' states onto fresh ones proves them whole
+    probe = SimpleNamespace(numpy_random_generator=np.random.RandomState(), python_random_generator=random.Random())
+    _rng_from_json(probe, state["numpy_rng"], state["python_rng"])
 
 
 @contextlib.contextmanager
@@ -196,17 +257,12 @@ class Trainer:
             raise CheckpointError(f"{out_dir}: checkpoint does not match the requested run: "
                                   + ", ".join(f"{k}={a!r} (checkpoint has {b!r})" for k, (a, b) in diff.items()))
         t = cls(settings, out_dir, **kwargs)
-        try:
-            t.cache = {str(k): float(v) for k, v in state["cache"].items()}
-            t.history = list(state["history"])
-            t.best = {"J": float(state["best"]["J"]), "genes": state["best"]["genes"]}
-            t.generation = int(state["generation"])
-            t.evaluations = int(state.get("evaluations", 0))
-            pop = np.array(state["population"], dtype=float)
-            for i, row in enumerate(pop):
-                t.problem.validate(row, source=f"checkpoint population[{i}]")
-        except (TypeError, ValueError, KeyError, AttributeError) as exc:
-            raise CheckpointError(f"{out_dir}: corrupt checkpoint: {exc}") from None
+        _check_state(state, settings, t.problem, f"{out_dir}: corrupt checkpoint")
+        t.cache = {k: float(v) for k, v in state["cache"].items()}
+        t.history = [dict(h) for h in state["history"]]
+        t.best = {"J": float(state["best"]["J"]), "genes": state["best"]["genes"]}
+        t.generation = int(state["generation"])
+        t.evaluations = int(state.get("evaluations", 0))
         t._state = state
         return t
 
@@ -340,8 +396,7 @@ class Trainer:
         from space_capture.train.outputs import write_best, write_fitness_plot, write_video
 
         buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=["generation", "best_J", "mean_J", "worst_J",
-                                            "evaluations", "evals_per_s"])
+        w = csv.DictWriter(buf, fieldnames=HISTORY_FIELDS)
         w.writeheader()
         w.writerows(self.history)
         write_best(self.out / "best.json", self.problem, result, self.settings)  # the result first
