@@ -15,6 +15,7 @@ from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
 from space_capture.envs.scenario import Scenario, load_scenario
+from space_capture.checks import is_real
 from space_capture.errors import ActionError, EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
 
@@ -198,10 +199,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         if render_mode == "human" and not _has_display():
             raise EnvError("render_mode='human' needs a display ($DISPLAY or $WAYLAND_DISPLAY); "
                            "use 'rgb_array' (or `space-capture render`) to record videos headless")
-        if not (isinstance(collision_margin, (int, float)) and np.isfinite(collision_margin)):
-            raise EnvError(f"collision_margin={collision_margin!r} must be a finite number [m]")
-        if not (isinstance(divergence_speed, (int, float)) and divergence_speed > 0):
-            raise EnvError(f"divergence_speed={divergence_speed!r} must be a number > 0 [rad/s]")
+        if not (is_real(collision_margin) and collision_margin >= 0):  # < 0 would allow penetration
+            raise EnvError(f"collision_margin={collision_margin!r} must be a finite number >= 0 [m]")
+        if not (is_real(divergence_speed) and divergence_speed > 0):  # inf would never diverge
+            raise EnvError(f"divergence_speed={divergence_speed!r} must be a finite number > 0 [rad/s]")
         if not (isinstance(reset_noise_scale, (int, float)) and 0 <= reset_noise_scale < 1):
             raise EnvError(f"reset_noise_scale={reset_noise_scale!r} must be in [0, 1) [rad, rad/s]")
         self.scenario = load_scenario(scenario)

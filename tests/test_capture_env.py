@@ -267,6 +267,14 @@ def test_v5_keywords_are_accepted_and_contradictions_rejected():
         gym.make("SpaceCapture-v0", divergence_speed=0)
 
 
+@pytest.mark.parametrize("key, value", [("collision_margin", -0.01), ("collision_margin", True),
+                                        ("collision_margin", float("inf")), ("divergence_speed", float("inf")),
+                                        ("divergence_speed", -1.0), ("divergence_speed", float("nan"))])
+def test_margins_and_speeds_that_would_blind_a_check_are_refused(key, value):
+    with pytest.raises(EnvError, match=f"{key}={value!r}"):
+        gym.make("SpaceCapture-v0", **{key: value})
+
+
 def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
