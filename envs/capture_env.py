@@ -11,11 +11,11 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
+from space_capture.checks import is_real
 from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
 from space_capture.envs.scenario import Scenario, load_scenario
-from space_capture.checks import is_real
 from space_capture.errors import ActionError, EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
 

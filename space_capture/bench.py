@@ -64,6 +64,9 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
             raise ScenarioError(f"{s.source}: key 'name' = {s.name!r}: already used by {seen[s.name]}; "
                                 "scenarios in one bench need distinct names")
         seen[s.name] = s.source
+    for name in controllers:  # an unknown controller or a bad Lambda file stops it before any episode
+        make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path,
+                        trajectory=config.trajectory)
     results: list[RolloutResult] = []
     render = config.video_dir is not None
     env = None

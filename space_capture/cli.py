@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -78,8 +79,6 @@ def cmd_render(args) -> int:
     from space_capture.controllers import make_controller
     from space_capture.rollout import rollout
     from space_capture.video import write_mp4
-
-    import math
 
     _check_size(args.width, args.height)
     _check_output(args.out, "--out", (".mp4",))
@@ -204,6 +203,10 @@ def cmd_train(args) -> int:
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     log = _log(args)
+    if args.workers < 1:
+        raise SpaceCaptureError(f"--workers {args.workers} must be at least 1 (1 = serial)")
+    if not (math.isfinite(args.dask_timeout) and args.dask_timeout > 0):
+        raise SpaceCaptureError(f"--dask-timeout {args.dask_timeout} must be a positive number of seconds")
     common = dict(workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout,
                   progress=not args.no_progress,
                   video=not args.no_video, stream=sys.stderr)
@@ -279,11 +282,18 @@ def _add_trajectory(parser) -> None:
                         help="the CLIK family's reference: the paper's (direct) or the capture planner")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line (exit status 2), without the usage block."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from space_capture import __version__
     from space_capture.train.backends import DASK_TIMEOUT_S
 
-    p = argparse.ArgumentParser(prog="space-capture", description=__doc__.splitlines()[0])
+    p = _Parser(prog="space-capture", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"space-capture {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 

@@ -255,3 +255,27 @@ def test_a_checkpoint_that_cannot_be_written_stops_training_with_one_line(tmp_pa
                "--generations", "1", "--population", "4", "--workers", "1", "--no-video", "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "checkpoint.json: cannot write" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["bench", "--controller", "clik", "--controller", "bogus"], "controller='bogus'"),
+    (["bench", "--controller", "clik", "--controller", "fis-clik", "--lambda", "/nonexistent.json"],
+     "/nonexistent.json"),
+    (["train", "--out", "{d}/run", "--workers", "0"], "--workers 0 must be at least 1"),
+    (["train", "--out", "{d}/run", "--dask", "local", "--dask-timeout", "0"], "--dask-timeout 0.0"),
+    (["train", "--out", "{d}/run", "--trajectory", "bogus"], "invalid choice: 'bogus'"),
+    (["render", "--width", "abc"], "invalid int value: 'abc'"),
+])
+def test_bad_controllers_workers_and_arguments_are_one_line_before_any_work(tmp_path, monkeypatch, capsys,
+                                                                              argv, message):
+    import space_capture.bench
+
+    run_bench = space_capture.bench.run_bench
+    _unwritable(monkeypatch)  # any episode or training started fails the test
+    monkeypatch.setattr("space_capture.bench.run_bench", run_bench)  # bench checks its controllers
+    try:
+        rc = main([a.format(d=tmp_path) for a in argv])
+    except SystemExit as exc:  # argparse's own errors
+        rc = exc.code
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and message in err

@@ -316,15 +316,15 @@ class Trainer:
         if self._state:
             _rng_from_json(ga, self._state["numpy_rng"], self._state["python_rng"])
             ga.generations_completed = self.generation
-        self._bar = tqdm(total=s.generations, initial=self.generation, desc="GA", unit="gen",
-                         disable=not self.progress, file=self.stream)
-        self._gen_start = time.perf_counter()
-        self._gen_evals = 0
         self._last_ga_state: dict | None = None
         interrupted = False
         with make_backend(p.name, s.scenarios, s.penalty, self.workers, self.dask, s.trajectory,
                           self.dask_timeout) as backend:
-            self._backend = backend
+            self._backend = backend  # connected (or refused) before the progress bar appears
+            self._bar = tqdm(total=s.generations, initial=self.generation, desc="GA", unit="gen",
+                             disable=not self.progress, file=self.stream)
+            self._gen_start = time.perf_counter()
+            self._gen_evals = 0
             try:
                 ga.run()
             except KeyboardInterrupt:
