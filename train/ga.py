@@ -39,13 +39,12 @@ import contextlib
 import csv
 import io
 import logging
+import numbers
 import random
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from types import SimpleNamespace
-
-import numbers
 
 import numpy as np
 
@@ -110,17 +109,17 @@ class GASettings:
     def _check_types(self) -> None:
         """Each field of its declared kind (a checkpoint is untrusted JSON): integers, real
         numbers, strings, a flag and a list of scenario names."""
-        kinds = {"problem": str, "scenario": str, "crossover": str, "trajectory": str,
-                 "population": "int", "generations": "int", "elitism": "int", "tournament_size": "int",
-                 "seed": "int", "crossover_probability": "real", "mutation_probability": "real",
-                 "penalty": "real", "seed_default": bool}
-        for key, kind in kinds.items():
-            v = getattr(self, key)
-            ok = (isinstance(v, numbers.Integral) and not isinstance(v, bool) if kind == "int"
-                  else is_real(v) if kind == "real" else isinstance(v, kind))
-            if not ok:
-                raise SpaceCaptureError(f"GA setting {key}={v!r} is invalid: must be "
-                                        f"{'an integer' if kind == 'int' else 'a real number' if kind == 'real' else kind.__name__}")
+        def integer(v):
+            return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+        kinds = {"a string": (lambda v: isinstance(v, str), ("problem", "scenario", "crossover", "trajectory")),
+                 "an integer": (integer, ("population", "generations", "elitism", "tournament_size", "seed")),
+                 "a real number": (is_real, ("crossover_probability", "mutation_probability", "penalty")),
+                 "true or false": (lambda v: isinstance(v, bool), ("seed_default",))}
+        for what, (ok, keys) in kinds.items():
+            for key in keys:
+                if not ok(getattr(self, key)):
+                    raise SpaceCaptureError(f"GA setting {key}={getattr(self, key)!r} is invalid: must be {what}")
         if not (isinstance(self.extra_scenarios, (list, tuple))
                 and all(isinstance(x, (str, Path)) for x in self.extra_scenarios)):
             raise SpaceCaptureError(f"GA setting extra_scenarios={self.extra_scenarios!r} is invalid: "
