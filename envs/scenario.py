@@ -288,10 +288,16 @@ def load_scenario(spec: "str | Path | Scenario") -> Scenario:
                 f"unknown scenario {str(spec)!r}: not a file and not a shipped scenario "
                 f"{shipped_scenarios()}"
             )
+    if path.is_dir():
+        shadow = f" (it hides the shipped scenario {path.name!r}: rename it or give a .toml path)" \
+            if path.name in shipped_scenarios() else ""
+        raise ScenarioError(f"{path}: is a folder, not a scenario file{shadow}")
     if not path.is_file():
         raise ScenarioError(f"{path}: scenario file does not exist")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror})") from None
     return scenario_from_dict(data, source=str(path))

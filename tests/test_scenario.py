@@ -102,3 +102,12 @@ def test_an_integer_too_large_for_a_float_is_a_scenario_error(tmp_path):
     path.write_text(text)
     with pytest.raises(ScenarioError, match="too large for a float"):
         load_scenario(path)
+
+
+def test_a_folder_that_hides_a_shipped_scenario_is_named_as_such(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "training").mkdir()
+    with pytest.raises(ScenarioError, match="training: is a folder, not a scenario file \\(it hides the shipped"):
+        load_scenario("training")
+    with pytest.raises(ScenarioError, match="is a folder, not a scenario file$"):
+        load_scenario(tmp_path)
