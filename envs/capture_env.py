@@ -11,6 +11,7 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
+from space_capture.checks import is_real
 from space_capture.envs import core
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM
@@ -26,6 +27,11 @@ def _has_display() -> bool:
     import os
 
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _short(value, limit: int = 120) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
@@ -187,10 +193,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         if render_mode == "human" and not _has_display():
             raise EnvError("render_mode='human' needs a display ($DISPLAY or $WAYLAND_DISPLAY); "
                            "use 'rgb_array' (or `space-capture render`) to record videos headless")
-        if not (isinstance(collision_margin, (int, float)) and np.isfinite(collision_margin)):
-            raise EnvError(f"collision_margin={collision_margin!r} must be a finite number [m]")
-        if not (isinstance(divergence_speed, (int, float)) and divergence_speed > 0):
-            raise EnvError(f"divergence_speed={divergence_speed!r} must be a number > 0 [rad/s]")
+        if not (is_real(collision_margin) and collision_margin >= 0):  # < 0 would allow penetration
+            raise EnvError(f"collision_margin={collision_margin!r} must be a finite number >= 0 [m]")
+        if not (is_real(divergence_speed) and divergence_speed > 0):  # inf would never diverge
+            raise EnvError(f"divergence_speed={divergence_speed!r} must be a finite number > 0 [rad/s]")
         if not (isinstance(reset_noise_scale, (int, float)) and 0 <= reset_noise_scale < 1):
             raise EnvError(f"reset_noise_scale={reset_noise_scale!r} must be in [0, 1) [rad, rad/s]")
         self.scenario = load_scenario(scenario)
@@ -381,10 +387,18 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     # -- helpers --------------------------------------------------------------------------
     def _check_action(self, action) -> np.ndarray:
+        raw = action if isinstance(action, np.ndarray) else None
+        if raw is None:
+            try:  # a list or scalar: numbers only, never strings, booleans or None
+                raw = np.asarray(action)
+            except (TypeError, ValueError, OverflowError):
+                raw = np.asarray(None)
+        if raw.dtype.kind not in "iuf":  # complex, bool, str, bytes, dates, objects
+            raise ActionError(f"action must be 5 numbers [N m] (real, not {raw.dtype}), got {_short(action)}")
         try:
-            tau = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ActionError(f"action must be 5 numbers [N m], got {action!r}") from None
+            tau = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise ActionError(f"action must be 5 numbers [N m], got {_short(action)}") from None
         if tau.shape != (5,):
             raise ActionError(f"action must have shape (5,) [N m, paper order], got shape {tau.shape}")
         if not np.all(np.isfinite(tau)):

@@ -1,29 +1,107 @@
-"""Small file helpers shared by Lambda files, checkpoints and training outputs."""
+"""Small file helpers shared by Lambda files, checkpoints and every output.
+
+Every output is written atomically: into a temporary file beside its path, then renamed
+over it, so a failed write (a full disk, a read-only folder) leaves the old file or none,
+never half a file, and raises :class:`~space_capture.errors.OutputError` naming the path.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
+from space_capture.errors import OutputError
 
-def write_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path``, fsync it, then rename it over."""
+
+def _reason(exc: OSError, folder: Path | None = None) -> str:
+    """The system's reason in one line; a writer whose pipe broke (ffmpeg) on a full disk
+    says so."""
+    text = exc.strerror or (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+    if folder is not None and exc.errno != errno.ENOSPC:
+        try:
+            st = os.statvfs(folder)
+            if st.f_bavail * st.f_frsize < 1 << 20:
+                text += "; the disk is full"
+        except OSError:
+            pass
+    return text
+
+
+def _special(path: Path) -> bool:
+    """An existing path that is not a regular file (``/dev/null``, a FIFO): written in place,
+    never replaced by a rename."""
+    return path.exists() and not path.is_file() and not path.is_dir()
+
+
+def ensure_writable_file(path: str | Path, what: str = "output") -> Path:
+    """Probe, before any work, that the file ``path`` can be written: its folder is made and
+    accepts a new file, or ``path`` is a writable device such as ``/dev/null``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    if _special(path):
+        if not os.access(path, os.W_OK):
+            raise OutputError(f"{what} {str(path)!r}: cannot write there (Permission denied)")
+        return path
+    ensure_writable_dir(path.parent, f"{what} {str(path)!r}: its folder")
+    return path
+
+
+def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:
+    """Make the folder ``path`` (with its parents) and probe that a file can be created in
+    it, before any work is done; :class:`OutputError` with the path and the reason if not."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{what} {str(path)!r} is a file, not a folder")
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path, prefix=".space-capture-probe."):
+            pass
+    except OSError as exc:
+        raise OutputError(f"{what} {str(path)!r}: cannot write there ({_reason(exc)})") from None
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, what: str = "output") -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` (same suffix, so writers that pick a format by
+    extension still work); on success rename it over ``path``, on any failure remove it.
+    An ``OSError`` of the write becomes :class:`OutputError` naming ``path``."""
+    path = Path(path)
+    if _special(path):
+        try:
+            yield path
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write the {what} ({_reason(exc)})") from None
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+        os.close(fd)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write the {what} ({_reason(exc)})") from None
+    try:
+        yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         os.replace(tmp, path)
-    except BaseException:
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write the {what} ({_reason(exc, path.parent)})") from None
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def write_atomic(path: str | Path, text: str, what: str = "output") -> Path:
+    """Write ``text`` to a temporary file beside ``path``, fsync it, then rename it over."""
+    path = Path(path)
+    with atomic_path(path, what) as tmp, open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        if tmp != path:  # a device such as /dev/null is written in place and cannot fsync
+            os.fsync(fh.fileno())
     return path
 
 
