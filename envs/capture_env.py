@@ -12,8 +12,9 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
 from space_capture.envs.capture import CaptureMonitor
+from space_capture.envs import floating
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
-from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
+from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES, obs_dim
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import ActionError, EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
@@ -73,6 +74,21 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     | 26-28 | `capture_acc` | m/s^2 | capture point acceleration in N |
     | 29-31 | `ee_pos` | m | end-effector position x_e in N |
     | 32-34 | `ee_vel` | m/s | end-effector velocity in N (eq. 23) |
+
+    With ``base="free-floating"`` the observation is ``(41,)``: the same 35 entries, then
+
+    | Index | Name | Unit | Description |
+    |---|---|---|---|
+    | 35-37 | `base_pos` | m | servicer centre r_S in N (free-floating base only) |
+    | 38-40 | `base_vel` | m/s | its velocity in N (free-floating base only) |
+
+    ## Base
+    ``base="fixed"`` (the default, the paper) holds the servicer's centre at the origin.
+    ``base="free-floating"`` (:mod:`space_capture.envs.floating`) adds three unactuated slides:
+    the centre translates, the servicer-arm system's linear momentum is conserved and its
+    centre of mass stays fixed. Each episode starts with zero linear momentum: the base's
+    initial velocity is set to cancel the arm's (zero for scenarios starting at rest).
+    ``base=None`` takes the scenario's ``[servicer] base``.
 
     ## Timing
     ``dt`` is the scenario's ``control_dt`` (0.1 s in the paper). Within it the action is
@@ -134,7 +150,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     the servicer's and the arm's initial coordinates [rad] and rates [rad/s] at each reset,
     drawn from ``np_random``; 0 keeps the scenario exact), and Gymnasium v5's ``xml_file``
     (same as ``model_path``), ``frame_skip`` (must equal ``control_dt / physics_dt``, which
-    sets it), ``default_camera_config``, ``camera_id``, ``max_geom`` and ``visual_options``.
+    sets it), ``default_camera_config``, ``camera_id``, ``max_geom`` and ``visual_options``;
+    ``base`` (``"fixed"``, ``"free-floating"``, or ``None`` for the scenario's; see Base).
 
     ``reset(options={"scenario": ...})`` switches the scenario for that episode and after.
 
@@ -142,6 +159,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     * v0: initial release. Later additions that keep every earlier result: the ``captured``
       and ``capture_time_s`` info keys and ``terminate_on_capture``; ``torque_limit``,
       ``normalize_actions``, ``reset_noise_scale``, ``rgbd_tuple`` and the v5 keywords (0.2).
+      ``base="free-floating"`` and its six observation entries (0.3).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 10}
@@ -173,6 +191,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         camera_id: int | None = None,
         max_geom: int = 1000,
         visual_options: dict | None = None,
+        base: str | None = None,
     ):
         utils.EzPickle.__init__(
             self, scenario=scenario, physics_dt=physics_dt, integrator=integrator,
@@ -184,7 +203,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             model_path=model_path, torque_limit=torque_limit, normalize_actions=normalize_actions,
             reset_noise_scale=reset_noise_scale, xml_file=xml_file, frame_skip=frame_skip,
             default_camera_config=default_camera_config, camera_id=camera_id, max_geom=max_geom,
-            visual_options=visual_options,
+            visual_options=visual_options, base=base,
         )
         if xml_file is not None and model_path is not None and Path(xml_file) != Path(model_path):
             raise EnvError(f"xml_file={str(xml_file)!r} and model_path={str(model_path)!r} name two "
@@ -200,6 +219,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         if not (isinstance(reset_noise_scale, (int, float)) and 0 <= reset_noise_scale < 1):
             raise EnvError(f"reset_noise_scale={reset_noise_scale!r} must be in [0, 1) [rad, rad/s]")
         self.scenario = load_scenario(scenario)
+        self._base_explicit = base is not None
+        self.base = floating.check_base(base) if base is not None else self.scenario.base
         if not (np.isfinite(physics_dt) and physics_dt > 0):
             raise ScenarioError(f"physics_dt={physics_dt!r} must be a finite positive number")
         if integrator not in _INTEGRATORS:
@@ -240,7 +261,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self,
             path,
             steps,
-            observation_space=spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(OBS_DIM,), dtype=np.float64),
+            observation_space=spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(obs_dim(self.base),),
+                                         dtype=np.float64),
             render_mode=render_mode,
             width=width,
             height=height,
@@ -255,6 +277,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             cams = [self.model.camera(i).name for i in range(self.model.ncam)]
             raise EnvError(f"camera_name={camera_name!r}: the model has no such camera (it has {cams})")
         self.idx = Indices.from_model(self.model)
+        self.base_idx = floating.BaseIndices.from_model(self.model) if self.base != "fixed" else None
         self._set_torque_limit(torque_limit)
         # The motors are declared in paper order; the action maps through idx.actuator anyway.
         ctrl = self.model.actuator_ctrlrange[self.idx.actuator]
@@ -291,7 +314,13 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return int(round(ratio))
 
     def _initialize_simulation(self):
-        model, data = super()._initialize_simulation()
+        if self.base == "fixed":
+            model, data = super()._initialize_simulation()
+        else:  # the same MJCF with the free-floating base's slides (envs.floating)
+            model = floating.compile_model(self.fullpath, self.base)
+            model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+            model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+            data = mujoco.MjData(model)
         model.opt.timestep = self._physics_dt
         model.opt.integrator = _INTEGRATORS[self._integrator]
         return model, data
@@ -300,6 +329,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if options and "scenario" in options:
             scenario = load_scenario(options["scenario"])
+            if not self._base_explicit and scenario.base != self.base:
+                raise ScenarioError(
+                    f"{scenario.source}: key 'servicer.base' = {scenario.base!r}: must equal the "
+                    f"env's base {self.base!r}; make a new env instead"
+                )
             if scenario.control_dt != self.scenario.control_dt:
                 raise ScenarioError(
                     f"{scenario.source}: key 'control_dt' = {scenario.control_dt!r}: must equal "
@@ -328,6 +362,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         d.qvel[idx.target_dof : idx.target_dof + 3] = s.target_omega0
         d.time = 0.0
         mujoco.mj_forward(m, d)
+        if self.base_idx is not None:  # start with zero linear momentum (envs.floating)
+            d.qvel[self.base_idx.dof] = floating.zero_momentum_base_velocity(m, d, self.base_idx)
+            mujoco.mj_forward(m, d)
         self._last_good = (d.qpos.copy(), d.qvel.copy(), d.time)
         self._step_count = 0
         self._J = 0.0
@@ -524,7 +561,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     def _get_obs(self) -> np.ndarray:
         m, d, idx = self.model, self.data, self.idx
-        obs = np.empty(OBS_DIM)
+        obs = np.empty(OBS_DIM if self.base_idx is None else obs_dim(self.base))
         obs[SLICES["q"]] = d.qpos[idx.qpos]
         obs[SLICES["qdot"]] = d.qvel[idx.dof]
         obs[SLICES["target_quat"]] = d.qpos[idx.target_qpos : idx.target_qpos + 4]
@@ -535,6 +572,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         mujoco.mj_jacSite(m, d, self._jac, None, idx.ee_site)
         obs[SLICES["ee_pos"]] = d.site_xpos[idx.ee_site]
         obs[SLICES["ee_vel"]] = self._jac @ d.qvel
+        if self.base_idx is not None:
+            obs[SLICES["base_pos"]] = d.qpos[self.base_idx.qpos]
+            obs[SLICES["base_vel"]] = d.qvel[self.base_idx.dof]
         return obs
 
     # -- pickling: constructor arguments (EzPickle) plus the simulation state ------------

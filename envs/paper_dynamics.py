@@ -39,6 +39,8 @@ def _drot_z(a):
 class PaperDynamics:
     """H_s(q) and C_s(q, qdot) qdot of eq. 10 for the constants of a compiled model."""
 
+    n = 5  # generalised coordinates
+
     def __init__(self, params: PhysicalParameters):
         rho0, rho1, rho2, _ = params.rho
         self.a = np.array([rho0, 0.0, 0.0])  # servicer centre -> joint 1, frame S (eq. 1)
@@ -122,10 +124,11 @@ class PaperDynamics:
         return H
 
     def mass_matrix_derivatives(self, q, h: float = 1e-20) -> np.ndarray:
-        """``dH/dq_k`` stacked as (5, 5, 5) [k, i, j], by complex step (exact to rounding)."""
+        """``dH/dq_k`` stacked as (n, n, n) [k, i, j], by complex step (exact to rounding)."""
         q = np.asarray(q, dtype=float)
-        out = np.empty((5, 5, 5))
-        for k in range(5):
+        n = self.n
+        out = np.empty((n, n, n))
+        for k in range(n):
             qc = q.astype(complex)
             qc[k] += 1j * h
             out[k] = self.mass_matrix(qc).imag / h
@@ -141,3 +144,53 @@ class PaperDynamics:
     def bias(self, q, qdot) -> np.ndarray:
         """``C_s(q, qdot) qdot`` [N m]."""
         return self.coriolis_matrix(q, qdot) @ np.asarray(qdot, dtype=float)
+
+
+class FreeFloatingDynamics(PaperDynamics):
+    """The 8-DOF servicer-arm system of the free-floating base (beyond the paper).
+
+    Coordinates ``q = [phi, theta, psi, theta1, theta2, x, y, z]``: the paper's eq. 9, then
+    the servicer centre ``r_S = [x, y, z]`` [m] that eq. 1 fixes at 0. Every body's centre
+    becomes ``r_S`` plus its eq. 1-2 position, so its linear Jacobian (eq. 15) is
+    ``[L_J_i, 1]`` (the identity on ``r_S``), and its angular Jacobian (eq. 16)
+    ``[A_J_i, 0]`` (a translation turns nothing). Eq. 17 then gives the (8, 8) inertia
+    matrix in the partitioned form
+
+    ``H = [[H_s, (sum_i m_i L_J_i)^T], [sum_i m_i L_J_i, M 1]]``, ``M = m_0 + m_1 + m_2``,
+
+    whose lower-right block is the system's mass and whose off-diagonal block is ``M``
+    times the Jacobian of the centre of mass: the base rows of ``H qdot`` are the linear
+    momentum. Eqs. 18-19 give the Coriolis terms as before (``H`` does not depend on
+    ``r_S``).
+    """
+
+    n = 8
+
+    def _split(self, q):
+        return q[:5], q[5:]
+
+    def positions(self, q):
+        rs = self._split(q)[1]
+        return tuple(r + rs for r in super().positions(q[:5]))
+
+    def frame_points(self, q):
+        return super().frame_points(q[:5]) + q[5:]
+
+    def linear_jacobians(self, q):
+        LJ, Je = super().linear_jacobians(q[:5])
+        eye = np.eye(3, dtype=np.result_type(q, float))
+        return [np.hstack([J, eye]) for J in LJ], np.hstack([Je, eye])
+
+    def angular_jacobians(self, q):
+        zero = np.zeros((3, 3), dtype=np.result_type(q, float))
+        return [np.hstack([J, zero]) for J in super().angular_jacobians(q[:5])]
+
+    def body_rotations(self, q):
+        return super().body_rotations(q[:5])
+
+    def generalized_jacobian(self, q) -> np.ndarray:
+        """Umetani & Yoshida's Generalized Jacobian (3, 5) under ``p = 0``:
+        ``J* = J_a - J_b H_bb^-1 H_ba`` with ``J_b = 1``, ``H_bb = M 1``."""
+        H = self.mass_matrix(q)
+        _, Je = self.linear_jacobians(q)
+        return Je[:, :5] - Je[:, 5:] @ np.linalg.solve(H[5:, 5:], H[5:, :5])

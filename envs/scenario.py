@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from space_capture.assets import SCENARIO_DIR
+from space_capture.envs.floating import BASES
 from space_capture.envs.model import N_Q
 from space_capture.errors import ScenarioError
 
@@ -32,6 +33,8 @@ _SECTIONS = {
     "disturbance": {"amplitude": (N_Q, True), "frequency": (N_Q, True), "phase": (N_Q, True)},
 }
 _OPTIONAL_SECTIONS = {"disturbance"}
+#: Optional string keys: ``[servicer] base``, the servicer's base (``envs.floating.BASES``).
+_STRING_KEYS = {"servicer": {"base"}}
 
 
 def _vec(v) -> tuple[float, ...]:
@@ -104,6 +107,7 @@ class Scenario:
     target_inertia: tuple[float, ...] | None = None  # principal moments [kg m^2]
     disturbance: Disturbance = field(default_factory=Disturbance)
     source: str = "<memory>"
+    base: str = "fixed"  # "fixed" (the paper) or "free-floating" (space_capture.envs.floating)
 
     def __post_init__(self):
         _validate(self)
@@ -132,6 +136,8 @@ class Scenario:
         }
         if self.target_inertia is not None:
             d["target"]["inertia"] = list(self.target_inertia)
+        if self.base != "fixed":  # the paper's files stay as they were
+            d["servicer"]["base"] = self.base
         if self.disturbance.active:
             d["disturbance"] = {
                 "amplitude": list(self.disturbance.amplitude),
@@ -148,8 +154,12 @@ class Scenario:
         for sec in ("servicer", "target", "disturbance"):
             if sec in d:
                 lines.append(f"\n[{sec}]")
-                lines += [f"{k} = {[float(x) for x in v]!r}" for k, v in d[sec].items()]
+                lines += [f"{k} = {_toml_value(v)}" for k, v in d[sec].items()]
         return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    return _toml_str(v) if isinstance(v, str) else repr([float(x) for x in v])
 
 
 def _toml_str(s: str) -> str:
@@ -164,6 +174,8 @@ def _validate(s: Scenario) -> None:
     src = s.source
     if not isinstance(s.name, str) or not s.name:
         _fail(src, "name", s.name, "must be a non-empty string")
+    if not isinstance(s.base, str) or s.base not in BASES:
+        _fail(src, "servicer.base", s.base, f"unknown base, choose one of {list(BASES)}")
     for key in ("duration", "control_dt"):
         v = getattr(s, key)
         if not math.isfinite(v) or v <= 0:
@@ -240,9 +252,11 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         body = data[sec]
         if not isinstance(body, dict):
             _fail(source, sec, body, "must be a table")
+        strings = _STRING_KEYS.get(sec, set())
         for key in body:
-            if key not in keys:
-                _fail(source, f"{sec}.{key}", body[key], f"unknown key (allowed: {sorted(keys)})")
+            if key not in keys and key not in strings:
+                _fail(source, f"{sec}.{key}", body[key],
+                      f"unknown key (allowed: {sorted(set(keys) | strings)})")
         sections[sec] = {}
         for key, (n, req) in keys.items():
             if key not in body:
@@ -250,6 +264,9 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
                     _fail(source, f"{sec}.{key}", None, "missing required key")
                 continue
             sections[sec][key] = _read_vec(source, sec, key, body[key], n)
+    base = data["servicer"].get("base", "fixed")
+    if not isinstance(base, str) or base not in BASES:
+        _fail(source, "servicer.base", base, f"unknown base, choose one of {list(BASES)}")
     dist = Disturbance(**sections["disturbance"]) if "disturbance" in sections else Disturbance()
     tgt = sections["target"]
     return Scenario(
@@ -264,6 +281,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         target_inertia=tgt.get("inertia"),
         disturbance=dist,
         source=source,
+        base=base,
     )
 
 
