@@ -6,6 +6,9 @@ from space_capture.controllers.base import Controller, Zero
 from space_capture.controllers.clik import CLIK, SingularJacobianError
 from space_capture.controllers.fis import MamdaniFIS, MFSet, systems_from_lambda, to_skfuzzy
 from space_capture.controllers.fis_clik import FISCLIK, default_lambda, hand_designed_lambda
+from space_capture.controllers.generalized import (
+    JACOBIANS, DynamicSingularityError, FloatingOwnModel, make_own_model,
+)
 from space_capture.controllers.genes import GENES, load_lambda, save_lambda, validate_lambda
 from space_capture.errors import ControllerError
 
@@ -13,7 +16,7 @@ CONTROLLERS = ("zero", "clik", "clik-tuned", "fis-clik")
 
 
 def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="direct",
-                    **kwargs) -> Controller:
+                    base: str = "fixed", jacobian: str = "generalized", **kwargs) -> Controller:
     """Build a controller by its CLI name (``zero``, ``clik``, ``clik-tuned``, ``fis-clik``).
 
     ``lambda_path`` selects a Lambda file for ``fis-clik``; ``weights_path`` a weights file
@@ -21,6 +24,8 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
     ``trajectory`` the primary task's reference of the CLIK family (``"direct"``, the paper,
     or ``"predictive"``; :mod:`~space_capture.controllers.trajectory`); ``kwargs`` go to the
     constructor. The zero controller has no reference and ignores ``trajectory``.
+    ``base`` (``"fixed"`` or ``"free-floating"``) and ``jacobian`` (``"generalized"`` or the
+    ``"fixed"`` ablation) select the CLIK family's model (:mod:`~space_capture.controllers.generalized`).
     """
     from space_capture.controllers.trajectory import make_trajectory
 
@@ -28,6 +33,8 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
     if name == "zero":
         return Zero()
     kwargs["trajectory"] = trajectory
+    if base != "fixed" or jacobian != "generalized":  # the paper's calls stay as they were
+        kwargs["base"], kwargs["jacobian"] = base, jacobian
     if name == "clik":
         return CLIK(**kwargs)
     if name == "clik-tuned":
@@ -40,7 +47,8 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
 
 
 __all__ = [
-    "CLIK", "CONTROLLERS", "Controller", "FISCLIK", "GENES", "MFSet", "MamdaniFIS",
+    "CLIK", "CONTROLLERS", "Controller", "DynamicSingularityError", "FISCLIK",
+    "FloatingOwnModel", "GENES", "JACOBIANS", "make_own_model", "MFSet", "MamdaniFIS",
     "SingularJacobianError", "Zero", "default_lambda", "hand_designed_lambda", "load_lambda",
     "make_controller", "save_lambda", "systems_from_lambda", "to_skfuzzy", "validate_lambda",
 ]

@@ -66,6 +66,12 @@ class CLIK(Controller):
         model_error, model_error_seed, mass_scale: see :class:`OwnModel`.
         trajectory: the primary task's reference, ``"direct"`` (the paper: the capture
             point), ``"predictive"`` or a :class:`~space_capture.controllers.trajectory.Trajectory`.
+        base: the servicer's base in the controller's model, ``"fixed"`` (the paper) or
+            ``"free-floating"`` (:mod:`~space_capture.controllers.generalized`: the
+            Generalized Jacobian and the reduced inverse dynamics replace ``J``, ``Jdot`` and
+            eq. 10's ``H``, ``C``; the rest of the law is unchanged).
+        jacobian: on the free-floating base, ``"generalized"`` or ``"fixed"`` (the ablation:
+            the fixed-base model at the observed base position).
     """
 
     name = "clik"
@@ -73,7 +79,9 @@ class CLIK(Controller):
     def __init__(self, kp=4.0, kd=4.0, kn=2.0, p=1.0, w=0.05, damping: float = 0.0,
                  singular_threshold: float = 1e-3, fd_step: float = 1e-4,
                  model_error: float = 0.0, model_error_seed: int = 0, mass_scale=None,
-                 trajectory="direct"):
+                 trajectory="direct", base: str = "fixed", jacobian: str = "generalized"):
+        from space_capture.controllers.generalized import make_own_model
+
         self.kp = _gain("kp", kp, 3)
         self.kd = _gain("kd", kd, 3, allow_zero=True)
         self.kn = _gain("kn", kn, 5, allow_zero=True)
@@ -87,7 +95,8 @@ class CLIK(Controller):
         self.damping = float(damping)
         self.singular_threshold = float(singular_threshold)
         self.fd_step = float(fd_step)
-        self.own = OwnModel(model_error, model_error_seed, mass_scale)
+        self.own: OwnModel = make_own_model(base, jacobian, model_error=model_error,
+                                            model_error_seed=model_error_seed, mass_scale=mass_scale)
         self.trajectory = make_trajectory(trajectory)
         self.objectives = Objectives(self.own, barrier_onset=self.trajectory.barrier_onset)
         self.diagnostics: dict = {}
@@ -120,8 +129,9 @@ class CLIK(Controller):
         else:
             smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
             if not smin >= self.singular_threshold:
-                raise SingularJacobianError(
-                    f"end-effector Jacobian is singular: smallest singular value {smin:.3g} m "
+                raise getattr(self.own, "singular_error", SingularJacobianError)(
+                    f"{getattr(self.own, 'jacobian_name', 'end-effector Jacobian')} is singular: "
+                    f"smallest singular value {smin:.3g} m "
                     f"< singular_threshold={self.singular_threshold}; use damping > 0")
         A = np.linalg.inv(JJt)
         pinv = J.T @ A
@@ -132,6 +142,7 @@ class CLIK(Controller):
         """``(qdd_P, qdd_S)`` of eqs. 26 and 29 for a parsed observation."""
         own, obj = self.own, self.objectives
         q, qdot = o.q, o.qdot
+        own.observe(o)  # the free-floating base's position (a no-op on the fixed base)
         own.set_state(q, qdot)
         J, Jdot = own.ee_jacobian(), own.ee_jacobian_dot()
         x_d, xdot_d, xddot_d = self.trajectory(o)

@@ -28,11 +28,14 @@ class OwnModel:
         mass_scale: explicit factors ``(servicer, link1, link2)`` instead of a random draw.
     """
 
+    #: The servicer's base in this model (``controllers.generalized`` has the free-floating one).
+    base = "fixed"
+
     def __init__(self, model_error: float = 0.0, model_error_seed: int = 0,
                  mass_scale: tuple[float, float, float] | None = None):
         if not (np.isfinite(model_error) and 0 <= model_error < 0.5):
             raise ControllerError(f"model_error={model_error!r} must be in [0, 0.5)")
-        self.model = load_model(scene=False)
+        self.model = load_model(scene=False, base=self.base)
         self.data = mujoco.MjData(self.model)
         self.idx = Indices.from_model(self.model)
         self.params = PhysicalParameters.from_model(self.model)
@@ -72,6 +75,11 @@ class OwnModel:
         return np.asarray(nominal, dtype=float) * self.target_scale
 
     # -- state ------------------------------------------------------------------------------
+    def observe(self, o) -> None:
+        """Take from an :class:`~space_capture.envs.observation.Observation` what the model
+        needs beyond ``q`` and ``qdot``: nothing for the fixed base (the servicer's centre
+        is the origin)."""
+
     def set_state(self, q, qdot) -> None:
         """Write ``q``, ``qdot`` (paper order) and update positions and velocities."""
         d = self.data

@@ -36,10 +36,13 @@ COLLISION_GROUP = 3
 N_Q = len(PAPER_JOINTS)
 
 
-def load_model(scene: bool = True, path: str | Path | None = None) -> mujoco.MjModel:
-    """Compile the shipped MJCF (``scene.xml`` with lights and cameras, or the bare model)."""
+def load_model(scene: bool = True, path: str | Path | None = None, base: str = "fixed") -> mujoco.MjModel:
+    """Compile the shipped MJCF (``scene.xml`` with lights and cameras, or the bare model);
+    ``base="free-floating"`` adds the base's slides (:mod:`space_capture.envs.floating`)."""
+    from space_capture.envs.floating import compile_model
+
     xml = Path(path) if path is not None else (SCENE_XML if scene else MODEL_XML)
-    model = mujoco.MjModel.from_xml_path(str(xml))
+    model = compile_model(xml, base)
     check_public_names(model)
     return model
 

@@ -92,3 +92,64 @@ def test_frame_points_end_at_the_end_effector_site(sim, rng):
     np.testing.assert_allclose(pts[1], d.xpos[m.body("link1").id], atol=1e-12)
     np.testing.assert_allclose(pts[2], d.xpos[m.body("link2").id], atol=1e-12)
     np.testing.assert_allclose(pts[3], d.site_xpos[idx.ee_site], atol=1e-12)
+
+
+# -- the free-floating base: the 8-DOF system (envs.floating, FreeFloatingDynamics) ----------
+from space_capture.envs.floating import BaseIndices  # noqa: E402
+from space_capture.envs.paper_dynamics import FreeFloatingDynamics  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def ff_sim():
+    m = load_model(scene=False, base="free-floating")
+    return (m, mujoco.MjData(m), Indices.from_model(m), BaseIndices.from_model(m),
+            FreeFloatingDynamics(PhysicalParameters.from_model(m)))
+
+
+def _ff_state(ff_sim, rng):
+    m, d, idx, b, _ = ff_sim
+    q, qd = _random_state(rng)
+    q8 = np.concatenate([q, rng.uniform(-3.0, 3.0, 3)])
+    qd8 = np.concatenate([qd, rng.normal(scale=0.5, size=3)])
+    d.qpos[idx.qpos], d.qpos[b.qpos] = q8[:5], q8[5:]
+    d.qvel[idx.dof], d.qvel[b.dof] = qd8[:5], qd8[5:]
+    mujoco.mj_forward(m, d)
+    return q8, qd8, np.concatenate([idx.dof, b.dof])
+
+
+def test_free_floating_mass_matrix_equals_the_8dof_derivation_at_300_random_states(ff_sim, rng):
+    m, d, _, _, ffd = ff_sim
+    M = np.zeros((m.nv, m.nv))
+    for _ in range(300):
+        q8, _, dof = _ff_state(ff_sim, rng)
+        full_mass_matrix(m, d, M)
+        H = ffd.mass_matrix(q8)
+        np.testing.assert_allclose(M[np.ix_(dof, dof)], H, rtol=1e-6, atol=1e-6 * np.abs(H).max())
+
+
+def test_free_floating_bias_force_equals_the_8dof_christoffel_terms(ff_sim, rng):
+    _, d, _, _, ffd = ff_sim
+    for _ in range(100):
+        q8, qd8, dof = _ff_state(ff_sim, rng)
+        c = ffd.bias(q8, qd8)
+        np.testing.assert_allclose(d.qfrc_bias[dof], c, rtol=1e-6, atol=1e-6 * np.abs(c).max())
+
+
+def test_free_floating_base_block_is_the_system_mass_and_the_actuated_block_is_eq17(ff_sim, sim, rng):
+    _, _, _, _, ffd = ff_sim
+    pd = sim[3]
+    M_sys = sum(PhysicalParameters.from_model(sim[0]).mass[:3])
+    q8, _, _ = _ff_state(ff_sim, rng)
+    H = ffd.mass_matrix(q8)
+    np.testing.assert_allclose(H[5:, 5:], M_sys * np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(H[:5, :5], pd.mass_matrix(q8[:5]), atol=1e-12)
+    assert np.abs(H[5:, :5]).max() > 1.0  # the arm and the base are coupled
+
+
+def test_free_floating_positions_translate_with_the_base(ff_sim, rng):
+    m, d, idx, _, ffd = ff_sim
+    q8, _, _ = _ff_state(ff_sim, rng)
+    r1, r2, ee = ffd.positions(q8)
+    np.testing.assert_allclose(ee, d.site_xpos[idx.ee_site], atol=1e-12)
+    np.testing.assert_allclose(r2, d.xipos[m.body("link2").id], atol=1e-12)
+    np.testing.assert_allclose(ffd.frame_points(q8)[0], q8[5:], atol=1e-12)

@@ -102,3 +102,24 @@ def test_an_integer_too_large_for_a_float_is_a_scenario_error(tmp_path):
     path.write_text(text)
     with pytest.raises(ScenarioError, match="too large for a float"):
         load_scenario(path)
+
+
+def test_servicer_base_round_trips_through_toml_and_the_paper_files_omit_it():
+    import tomllib
+
+    s = load_scenario("training")
+    assert s.base == "fixed" and "base" not in s.to_toml()
+    f = s.with_(base="free-floating")
+    assert 'base = "free-floating"' in f.to_toml()
+    assert scenario_from_dict(tomllib.loads(f.to_toml())).base == "free-floating"
+
+
+def test_unknown_servicer_base_is_a_one_line_error_naming_key_and_value():
+    d = load_scenario("training").to_dict()
+    d["servicer"]["base"] = "floating"
+    with pytest.raises(ScenarioError, match=r"'servicer.base' = 'floating': unknown base") as err:
+        scenario_from_dict(d)
+    assert "\n" not in str(err.value)
+    d["servicer"]["base"] = 1
+    with pytest.raises(ScenarioError, match=r"'servicer.base' = 1"):
+        scenario_from_dict(d)

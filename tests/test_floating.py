@@ -1,0 +1,140 @@
+"""The free-floating base: the MJCF with three slides, momentum conserved, the env's option."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+from space_capture.assets import MODEL_XML, SCENE_XML
+from space_capture.controllers import make_controller
+from space_capture.envs import SpaceCaptureEnv, load_model, load_scenario
+from space_capture.envs import floating as F
+from space_capture.envs.observation import OBS_DIM, OBS_DIM_FLOATING, SLICES, markdown_table
+from space_capture.errors import ModelError, ScenarioError
+
+
+def test_free_floating_model_keeps_every_name_and_hinge_and_adds_three_unactuated_slides_first():
+    fixed = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    ff = F.compile_model(SCENE_XML, "free-floating")
+    assert ff.nq == fixed.nq + 3 and ff.nv == fixed.nv + 3 and ff.nu == fixed.nu
+    assert [ff.joint(i).name for i in range(3)] == list(F.BASE_JOINTS)
+    assert all(ff.jnt_type[i] == mujoco.mjtJoint.mjJNT_SLIDE for i in range(3))
+    np.testing.assert_array_equal(ff.jnt_axis[:3], np.eye(3))
+    for i in range(fixed.njnt):
+        j = ff.joint(fixed.joint(i).name).id
+        for attr in ("jnt_type", "jnt_axis", "jnt_pos", "jnt_range", "jnt_limited"):
+            np.testing.assert_array_equal(getattr(ff, attr)[j], getattr(fixed, attr)[i], err_msg=attr)
+    for i in range(fixed.nu):  # every motor drives the joint of the same name
+        a = ff.actuator(fixed.actuator(i).name).id
+        assert ff.joint(ff.actuator_trnid[a, 0]).name == fixed.joint(fixed.actuator_trnid[i, 0]).name
+    slides = set(range(3))
+    assert not slides & set(ff.actuator_trnid[:, 0].tolist())
+    for name in ("body_mass", "body_inertia", "body_pos", "body_ipos", "site_pos", "geom_size"):
+        np.testing.assert_array_equal(getattr(ff, name), getattr(fixed, name), err_msg=name)
+    np.testing.assert_array_equal(ff.key_qpos[0], np.concatenate([np.zeros(3), fixed.key_qpos[0]]))
+
+
+def test_unknown_base_is_a_one_line_model_error_naming_the_value():
+    with pytest.raises(ModelError, match=r"base='floating'.*\['fixed', 'free-floating'\]"):
+        F.compile_model(MODEL_XML, "floating")
+    with pytest.raises(ModelError, match="base='orbit'"):
+        SpaceCaptureEnv("training", base="orbit")
+
+
+def test_base_indices_refuse_a_fixed_model():
+    with pytest.raises(ModelError, match="no free-floating base"):
+        F.BaseIndices.from_model(load_model(scene=False))
+
+
+def _episode(physics_dt, scenario="training", controller="clik"):
+    """Whole episode with the controller acting: max |p|, max arm momentum, COM drift, base path."""
+    env = SpaceCaptureEnv(scenario, base="free-floating", physics_dt=physics_dt)
+    ctrl = make_controller(controller, base="free-floating")
+    obs, _ = env.reset()
+    ctrl.reset(env.scenario)
+    m, d, b = env.model, env.data, env.base_idx
+    arm = [m.body("link1").id, m.body("link2").id]
+    com0 = d.subtree_com[b.body].copy()
+    p_err = p_arm = com_drift = 0.0
+    base = [obs[SLICES["base_pos"]].copy()]
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(ctrl(obs))
+        done = term or trunc
+        p_err = max(p_err, np.linalg.norm(F.linear_momentum(m, d, b)))
+        p_arm = max(p_arm, np.linalg.norm(F.arm_momentum(m, d, arm)))
+        com_drift = max(com_drift, np.linalg.norm(d.subtree_com[b.body] - com0))
+        base.append(obs[SLICES["base_pos"]].copy())
+    env.close()
+    return p_err, p_arm, com_drift, np.array(base)
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    return {dt: _episode(dt) for dt in (0.01, 0.005)}
+
+
+def test_momentum_is_conserved_to_1e_6_of_the_arms_with_clik_acting(episodes):
+    p_err, p_arm, _, _ = episodes[0.01]
+    assert p_arm > 1.0  # the arm really moves [kg m/s]
+    assert p_err < 1e-6 * p_arm
+
+
+def test_halving_the_physics_step_cuts_the_momentum_error_at_least_4x(episodes):
+    assert episodes[0.005][0] * 4 <= episodes[0.01][0]
+
+
+def test_the_systems_centre_of_mass_stays_fixed(episodes):
+    _, _, drift, base = episodes[0.01]
+    travel = np.max(np.linalg.norm(base - base[0], axis=1))
+    assert drift < 1e-6 * travel
+
+
+def test_the_base_moves_at_least_1_cm_in_the_training_scenario(episodes):
+    base = episodes[0.01][3]
+    np.testing.assert_array_equal(base[0], 0.0)
+    assert np.max(np.linalg.norm(base, axis=1)) >= 0.01
+
+
+def test_an_episode_starts_with_zero_linear_momentum_even_when_the_arm_moves():
+    s = load_scenario("training").with_(qdot0=(0.1, -0.2, 0.05, 0.3, -0.4))
+    env = SpaceCaptureEnv(s, base="free-floating")
+    obs, _ = env.reset()
+    p = F.linear_momentum(env.model, env.data, env.base_idx)
+    assert np.linalg.norm(obs[SLICES["base_vel"]]) > 1e-3  # the base moves against the arm
+    assert np.linalg.norm(p) < 1e-10
+
+
+def test_free_floating_observation_appends_base_position_and_velocity():
+    env = SpaceCaptureEnv("training", base="free-floating")
+    obs, _ = env.reset()
+    assert obs.shape == env.observation_space.shape == (OBS_DIM_FLOATING,)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.0, 0.0, 0.0, 80.0, -60.0]))
+    np.testing.assert_array_equal(obs[SLICES["base_pos"]], env.data.qpos[env.base_idx.qpos])
+    np.testing.assert_array_equal(obs[SLICES["base_vel"]], env.data.qvel[env.base_idx.dof])
+    assert np.linalg.norm(obs[SLICES["base_vel"]]) > 0  # the arm's torque pushed the base
+    fixed = SpaceCaptureEnv("training")
+    assert fixed.reset()[0].shape == (OBS_DIM,)
+
+
+def test_env_docstring_documents_the_free_floating_rows():
+    assert markdown_table("free-floating") in SpaceCaptureEnv.__doc__.replace("\n    ", "\n")
+
+
+def test_gym_make_takes_base_and_the_scenarios_base_is_the_default(tmp_path):
+    env = gym.make("SpaceCapture-v0", base="free-floating")
+    assert env.unwrapped.base == "free-floating"
+    assert env.reset()[0].shape == (OBS_DIM_FLOATING,)
+    path = tmp_path / "ff.toml"
+    path.write_text(load_scenario("training").with_(base="free-floating").to_toml())
+    assert SpaceCaptureEnv(str(path)).base == "free-floating"
+    assert SpaceCaptureEnv(str(path), base="fixed").base == "fixed"  # the argument wins
+    assert SpaceCaptureEnv("training").base == "fixed"
+
+
+def test_reset_to_a_scenario_of_another_base_is_refused_unless_the_env_fixed_the_base():
+    s = load_scenario("training").with_(base="free-floating")
+    with pytest.raises(ScenarioError, match="servicer.base"):
+        SpaceCaptureEnv("training").reset(options={"scenario": s})
+    assert SpaceCaptureEnv("training", base="fixed").reset(options={"scenario": s})[0].shape == (OBS_DIM,)
