@@ -36,14 +36,23 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
     if base != "fixed" or jacobian != "generalized":  # the paper's calls stay as they were
         kwargs["base"], kwargs["jacobian"] = base, jacobian
     if name == "clik":
-        return CLIK(**kwargs)
+        return _ablation_name(CLIK(**kwargs), base, jacobian)
     if name == "clik-tuned":
         from space_capture.assets import LAMBDA_DIR
 
-        return CLIK.from_weights(weights_path or LAMBDA_DIR / "clik_tuned.json", **kwargs)
+        ctrl = CLIK.from_weights(weights_path or LAMBDA_DIR / "clik_tuned.json", **kwargs)
+        return _ablation_name(ctrl, base, jacobian)
     if name == "fis-clik":
-        return FISCLIK.from_lambda(lambda_path, **kwargs) if lambda_path else FISCLIK(**kwargs)
+        ctrl = FISCLIK.from_lambda(lambda_path, **kwargs) if lambda_path else FISCLIK(**kwargs)
+        return _ablation_name(ctrl, base, jacobian)
     raise ControllerError(f"controller={name!r}: unknown, choose one of {list(CONTROLLERS)}")
+
+
+def _ablation_name(ctrl: Controller, base: str, jacobian: str) -> Controller:
+    """The fixed-base Jacobian on the free-floating base is named apart in every table."""
+    if base != "fixed" and jacobian == "fixed":
+        ctrl.name = f"{ctrl.name}-fixed-jacobian"
+    return ctrl
 
 
 __all__ = [

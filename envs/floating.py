@@ -69,7 +69,26 @@ def free_floating_spec(path: str | Path) -> mujoco.MjSpec:
     for key in spec.keys:  # keyframes gain the base's three coordinates (at the origin)
         if len(key.qpos):
             key.qpos = np.concatenate([np.zeros(3), np.asarray(key.qpos)]).tolist()
+    _add_start_marker(spec)
     return spec
+
+
+def _add_start_marker(spec: mujoco.MjSpec) -> None:
+    """Visual marks of the base's start, fixed in N, so that videos show its drift: a
+    translucent ghost of the servicer box at the origin and axes through its centre.
+    Visual only (no mass, no collision group)."""
+    visual = spec.geom("servicer_visual")
+    half = np.asarray(visual.size if visual is not None else (0.5, 0.5, 0.5), dtype=float)
+    world = spec.worldbody
+    common = dict(contype=0, conaffinity=0, group=2, density=0)
+    world.add_geom(name="base_start_ghost", type=mujoco.mjtGeom.mjGEOM_BOX, size=half * 1.001,
+                   rgba=[0.6, 0.9, 1.0, 0.22], **common)
+    for name, axis, rgba in (("base_start_axis_y", 1, [0.2, 1.0, 0.3, 0.9]),
+                             ("base_start_axis_z", 2, [0.3, 0.5, 1.0, 0.9])):
+        end = np.zeros(3)
+        end[axis] = 2.0 * half[axis]
+        world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*(-end), *end],
+                       size=[0.008, 0, 0], rgba=rgba, **common)
 
 
 def _copy(v):

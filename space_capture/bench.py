@@ -33,6 +33,8 @@ class BenchConfig:
     trajectory: str = "direct"  # the CLIK family's reference (--trajectory)
     until_capture: bool = False  # end each episode at capture (--until-capture)
     timelines_only: bool = False  # per-run figures: the capture timeline alone (large suites)
+    base: str | None = None  # the servicer's base (--base); None = each scenario's own
+    jacobian: str = "generalized"  # the CLIK family's Jacobian on the free-floating base (--jacobian)
 
 
 def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: BenchConfig,
@@ -56,20 +58,27 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
     bar = tqdm(total=len(scenarios) * len(controllers), disable=not progress, file=stream,
                desc="bench", unit="episode")
     for scenario in scenarios:
-        if env is None or env.unwrapped.scenario.control_dt != scenario.control_dt:
+        base = config.base or scenario.base
+        if env is None or env.unwrapped.scenario.control_dt != scenario.control_dt \
+                or env.unwrapped.base != base:
+            if env is not None:
+                env.close()
             env = gym.make("SpaceCapture-v0", scenario=scenario,
                            render_mode="rgb_array" if render else None,
                            width=config.width, height=config.height, camera_name=config.camera,
-                           terminate_on_capture=config.until_capture)
+                           terminate_on_capture=config.until_capture,
+                           **({} if base == "fixed" else {"base": base}))
         per_scenario = []
         for name in controllers:
             ctrl = make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path,
-                                   trajectory=config.trajectory)
+                                   trajectory=config.trajectory, base=base, jacobian=config.jacobian)
             r = rollout(env, ctrl, scenario=scenario, render=render, catch_errors=True,
                         success_tolerance=config.success_tolerance)
-            tag = f"{_safe(scenario.name)}_{name}"
+            tag = f"{_safe(scenario.name)}_{_safe(ctrl.name)}"
             if config.trajectory != "direct":
                 tag += f"_{config.trajectory}"
+            if base != "fixed":
+                tag += f"_{base}"
             if render:
                 write_mp4(r.frames, Path(config.video_dir) / f"{tag}.mp4",
                           fps=env.unwrapped.metadata["render_fps"])
@@ -81,6 +90,8 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
                     plots.plot_torques(r, d / f"torques_{tag}.png")
                 if r.phase and r.phase[0] != "direct":
                     plots.plot_capture_timeline(r, d / f"timeline_{tag}.png")
+                if r.base_pos is not None:
+                    plots.plot_base_drift(r, d / f"base_{tag}.png")
             per_scenario.append(r)
             bar.set_postfix_str(f"{scenario.name}/{name} J={r.J:.0f}")
             bar.update()
@@ -122,21 +133,25 @@ def _safe(name: str) -> str:
 
 def table(results: list[RolloutResult], markdown: bool = False) -> str:
     """One row per run: J, its change against CLIK on the same scenario, errors, flags."""
-    base = {r.scenario: r.J for r in results if r.controller == "clik"}
+    base = {(r.scenario, r.base): r.J for r in results if r.controller == "clik"}
     head = ["scenario", "controller", "J", "dJ vs clik", "paper J", "final err [m]",
             "max err last 1 s [m]", "min clearance [m]", "peak torque [N m]", "violation", "success"]
     rows = []
     for r in results:
-        paper = PAPER_J.get((r.scenario, r.controller))
+        paper = PAPER_J.get((r.scenario, r.controller)) if r.base == "fixed" else None
         flags = ",".join(f for f, on in (("collided", r.collided), ("limit", r.joint_limit_violated),
                                          ("diverged", r.diverged)) if on) or "none"
-        dj = (f"{100 * (r.J / base[r.scenario] - 1):+.2f} %"
-              if base.get(r.scenario, 0.0) > 0 and r.controller != "clik" else "")
+        dj = (f"{100 * (r.J / base[r.scenario, r.base] - 1):+.2f} %"
+              if base.get((r.scenario, r.base), 0.0) > 0 and r.controller != "clik" else "")
         rows.append([r.scenario, r.controller, f"{r.J:.1f}", dj,
                      f"{paper:.1f}" if paper else "", f"{r.final_error_m:.4f}",
                      f"{r.max_error_last_1s_m:.4f}", f"{r.min_clearance_m:.3f}",
                      f"{np.abs(r.tau).max():.1f}" if len(r.tau) else "", flags,
                      "yes" if r.success else "no"])
+    if any(r.base != "fixed" for r in results):  # the paper's tables stay as they were
+        head = [*head, "base", "base drift [m]"]
+        for row, r in zip(rows, results, strict=True):
+            row += [r.base, f"{r.base_drift_m:.3f}"]
     if any(r.trajectory != "direct" for r in results):  # the paper's tables stay as they were
         head = [*head, "trajectory", "captured", "capture time [s]"]
         for row, r in zip(rows, results, strict=True):
@@ -167,3 +182,33 @@ def _format(head, rows, markdown: bool) -> str:
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))]
                      + [fmt.format(*r) for r in rows])
+
+
+def bases_table(by_base: dict[str, list[RolloutResult]], markdown: bool = False) -> str:
+    """Runs of the same scenarios and controllers on each base, side by side: per controller
+    and scenario set, J (the median over a suite), captures, collisions and the base's drift.
+
+    ``by_base`` maps a label (e.g. ``"fixed"``, ``"free-floating"``) to that base's results."""
+    labels = list(by_base)
+    head = ["scenarios", "controller"]
+    for lab in labels:
+        head += [f"J ({lab})", f"captured ({lab})", f"collided ({lab})", f"max base drift [m] ({lab})"]
+    groups: dict[tuple[str, str], dict[str, list[RolloutResult]]] = {}
+    for lab, results in by_base.items():
+        for r in results:
+            group = r.scenario.rsplit("-", 1)[0] if r.scenario[-1].isdigit() else r.scenario
+            ctrl = r.controller.removesuffix("-fixed-jacobian")
+            groups.setdefault((group, ctrl), {}).setdefault(lab, []).append(r)
+    rows = []
+    for (group, ctrl), cells in groups.items():
+        row = [group, ctrl]
+        for lab in labels:
+            rs = cells.get(lab, [])
+            if not rs:
+                row += ["", "", "", ""]
+                continue
+            J = np.median([r.J for r in rs])
+            row += [f"{J:.1f}", f"{sum(r.captured for r in rs)}/{len(rs)}",
+                    str(sum(r.collided for r in rs)), f"{max(r.base_drift_m for r in rs):.3f}"]
+        rows.append(row)
+    return _format(head, rows, markdown)

@@ -69,8 +69,10 @@ def cmd_render(args) -> int:
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
     env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
                    width=args.width, height=args.height, camera_name=args.camera,
-                   terminate_on_capture=args.until_capture)
-    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory)
+                   terminate_on_capture=args.until_capture,
+                   **({"base": args.base} if args.base else {}))
+    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory,
+                           base=env.unwrapped.base, jacobian=args.jacobian)
     result = rollout(env, ctrl, render=True)
     path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
     env.close()
@@ -108,7 +110,8 @@ def cmd_bench(args) -> int:
     config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
                          plots_dir=args.plots, video_dir=args.video,
                          width=args.width, height=args.height, trajectory=args.trajectory,
-                         until_capture=args.until_capture, timelines_only=args.suite == "envelope")
+                         until_capture=args.until_capture, timelines_only=args.suite == "envelope",
+                         base=args.base, jacobian=args.jacobian)
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
                         progress=not args.no_progress, stream=sys.stderr)
     if args.suite == "envelope":
@@ -248,6 +251,19 @@ def _add_trajectory(parser) -> None:
                         help="the CLIK family's reference: the paper's (direct) or the capture planner")
 
 
+def _add_base(parser, jacobian: bool = True) -> None:
+    from space_capture.controllers.generalized import JACOBIANS
+    from space_capture.envs.floating import BASES
+
+    parser.add_argument("--base", default=None, choices=BASES,
+                        help="the servicer's base: fixed (the paper) or free-floating (thrusters off, "
+                             "momentum conserved); default: the scenario's [servicer] base")
+    if jacobian:
+        parser.add_argument("--jacobian", default="generalized", choices=JACOBIANS,
+                            help="on the free-floating base: the Generalized Jacobian, or the "
+                                 "fixed-base one (the ablation)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from space_capture import __version__
 
@@ -264,6 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
     _add_trajectory(r)
+    _add_base(r)
     r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
     r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
     r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
@@ -280,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--n", type=int, default=50, help="number of random scenarios")
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     _add_trajectory(b)
+    _add_base(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
     b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
     b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")

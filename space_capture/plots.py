@@ -48,11 +48,12 @@ def plot_motion(result, path: Path, snapshots: int = 6) -> Path:
     idx = np.linspace(0, len(result.t) - 1, snapshots).round().astype(int)
     colours = plt.cm.viridis(np.linspace(0, 1, snapshots))
     for k, c in zip(idx, colours):
-        pts = arm_points(result.q[k])
+        centre = _base_at(result, k)
+        pts = arm_points(result.q[k]) + centre
         ax.plot(*pts[1:].T, "-o", color=c, lw=2, ms=3, label=f"t = {result.t[k]:.1f} s")
         for edge in _cube_edges(p.target_position, quat_to_matrix(result.target_quat[k]), p.rho[3]):
             ax.plot(*edge.T, color=c, lw=0.6, alpha=0.6)
-        for edge in _cube_edges(np.zeros(3), euler321_to_matrix(result.q[k][:3]), p.rho[0]):
+        for edge in _cube_edges(centre, euler321_to_matrix(result.q[k][:3]), p.rho[0]):
             ax.plot(*edge.T, color=c, lw=0.4, alpha=0.3)
     ax.plot(*result.capture_pos.T, "r--", lw=1, label="capture point")
     ax.plot(*result.ee_pos.T, "k:", lw=1, label="end-effector")
@@ -62,6 +63,32 @@ def plot_motion(result, path: Path, snapshots: int = 6) -> Path:
     lim = np.array([[-0.8, 3.2], [-2.0, 2.0], [-1.5, 2.5]])
     ax.set_xlim(*lim[0]), ax.set_ylim(*lim[1]), ax.set_zlim(*lim[2])
     ax.legend(fontsize=7, loc="upper left")
+    return _save(fig, path)
+
+
+def _base_at(result, k: int) -> np.ndarray:
+    """The servicer centre at sample k [m]: the origin on the fixed base."""
+    base = getattr(result, "base_pos", None)
+    return np.zeros(3) if base is None else base[k]
+
+
+def plot_base_drift(result, path: Path) -> Path:
+    """The free-floating base's drift: the servicer centre's coordinates and distance from
+    its start against time, and its path seen from above (x-y) and from the side (x-z)."""
+    r = np.asarray(result.base_pos) * 100.0  # [cm]
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 4))
+    for i, lab in enumerate("xyz"):
+        a0.plot(result.t, r[:, i] - r[0, i], label=f"{lab}")
+    a0.plot(result.t, np.linalg.norm(r - r[0], axis=1), "k--", label="|r - r(0)|")
+    a0.set(xlabel="t [s]", ylabel="servicer centre - start [cm]",
+           title=f"{result.controller} on {result.scenario}: base drift")
+    a0.legend(fontsize=8)
+    a1.plot(r[:, 0], r[:, 1], label="x-y (from above)")
+    a1.plot(r[:, 0], r[:, 2], label="x-z (from the side)")
+    a1.plot([r[0, 0]], [r[0, 1]], "ko", ms=4, label="start")
+    a1.set(xlabel="x [cm]", ylabel="y or z [cm]", title="path of the servicer centre")
+    a1.set_aspect("equal", adjustable="datalim")
+    a1.legend(fontsize=8)
     return _save(fig, path)
 
 

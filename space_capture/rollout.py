@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from space_capture.envs.observation import SLICES
+from space_capture.envs.observation import OBS_DIM, SLICES
 from space_capture.errors import SpaceCaptureError
 
 #: Keys of :meth:`RolloutResult.summary` -- the ``bench --json`` contract.
@@ -17,6 +17,8 @@ SUMMARY_KEYS = (
     "collided", "joint_limit_violated", "diverged", "success", "wall_time_s", "captured",
     "capture_time_s", "trajectory",
 )
+#: Keys added to the summary on the free-floating base only (the fixed-base contract is unchanged).
+FLOATING_SUMMARY_KEYS = ("base", "base_drift_m")
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,15 @@ class RolloutResult:
     phase: tuple[str, ...] = ()  # the planner's phase at each control step, (n,)
     window: tuple[tuple[float, float] | None, ...] = ()  # its window (open, close) [s], (n,)
     trajectory: str = "direct"  # the controller's reference (controllers.trajectory)
+    base: str = "fixed"  # the env's base (envs.floating)
+    base_pos: np.ndarray | None = None  # free-floating base: servicer centre [m], (n+1, 3)
+
+    @property
+    def base_drift_m(self) -> float:
+        """Largest distance of the servicer's centre from its start [m] (0 on the fixed base)."""
+        if self.base_pos is None:
+            return 0.0
+        return float(np.max(np.linalg.norm(self.base_pos - self.base_pos[0], axis=1)))
 
     def summary(self) -> dict[str, Any]:
         """The metrics under the ``bench --json`` contract keys (JSON-serialisable)."""
@@ -68,7 +79,7 @@ class RolloutResult:
             "wall_time_s": float(self.wall_time_s), "captured": bool(self.captured),
             "capture_time_s": None if self.capture_time_s is None else float(self.capture_time_s),
             "trajectory": self.trajectory,
-        }
+        } | ({} if self.base == "fixed" else {"base": self.base, "base_drift_m": self.base_drift_m})
 
     @property
     def failed(self) -> bool:
@@ -159,13 +170,15 @@ def rollout(
         speed_error=cols["speed_error"], x_d=np.array(refs) if refs else None,
         phase=tuple(phases), window=tuple(windows),
         trajectory=getattr(getattr(controller, "trajectory", None), "name", "direct"),
+        base=getattr(base, "base", "fixed"), base_pos=cols.get("base_pos"),
     )
 
 
 def _sample(base, obs, info) -> dict[str, np.ndarray | float]:
     ev = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
     dv = obs[SLICES["capture_vel"]] - obs[SLICES["ee_vel"]]
-    return {"speed_error": float(np.linalg.norm(dv)),
+    extra = {"base_pos": obs[SLICES["base_pos"]].copy()} if len(obs) > OBS_DIM else {}
+    return extra | {"speed_error": float(np.linalg.norm(dv)),
         "t": float(base.data.time), "q": obs[SLICES["q"]].copy(),
         "qdot": obs[SLICES["qdot"]].copy(), "error": float(np.linalg.norm(ev)), "error_vec": ev,
         "ee_pos": obs[SLICES["ee_pos"]].copy(), "capture_pos": obs[SLICES["capture_pos"]].copy(),

@@ -29,8 +29,15 @@ def test_free_floating_model_keeps_every_name_and_hinge_and_adds_three_unactuate
         assert ff.joint(ff.actuator_trnid[a, 0]).name == fixed.joint(fixed.actuator_trnid[i, 0]).name
     slides = set(range(3))
     assert not slides & set(ff.actuator_trnid[:, 0].tolist())
-    for name in ("body_mass", "body_inertia", "body_pos", "body_ipos", "site_pos", "geom_size"):
+    for name in ("body_mass", "body_inertia", "body_pos", "body_ipos", "site_pos"):
         np.testing.assert_array_equal(getattr(ff, name), getattr(fixed, name), err_msg=name)
+    for i in range(fixed.ngeom):  # the same geoms, plus the start marks in the world
+        g = ff.geom(fixed.geom(i).name).id
+        np.testing.assert_array_equal(ff.geom_size[g], fixed.geom_size[i])
+        assert ff.geom_bodyid[g] == fixed.geom_bodyid[i] and ff.geom_group[g] == fixed.geom_group[i]
+    marks = [ff.geom(i).name for i in range(ff.ngeom) if ff.geom(i).name.startswith("base_start")]
+    assert len(marks) == ff.ngeom - fixed.ngeom == 3
+    assert all(ff.geom_bodyid[ff.geom(n).id] == 0 and ff.geom_contype[ff.geom(n).id] == 0 for n in marks)
     np.testing.assert_array_equal(ff.key_qpos[0], np.concatenate([np.zeros(3), fixed.key_qpos[0]]))
 
 
