@@ -155,7 +155,7 @@ def cmd_fis_plot(args) -> int:
 
 #: train flags that a checkpoint fixes (each names its GASettings field)
 _RUN_FLAGS = ("problem", "generations", "population", "elitism", "tournament_size",
-              "crossover_probability", "mutation_probability", "seed", "trajectory")
+              "crossover_probability", "mutation_probability", "seed", "trajectory", "base")
 
 
 def _refuse_contradicting_flags(args, settings) -> None:
@@ -199,7 +199,8 @@ def cmd_train(args) -> int:
                               generations=args.generations, seed=args.seed,
                               crossover_probability=args.crossover_probability,
                               mutation_probability=args.mutation_probability, elitism=args.elitism,
-                              tournament_size=args.tournament_size, trajectory=args.trajectory)
+                              tournament_size=args.tournament_size, trajectory=args.trajectory,
+                              base=args.base or "fixed")
         if (Path(args.out) / "checkpoint.json").exists():
             raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} "
                                     "or another --out")
@@ -321,6 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shipped name or TOML path (default training); repeat to sum J over several")
     t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
     _add_trajectory(t)
+    t.add_argument("--base", default=None, choices=("fixed", "free-floating"),
+                   help="the servicer's base: fixed (the paper, the default) or free-floating")
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
     t.add_argument("--elitism", type=int, default=2)

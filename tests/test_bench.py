@@ -73,3 +73,44 @@ def test_two_scenarios_with_one_name_are_refused(tmp_path):
     twin.write_text(load_scenario("testing").with_(name="training").to_toml())
     with pytest.raises(ScenarioError, match="already used"):
         run_bench(["training", str(twin)], ["clik"], BenchConfig(), progress=False)
+
+
+def test_bench_base_free_floating_adds_base_keys_drift_figures_and_a_video(tmp_path, short, capsys):
+    from space_capture.rollout import FLOATING_SUMMARY_KEYS
+
+    rc = main(["bench", "--scenario", short, "--controller", "clik", "--base", "free-floating",
+               "--plots", str(tmp_path), "--video", str(tmp_path), "--width", "160", "--height", "128",
+               "--json", str(tmp_path / "ff.json"), "--no-progress"])
+    assert rc == 0
+    (p,) = json.loads((tmp_path / "ff.json").read_text())
+    assert set(p) == set(SUMMARY_KEYS) | set(FLOATING_SUMMARY_KEYS)
+    assert p["base"] == "free-floating" and p["base_drift_m"] > 0.001
+    assert (tmp_path / "base_short_clik_free-floating.png").stat().st_size > 10_000
+    assert read_mp4(tmp_path / "short_clik_free-floating.mp4").shape == (11, 128, 160, 3)
+    out = capsys.readouterr().out
+    assert "base drift [m]" in out and "free-floating" in out
+
+
+def test_bench_jacobian_fixed_names_the_ablation_apart(short, capsys):
+    rc = main(["bench", "--scenario", short, "--controller", "clik", "--base", "free-floating",
+               "--jacobian", "fixed", "--json", "-", "--no-progress"])
+    assert rc == 0
+    (p,) = json.loads(capsys.readouterr().out)
+    assert p["controller"] == "clik-fixed-jacobian"
+
+
+def test_fixed_base_tables_have_no_base_columns_and_free_floating_rows_no_paper_j():
+    from space_capture.bench import bases_table
+    from space_capture.controllers import make_controller
+    from space_capture.envs import SpaceCaptureEnv
+    from space_capture.rollout import rollout
+
+    s = load_scenario("training").with_(duration=1.0)
+    fixed = rollout(SpaceCaptureEnv(s), make_controller("clik"))
+    ff = rollout(SpaceCaptureEnv(s, base="free-floating"), make_controller("clik", base="free-floating"))
+    assert "base" not in table([fixed]) and "29106.5" in table([fixed])
+    assert "29106.5" not in table([ff]) and "base drift" in table([ff])
+    text = bases_table({"fixed": [fixed], "free-floating": [ff]}, markdown=True)
+    row = text.splitlines()[2].split(" | ")
+    assert row[:2] == ["| training", "clik"] and row[2] == f"{fixed.J:.1f}" and row[6] == f"{ff.J:.1f}"
+    assert float(row[9].rstrip(" |")) == pytest.approx(ff.base_drift_m, abs=1e-3)

@@ -146,3 +146,40 @@ def test_a_second_trainer_on_the_same_folder_is_refused(tmp_path, capsys):
         rc = main(["train", "--out", str(out), "--generations", "1", "--population", "4",
                    "--workers", "1", "--no-video", "--no-progress"])
     assert rc == 2 and "another trainer" in capsys.readouterr().err
+
+
+def test_render_base_free_floating_writes_an_mp4_with_the_start_marks(tmp_path, short_scenario, capsys):
+    out, fixed = tmp_path / "ff.mp4", tmp_path / "fixed.mp4"
+    args = ["--scenario", str(short_scenario), "--width", "160", "--height", "128", "--controller", "clik"]
+    assert main(["render", *args, "--out", str(out), "--base", "free-floating", "--json", "-"]) == 0
+    assert json.loads(capsys.readouterr().out)["base"] == "free-floating"
+    assert main(["render", *args, "--out", str(fixed)]) == 0
+    # the ghost of the servicer's start makes the first frames differ from the fixed base's
+    assert np.abs(read_mp4(out)[0].astype(int) - read_mp4(fixed)[0].astype(int)).mean() > 0.5
+
+
+def test_unknown_base_on_the_cli_is_an_error_rc_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--base", "wobbly"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'wobbly'" in capsys.readouterr().err
+
+
+def test_a_scenario_file_with_an_unknown_base_is_a_one_line_error(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(load_scenario("training").to_toml().replace(
+        "[servicer]\n", '[servicer]\nbase = "orbiting"\n'))
+    assert main(["bench", "--scenario", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "servicer.base" in err and "'orbiting'" in err and "\n" not in err
+
+
+def test_train_base_free_floating_is_checkpointed_and_resume_refuses_another_base(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["train", "--base", "free-floating", "--problem", "clik-weights", "--generations", "1",
+               "--population", "4", "--workers", "1", "--out", str(out), "--no-progress", "--no-video"])
+    assert rc == 0
+    best = json.loads((out / "best.json").read_text())
+    assert best["meta"]["settings"]["base"] == "free-floating"
+    rc = main(["train", "--resume", str(out), "--base", "fixed", "--no-progress", "--no-video"])
+    assert rc == 2 and "--base 'fixed' (checkpoint: 'free-floating')" in capsys.readouterr().err

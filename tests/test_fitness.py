@@ -59,3 +59,16 @@ def test_fitness_with_the_predictive_trajectory_scores_that_controller():
     planned = evaluate(hand_designed_lambda(), "fis-clik", "testing", trajectory="predictive")
     assert not planned.penalised and np.isfinite(planned.J)
     assert planned.J != direct.J  # another reference, another effort
+
+
+def test_a_free_floating_scenario_is_scored_on_the_free_floating_base():
+    from space_capture.controllers import make_controller
+    from space_capture.envs import SpaceCaptureEnv
+    from space_capture.rollout import rollout
+
+    s = load_scenario("training").with_(base="free-floating", duration=2.0)
+    lam = hand_designed_lambda()
+    e = evaluate(lam, "fis-clik", s)
+    ref = rollout(SpaceCaptureEnv(s), make_controller("fis-clik", base="free-floating", lam=lam))
+    fixed = evaluate(lam, "fis-clik", s.with_(base="fixed"))
+    assert not e.penalised and e.effort == ref.J and e.effort != fixed.effort

@@ -153,3 +153,12 @@ def test_multi_scenario_run_checkpoints_and_resumes_its_scenarios(tmp_path):
     again = Trainer.resume(out, workers=1, progress=False, video=False)
     assert again.settings == settings
     assert FISCLIK.from_lambda(out / "best.json").meta["extra_scenarios"] == ["testing"]
+
+
+def test_settings_base_is_checked_and_gives_the_scenarios_that_base():
+    with pytest.raises(SpaceCaptureError, match="base='orbit'"):
+        GASettings(base="orbit")
+    assert GASettings().scenarios == "training"  # the paper's settings pass the name as before
+    ff = GASettings(base="free-floating", extra_scenarios=("testing",))
+    assert [s.base for s in ff.scenarios] == ["free-floating", "free-floating"]
+    assert [s.name for s in ff.scenarios] == ["training", "testing"]

@@ -49,7 +49,7 @@ def _workspace(problem_name: str, scenario, trajectory: str = "direct"):
         sc = load_scenario(scenario)
         problem = get_problem(problem_name)
         env = gym.make("SpaceCapture-v0", scenario=sc)
-        _CACHE[key] = (problem, env, problem.make_controller(trajectory), sc)
+        _CACHE[key] = (problem, env, problem.make_controller(trajectory, base=env.unwrapped.base), sc)
     return _CACHE[key]
 
 

@@ -46,6 +46,8 @@ from pathlib import Path
 import numpy as np
 
 from space_capture.controllers.trajectory import TRAJECTORIES
+from space_capture.envs.floating import BASES
+from space_capture.envs.scenario import load_scenario
 from space_capture.errors import CheckpointError, SpaceCaptureError
 from space_capture.train.backends import make_backend
 from space_capture.fileio import write_atomic
@@ -77,6 +79,8 @@ class GASettings:
     extra_scenarios: tuple[str, ...] = ()
     #: beyond the paper: the controllers' reference (controllers.trajectory)
     trajectory: str = "direct"
+    #: beyond the paper: the servicer's base (envs.floating); "fixed" is the paper's
+    base: str = "fixed"
 
     def __post_init__(self):
         get_problem(self.problem)
@@ -90,6 +94,7 @@ class GASettings:
             "crossover": self.crossover in ("scattered", "single_point", "two_points", "uniform"),
             "penalty": np.isfinite(self.penalty) and self.penalty > 0,
             "trajectory": self.trajectory in TRAJECTORIES,
+            "base": self.base in BASES,
             "seed": isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
         }
         for key, ok in checks.items():
@@ -98,8 +103,12 @@ class GASettings:
 
     @property
     def scenarios(self):
-        """The fitness scenario(s): one name or path, or a tuple when several are summed."""
-        return (self.scenario, *self.extra_scenarios) if self.extra_scenarios else self.scenario
+        """The fitness scenario(s): one name or path, or a tuple when several are summed;
+        on the free-floating base, the loaded scenarios with that base."""
+        names = (self.scenario, *self.extra_scenarios)
+        if self.base != "fixed":
+            names = tuple(load_scenario(n).with_(base=self.base) for n in names)
+        return names if self.extra_scenarios else names[0]
 
     @classmethod
     def from_dict(cls, d: dict) -> "GASettings":
@@ -341,5 +350,7 @@ class Trainer:
         if self.history:
             write_fitness_plot(self.out / "fitness.png", self.history, self.settings)
         if self.video and not result.interrupted:
-            write_video(self.out / "best.mp4", self.problem, result.best_genes, self.settings.scenario,
+            scenario = self.settings.scenarios
+            scenario = scenario[0] if isinstance(scenario, tuple) else scenario
+            write_video(self.out / "best.mp4", self.problem, result.best_genes, scenario,
                         self.settings.trajectory)

@@ -61,7 +61,7 @@ def write_video(path: Path, problem, genes: np.ndarray, scenario: str, trajector
     from space_capture.video import write_mp4
 
     env = gym.make("SpaceCapture-v0", scenario=scenario, render_mode="rgb_array")
-    ctrl = problem.make_controller(trajectory)
+    ctrl = problem.make_controller(trajectory, base=env.unwrapped.base)
     problem.apply(ctrl, genes)
     r = rollout(env, ctrl, render=True, catch_errors=True)
     out = write_mp4(r.frames, path, fps=env.unwrapped.metadata["render_fps"])

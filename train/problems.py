@@ -45,10 +45,11 @@ class Problem:
     def validate(self, values, source: str = "genes") -> np.ndarray:
         return G.validate_genes(values, self.genes, source)
 
-    def make_controller(self, trajectory: str = "direct"):
-        """A controller whose genes :meth:`apply` can replace cheaply."""
+    def make_controller(self, trajectory: str = "direct", base: str = "fixed"):
+        """A controller whose genes :meth:`apply` can replace cheaply (``base``: its model's
+        servicer base, :mod:`space_capture.controllers.generalized`)."""
         cls = FISCLIK if self.name == "fis-clik" else CLIK
-        return cls(trajectory=trajectory)
+        return cls(trajectory=trajectory) if base == "fixed" else cls(trajectory=trajectory, base=base)
 
     def apply(self, controller, values) -> None:
         """Give ``controller`` the genes ``values`` without rebuilding its MuJoCo model."""
