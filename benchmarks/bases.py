@@ -51,8 +51,7 @@ def main() -> None:
     ap.add_argument("--no-envelope-ablation", action="store_true",
                     help="skip the fixed-Jacobian ablation on the envelope (the longest part)")
     args = ap.parse_args()
-    cmd = "python benchmarks/bases.py" + "".join(
-        f" {a}" for a in sys.argv[1:])
+    cmd = " ".join(["python benchmarks/bases.py", *sys.argv[1:]])
     sets = {
         "paper": (["training", "testing"], {}),
         "random": (random_suite(args.n_random, args.seed), {}),
@@ -67,7 +66,7 @@ def main() -> None:
         results[name] = {lab: _run(scenarios, lab, **config) for lab in labels}
 
     verdicts = {s.name: oracle(s).label for s in sets["envelope"][0]}
-    md = [f"# CLIK and FIS+CLIK on both bases", "",
+    md = ["# CLIK and FIS+CLIK on both bases", "",
           f"Produced by `{cmd}`. `fixed` is the paper's servicer; `free-floating` has its "
           "thrusters off (linear momentum conserved) and uses the Generalized Jacobian; "
           "`free-floating, fixed J` is the ablation: the fixed-base Jacobian and inverse dynamics "

@@ -14,7 +14,7 @@ from space_capture.assets import SCENE_XML
 from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs import floating
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
-from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES, obs_dim
+from space_capture.envs.observation import OBS_BOUND, SLICES, obs_dim
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import ActionError, EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
@@ -561,7 +561,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     def _get_obs(self) -> np.ndarray:
         m, d, idx = self.model, self.data, self.idx
-        obs = np.empty(OBS_DIM if self.base_idx is None else obs_dim(self.base))
+        obs = np.empty(obs_dim(self.base))
         obs[SLICES["q"]] = d.qpos[idx.qpos]
         obs[SLICES["qdot"]] = d.qvel[idx.dof]
         obs[SLICES["target_quat"]] = d.qpos[idx.target_qpos : idx.target_qpos + 4]
