@@ -58,14 +58,12 @@ def free_floating_spec(path: str | Path) -> mujoco.MjSpec:
     if body is None:
         raise ModelError(f"{path}: MJCF model has no body named {BASE_BODY!r}")
     hinges = [{a: _copy(getattr(j, a)) for a in _JOINT_ATTRS} | {"name": j.name} for j in body.joints]
-    for j in list(body.joints):
-        spec.delete(j)
+    for j in list(body.joints):  # MuJoCo 4: spec.delete(element); 3.3: element.delete()
+        spec.delete(j) if hasattr(spec, "delete") else j.delete()
     for name, axis in zip(BASE_JOINTS, np.eye(3)):
         body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, limited=0)
     for attrs in hinges:
-        joint = body.add_joint(name=attrs.pop("name"))
-        for a, v in attrs.items():
-            setattr(joint, a, v)
+        body.add_joint(**attrs)
     for key in spec.keys:  # keyframes gain the base's three coordinates (at the origin)
         if len(key.qpos):
             key.qpos = np.concatenate([np.zeros(3), np.asarray(key.qpos)]).tolist()
@@ -92,7 +90,12 @@ def _add_start_marker(spec: mujoco.MjSpec) -> None:
 
 
 def _copy(v):
-    return v.copy() if isinstance(v, np.ndarray) else (list(v) if hasattr(v, "__len__") else v)
+    """A value detached from the spec (MuJoCo 3.3 returns enums and arrays that view it)."""
+    if isinstance(v, np.ndarray):
+        return v.copy()
+    if isinstance(v, (bool, int, float)):
+        return v
+    return type(v)(int(v)) if hasattr(v, "__int__") else list(v)
 
 
 def compile_model(path: str | Path, base: str = "fixed") -> mujoco.MjModel:
