@@ -2,6 +2,7 @@
 
 from space_capture.envs.capture_env import SpaceCaptureEnv
 from space_capture.envs.envelope import envelope_scenario, envelope_suite, oracle
+from space_capture.envs.floating import BASES
 from space_capture.envs.generator import random_scenario, random_suite
 from space_capture.envs.model import PAPER_JOINTS, Indices, PhysicalParameters, load_model
 from space_capture.envs.observation import OBS_DIM, Observation
@@ -23,7 +24,7 @@ def register_envs() -> None:
 
 
 __all__ = [
-    "ENV_ID", "OBS_DIM", "RANDOM_ENV_ID", "SpaceCaptureRandomEnv", "PAPER_JOINTS", "Disturbance", "Indices", "Observation",
+    "BASES", "ENV_ID", "OBS_DIM", "RANDOM_ENV_ID", "SpaceCaptureRandomEnv", "PAPER_JOINTS", "Disturbance", "Indices", "Observation",
     "PhysicalParameters", "envelope_scenario", "envelope_suite", "oracle", "Scenario", "SpaceCaptureEnv", "load_model", "load_scenario",
     "random_scenario", "random_suite", "register_envs", "shipped_scenarios",
 ]

@@ -145,3 +145,23 @@ def test_reset_to_a_scenario_of_another_base_is_refused_unless_the_env_fixed_the
     with pytest.raises(ScenarioError, match="servicer.base"):
         SpaceCaptureEnv("training").reset(options={"scenario": s})
     assert SpaceCaptureEnv("training", base="fixed").reset(options={"scenario": s})[0].shape == (OBS_DIM,)
+
+
+def test_the_free_floating_env_pickles_with_its_base_and_state():
+    import pickle
+
+    env = SpaceCaptureEnv("training", base="free-floating")
+    env.reset()
+    for _ in range(3):
+        env.step(np.array([0.0, 0.0, 0.0, 50.0, -50.0]))
+    copy = pickle.loads(pickle.dumps(env))
+    assert copy.base == "free-floating"
+    np.testing.assert_array_equal(copy.data.qpos, env.data.qpos)
+    np.testing.assert_array_equal(copy._get_obs(), env._get_obs())
+
+
+def test_gymnasiums_env_checker_accepts_the_free_floating_env():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(SpaceCaptureEnv("training", base="free-floating", normalize_actions=True),
+              skip_render_check=True)
