@@ -129,9 +129,8 @@ class CLIK(Controller):
         else:
             smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
             if not smin >= self.singular_threshold:
-                raise getattr(self.own, "singular_error", SingularJacobianError)(
-                    f"{getattr(self.own, 'jacobian_name', 'end-effector Jacobian')} is singular: "
-                    f"smallest singular value {smin:.3g} m "
+                raise (self.own.singular_error or SingularJacobianError)(
+                    f"{self.own.jacobian_name} is singular: smallest singular value {smin:.3g} m "
                     f"< singular_threshold={self.singular_threshold}; use damping > 0")
         A = np.linalg.inv(JJt)
         pinv = J.T @ A

@@ -30,6 +30,10 @@ class OwnModel:
 
     #: The servicer's base in this model (``controllers.generalized`` has the free-floating one).
     base = "fixed"
+    #: What CLIK calls the end-effector Jacobian of this model, and the error class of its
+    #: singularity (``None``: :class:`~space_capture.controllers.clik.SingularJacobianError`).
+    jacobian_name = "end-effector Jacobian"
+    singular_error: type | None = None
 
     def __init__(self, model_error: float = 0.0, model_error_seed: int = 0,
                  mass_scale: tuple[float, float, float] | None = None):
