@@ -28,9 +28,10 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
+from space_capture.envs import floating
 from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs.model import CONSTRAINED_JOINTS, Indices
-from space_capture.envs.observation import OBS_BOUND, OBS_DIM, SLICES
+from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES
 from space_capture.envs.scenario import Scenario
 from space_capture.errors import EnvError
 from space_capture.rotations import cross3, euler321_to_quat
@@ -87,8 +88,9 @@ def limit_checks(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 # -- reset and observation ------------------------------------------------------------------
 def reset_row(model: mujoco.MjModel, data: mujoco.MjData, idx: Indices, scenario: Scenario,
-              default_inertia: np.ndarray, noise=None) -> Episode:
-    """Put ``scenario``'s initial state (plus ``noise = (dq, dqdot)``) into ``data``."""
+              default_inertia: np.ndarray, noise=None, base_idx=None) -> Episode:
+    """Put ``scenario``'s initial state (plus ``noise = (dq, dqdot)``) into ``data``; on the
+    free-floating base (``base_idx``), with zero linear momentum (:mod:`~space_capture.envs.floating`)."""
     s, m, d = scenario, model, data
     inertia = s.target_inertia if s.target_inertia is not None else default_inertia
     if not (np.array_equal(m.body_inertia[idx.target_body], inertia)
@@ -109,6 +111,9 @@ def reset_row(model: mujoco.MjModel, data: mujoco.MjData, idx: Indices, scenario
     d.ctrl[:] = 0.0
     d.qfrc_applied[:] = 0.0
     mujoco.mj_forward(m, d)
+    if base_idx is not None:
+        d.qvel[base_idx.dof] = floating.zero_momentum_base_velocity(m, d, base_idx)
+        mujoco.mj_forward(m, d)
     return Episode(scenario)
 
 
@@ -130,10 +135,11 @@ def capture_kinematics(model, data, idx: Indices) -> tuple[np.ndarray, np.ndarra
             R @ (cross3(wdot, p) + cross3(w, wxp)))
 
 
-def observe(model, data, idx: Indices, jac: np.ndarray) -> np.ndarray:
-    """The observation (:mod:`~space_capture.envs.observation`) of a forwarded ``data``."""
+def observe(model, data, idx: Indices, jac: np.ndarray, base_idx=None) -> np.ndarray:
+    """The observation (:mod:`~space_capture.envs.observation`) of a forwarded ``data``; on
+    the free-floating base (``base_idx``) with the base's position and velocity appended."""
     d = data
-    obs = np.empty(OBS_DIM)
+    obs = np.empty(OBS_DIM if base_idx is None else OBS_DIM_FLOATING)
     obs[SLICES["q"]] = d.qpos[idx.qpos]
     obs[SLICES["qdot"]] = d.qvel[idx.dof]
     obs[SLICES["target_quat"]] = d.qpos[idx.target_qpos : idx.target_qpos + 4]
@@ -144,6 +150,9 @@ def observe(model, data, idx: Indices, jac: np.ndarray) -> np.ndarray:
     mujoco.mj_jacSite(model, d, jac, None, idx.ee_site)
     obs[SLICES["ee_pos"]] = d.site_xpos[idx.ee_site]
     obs[SLICES["ee_vel"]] = jac @ d.qvel
+    if base_idx is not None:
+        obs[SLICES["base_pos"]] = d.qpos[base_idx.qpos]
+        obs[SLICES["base_vel"]] = d.qvel[base_idx.dof]
     return obs
 
 

@@ -88,8 +88,10 @@ def cmd_render(args) -> int:
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
     env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
                    width=args.width, height=args.height, camera_name=args.camera,
-                   terminate_on_capture=args.until_capture)
-    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory)
+                   terminate_on_capture=args.until_capture,
+                   **({"base": args.base} if args.base else {}))
+    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory,
+                           base=env.unwrapped.base, jacobian=args.jacobian)
     try:
         result = rollout(env, ctrl, render=True)
         path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
@@ -131,7 +133,8 @@ def cmd_bench(args) -> int:
     config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
                          plots_dir=args.plots, video_dir=args.video,
                          width=args.width, height=args.height, trajectory=args.trajectory,
-                         until_capture=args.until_capture, timelines_only=args.suite == "envelope")
+                         until_capture=args.until_capture, timelines_only=args.suite == "envelope",
+                         base=args.base, jacobian=args.jacobian)
     failed: list[str] = []  # figures and videos that could not be written: reported at the end
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
                         progress=not args.no_progress, stream=sys.stderr, output_errors=failed)
@@ -179,7 +182,7 @@ def cmd_fis_plot(args) -> int:
 
 #: train flags that a checkpoint fixes (each names its GASettings field)
 _RUN_FLAGS = ("problem", "generations", "population", "elitism", "tournament_size",
-              "crossover_probability", "mutation_probability", "seed", "trajectory")
+              "crossover_probability", "mutation_probability", "seed", "trajectory", "base")
 
 
 def _refuse_contradicting_flags(args, settings) -> None:
@@ -229,7 +232,8 @@ def cmd_train(args) -> int:
                               generations=args.generations, seed=args.seed,
                               crossover_probability=args.crossover_probability,
                               mutation_probability=args.mutation_probability, elitism=args.elitism,
-                              tournament_size=args.tournament_size, trajectory=args.trajectory)
+                              tournament_size=args.tournament_size, trajectory=args.trajectory,
+                              base=args.base or "fixed")
         if (Path(args.out) / "checkpoint.json").exists():
             raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} "
                                     "or another --out")
@@ -289,6 +293,19 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _add_base(parser, jacobian: bool = True) -> None:
+    from space_capture.controllers.generalized import JACOBIANS
+    from space_capture.envs.floating import BASES
+
+    parser.add_argument("--base", default=None, choices=BASES,
+                        help="the servicer's base: fixed (the paper) or free-floating (thrusters off, "
+                             "momentum conserved); default: the scenario's [servicer] base")
+    if jacobian:
+        parser.add_argument("--jacobian", default="generalized", choices=JACOBIANS,
+                            help="on the free-floating base: the Generalized Jacobian, or the "
+                                 "fixed-base one (the ablation)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from space_capture import __version__
     from space_capture.train.backends import DASK_TIMEOUT_S
@@ -306,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
     _add_trajectory(r)
+    _add_base(r)
     r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
     r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
     r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
@@ -322,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--n", type=int, default=50, help="number of random scenarios")
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     _add_trajectory(b)
+    _add_base(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
     b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
     b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")
@@ -345,6 +364,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shipped name or TOML path (default training); repeat to sum J over several")
     t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
     _add_trajectory(t)
+    t.add_argument("--base", default=None, choices=("fixed", "free-floating"),
+                   help="the servicer's base: fixed (the paper, the default) or free-floating")
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
     t.add_argument("--elitism", type=int, default=2)
