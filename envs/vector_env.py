@@ -100,23 +100,50 @@ class SpaceCaptureVectorEnv(VectorEnv):
             self.lockstep.mark_good(int(i))
             self._obs[i] = obs
             rows.append((int(i), info))
-        if stepping:
-            taus = np.array([self.envs[i].torque_from_action(self.envs[i]._check_action(actions[i]))
-                             for i in stepping])
-            dists = [self.envs[i].scenario.disturbance if self.envs[i].scenario.disturbance.active
-                     else None for i in stepping]
-            clearance, violated, diverged = self.lockstep.advance(stepping, taus, dists)
-            for j, i in enumerate(stepping):
-                env = self.envs[i]
-                obs = env._get_obs()
-                lo, hi = env.torque_bounds
-                r, term, trunc, info = core.outcome(
-                    env.semantics, env._episode, env.data, env.idx, obs, taus[j], lo, hi, env.dt,
-                    float(clearance[j]), bool(violated[j]), bool(diverged[j]))
-                self._obs[i], rewards[i], terminated[i], truncated[i] = obs, r, term, trunc
-                rows.append((i, info))
+        for i, (obs, r, term, trunc, info) in zip(stepping, self.step_rows(stepping, actions[stepping]), strict=True):
+            self._obs[i], rewards[i], terminated[i], truncated[i] = obs, r, term, trunc
+            rows.append((i, info))
         self._needs_reset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, self._batch_infos(rows)
+
+    def reset_rows(self, rows, scenarios, seeds=None) -> np.ndarray:
+        """Reset sub-envs ``rows`` to ``scenarios`` (one each) without the vector API's
+        bookkeeping; returns their observations (len(rows), obs_dim)."""
+        out = []
+        for j, i in enumerate(rows):
+            obs, _ = self.envs[i].reset(seed=None if seeds is None else seeds[j],
+                                        options={"scenario": scenarios[j]})
+            self.lockstep.mark_good(int(i))
+            self._obs[i] = obs
+            out.append(obs)
+        self._needs_reset[list(rows)] = False
+        return np.array(out)
+
+    def step_rows(self, rows, actions) -> list[tuple]:
+        """Step sub-envs ``rows`` with ``actions`` (len(rows), 5) in lockstep, without
+        autoreset; ``(obs, reward, terminated, truncated, info)`` per row, as the single
+        env's ``step`` gives them."""
+        rows = [int(i) for i in rows]
+        if not rows:
+            return []
+        for i in rows:
+            if self.envs[i]._episode.terminated:
+                raise EnvError(f"sub-env {i}: step after its episode terminated; reset it first")
+        taus = np.array([self.envs[i].torque_from_action(self.envs[i]._check_action(a))
+                         for i, a in zip(rows, actions, strict=True)])
+        dists = [self.envs[i].scenario.disturbance if self.envs[i].scenario.disturbance.active
+                 else None for i in rows]
+        clearance, violated, diverged = self.lockstep.advance(rows, taus, dists)
+        out = []
+        for j, i in enumerate(rows):
+            env = self.envs[i]
+            obs = env._get_obs()
+            lo, hi = env.torque_bounds
+            r, term, trunc, info = core.outcome(
+                env.semantics, env._episode, env.data, env.idx, obs, taus[j], lo, hi, env.dt,
+                float(clearance[j]), bool(violated[j]), bool(diverged[j]))
+            out.append((obs, r, term, trunc, info))
+        return out
 
     def render(self):
         if self.render_mode != "rgb_array":

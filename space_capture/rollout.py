@@ -184,3 +184,84 @@ def _sample(base, obs, info) -> dict[str, np.ndarray | float]:
         "ee_pos": obs[SLICES["ee_pos"]].copy(), "capture_pos": obs[SLICES["capture_pos"]].copy(),
         "target_quat": obs[SLICES["target_quat"]].copy(), "clearance": float(info["min_clearance"]),
     }
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """The GA's view of N episodes run in lockstep (:func:`rollout_batch`), one entry per
+    row: J as :class:`RolloutResult` computes it, the failure flags and their text."""
+
+    J: np.ndarray  # [N^2 m^2 s], (N,)
+    collided: np.ndarray  # (N,) bool
+    joint_limit_violated: np.ndarray
+    diverged: np.ndarray
+    failure: tuple[str | None, ...]
+    steps: np.ndarray  # control steps run, (N,)
+
+    @property
+    def failed(self) -> np.ndarray:
+        return self.collided | self.joint_limit_violated | self.diverged
+
+
+def _batched_call(controller, obs: np.ndarray) -> tuple[np.ndarray, list]:
+    """Torques (N, 5) and per-row error texts from a batched controller or a list of them."""
+    if isinstance(controller, (list, tuple)):
+        tau, errors = np.full((len(controller), 5), np.nan), [None] * len(controller)
+        for i, (c, o) in enumerate(zip(controller, obs, strict=True)):
+            try:
+                tau[i] = np.asarray(c(o), dtype=np.float64)
+            except Exception as exc:  # noqa: BLE001 - an episode outcome, reported per row
+                errors[i] = f"{type(exc).__name__}: {exc}"
+        return tau, errors
+    tau = np.asarray(controller(obs), dtype=np.float64)
+    return tau, list(getattr(controller, "row_errors", None) or [None] * len(obs))
+
+
+def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) -> BatchResult:
+    """Run one episode per row of ``venv`` (a
+    :class:`~space_capture.envs.vector_env.SpaceCaptureVectorEnv` with ``len(scenarios)``
+    sub-envs) in lockstep: the same semantics as :func:`rollout` with ``catch_errors``
+    (and ``stop_on_failure``), for the GA. ``controller`` is a batched controller (obs (N,
+    35) -> torques (N, 5), per-row errors in ``row_errors``) or a list of N controllers.
+    Rows that end stop stepping; a batched controller keeps seeing their last observation.
+    """
+    n = len(scenarios)
+    if venv.num_envs != n:
+        raise SpaceCaptureError(f"rollout_batch: {len(scenarios)} scenarios for {venv.num_envs} sub-envs")
+    rows = list(range(n))
+    obs = venv.reset_rows(rows, scenarios)
+    if isinstance(controller, (list, tuple)):
+        for c, e in zip(controller, venv.envs, strict=True):
+            c.reset(e.scenario)
+    else:
+        controller.reset([e.scenario for e in venv.envs])
+    taus: list[list] = [[] for _ in rows]
+    collided, violated, diverged = (np.zeros(n, dtype=bool) for _ in range(3))
+    failure: list = [None] * n
+    active = np.ones(n, dtype=bool)
+    bounds = [e.torque_bounds for e in venv.envs]
+    while active.any():
+        tau, errors = _batched_call(controller, obs)
+        live = []
+        for i in np.flatnonzero(active):
+            if errors[i] is not None or not np.all(np.isfinite(tau[i])):
+                failure[i] = errors[i] or f"ControllerError: non-finite torques {tau[i]!r}"
+                diverged[i], active[i] = True, False
+            else:
+                live.append(int(i))
+        actions = np.array([venv.envs[i].action_from_torque(tau[i]) for i in live]).reshape(-1, 5)
+        for i, (o, _, term, trunc, info) in zip(live, venv.step_rows(live, actions), strict=True):
+            lo, hi = bounds[i]
+            taus[i].append(np.clip(tau[i], lo, hi))
+            obs[i] = o
+            collided[i] |= info["collided"]
+            violated[i] |= info["joint_limit_violated"]
+            diverged[i] |= info["diverged"]
+            if term or trunc or (stop_on_failure and (collided[i] or violated[i])):
+                active[i] = False
+    J = np.empty(n)
+    for i in rows:
+        tau_i = np.array(taus[i]).reshape(-1, 5)
+        J[i] = float(np.sum(tau_i * tau_i) * venv.envs[i].dt)
+    return BatchResult(J, collided, violated, diverged, tuple(failure),
+                       np.array([len(t) for t in taus]))

@@ -5,6 +5,7 @@ import numpy as np
 from space_capture.controllers import hand_designed_lambda
 from space_capture.envs import load_scenario
 from space_capture.train.fitness import PENALTY, evaluate
+from space_capture.train.problems import get_problem
 
 
 def _scenario_file(tmp_path, name, **changes):
@@ -72,3 +73,18 @@ def test_a_free_floating_scenario_is_scored_on_the_free_floating_base():
     ref = rollout(SpaceCaptureEnv(s), make_controller("fis-clik", base="free-floating", lam=lam))
     fixed = evaluate(lam, "fis-clik", s.with_(base="fixed"))
     assert not e.penalised and e.effort == ref.J and e.effort != fixed.effort
+
+
+def test_a_rows_fitness_does_not_depend_on_its_batch():
+    """The lockstep batch gives each gene vector the J it gets alone, so every backend and
+    every split of a generation agree bit for bit."""
+    from space_capture.train.fitness import evaluate_batch
+
+    rng = np.random.default_rng(3)
+    prob = get_problem("clik-weights")
+    genes = [rng.uniform(prob.lower, prob.upper) for _ in range(5)]
+    together = evaluate_batch(genes, "clik-weights", "training")
+    alone = [evaluate_batch([g], "clik-weights", "training")[0] for g in genes]
+    assert together == alone
+    split = evaluate_batch(genes[:2], "clik-weights", "training") + evaluate_batch(genes[2:], "clik-weights", "training")
+    assert split == together

@@ -58,3 +58,39 @@ def test_stop_on_failure_ends_at_the_first_violation():
     s = load_scenario("training").with_(q0=(0.0, 0.0, 0.0, 0.0, 0.0))
     r = rollout(gym.make("SpaceCapture-v0", scenario=s), Zero(), stop_on_failure=True)
     assert r.collided and len(r.t) == 2
+
+
+def test_rollout_batch_equals_rollout_row_by_row_failures_included():
+    """Lockstep episodes (the GA's) give each row exactly what a single rollout gives."""
+    from space_capture.controllers import make_controller
+    from space_capture.envs.generator import random_suite
+    from space_capture.envs.vector_env import SpaceCaptureVectorEnv
+    from space_capture.rollout import rollout_batch
+
+    scen = ["training", "testing", *random_suite(4, 5, feasible=False)]
+    venv = SpaceCaptureVectorEnv(len(scen), nthread=0)
+    batch = rollout_batch(venv, [make_controller("clik") for _ in scen], scen)
+    assert batch.failed.any() and not batch.failed.all()
+    for i, s in enumerate(scen):
+        r = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller("clik"),
+                    stop_on_failure=True, catch_errors=True)
+        assert batch.J[i] == r.J and batch.failed[i] == r.failed and batch.failure[i] == r.failure
+        assert batch.steps[i] == len(r.tau)
+
+
+def test_rollout_batch_reports_a_raising_controller_in_its_row_only():
+    from space_capture.controllers import make_controller
+    from space_capture.envs.vector_env import SpaceCaptureVectorEnv
+    from space_capture.rollout import rollout_batch
+
+    class Broken:
+        def reset(self, scenario=None):
+            pass
+
+        def __call__(self, obs):
+            raise RuntimeError("boom")
+
+    batch = rollout_batch(SpaceCaptureVectorEnv(2, nthread=0), [Broken(), make_controller("clik")],
+                          ["training", "training"])
+    assert batch.diverged[0] and batch.failure[0] == "RuntimeError: boom" and batch.steps[0] == 0
+    assert not batch.failed[1] and batch.steps[1] == 50

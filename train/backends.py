@@ -16,7 +16,7 @@ import numpy as np
 
 from space_capture.checks import is_real
 from space_capture.errors import SpaceCaptureError
-from space_capture.train.fitness import Evaluation, evaluate, evaluate_batch
+from space_capture.train.fitness import Evaluation, evaluate_batch
 
 
 class Backend(abc.ABC):
@@ -156,10 +156,12 @@ class DaskBackend(Backend):
             self.client = _connect(Client, address, timeout)
 
     def map(self, genes):
-        arrays = [np.asarray(g, float) for g in genes]
-        futures = self.client.map(evaluate, arrays, problem_name=self.problem, scenario=self.scenario,
+        # one contiguous chunk per worker, each evaluated in lockstep, as the pool does
+        workers = max(1, len(self.client.scheduler_info().get("workers", {})) or 1)
+        chunks = _chunks([np.asarray(g, float) for g in genes], workers)
+        futures = self.client.map(evaluate_batch, chunks, problem_name=self.problem, scenario=self.scenario,
                                   penalty=self.penalty, trajectory=self.trajectory, pure=False)
-        return self.client.gather(futures)
+        return [e for part in self.client.gather(futures) for e in part]
 
     def close(self):
         self.client.close()

@@ -8,8 +8,12 @@ the problem rejects -- raises the project's error and stops the run. The
 episode stops at the first violation, since the penalty is then certain, so a penalised
 J is the partial effort plus ``Delta``. pygad maximises, so its fitness is ``-J``.
 
-Each process keeps one env and one controller per (problem, scenario) and only swaps the
-genes in (:func:`evaluate`), so nothing heavy is rebuilt or pickled per evaluation. Given
+A batch of gene vectors (a backend's share of a generation) runs in lockstep: one vector env
+of N rows steps all the episodes together (:func:`~space_capture.rollout.rollout_batch`).
+Each process keeps that vector env and its N controllers per (problem, scenario, N) and only
+swaps the genes in (:func:`evaluate_batch`), so nothing heavy is rebuilt or pickled per
+generation. A row's J does not depend on the other rows of its batch, so every backend and
+every split of a generation gives the same numbers. Given
 several scenarios, the fitness is the sum of their J (beyond the paper, which trains on
 one), penalised once if any of them fails.
 """
@@ -37,47 +41,61 @@ class Evaluation:
 _CACHE: dict = {}
 
 
-def _workspace(problem_name: str, scenario, trajectory: str = "direct"):
-    import gymnasium as gym
-
+def _workspace(problem_name: str, scenario, trajectory: str, n: int):
+    """The problem, a vector env of ``n`` rows and ``n`` controllers for ``scenario``, kept per
+    process so that nothing heavy is rebuilt per generation."""
     import space_capture  # noqa: F401
     from space_capture.envs.scenario import load_scenario
+    from space_capture.envs.vector_env import SpaceCaptureVectorEnv
     from space_capture.train.problems import get_problem
 
-    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario), trajectory)
+    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario), trajectory, n)
     if key not in _CACHE:
         sc = load_scenario(scenario)
         problem = get_problem(problem_name)
-        env = gym.make("SpaceCapture-v0", scenario=sc)
-        _CACHE[key] = (problem, env, problem.make_controller(trajectory, base=env.unwrapped.base), sc)
+        venv = SpaceCaptureVectorEnv(n, nthread=0, scenario=sc)
+        base = venv.envs[0].base
+        _CACHE[key] = (problem, venv, [problem.make_controller(trajectory, base=base) for _ in range(n)], sc)
     return _CACHE[key]
 
 
 def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY,
              trajectory: str = "direct") -> Evaluation:
-    """Score one gene vector on one scenario, or on a tuple of scenarios (the sum of their
-    J; penalised if any episode fails). Deterministic; never raises."""
-    if isinstance(scenario, (tuple, list)):
-        parts = [evaluate(genes, problem_name, s, penalty, trajectory) for s in scenario]
-        bad = [p for p in parts if p.penalised]
-        effort = float(sum(p.effort for p in parts if np.isfinite(p.effort)))
-        return Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad),
-                          bad[0].failure if bad else None)
-    from space_capture.rollout import rollout
-
-    # Loading the scenario and applying the genes are not episode outcomes: a failure there
-    # (an unloadable file, a gene vector the problem rejects) stops the run with its message.
-    problem, env, ctrl, sc = _workspace(problem_name, scenario, trajectory)
-    problem.apply(ctrl, genes)
-    # The episode itself never raises: a controller or env failure is a penalised outcome.
-    r = rollout(env, ctrl, scenario=sc, stop_on_failure=True, catch_errors=True)
-    if r.failure:
-        log.info("rollout failed: %s", r.failure)
-    effort = float(r.J) if np.isfinite(r.J) else 0.0
-    bad = r.failed or not np.isfinite(r.J)
-    return Evaluation(effort + (penalty if bad else 0.0), effort, bad, r.failure)
+    """Score one gene vector (:func:`evaluate_batch` of one)."""
+    return evaluate_batch([genes], problem_name, scenario, penalty, trajectory)[0]
 
 
 def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PENALTY,
                    trajectory: str = "direct") -> list[Evaluation]:
-    return [evaluate(g, problem_name, scenario, penalty, trajectory) for g in batch]
+    """Score gene vectors on one scenario, or on a tuple of scenarios (the sum of their J;
+    penalised if any episode fails), all episodes of a scenario in lockstep
+    (:func:`~space_capture.rollout.rollout_batch`). Deterministic, and each row's result is
+    independent of the others in its batch; never raises for an episode outcome."""
+    if isinstance(scenario, (tuple, list)):
+        per = [evaluate_batch(batch, problem_name, s, penalty, trajectory) for s in scenario]
+        out = []
+        for parts in zip(*per, strict=True):
+            bad = [p for p in parts if p.penalised]
+            effort = float(sum(p.effort for p in parts if np.isfinite(p.effort)))
+            out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad),
+                                  bad[0].failure if bad else None))
+        return out
+    from space_capture.rollout import rollout_batch
+
+    if not batch:
+        return []
+    # Loading the scenario and applying the genes are not episode outcomes: a failure there
+    # (an unloadable file, a gene vector the problem rejects) stops the run with its message.
+    problem, venv, ctrls, sc = _workspace(problem_name, scenario, trajectory, len(batch))
+    for ctrl, genes in zip(ctrls, batch, strict=True):
+        problem.apply(ctrl, genes)
+    # The episodes themselves never raise: a controller or env failure is a penalised outcome.
+    r = rollout_batch(venv, ctrls, [sc] * len(batch), stop_on_failure=True)
+    out = []
+    for i in range(len(batch)):
+        if r.failure[i]:
+            log.info("rollout failed: %s", r.failure[i])
+        effort = float(r.J[i]) if np.isfinite(r.J[i]) else 0.0
+        bad = bool(r.failed[i]) or not np.isfinite(r.J[i])
+        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bad, r.failure[i]))
+    return out
