@@ -1,30 +1,48 @@
 """GA training speed, measured side by side in one run.
 
 Prints:
-  * fitness evaluations (episodes) per second, serial against a 2-worker pool, and the
-    scaling ratio;
-  * the cost of one evaluation as a ratio to bare MuJoCo stepping of the same episode;
-  * where the time of an evaluation goes (cProfile, top functions);
-  * with ``--full``, the wall time of the paper's full GA (20 x 100, Table 4).
+  * fitness evaluations (episodes) per second for the lockstep path (a backend's share of
+    a generation stepped together, :func:`space_capture.rollout.rollout_batch`) and for
+    the per-episode path it replaced (one single-env rollout per gene vector,
+    :func:`space_capture.train.fitness.evaluate_episodes`), in process and on a 2-worker
+    pool, and their ratio;
+  * the physics floor: bare ``mj_step`` of the same episodes, shared by the cores;
+  * with ``--full``, the wall time of the paper's full GA (100 x 20, Table 4) on both
+    paths, each against the physics floor of its evaluations, and that both find the
+    same best Lambda.
 
-Usage: python benchmarks/train_speed.py [--episodes N] [--full]
+Usage: python benchmarks/train_speed.py [--episodes N] [--full] [--workers 2]
 """
 
 from __future__ import annotations
 
 import argparse
-import cProfile
-import io
-import pstats
+import contextlib
+import os
 import tempfile
 import time
+from unittest import mock
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 
 import space_capture  # noqa: F401
 from space_capture.controllers import genes as G
-from space_capture.train import GASettings, PoolBackend, SerialBackend, Trainer
+from space_capture.train import GASettings, PoolBackend, Trainer
+from space_capture.train import ga as ga_module
+from space_capture.train.backends import _chunks
+from space_capture.train.fitness import evaluate_batch, evaluate_episodes
+
+
+class EpisodePool(PoolBackend):
+    """The pool as it was: each worker runs its share one episode at a time."""
+
+    def map(self, genes):
+        chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
+        futures = [self._pool.submit(evaluate_episodes, c, self.problem, self.scenario, self.penalty,
+                                     self.trajectory) for c in chunks]
+        return [e for f in futures for e in f.result()]
 
 
 def random_lambdas(n: int, seed: int = 0) -> list[np.ndarray]:
@@ -37,96 +55,72 @@ def random_lambdas(n: int, seed: int = 0) -> list[np.ndarray]:
     return out
 
 
+def bare_episode_seconds(scenario: str = "training") -> tuple[float, int]:
+    """The least time of bare ``mj_step`` over one whole episode, and its step count."""
+    env = gym.make("SpaceCapture-v0", scenario=scenario).unwrapped
+    n = env.frame_skip * env.scenario.n_steps
+    best = np.inf
+    for _ in range(7):
+        env.reset()
+        t = time.perf_counter()
+        mujoco.mj_step(env.model, env.data, n)
+        best = min(best, time.perf_counter() - t)
+    return best, n
+
+
+def _timed(fn) -> tuple[float, object]:
+    t = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t, out
+
+
+def _full_ga(workers: int, episode_path: bool) -> tuple[float, object]:
+    patch = mock.patch.object(ga_module, "make_backend", lambda p, s, pen, w, d, tr, to: EpisodePool(
+        p, s, pen, w, tr)) if episode_path else contextlib.nullcontext()
+    with tempfile.TemporaryDirectory() as out, patch:
+        return _timed(lambda: Trainer(GASettings(), out, workers=workers, progress=False, video=False).run())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=40)
-    ap.add_argument("--full", action="store_true", help="also time the full 20 x 100 GA")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--full", action="store_true", help="also time the full 100 x 20 GA on both paths")
     args = ap.parse_args()
     lams = random_lambdas(args.episodes)
+    cores = min(args.workers, os.cpu_count() or 1)
+    t_bare, n_phys = bare_episode_seconds()
+    print(f"{os.cpu_count()} cores, mujoco {mujoco.__version__}; one bare episode: {t_bare * 1e3:.2f} ms "
+          f"for {n_phys} mj_step")
 
-    serial = SerialBackend("fis-clik", "training", 1e9)
-    serial.map(lams[:2])  # warm: build the env and the controller once
-    t = time.perf_counter()
-    res = serial.map(lams)
-    t_serial = time.perf_counter() - t
-    full_episodes = sum(not r.penalised for r in res)
-
-    with PoolBackend("fis-clik", "training", 1e9, workers=2) as pool:
-        pool.map(lams[:4])  # warm both workers
-        t = time.perf_counter()
-        res_pool = pool.map(lams)
-        t_pool = time.perf_counter() - t
-    assert [r.J for r in res] == [r.J for r in res_pool], "backends disagree"
-    print(f"{args.episodes} random-Lambda evaluations: {full_episodes} ran the whole episode, "
-          f"{args.episodes - full_episodes} stopped early at a violation")
-    print(f"serial:    {args.episodes / t_serial:6.1f} episodes/s")
-    print(f"2 workers: {args.episodes / t_pool:6.1f} episodes/s  (scaling {t_serial / t_pool:.2f} x)")
-
-    import gymnasium as gym
-    env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
-    n_phys = env.frame_skip * env.scenario.n_steps
-
-    def bare():
-        env.reset()
-        mujoco.mj_step(env.model, env.data, n_phys)
-
-    t_bare = min(_timed(bare) for _ in range(7))
-    good = [lam for lam, r in zip(lams, res) if not r.penalised][:10] or lams[:10]
-    t_eval = min(_timed(lambda: serial.map(good)) for _ in range(3)) / len(good)
-    print(f"one complete evaluation: {t_eval * 1e3:.1f} ms = {t_eval / t_bare:.1f} x bare MuJoCo "
-          f"stepping of the same episode ({t_bare * 1e3:.2f} ms for {n_phys} mj_step)")
-
-    # coarse split of one evaluation: controller calls against the env's step (physics + checks)
-    from space_capture.controllers import FISCLIK
-    from space_capture.rollout import rollout
-
-    class Timed:
-        name = "timed"
-
-        def __init__(self, inner):
-            self.inner, self.spent = inner, 0.0
-
-        def reset(self, scenario=None):
-            self.inner.reset(scenario)
-
-        def __call__(self, obs):
-            t0 = time.perf_counter()
-            out = self.inner(obs)
-            self.spent += time.perf_counter() - t0
-            return out
-
-    timed = Timed(FISCLIK(good[0]))
-    genv = gym.make("SpaceCapture-v0", scenario="training")
-    t0 = time.perf_counter()
-    for _ in range(5):
-        rollout(genv, timed)
-    total = time.perf_counter() - t0
-    print(f"split of an evaluation: controller {100 * timed.spent / total:.0f} %, env step "
-          f"{100 * (total - timed.spent) / total:.0f} % (of which bare mj_step "
-          f"{100 * 5 * t_bare / total:.0f} %)")
-
-    prof = cProfile.Profile()
-    prof.enable()
-    serial.map(good)
-    prof.disable()
-    buf = io.StringIO()
-    pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(12)
-    print("where an evaluation's time goes (cProfile, by own time):")
-    print("\n".join(line for line in buf.getvalue().splitlines()[6:] if line.strip()))
+    evaluate_batch(lams[:2], "fis-clik", "training")  # warm: build the envs once
+    evaluate_batch(lams, "fis-clik", "training")
+    t_lock, res = _timed(lambda: evaluate_batch(lams, "fis-clik", "training"))
+    t_epis, ref = _timed(lambda: evaluate_episodes(lams, "fis-clik", "training"))
+    assert res == ref, "the lockstep path disagrees with the per-episode path"
+    steps = sum(not r.penalised for r in res)
+    print(f"{args.episodes} random-Lambda evaluations ({steps} whole episodes, the rest stopped at a violation)")
+    print(f"in process:  lockstep {args.episodes / t_lock:6.1f} /s, per episode {args.episodes / t_epis:6.1f} /s"
+          f"  (lockstep {t_epis / t_lock:.2f}x)")
+    with PoolBackend("fis-clik", "training", 1e9, workers=args.workers) as pool, \
+            EpisodePool("fis-clik", "training", 1e9, workers=args.workers) as old:
+        pool.map(lams), old.map(lams)  # warm the workers
+        t_pool, res_pool = _timed(lambda: pool.map(lams))
+        t_old, res_old = _timed(lambda: old.map(lams))
+    assert res_pool == res == res_old, "backends disagree"
+    print(f"{args.workers} workers:   lockstep {args.episodes / t_pool:6.1f} /s, per episode "
+          f"{args.episodes / t_old:6.1f} /s  (lockstep {t_old / t_pool:.2f}x)")
 
     if args.full:
-        with tempfile.TemporaryDirectory() as out:
-            t = time.perf_counter()
-            result = Trainer(GASettings(), out, workers=2, progress=False, video=False).run()
-            wall = time.perf_counter() - t
-        print(f"full paper GA (20 x 100, 2 workers): {wall:.1f} s, {result.evaluations} evaluations, "
-              f"best J = {result.best_J:.4f}")
-
-
-def _timed(fn) -> float:
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
+        wall_new, new = _full_ga(args.workers, episode_path=False)
+        wall_old, old_r = _full_ga(args.workers, episode_path=True)
+        floor = new.evaluations * t_bare / cores
+        print(f"full paper GA (100 x 20, {args.workers} workers), {new.evaluations} evaluations:")
+        print(f"  physics floor ({cores} cores): {floor:.1f} s")
+        print(f"  lockstep:     {wall_new:.1f} s = {wall_new / floor:.2f}x the floor, best J = {new.best_J:.4f}")
+        print(f"  per episode:  {wall_old:.1f} s = {wall_old / floor:.2f}x the floor, best J = {old_r.best_J:.4f}")
+        print(f"  lockstep is {wall_old / wall_new:.2f}x faster; same best Lambda: "
+              f"{np.array_equal(new.best_genes, old_r.best_genes)}")
 
 
 if __name__ == "__main__":

@@ -88,3 +88,16 @@ def test_a_rows_fitness_does_not_depend_on_its_batch():
     assert together == alone
     split = evaluate_batch(genes[:2], "clik-weights", "training") + evaluate_batch(genes[2:], "clik-weights", "training")
     assert split == together
+
+
+def test_lockstep_fitness_equals_the_episode_by_episode_reference():
+    from space_capture.controllers import genes as G
+    from space_capture.train.fitness import evaluate_batch, evaluate_episodes
+
+    rng = np.random.default_rng(5)
+    lams = [G.LOWER + rng.random(G.N_GENES) * (G.UPPER - G.LOWER) for _ in range(4)]
+    for lam in lams:
+        lam[G.INTEGER] = np.round(lam[G.INTEGER])
+    lams.append(hand_designed_lambda())
+    scen = ("training", "testing")
+    assert evaluate_batch(lams, "fis-clik", scen) == evaluate_episodes(lams, "fis-clik", scen)

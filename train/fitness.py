@@ -99,3 +99,28 @@ def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PE
         bad = bool(r.failed[i]) or not np.isfinite(r.J[i])
         out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bad, r.failure[i]))
     return out
+
+
+def evaluate_episodes(batch: list, problem_name: str, scenario, penalty: float = PENALTY,
+                      trajectory: str = "direct") -> list[Evaluation]:
+    """The reference path: the same scores as :func:`evaluate_batch`, one single-env
+    :func:`~space_capture.rollout.rollout` per gene vector and scenario (how the GA ran
+    before the lockstep core; kept for the tests and ``benchmarks/train_speed.py``)."""
+    import gymnasium as gym
+
+    from space_capture.envs.scenario import load_scenario
+    from space_capture.rollout import rollout
+    from space_capture.train.problems import get_problem
+
+    scenarios = scenario if isinstance(scenario, (tuple, list)) else (scenario,)
+    problem, out = get_problem(problem_name), []
+    envs = [gym.make("SpaceCapture-v0", scenario=load_scenario(s)) for s in scenarios]
+    ctrl = problem.make_controller(trajectory, base=envs[0].unwrapped.base)
+    for genes in batch:
+        problem.apply(ctrl, genes)
+        runs = [rollout(env, ctrl, stop_on_failure=True, catch_errors=True) for env in envs]
+        bad = [r for r in runs if r.failed or not np.isfinite(r.J)]
+        effort = float(sum(r.J for r in runs if np.isfinite(r.J)))
+        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad),
+                              bad[0].failure if bad else None))
+    return out
