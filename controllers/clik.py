@@ -33,7 +33,7 @@ from space_capture.controllers.base import Controller
 from space_capture.controllers.kinematics import OwnModel, RowModels
 from space_capture.controllers.objectives import Objectives, Proximity
 from space_capture.controllers.trajectory import Direct, make_trajectory
-from space_capture.envs.observation import OBS_DIM, SLICES, Observation
+from space_capture.envs.observation import OBS_DIM, OBS_DIM_FLOATING, SLICES, Observation
 from space_capture.errors import ControllerError
 
 
@@ -67,6 +67,12 @@ class CLIK(Controller):
         model_error, model_error_seed, mass_scale: see :class:`OwnModel`.
         trajectory: the primary task's reference, ``"direct"`` (the paper: the capture
             point), ``"predictive"`` or a :class:`~space_capture.controllers.trajectory.Trajectory`.
+        base: the servicer's base in the controller's model, ``"fixed"`` (the paper) or
+            ``"free-floating"`` (:mod:`~space_capture.controllers.generalized`: the
+            Generalized Jacobian and the reduced inverse dynamics replace ``J``, ``Jdot`` and
+            eq. 10's ``H``, ``C``; the rest of the law is unchanged).
+        jacobian: on the free-floating base, ``"generalized"`` or ``"fixed"`` (the ablation:
+            the fixed-base model at the observed base position).
     """
 
     name = "clik"
@@ -74,7 +80,9 @@ class CLIK(Controller):
     def __init__(self, kp=4.0, kd=4.0, kn=2.0, p=1.0, w=0.05, damping: float = 0.0,
                  singular_threshold: float = 1e-3, fd_step: float = 1e-4,
                  model_error: float = 0.0, model_error_seed: int = 0, mass_scale=None,
-                 trajectory="direct"):
+                 trajectory="direct", base: str = "fixed", jacobian: str = "generalized"):
+        from space_capture.controllers.generalized import make_own_model
+
         self.kp = _gain("kp", kp, 3)
         self.kd = _gain("kd", kd, 3, allow_zero=True)
         self.kn = _gain("kn", kn, 5, allow_zero=True)
@@ -88,7 +96,8 @@ class CLIK(Controller):
         self.damping = float(damping)
         self.singular_threshold = float(singular_threshold)
         self.fd_step = float(fd_step)
-        self.own = OwnModel(model_error, model_error_seed, mass_scale)
+        self.own: OwnModel = make_own_model(base, jacobian, model_error=model_error,
+                                            model_error_seed=model_error_seed, mass_scale=mass_scale)
         self._models = RowModels(self.own)
         self.trajectory = make_trajectory(trajectory)
         self.objectives = Objectives(self.own, barrier_onset=self.trajectory.barrier_onset)
@@ -160,7 +169,7 @@ class CLIK(Controller):
                                                          np.asarray(Jdot)[None] if np.ndim(J) == 2 else Jdot)
         bad = self._singular(smin)
         if bad is not None:
-            raise SingularJacobianError(bad[0] or next(m for m in bad if m))
+            raise (self.own.singular_error or SingularJacobianError)(next(m for m in bad if m))
         return (pinv[0], pinv_dot[0]) if np.ndim(J) == 2 else (pinv, pinv_dot)
 
     def _singular(self, smin) -> list | None:
@@ -168,7 +177,7 @@ class CLIK(Controller):
         if self.damping > 0 or np.all(smin >= self.singular_threshold):
             return None
         return [None if s >= self.singular_threshold else
-                f"end-effector Jacobian is singular: smallest singular value {s:.3g} m "
+                f"{self.own.jacobian_name} is singular: smallest singular value {s:.3g} m "
                 f"< singular_threshold={self.singular_threshold}; use damping > 0" for s in smin]
 
     def _pseudo_inverse_rows(self, J, Jdot):
@@ -195,7 +204,7 @@ class CLIK(Controller):
         qdd_p, qdd_s, diag, errors = self._accelerations_rows(rows, self._trajectories(len(rows.q)))
         if single:
             if errors[0]:
-                raise SingularJacobianError(errors[0])
+                raise (self.own.singular_error or SingularJacobianError)(errors[0])
             self.diagnostics = _first_row(diag)
             return qdd_p[0], qdd_s[0]
         self.diagnostics = diag
@@ -206,10 +215,12 @@ class CLIK(Controller):
         own, obj, rows = self.own, self.objectives, self._models
         n = len(o.q)
         q, qdot = o.q, o.qdot
-        kin = rows.states(q, qdot)
+        singles = [_row(o, i) for i in range(n)] \
+            if not isinstance(self.trajectory, Direct) or own.base != "fixed" else None
+        kin = rows.states(q, qdot, None if singles is None else singles.__getitem__)
         J, Jdot = kin.J, kin.Jdot
-        singles = [Observation(**{f: getattr(o, f)[i] for f in Observation.__dataclass_fields__})
-                   for i in range(n)] if not isinstance(self.trajectory, Direct) else None
+        if isinstance(self.trajectory, Direct):
+            singles = None
         if singles is None:
             x_d, xdot_d, xddot_d = o.capture_pos, o.capture_vel, o.capture_acc
         else:
@@ -251,8 +262,9 @@ class CLIK(Controller):
 
         For one observation a singular Jacobian raises :class:`SingularJacobianError` and
         non-finite torques raise :class:`ControllerError`. For n rows nothing is raised
-        for a bad row: its torques are NaN and ``row_errors[i]`` holds the message (else
-        None); ``diagnostics`` then holds every entry with a leading n axis (the
+        for a bad row: its torques are NaN and ``row_errors[i]`` holds ``"<error class>:
+        <message>"`` (else None), as :func:`~space_capture.rollout.rollout_batch` reports a
+        list of single controllers; ``diagnostics`` then holds every entry with a leading n axis (the
         trajectory's ``info`` entries as lists of n).
         """
         arr = np.asarray(observation, dtype=np.float64)
@@ -269,14 +281,18 @@ class CLIK(Controller):
         tau = np.full((len(arr), 5), np.nan)
         if good.any():
             trajectories = self._trajectories(len(arr))
-            sub = Observation(**{f: getattr(o, f)[good] for f in Observation.__dataclass_fields__})
+            sub = Observation(**{f: None if getattr(o, f) is None else getattr(o, f)[good]
+                                 for f in Observation.__dataclass_fields__})
             qdd_p, qdd_s, diag, errs = self._accelerations_rows(
                 sub, [t for t, g in zip(trajectories, good) if g])
             tau_good = self._models.inverse_dynamics(qdd_p + qdd_s)
             finite = np.isfinite(tau_good).all(axis=1)
+            singular = (self.own.singular_error or SingularJacobianError).__name__
             for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite):
-                if msg is None and not ok:
-                    msg = f"{self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
+                if msg is not None:
+                    msg = f"{singular}: {msg}"
+                elif not ok:
+                    msg = f"ControllerError: {self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
                 errors[i] = msg
                 tau[i] = np.nan if msg else t
             self.diagnostics = _scatter(diag, good)
@@ -303,7 +319,13 @@ def _per_row(name: str, value, n: int, shape: tuple) -> np.ndarray:
 
 
 def _as_rows(o: Observation) -> Observation:
-    return Observation(**{f: np.asarray(getattr(o, f))[None] for f in Observation.__dataclass_fields__})
+    return Observation(**{f: None if getattr(o, f) is None else np.asarray(getattr(o, f))[None]
+                          for f in Observation.__dataclass_fields__})
+
+
+def _row(o: Observation, i: int) -> Observation:
+    return Observation(**{f: None if getattr(o, f) is None else getattr(o, f)[i]
+                          for f in Observation.__dataclass_fields__})
 
 
 def _first_row(diag: dict) -> dict:
@@ -331,14 +353,16 @@ def _scatter(diag: dict, good: np.ndarray) -> dict:
 def parse_rows(arr: np.ndarray) -> tuple[Observation, list]:
     """Observations (n, 35) as an :class:`Observation` with (n, k) fields, and per row the
     error message of a non-finite observation (else None)."""
-    if arr.ndim != 2 or arr.shape[1] != OBS_DIM:
-        raise ControllerError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {arr.shape}")
+    if arr.ndim != 2 or arr.shape[1] not in (OBS_DIM, OBS_DIM_FLOATING):
+        raise ControllerError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), or "
+                              f"{OBS_DIM_FLOATING} entries for the free-floating base, got {arr.shape}")
+    slices = {n: s for n, s in SLICES.items() if s.stop <= arr.shape[1]}
     finite = np.isfinite(arr)
     errors = [None] * len(arr)
     for i in np.flatnonzero(~finite.all(axis=1)):
-        bad = [n for n, s in SLICES.items() if not finite[i, s].all()]
-        errors[i] = f"observation fields {bad} hold non-finite values"
-    return Observation(**{name: arr[:, s] for name, s in SLICES.items()}), errors
+        bad = [n for n, s in slices.items() if not finite[i, s].all()]
+        errors[i] = f"ControllerError: observation fields {bad} hold non-finite values"
+    return Observation(**{name: arr[:, s] for name, s in slices.items()}), errors
 
 
 def quat_to_matrix_rows(quat: np.ndarray) -> np.ndarray:

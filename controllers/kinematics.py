@@ -30,11 +30,18 @@ class OwnModel:
         mass_scale: explicit factors ``(servicer, link1, link2)`` instead of a random draw.
     """
 
+    #: The servicer's base in this model (``controllers.generalized`` has the free-floating one).
+    base = "fixed"
+    #: What CLIK calls the end-effector Jacobian of this model, and the error class of its
+    #: singularity (``None``: :class:`~space_capture.controllers.clik.SingularJacobianError`).
+    jacobian_name = "end-effector Jacobian"
+    singular_error: type | None = None
+
     def __init__(self, model_error: float = 0.0, model_error_seed: int = 0,
                  mass_scale: tuple[float, float, float] | None = None):
         if not (np.isfinite(model_error) and 0 <= model_error < 0.5):
             raise ControllerError(f"model_error={model_error!r} must be in [0, 0.5)")
-        self.model = load_model(scene=False)
+        self.model = load_model(scene=False, base=self.base)
         self.data = mujoco.MjData(self.model)
         self.idx = Indices.from_model(self.model)
         self.params = PhysicalParameters.from_model(self.model)
@@ -74,6 +81,11 @@ class OwnModel:
         return np.asarray(nominal, dtype=float) * self.target_scale
 
     # -- state ------------------------------------------------------------------------------
+    def observe(self, o) -> None:
+        """Take from an :class:`~space_capture.envs.observation.Observation` what the model
+        needs beyond ``q`` and ``qdot``: nothing for the fixed base (the servicer's centre
+        is the origin)."""
+
     def set_state(self, q, qdot) -> None:
         """Write ``q``, ``qdot`` (paper order) and update positions and velocities."""
         d = self.data
@@ -191,8 +203,16 @@ class RowModels:
             self.datas.append(mujoco.MjData(self.own.model))
         return self.datas[:n]
 
-    def states(self, q: np.ndarray, qdot: np.ndarray) -> RowKinematics:
-        """Write n states (n, 5) (paper order) and read the kinematics of each."""
+    def states(self, q: np.ndarray, qdot: np.ndarray, observe=None) -> RowKinematics:
+        """Write n states (n, 5) (paper order) and read the kinematics of each.
+
+        ``observe(i)`` gives row i's :class:`~space_capture.envs.observation.Observation`
+        for a model that needs more than ``q`` (the free-floating base); such a model is
+        used through its own methods, row after row, on its one ``MjData``.
+        """
+        self._q, self._qdot, self._observe = q, qdot, observe
+        if self.own.base != "fixed":
+            return self._states_generic(q, qdot, observe)
         own, m = self.own, self.own.model
         n = len(q)
         dof, site, body = own.idx.dof, own.idx.ee_site, own.link2
@@ -215,10 +235,36 @@ class RowModels:
             origin[i], axis[i] = d.xpos[body], d.xmat[body][0::3]
         return RowKinematics(ee, J, Jdot, Link2Frames(origin, axis, jp, jr))
 
+    def _states_generic(self, q, qdot, observe) -> RowKinematics:
+        own, n = self.own, len(q)
+        ee, J, Jdot = np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
+        frames = []
+        for i in range(n):
+            own.observe(observe(i))
+            own.set_state(q[i], qdot[i])
+            ee[i], J[i], Jdot[i] = own.ee_position(), own.ee_jacobian(), own.ee_jacobian_dot()
+            frames.append(self._frame())
+        return RowKinematics(ee, J, Jdot, _stack_frames(frames))
+
+    def _frame(self) -> tuple:
+        """Link 2's frame at the positions last written, through the model's own methods
+        (its point Jacobians carry the model's corrections, e.g. ``- J_com`` when floating)."""
+        pos, jac = self.own.link2_points(np.zeros(1))
+        axis, jr = self.own.link2_axis()
+        return pos[0], axis, jac[0], jr
+
     def link2_frames(self, q: np.ndarray) -> Link2Frames:
-        """Link 2's frames at n configurations (n, 5), through the own model's ``MjData``."""
+        """Link 2's frames at n configurations (n, 5), through the own model's ``MjData``
+        (rows' observations as last given to :meth:`states`)."""
         own = self.own
         n = len(q)
+        if own.base != "fixed":
+            frames = []
+            for i in range(n):
+                own.observe(self._observe(i))
+                own.set_positions(q[i])
+                frames.append(self._frame())
+            return _stack_frames(frames)
         origin, axis, jp, jr = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
         d, body, dof = own.data, own.link2, own.idx.dof
         for i in range(n):
@@ -233,6 +279,12 @@ class RowModels:
         ``mj_rne`` at the states last written by :meth:`states`."""
         own, m = self.own, self.own.model
         tau = np.empty((len(qddot), 5))
+        if own.base != "fixed":
+            for i in range(len(qddot)):
+                own.observe(self._observe(i))
+                own.set_state(self._q[i], self._qdot[i])
+                tau[i] = own.inverse_dynamics(qddot[i])
+            return tau
         acc, out, dof = own._acc, own._tau, own.idx.dof
         for i, d in enumerate(self._rows(len(qddot))):
             acc[:] = 0.0
@@ -241,3 +293,7 @@ class RowModels:
             mujoco.mj_rne(m, d, 1, out)
             tau[i] = out[dof]
         return tau
+
+
+def _stack_frames(frames: list) -> Link2Frames:
+    return Link2Frames(*(np.array([f[k] for f in frames]) for k in range(4)))

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
-from space_capture.errors import SpaceCaptureError
+from space_capture.errors import OutputError, SpaceCaptureError
+from space_capture.fileio import atomic_path, ensure_writable_dir, ensure_writable_file, write_atomic
 
 
 def _emit_json(payload, dest: str | None) -> None:
@@ -21,13 +23,12 @@ def _emit_json(payload, dest: str | None) -> None:
     if dest == "-":
         sys.stdout.write(text + "\n")
     else:
-        Path(dest).parent.mkdir(parents=True, exist_ok=True)
-        Path(dest).write_text(text + "\n")
+        write_atomic(dest, text + "\n", "JSON output")
 
 
 def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
-    """Refuse an output path before any work is done: a directory, a missing parent that
-    cannot be made, or a wrong extension."""
+    """Refuse an output file before any work is done: a directory, a wrong extension, or a
+    folder that cannot be made or written in (read-only, full, not a folder)."""
     if path is None or path == "-":
         return
     p = Path(path)
@@ -39,6 +40,26 @@ def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SpaceCaptureError(f"{what} {str(p)!r}: cannot create its folder ({exc.strerror})") from None
+    ensure_writable_file(p, what)
+
+
+def _check_output_dir(path, what: str) -> None:
+    """Refuse an output folder that cannot be made or written in, before any work is done."""
+    if path is not None:
+        ensure_writable_dir(path, what)
+
+
+def _write_all(writes, failed: list[str]) -> None:
+    """Attempt every write even when one fails, so that one full or read-only path loses
+    no other result; then raise the first failure (one line) if any write failed."""
+    for write in writes:
+        try:
+            write()
+        except OutputError as exc:
+            failed.append(str(exc))
+    if failed:
+        more = f" (and {len(failed) - 1} more output(s) not written)" if len(failed) > 1 else ""
+        raise OutputError(failed[0] + more)
 
 
 def _check_size(width: int, height: int) -> None:
@@ -59,8 +80,6 @@ def cmd_render(args) -> int:
     from space_capture.rollout import rollout
     from space_capture.video import write_mp4
 
-    import math
-
     _check_size(args.width, args.height)
     _check_output(args.out, "--out", (".mp4",))
     _check_output(args.snapshot, "--snapshot", (".png", ".jpg", ".jpeg"))
@@ -69,17 +88,21 @@ def cmd_render(args) -> int:
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
     env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
                    width=args.width, height=args.height, camera_name=args.camera,
-                   terminate_on_capture=args.until_capture)
-    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory)
-    result = rollout(env, ctrl, render=True)
-    path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
-    env.close()
+                   terminate_on_capture=args.until_capture,
+                   **({"base": args.base} if args.base else {}))
+    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory,
+                           base=env.unwrapped.base, jacobian=args.jacobian)
+    try:
+        result = rollout(env, ctrl, render=True)
+        path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
+    finally:
+        env.close()
     if args.snapshot:
         import imageio.v2 as imageio
 
-        Path(args.snapshot).parent.mkdir(parents=True, exist_ok=True)
         k = min(int(len(result.frames) * args.snapshot_at), len(result.frames) - 1)
-        imageio.imwrite(args.snapshot, result.frames[k])
+        with atomic_path(args.snapshot, "snapshot") as tmp:
+            imageio.imwrite(tmp, result.frames[k])
     log = _log(args)
     log(f"wrote {path} ({len(result.frames)} frames, {args.width}x{args.height}); "
         f"J = {result.J:.4f}, final error = {result.final_error_m:.4f} m")
@@ -96,6 +119,8 @@ def cmd_bench(args) -> int:
     _check_size(args.width, args.height)
     _check_output(args.markdown, "--markdown")
     _check_output(args.json, "--json")
+    _check_output_dir(args.plots, "--plots")
+    _check_output_dir(args.video, "--video")
     scenarios = list(args.scenario or [])
     if args.suite == "random":
         scenarios += random_suite(args.n, args.seed)
@@ -108,9 +133,11 @@ def cmd_bench(args) -> int:
     config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
                          plots_dir=args.plots, video_dir=args.video,
                          width=args.width, height=args.height, trajectory=args.trajectory,
-                         until_capture=args.until_capture, timelines_only=args.suite == "envelope")
+                         until_capture=args.until_capture, timelines_only=args.suite == "envelope",
+                         base=args.base, jacobian=args.jacobian)
+    failed: list[str] = []  # figures and videos that could not be written: reported at the end
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
-                        progress=not args.no_progress, stream=sys.stderr)
+                        progress=not args.no_progress, stream=sys.stderr, output_errors=failed)
     if args.suite == "envelope":
         verdicts = {s.name: oracle(s) for s in scenarios if not isinstance(s, str)}
         labels = {k: v.label for k, v in verdicts.items()}
@@ -118,23 +145,26 @@ def cmd_bench(args) -> int:
         others = [r for r in results if r.scenario not in labels]
         text = envelope_table(env_results, labels)
         log(text if not others else table(others) + "\n\n" + text)
-        _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results], args.json)
-        if args.markdown:
-            Path(args.markdown).write_text(envelope_table(env_results, labels, markdown=True) + "\n")
-        if args.plots is not None:
-            from space_capture.plots import plot_envelope
+        from space_capture.plots import plot_envelope
 
-            plot_envelope(env_results, verdicts, Path(args.plots) / "envelope.png")
+        _write_all([
+            lambda: _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results],
+                               args.json),
+            lambda: args.markdown and write_atomic(
+                args.markdown, envelope_table(env_results, labels, markdown=True) + "\n", "Markdown table"),
+            lambda: args.plots is not None and plot_envelope(env_results, verdicts,
+                                                             Path(args.plots) / "envelope.png"),
+        ], failed)
         return 0
     text = table(results)
     if args.suite:
         text = suite_table(results) if not args.scenario else text + "\n\n" + suite_table(
             [r for r in results if r.scenario.startswith("random-")])
     log(text)
-    _emit_json([r.summary() for r in results], args.json)
-    if args.markdown:
-        md = table(results, markdown=True) if not args.suite else suite_table(results, markdown=True)
-        Path(args.markdown).write_text(md + "\n")
+    md = table(results, markdown=True) if not args.suite else suite_table(results, markdown=True)
+    _write_all([lambda: _emit_json([r.summary() for r in results], args.json),
+                lambda: args.markdown and write_atomic(args.markdown, md + "\n", "Markdown table")],
+               failed)
     return 0
 
 
@@ -152,7 +182,7 @@ def cmd_fis_plot(args) -> int:
 
 #: train flags that a checkpoint fixes (each names its GASettings field)
 _RUN_FLAGS = ("problem", "generations", "population", "elitism", "tournament_size",
-              "crossover_probability", "mutation_probability", "seed", "trajectory")
+              "crossover_probability", "mutation_probability", "seed", "trajectory", "base")
 
 
 def _refuse_contradicting_flags(args, settings) -> None:
@@ -176,11 +206,17 @@ def cmd_train(args) -> int:
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     log = _log(args)
-    common = dict(workers=args.workers, dask=args.dask, progress=not args.no_progress,
+    if args.workers < 1:
+        raise SpaceCaptureError(f"--workers {args.workers} must be at least 1 (1 = serial)")
+    if not (math.isfinite(args.dask_timeout) and args.dask_timeout > 0):
+        raise SpaceCaptureError(f"--dask-timeout {args.dask_timeout} must be a positive number of seconds")
+    common = dict(workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout,
+                  progress=not args.no_progress,
                   video=not args.no_video, stream=sys.stderr)
     if args.resume:
         trainer = Trainer.resume(args.resume, **common)
         _refuse_contradicting_flags(args, trainer.settings)
+        ensure_writable_dir(args.resume, "--resume")
         log(f"resuming {args.resume} at generation {trainer.generation}/{trainer.settings.generations}")
     else:
         if args.out is None:
@@ -196,7 +232,8 @@ def cmd_train(args) -> int:
                               generations=args.generations, seed=args.seed,
                               crossover_probability=args.crossover_probability,
                               mutation_probability=args.mutation_probability, elitism=args.elitism,
-                              tournament_size=args.tournament_size, trajectory=args.trajectory)
+                              tournament_size=args.tournament_size, trajectory=args.trajectory,
+                              base=args.base or "fixed")
         if (Path(args.out) / "checkpoint.json").exists():
             raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} "
                                     "or another --out")
@@ -230,11 +267,12 @@ def cmd_scenarios(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SpaceCaptureError(f"--out {str(out)!r}: cannot create the folder ({exc.strerror})") from None
+    ensure_writable_dir(out, "--out")
     paths = []
     suite = envelope_suite if args.suite == "envelope" else random_suite
     for s in suite(args.n, args.seed):
         path = out / f"{s.name}.toml"
-        path.write_text(s.to_toml())
+        write_atomic(path, s.to_toml(), "scenario file")
         paths.append(str(path))
     log(f"wrote {len(paths)} {args.suite} scenarios (seed {args.seed}) to {out}")
     _emit_json({"written": paths}, args.json)
@@ -248,10 +286,31 @@ def _add_trajectory(parser) -> None:
                         help="the CLIK family's reference: the paper's (direct) or the capture planner")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line (exit status 2), without the usage block."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _add_base(parser, jacobian: bool = True) -> None:
+    from space_capture.controllers.generalized import JACOBIANS
+    from space_capture.envs.floating import BASES
+
+    parser.add_argument("--base", default=None, choices=BASES,
+                        help="the servicer's base: fixed (the paper) or free-floating (thrusters off, "
+                             "momentum conserved); default: the scenario's [servicer] base")
+    if jacobian:
+        parser.add_argument("--jacobian", default="generalized", choices=JACOBIANS,
+                            help="on the free-floating base: the Generalized Jacobian, or the "
+                                 "fixed-base one (the ablation)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from space_capture import __version__
+    from space_capture.train.backends import DASK_TIMEOUT_S
 
-    p = argparse.ArgumentParser(prog="space-capture", description=__doc__.splitlines()[0])
+    p = _Parser(prog="space-capture", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"space-capture {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -264,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
     _add_trajectory(r)
+    _add_base(r)
     r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
     r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
     r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
@@ -280,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--n", type=int, default=50, help="number of random scenarios")
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     _add_trajectory(b)
+    _add_base(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
     b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
     b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")
@@ -303,6 +364,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shipped name or TOML path (default training); repeat to sum J over several")
     t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
     _add_trajectory(t)
+    t.add_argument("--base", default=None, choices=("fixed", "free-floating"),
+                   help="the servicer's base: fixed (the paper, the default) or free-floating")
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
     t.add_argument("--elitism", type=int, default=2)
@@ -312,6 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--workers", type=int, default=2, help="1 = serial, N = local process pool")
     t.add_argument("--dask", default=None, help="scheduler address, or 'local' for a LocalCluster")
+    t.add_argument("--dask-timeout", type=float, default=DASK_TIMEOUT_S,
+                   help=f"seconds to wait for the --dask scheduler (default {DASK_TIMEOUT_S:g})")
     t.add_argument("--out", default=None, help="output folder")
     t.add_argument("--resume", default=None, help="continue the run checkpointed in DIR")
     t.add_argument("--no-video", action="store_true", help="skip best.mp4")

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from space_capture.envs.observation import SLICES
+from space_capture.envs.observation import OBS_DIM, SLICES
 from space_capture.errors import SpaceCaptureError
 
 #: Keys of :meth:`RolloutResult.summary` -- the ``bench --json`` contract.
@@ -17,6 +17,8 @@ SUMMARY_KEYS = (
     "collided", "joint_limit_violated", "diverged", "success", "wall_time_s", "captured",
     "capture_time_s", "trajectory",
 )
+#: Keys added to the summary on the free-floating base only (the fixed-base contract is unchanged).
+FLOATING_SUMMARY_KEYS = ("base", "base_drift_m")
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,15 @@ class RolloutResult:
     phase: tuple[str, ...] = ()  # the planner's phase at each control step, (n,)
     window: tuple[tuple[float, float] | None, ...] = ()  # its window (open, close) [s], (n,)
     trajectory: str = "direct"  # the controller's reference (controllers.trajectory)
+    base: str = "fixed"  # the env's base (envs.floating)
+    base_pos: np.ndarray | None = None  # free-floating base: servicer centre [m], (n+1, 3)
+
+    @property
+    def base_drift_m(self) -> float:
+        """Largest distance of the servicer's centre from its start [m] (0 on the fixed base)."""
+        if self.base_pos is None:
+            return 0.0
+        return float(np.max(np.linalg.norm(self.base_pos - self.base_pos[0], axis=1)))
 
     def summary(self) -> dict[str, Any]:
         """The metrics under the ``bench --json`` contract keys (JSON-serialisable)."""
@@ -68,7 +79,7 @@ class RolloutResult:
             "wall_time_s": float(self.wall_time_s), "captured": bool(self.captured),
             "capture_time_s": None if self.capture_time_s is None else float(self.capture_time_s),
             "trajectory": self.trajectory,
-        }
+        } | ({} if self.base == "fixed" else {"base": self.base, "base_drift_m": self.base_drift_m})
 
     @property
     def failed(self) -> bool:
@@ -159,15 +170,98 @@ def rollout(
         speed_error=cols["speed_error"], x_d=np.array(refs) if refs else None,
         phase=tuple(phases), window=tuple(windows),
         trajectory=getattr(getattr(controller, "trajectory", None), "name", "direct"),
+        base=getattr(base, "base", "fixed"), base_pos=cols.get("base_pos"),
     )
 
 
 def _sample(base, obs, info) -> dict[str, np.ndarray | float]:
     ev = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
     dv = obs[SLICES["capture_vel"]] - obs[SLICES["ee_vel"]]
-    return {"speed_error": float(np.linalg.norm(dv)),
+    extra = {"base_pos": obs[SLICES["base_pos"]].copy()} if len(obs) > OBS_DIM else {}
+    return extra | {"speed_error": float(np.linalg.norm(dv)),
         "t": float(base.data.time), "q": obs[SLICES["q"]].copy(),
         "qdot": obs[SLICES["qdot"]].copy(), "error": float(np.linalg.norm(ev)), "error_vec": ev,
         "ee_pos": obs[SLICES["ee_pos"]].copy(), "capture_pos": obs[SLICES["capture_pos"]].copy(),
         "target_quat": obs[SLICES["target_quat"]].copy(), "clearance": float(info["min_clearance"]),
     }
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """The GA's view of N episodes run in lockstep (:func:`rollout_batch`), one entry per
+    row: J as :class:`RolloutResult` computes it, the failure flags and their text."""
+
+    J: np.ndarray  # [N^2 m^2 s], (N,)
+    collided: np.ndarray  # (N,) bool
+    joint_limit_violated: np.ndarray
+    diverged: np.ndarray
+    failure: tuple[str | None, ...]
+    steps: np.ndarray  # control steps run, (N,)
+
+    @property
+    def failed(self) -> np.ndarray:
+        return self.collided | self.joint_limit_violated | self.diverged
+
+
+def _batched_call(controller, obs: np.ndarray) -> tuple[np.ndarray, list]:
+    """Torques (N, 5) and per-row error texts from a batched controller or a list of them."""
+    if isinstance(controller, (list, tuple)):
+        tau, errors = np.full((len(controller), 5), np.nan), [None] * len(controller)
+        for i, (c, o) in enumerate(zip(controller, obs, strict=True)):
+            try:
+                tau[i] = np.asarray(c(o), dtype=np.float64)
+            except Exception as exc:  # noqa: BLE001 - an episode outcome, reported per row
+                errors[i] = f"{type(exc).__name__}: {exc}"
+        return tau, errors
+    tau = np.asarray(controller(obs), dtype=np.float64)
+    return tau, list(getattr(controller, "row_errors", None) or [None] * len(obs))
+
+
+def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) -> BatchResult:
+    """Run one episode per row of ``venv`` (a
+    :class:`~space_capture.envs.vector_env.SpaceCaptureVectorEnv` with ``len(scenarios)``
+    sub-envs) in lockstep: the same semantics as :func:`rollout` with ``catch_errors``
+    (and ``stop_on_failure``), for the GA. ``controller`` is a batched controller (obs (N,
+    35) -> torques (N, 5), per-row errors in ``row_errors``) or a list of N controllers.
+    Rows that end stop stepping; a batched controller keeps seeing their last observation.
+    """
+    n = len(scenarios)
+    if venv.num_envs != n:
+        raise SpaceCaptureError(f"rollout_batch: {len(scenarios)} scenarios for {venv.num_envs} sub-envs")
+    rows = list(range(n))
+    obs = venv.reset_rows(rows, scenarios)
+    if isinstance(controller, (list, tuple)):
+        for c, e in zip(controller, venv.envs, strict=True):
+            c.reset(e.scenario)
+    else:
+        controller.reset([e.scenario for e in venv.envs])
+    taus: list[list] = [[] for _ in rows]
+    collided, violated, diverged = (np.zeros(n, dtype=bool) for _ in range(3))
+    failure: list = [None] * n
+    active = np.ones(n, dtype=bool)
+    bounds = [e.torque_bounds for e in venv.envs]
+    while active.any():
+        tau, errors = _batched_call(controller, obs)
+        live = []
+        for i in np.flatnonzero(active):
+            if errors[i] is not None or not np.all(np.isfinite(tau[i])):
+                failure[i] = errors[i] or f"ControllerError: non-finite torques {tau[i]!r}"
+                diverged[i], active[i] = True, False
+            else:
+                live.append(int(i))
+        actions = np.array([venv.envs[i].action_from_torque(tau[i]) for i in live]).reshape(-1, 5)
+        for i, (o, _, term, trunc, info) in zip(live, venv.step_rows(live, actions), strict=True):
+            lo, hi = bounds[i]
+            taus[i].append(np.clip(tau[i], lo, hi))
+            obs[i] = o
+            collided[i] |= info["collided"]
+            violated[i] |= info["joint_limit_violated"]
+            diverged[i] |= info["diverged"]
+            if term or trunc or (stop_on_failure and (collided[i] or violated[i])):
+                active[i] = False
+    J = np.empty(n)
+    for i in rows:
+        tau_i = np.array(taus[i]).reshape(-1, 5)
+        J[i] = float(np.sum(tau_i * tau_i) * venv.envs[i].dt)
+    return BatchResult(J, collided, violated, diverged, tuple(failure),
+                       np.array([len(t) for t in taus]))

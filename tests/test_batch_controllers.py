@@ -17,10 +17,10 @@ def _random_lambda(rng):
     return lam
 
 
-def _side_by_side(make, scenarios, batch, steps, configure=None):
+def _side_by_side(make, scenarios, batch, steps, **env_kwargs):
     """Step one env per scenario with n single controllers and the batched one on the same
     observations; return the largest torque difference and the number of steps compared."""
-    envs = [gym.make("SpaceCapture-v0", scenario=s) for s in scenarios]
+    envs = [gym.make("SpaceCapture-v0", scenario=s, **env_kwargs) for s in scenarios]
     singles = [make(i) for i in range(len(scenarios))]
     obs = np.array([env.reset()[0] for env in envs])
     for ctrl, s in zip(singles, scenarios):
@@ -83,6 +83,15 @@ def test_predictive_trajectory_rows_plan_alone_and_equal_single_controllers(name
                                                                  "track", "retreat", "withdraw"}
 
 
+@pytest.mark.parametrize("jacobian", ["generalized", "fixed"])
+def test_free_floating_rows_equal_single_controllers(jacobian):
+    scenarios = [load_scenario("training"), *random_suite(2, seed=13)]
+    kwargs = {"base": "free-floating", "jacobian": jacobian}
+    worst, steps = _side_by_side(lambda i: FISCLIK(**kwargs), scenarios, FISCLIK(**kwargs), 30,
+                                 base="free-floating")
+    assert steps == 30 and worst < 1e-9
+
+
 def test_one_scenario_serves_any_number_of_rows():
     env = gym.make("SpaceCapture-v0", scenario="training")
     obs, _ = env.reset()
@@ -106,7 +115,8 @@ def test_a_singular_row_gives_nan_torques_and_a_row_error_not_an_exception():
     tau = ctrl(np.stack([good, bad, nan_obs, good]))
     assert np.isnan(tau[1]).all() and np.isnan(tau[2]).all()
     assert ctrl.row_errors[0] is None and ctrl.row_errors[3] is None
-    assert "singular" in ctrl.row_errors[1] and "non-finite" in ctrl.row_errors[2]
+    assert ctrl.row_errors[1].startswith("SingularJacobianError: ") and "singular" in ctrl.row_errors[1]
+    assert ctrl.row_errors[2].startswith("ControllerError: ") and "non-finite" in ctrl.row_errors[2]
     np.testing.assert_allclose(tau[0], CLIK()(good), rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(tau[0], tau[3])
     with pytest.raises(SingularJacobianError, match="singular"):  # one observation still raises

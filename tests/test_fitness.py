@@ -5,6 +5,7 @@ import numpy as np
 from space_capture.controllers import hand_designed_lambda
 from space_capture.envs import load_scenario
 from space_capture.train.fitness import PENALTY, evaluate
+from space_capture.train.problems import get_problem
 
 
 def _scenario_file(tmp_path, name, **changes):
@@ -59,3 +60,44 @@ def test_fitness_with_the_predictive_trajectory_scores_that_controller():
     planned = evaluate(hand_designed_lambda(), "fis-clik", "testing", trajectory="predictive")
     assert not planned.penalised and np.isfinite(planned.J)
     assert planned.J != direct.J  # another reference, another effort
+
+
+def test_a_free_floating_scenario_is_scored_on_the_free_floating_base():
+    from space_capture.controllers import make_controller
+    from space_capture.envs import SpaceCaptureEnv
+    from space_capture.rollout import rollout
+
+    s = load_scenario("training").with_(base="free-floating", duration=2.0)
+    lam = hand_designed_lambda()
+    e = evaluate(lam, "fis-clik", s)
+    ref = rollout(SpaceCaptureEnv(s), make_controller("fis-clik", base="free-floating", lam=lam))
+    fixed = evaluate(lam, "fis-clik", s.with_(base="fixed"))
+    assert not e.penalised and e.effort == ref.J and e.effort != fixed.effort
+
+
+def test_a_rows_fitness_does_not_depend_on_its_batch():
+    """The lockstep batch gives each gene vector the J it gets alone, so every backend and
+    every split of a generation agree bit for bit."""
+    from space_capture.train.fitness import evaluate_batch
+
+    rng = np.random.default_rng(3)
+    prob = get_problem("clik-weights")
+    genes = [rng.uniform(prob.lower, prob.upper) for _ in range(5)]
+    together = evaluate_batch(genes, "clik-weights", "training")
+    alone = [evaluate_batch([g], "clik-weights", "training")[0] for g in genes]
+    assert together == alone
+    split = evaluate_batch(genes[:2], "clik-weights", "training") + evaluate_batch(genes[2:], "clik-weights", "training")
+    assert split == together
+
+
+def test_lockstep_fitness_equals_the_episode_by_episode_reference():
+    from space_capture.controllers import genes as G
+    from space_capture.train.fitness import evaluate_batch, evaluate_episodes
+
+    rng = np.random.default_rng(5)
+    lams = [G.LOWER + rng.random(G.N_GENES) * (G.UPPER - G.LOWER) for _ in range(4)]
+    for lam in lams:
+        lam[G.INTEGER] = np.round(lam[G.INTEGER])
+    lams.append(hand_designed_lambda())
+    scen = ("training", "testing")
+    assert evaluate_batch(lams, "fis-clik", scen) == evaluate_episodes(lams, "fis-clik", scen)
