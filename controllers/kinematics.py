@@ -9,6 +9,7 @@ errors the paper mentions.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -165,7 +166,12 @@ class Link2Frames:
         Every point lies on the axis, ``r = s a``: ``J_point = J_origin - [r]x J_rot``.
         """
         pos = self.origin[:, None, :] + local_x[None, :, None] * self.axis[:, None, :]
-        return pos, self.jp[:, None] + local_x[None, :, None, None] * self.axis_jacobian()[:, None]
+        return pos, self.jp[:, None] + local_x[None, :, None, None] * self.axis_jac[:, None]
+
+    @cached_property
+    def axis_jac(self) -> np.ndarray:
+        """:meth:`axis_jacobian`, computed once."""
+        return self.axis_jacobian()
 
     def axis_jacobian(self) -> np.ndarray:
         """``d a / dq`` (n, 3, 5) of the unit axis ``a``: ``-[a]x J_rot``, column i

@@ -179,8 +179,8 @@ class Objectives:
         delta = cps[:, :, None, :] - op_positions  # (n, 3, 2, 3)
         d2 = np.einsum("njkx,njkx->njk", delta, delta)
         force = np.einsum("njk,njkx->njx", -2.0 * w / d2**2, delta)  # (n, 3, 3)
-        return (np.einsum("nx,nxq->nq", force.sum(axis=1), frames.jp)
-                + np.einsum("nx,nxq->nq", np.einsum("j,njx->nx", s, force), frames.axis_jacobian()))
+        return ((force.sum(axis=1)[:, None, :] @ frames.jp)[:, 0]
+                + ((s @ force)[:, None, :] @ frames.axis_jac)[:, 0])
 
     # -- gamma_4 (beyond the paper) ------------------------------------------------------------
     def grad_gamma4(self, normal, weight: float) -> np.ndarray:
