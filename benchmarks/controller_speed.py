@@ -51,8 +51,8 @@ def best_of(fn, repeat: int) -> float:
 
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the last commit whose controllers took one observation at a time
-BASELINE = "d863949"
+#: main just before the batched controllers were merged (the single path, the same env)
+BASELINE = "381f920"
 BATCH = 20
 
 

@@ -189,8 +189,9 @@ class CLIK(Controller):
             smin = np.full(len(J), np.inf)
         else:
             smin = np.sqrt(np.maximum(np.linalg.eigvalsh(JJt)[:, 0], 0.0))
-            # a singular row is reported, not inverted (its torques become NaN or raise)
-            JJt = np.where((smin >= self.singular_threshold)[:, None, None], JJt, np.eye(3))
+            regular = smin >= self.singular_threshold
+            if not regular.all():  # a singular row is reported, not inverted
+                JJt = np.where(regular[:, None, None], JJt, np.eye(3))
         A = np.linalg.inv(JJt)
         pinv = Jt @ A
         pinv_dot = Jdot_t @ A - pinv @ (Jdot @ Jt + J @ Jdot_t) @ A
@@ -370,14 +371,13 @@ def quat_to_matrix_rows(quat: np.ndarray) -> np.ndarray:
     ``C = (w^2 - v.v) I + 2 v v^T + 2 w [v]x``."""
     quat = np.asarray(quat, dtype=float)
     u = quat / np.sqrt(np.einsum("ni,ni->n", quat, quat))[:, None]
-    w, v = u[:, 0], u[:, 1:]
-    R = 2.0 * v[:, :, None] * v[:, None, :]
-    wv = 2.0 * w[:, None] * v
-    R[:, _SKEW_ROW, _SKEW_COL] += wv
-    R[:, _SKEW_COL, _SKEW_ROW] -= wv
-    R[:, _DIAG, _DIAG] += (w * w - np.einsum("ni,ni->n", v, v))[:, None]
-    return R
+    w, v = u[:, 0, None, None], u[:, 1:]
+    return (2.0 * v[:, :, None] * v[:, None, :] + (w * w - np.einsum("ni,ni->n", v, v)[:, None, None]) * _EYE
+            + 2.0 * w * np.einsum("ijk,nk->nij", _SKEW, v))
 
 
-#: [v]x holds +v_k at (2, 1), (0, 2), (1, 0) for k = 0, 1, 2, and -v_k at the transposed places
-_SKEW_ROW, _SKEW_COL, _DIAG = np.array([2, 0, 1]), np.array([1, 2, 0]), np.arange(3)
+_EYE = np.eye(3)
+#: [v]x = _SKEW . v: -epsilon_ijk
+_SKEW = np.zeros((3, 3, 3))
+_SKEW[2, 1, 0] = _SKEW[0, 2, 1] = _SKEW[1, 0, 2] = 1.0
+_SKEW[1, 2, 0] = _SKEW[2, 0, 1] = _SKEW[0, 1, 2] = -1.0

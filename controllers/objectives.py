@@ -144,7 +144,7 @@ class Objectives:
             return Proximity(*(np.asarray(getattr(prox, f))[0] for f in Proximity.__dataclass_fields__))
         cps, jac = points
         diff = cps[:, :, None, :] - op_pos[:, None, :, :]  # (n, 3, 25, 3)
-        dist = np.linalg.norm(diff, axis=3)
+        dist = np.sqrt(np.einsum("njox,njox->njo", diff, diff))
         nearest = np.argsort(dist, axis=2)[:, :, :N_NEAREST]  # (n, 3, 2)
         rows, cp = np.arange(len(cps))[:, None, None], np.arange(3)[None, :, None]
         d, delta = dist[rows, cp, nearest], diff[rows, cp, nearest]  # (n, 3, 2), (n, 3, 2, 3)
