@@ -12,8 +12,12 @@ Prints:
     over the episode's observations, divided by N, plus the bare physics of one episode)
     as a ratio to bare physics, and the same 20 rows by 20 single calls;
   * a single episode (env + controller, as above) against the single path of a baseline
-    revision (default: the commit before the batched controllers), each in a fresh
-    process on a copy of that revision, alternated so that both see the same load.
+    revision (default: main just before the batched controllers were merged, so the env is
+    the same), each in a fresh process on a copy of that revision, alternated so that both
+    see the same load; and this tree with the numba FIS turned off (``SPACE_CAPTURE_NUMBA=0``).
+
+The numba lines appear where numba is installed (``pip install -e ".[numba]"``); the FIS
+kernel's compile time is the first FIS call of a process and is reported on its own.
 
 Usage: python benchmarks/controller_speed.py [--repeat N] [--baseline REV]
 """
@@ -265,7 +269,7 @@ def single_against_baseline(rev: str, repeat: int) -> None:
             plain = [min(a, b) for a, b in zip(plain, _child(script, None, repeat, False))]
     for name, t_old, t_new, t_plain in zip(("clik", "fis-clik"), old, new, plain):
         print(f"{name:>9} single episode (env + controller), this tree / {rev}: {t_new:6.1f} / {t_old:6.1f} ms "
-              f"= {t_new / t_old:4.2f} x (numpy FIS: {t_plain:6.1f} ms = {t_plain / t_old:4.2f} x)")
+              f"= {t_new / t_old:4.2f} x (with SPACE_CAPTURE_NUMBA=0: {t_plain:6.1f} ms = {t_plain / t_old:4.2f} x)")
 
 
 class _ZeroCached:
