@@ -7,6 +7,7 @@ from space_capture.envs.model import PAPER_JOINTS, Indices, PhysicalParameters, 
 from space_capture.envs.observation import OBS_DIM, Observation
 from space_capture.envs.random_env import SpaceCaptureRandomEnv
 from space_capture.envs.scenario import Disturbance, Scenario, load_scenario, shipped_scenarios
+from space_capture.envs.time_limit import ScenarioTimeLimit
 
 ENV_ID = "SpaceCapture-v0"
 RANDOM_ENV_ID = "SpaceCaptureRandom-v0"
@@ -16,14 +17,18 @@ def register_envs() -> None:
     """Register ``SpaceCapture-v0`` and ``SpaceCaptureRandom-v0`` with Gymnasium (idempotent)."""
     import gymnasium as gym
 
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="space_capture.envs:SpaceCaptureEnv")
-    if RANDOM_ENV_ID not in gym.registry:
-        gym.register(id=RANDOM_ENV_ID, entry_point="space_capture.envs:SpaceCaptureRandomEnv")
+    from space_capture.envs.time_limit import wrapper_spec
+
+    # No fixed max_episode_steps: the scenario's duration sets the TimeLimit, an explicit
+    # max_episode_steps wins (space_capture.envs.time_limit).
+    for env_id, entry in ((ENV_ID, "SpaceCaptureEnv"), (RANDOM_ENV_ID, "SpaceCaptureRandomEnv")):
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=f"space_capture.envs:{entry}",
+                         additional_wrappers=(wrapper_spec(),))
 
 
 __all__ = [
     "ENV_ID", "OBS_DIM", "RANDOM_ENV_ID", "SpaceCaptureRandomEnv", "PAPER_JOINTS", "Disturbance", "Indices", "Observation",
-    "PhysicalParameters", "envelope_scenario", "envelope_suite", "oracle", "Scenario", "SpaceCaptureEnv", "load_model", "load_scenario",
+    "PhysicalParameters", "ScenarioTimeLimit", "envelope_scenario", "envelope_suite", "oracle", "Scenario", "SpaceCaptureEnv", "load_model", "load_scenario",
     "random_scenario", "random_suite", "register_envs", "shipped_scenarios",
 ]

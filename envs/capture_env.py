@@ -78,8 +78,14 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ``dt`` is the scenario's ``control_dt`` (0.1 s in the paper). Within it the action is
     held and the physics takes ``control_dt / physics_dt`` steps (0.01 s, RK4 by default).
     The disturbance ``d(t)`` of the scenario is applied as a generalised force (eq. 10),
-    updated at every physics step. An episode is truncated after ``duration / control_dt``
-    steps (50 for the paper's scenarios).
+    updated at every physics step.
+
+    ## Episode length
+    By Gymnasium's rules the env never truncates itself: ``gym.make`` wraps it in a
+    ``TimeLimit`` at the scenario's ``duration / control_dt`` steps (:attr:`episode_steps`,
+    50 for the paper's scenarios, re-read at each reset), or at an explicit
+    ``max_episode_steps``, which wins and may run past the scenario's duration
+    (:mod:`space_capture.envs.time_limit`). The bare class has no limit.
 
     ## Reward
     ``r = reward_tracking + reward_effort + reward_penalty`` with
@@ -90,7 +96,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
       violation or divergence, else 0; on a step whose failure ends the episode
       (divergence, or a violation with ``terminate_on_violation``) it is
       ``-worst_step_cost() * (steps left + 1)`` instead, so that no failure is ever cheaper
-      than any continuation without one (:meth:`worst_step_cost` bounds one step's cost).
+      than any continuation without one (:meth:`worst_step_cost` bounds one step's cost;
+      the steps left count to the time limit, :attr:`horizon`).
 
     Each term is in ``info``.
 
@@ -279,6 +286,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self._jac = np.zeros((3, self.model.nv))
         self._step_count = 0
         self._J = 0.0
+        self.time_limit_steps: int | None = None  # set by gym.make's explicit max_episode_steps
 
     # -- simulation set-up -------------------------------------------------------------
     def _frame_skip_for(self, scenario: Scenario) -> int:
@@ -408,14 +416,25 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         }
         failed_out = diverged or (self.terminate_on_violation and (collided or violated))
         if failed_out:  # a failure that ends the episode pays for every step it skips
-            info["reward_penalty"] = -self.worst_step_cost() * (self.scenario.n_steps - self._step_count + 1)
+            info["reward_penalty"] = -self.worst_step_cost() * (max(self.horizon - self._step_count, 0) + 1)
         reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
         terminated = failed_out or (self.terminate_on_capture and captured)
         self._terminated = bool(terminated)
-        truncated = self._step_count >= self.scenario.n_steps and not terminated
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(terminated), bool(truncated), info
+        return obs, float(reward), bool(terminated), False, info  # TimeLimit truncates
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps of the scenario's episode, ``duration / control_dt``: the default
+        time limit that ``gym.make`` applies."""
+        return self.scenario.n_steps
+
+    @property
+    def horizon(self) -> int:
+        """The time limit in steps: an explicit ``max_episode_steps`` of ``gym.make``
+        (:attr:`time_limit_steps`), else :attr:`episode_steps`."""
+        return self.time_limit_steps if self.time_limit_steps is not None else self.episode_steps
 
     def worst_step_cost(self) -> float:
         """An upper bound of one step's cost that does not end the episode: the violation
@@ -543,7 +562,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         state["_sim"] = {
             "scenario": self.scenario, "qpos": self.data.qpos.copy(), "qvel": self.data.qvel.copy(),
             "time": self.data.time, "ctrl": self.data.ctrl.copy(), "step": self._step_count,
-            "J": self._J, "capture": self.capture,
+            "J": self._J, "capture": self.capture, "time_limit_steps": self.time_limit_steps,
         }
         return state
 
@@ -559,3 +578,4 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self._last_good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)
             self._step_count, self._J = sim["step"], sim["J"]
             self.capture = sim.get("capture", self.capture)
+            self.time_limit_steps = sim.get("time_limit_steps")

@@ -35,6 +35,9 @@ from space_capture.rotations import quat_to_euler321
 
 LABELS = ("clear", "marginal", "none")
 
+#: The length of an envelope tumble [s].
+DURATION = 30.0
+
 #: A window that leaves room: 10 degrees more facing and 2 % more reach in hand, one more
 #: second of tracking than the planner's nominal schedule.
 CLEAR_SPEC = WindowSpec(max_facing=math.radians(65.0), transfer_facing=math.radians(80.0),
@@ -42,7 +45,7 @@ CLEAR_SPEC = WindowSpec(max_facing=math.radians(65.0), transfer_facing=math.radi
 
 
 def envelope_scenario(rng: np.random.Generator, *, name: str = "envelope", base: Scenario | str = "training",
-                      min_rate: float = 0.05, max_rate: float = 0.4, duration: float = 30.0,
+                      min_rate: float = 0.05, max_rate: float = 0.4, duration: float = DURATION,
                       inertia_spread: float = 0.3, max_disturbance: float = 0.004) -> Scenario:
     """Draw one tumble of the envelope (module docstring)."""
     for key, v in (("min_rate", min_rate), ("max_rate", max_rate), ("duration", duration),

@@ -32,6 +32,17 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
         EzPickle.__init__(self, suite=suite, **kwargs)
         self.suite = suite
         self._base = self.scenario  # every draw starts from the constructor's scenario
+        self._reset_done = False
+
+    @property
+    def episode_steps(self) -> int:
+        """The current scenario's steps once reset, before that those of the suite's draws
+        (30 s for the envelope, the constructor scenario's duration for the random suite)."""
+        if self._reset_done or self.suite == "random":
+            return self.scenario.n_steps
+        from space_capture.envs.envelope import DURATION
+
+        return int(round(DURATION / self._base.control_dt))
 
     def _draw(self):
         if self.suite == "envelope":
@@ -43,6 +54,7 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
         return random_scenario(self.np_random, name="random-task", base=self._base)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._reset_done = True
         if options and "scenario" in options:
             return super().reset(seed=seed, options=options)
         if seed is not None:  # seed first, so that the draw itself follows the seed

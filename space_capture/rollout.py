@@ -94,7 +94,8 @@ def rollout(
     violation, no collision and no divergence. With ``stop_on_failure`` the episode stops
     at the first violation (the GA does this: the penalty is already certain). With
     ``catch_errors`` an exception from the controller ends the episode as ``diverged``
-    with its text in ``failure`` instead of propagating.
+    with its text in ``failure`` instead of propagating. The episode lasts the scenario's
+    ``duration`` (or less, when ``env`` terminates or its ``TimeLimit`` truncates sooner).
     """
     if not (np.isfinite(success_tolerance) and success_tolerance > 0):
         raise SpaceCaptureError(f"success_tolerance={success_tolerance!r} must be > 0")
@@ -134,7 +135,9 @@ def rollout(
         collided |= info["collided"]
         violated |= info["joint_limit_violated"]
         diverged |= info["diverged"]
-        if term or trunc or (stop_on_failure and (collided or violated)):
+        # The scenario's duration ends the episode (the env itself never truncates; a
+        # TimeLimit may stop it sooner, then it is incomplete and no success).
+        if term or trunc or len(taus) >= base.scenario.n_steps or (stop_on_failure and (collided or violated)):
             break
     wall = time.perf_counter() - start
     cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}

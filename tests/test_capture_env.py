@@ -43,7 +43,9 @@ def test_make_by_module_prefix_works_in_a_fresh_interpreter():
     assert out.stdout.strip() == f"({OBS_DIM},)"
 
 
-def test_reset_is_deterministic_and_episode_lasts_duration(env):
+def test_reset_is_deterministic_and_episode_lasts_duration():
+    env = gym.make("SpaceCapture-v0", scenario="training")  # its TimeLimit truncates
+
     def run():
         obs, _ = env.reset(seed=7)
         trace = [obs]
