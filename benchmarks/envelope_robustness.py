@@ -38,7 +38,8 @@ def main() -> None:
     for name in ("clik", "fis-clik"):
         counts = dict(collided=0, limit=0, diverged=0, clear=0, captured_clear=0)
         for i, (s, label) in enumerate(tqdm(list(zip(tumbles, labels, strict=True)), desc=name)):
-            ctrl = make_controller(name, trajectory="predictive", model_error=args.model_error,
+            ctrl = make_controller(name, lambda_path="paper_protocol", trajectory="predictive",
+                                   model_error=args.model_error,
                                    model_error_seed=i)
             r = rollout(env, ctrl, scenario=s.with_(disturbance=disturbance), catch_errors=True)
             counts["collided"] += r.collided

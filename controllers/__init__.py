@@ -6,7 +6,8 @@ from space_capture.controllers.base import Controller, Zero
 from space_capture.controllers.clik import CLIK, SingularJacobianError
 from space_capture.controllers.fis import MamdaniFIS, MFSet, systems_from_lambda, to_skfuzzy
 from space_capture.controllers.fis_clik import FISCLIK, default_lambda, hand_designed_lambda
-from space_capture.controllers.genes import GENES, load_lambda, save_lambda, validate_lambda
+from space_capture.controllers.genes import (GENES, SHIPPED_LAMBDAS, SHIPPED_WEIGHTS, load_lambda, resolve_lambda,
+                                             save_lambda, validate_lambda)
 from space_capture.errors import ControllerError
 
 CONTROLLERS = ("zero", "clik", "clik-tuned", "fis-clik")
@@ -16,8 +17,10 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
                     **kwargs) -> Controller:
     """Build a controller by its CLI name (``zero``, ``clik``, ``clik-tuned``, ``fis-clik``).
 
-    ``lambda_path`` selects a Lambda file for ``fis-clik``; ``weights_path`` a weights file
-    for ``clik-tuned`` (default: the shipped ``assets/lambdas/clik_tuned.json``);
+    ``lambda_path`` selects a Lambda file or shipped name for ``fis-clik`` (default: the
+    shipped ``default``, :data:`~space_capture.controllers.genes.SHIPPED_LAMBDAS`);
+    ``weights_path`` a weights file or shipped name for ``clik-tuned`` (default:
+    ``clik_tuned``);
     ``trajectory`` the primary task's reference of the CLIK family (``"direct"``, the paper,
     or ``"predictive"``; :mod:`~space_capture.controllers.trajectory`); ``kwargs`` go to the
     constructor. The zero controller has no reference and ignores ``trajectory``.
@@ -31,16 +34,15 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
     if name == "clik":
         return CLIK(**kwargs)
     if name == "clik-tuned":
-        from space_capture.assets import LAMBDA_DIR
-
-        return CLIK.from_weights(weights_path or LAMBDA_DIR / "clik_tuned.json", **kwargs)
+        return CLIK.from_weights(weights_path or "clik_tuned", **kwargs)
     if name == "fis-clik":
         return FISCLIK.from_lambda(lambda_path, **kwargs) if lambda_path else FISCLIK(**kwargs)
     raise ControllerError(f"controller={name!r}: unknown, choose one of {list(CONTROLLERS)}")
 
 
 __all__ = [
-    "CLIK", "CONTROLLERS", "Controller", "FISCLIK", "GENES", "MFSet", "MamdaniFIS",
+    "CLIK", "CONTROLLERS", "Controller", "FISCLIK", "GENES", "MFSet", "MamdaniFIS", "SHIPPED_LAMBDAS",
+    "SHIPPED_WEIGHTS", "resolve_lambda",
     "SingularJacobianError", "Zero", "default_lambda", "hand_designed_lambda", "load_lambda",
     "make_controller", "save_lambda", "systems_from_lambda", "to_skfuzzy", "validate_lambda",
 ]

@@ -29,7 +29,8 @@ from space_capture.controllers.objectives import Proximity
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
 
-DEFAULT_LAMBDA_FILE = LAMBDA_DIR / "default.json"
+#: FIS+CLIK's default Lambda: ``multi_scenario.json`` (:data:`~space_capture.controllers.genes.SHIPPED_LAMBDAS`)
+DEFAULT_LAMBDA_FILE = LAMBDA_DIR / G.SHIPPED_LAMBDAS["default"]
 
 S, M, L = 0, 1, 2
 
@@ -57,7 +58,8 @@ def hand_designed_lambda() -> np.ndarray:
 
 
 def default_lambda() -> np.ndarray:
-    """The shipped default Lambda (``assets/lambdas/default.json``), else the hand design."""
+    """The shipped default Lambda (``default``: ``assets/lambdas/multi_scenario.json``,
+    trained on the training and 3 random scenarios, never on testing), else the hand design."""
     if DEFAULT_LAMBDA_FILE.exists():
         return G.load_lambda(DEFAULT_LAMBDA_FILE)[0]
     return hand_designed_lambda()
@@ -96,7 +98,8 @@ class FISCLIK(CLIK):
 
     @classmethod
     def from_lambda(cls, path: str | Path, **kwargs) -> "FISCLIK":
-        """Load a Lambda JSON file (``lambda``, ``gene_names``, ``meta``)."""
+        """Load a Lambda JSON file (``lambda``, ``gene_names``, ``meta``) or a shipped Lambda
+        by name (``"paper_protocol"``, ``"multi_scenario"``, ...)."""
         lam, meta = G.load_lambda(path)
         ctrl = cls(lam, **kwargs)
         ctrl.meta = meta

@@ -106,8 +106,45 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
     return x
 
 
+#: The shipped Lambda files (``assets/lambdas``, package data) by name. ``default`` is
+#: FIS+CLIK's default: the best-generalising shipped Lambda trained without the testing
+#: scenario (training + 3 random scenarios); ``paper_protocol`` is the paper's GA run on the
+#: training scenario alone (the README's paper table).
+SHIPPED_LAMBDAS = {"default": "multi_scenario.json", "multi_scenario": "multi_scenario.json",
+                   "paper_protocol": "paper_protocol.json", "hand_designed": "hand_designed.json"}
+#: The shipped tuned-CLIK weights files by name (``clik-tuned``'s default is ``clik_tuned``).
+SHIPPED_WEIGHTS = {"clik_tuned": "clik_tuned.json"}
+
+
+def _resolve(name_or_path: str | Path, shipped: dict[str, str], what: str) -> Path:
+    """A shipped name's file, else the path itself; a bare word that is neither is an error
+    naming the shipped ones."""
+    from space_capture.assets import LAMBDA_DIR
+
+    text = str(name_or_path)
+    if text in shipped:
+        return LAMBDA_DIR / shipped[text]
+    path = Path(name_or_path)
+    if not path.exists() and path.suffix == "" and len(path.parts) == 1:
+        raise LambdaError(f"{what} {text!r}: no such shipped name or file; shipped names: "
+                          f"{', '.join(sorted(shipped))}")
+    return path
+
+
+def resolve_lambda(name_or_path: str | Path) -> Path:
+    """The file of a shipped Lambda name (:data:`SHIPPED_LAMBDAS`) or a path, unchanged."""
+    return _resolve(name_or_path, SHIPPED_LAMBDAS, "Lambda")
+
+
+def resolve_clik_weights(name_or_path: str | Path) -> Path:
+    """The file of a shipped weights name (:data:`SHIPPED_WEIGHTS`) or a path, unchanged."""
+    return _resolve(name_or_path, SHIPPED_WEIGHTS, "CLIK weights")
+
+
 def load_clik_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Read a tuned-CLIK weights file (``genes``, ``gene_names``, ``meta``): ``(p, w, meta)``."""
+    """Read a tuned-CLIK weights file (``genes``, ``gene_names``, ``meta``) or a shipped
+    name (:data:`SHIPPED_WEIGHTS`): ``(p, w, meta)``."""
+    path = resolve_clik_weights(path)
     payload = read_json(path, LambdaError, "weights file")
     if not isinstance(payload, dict) or "genes" not in payload:
         raise LambdaError(f"{path}: key 'genes' is missing")
@@ -137,7 +174,9 @@ def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:
 
 
 def load_lambda(path: str | Path) -> tuple[np.ndarray, dict]:
-    """Read and validate a Lambda JSON file; returns ``(lambda, meta)``."""
+    """Read and validate a Lambda JSON file or a shipped Lambda by name
+    (:data:`SHIPPED_LAMBDAS`); returns ``(lambda, meta)``."""
+    path = resolve_lambda(path)
     payload = read_json(path, LambdaError, "Lambda file")
     if not isinstance(payload, dict) or "lambda" not in payload:
         raise LambdaError(f"{path}: key 'lambda' is missing")

@@ -87,6 +87,16 @@ def cmd_render(args) -> int:
     return 0
 
 
+def _check_lambda_files(args) -> None:
+    """Load ``--lambda`` and ``--clik-weights`` (files or shipped names) before any episode."""
+    from space_capture.controllers.genes import load_clik_weights, load_lambda
+
+    if args.lambda_path is not None:
+        load_lambda(args.lambda_path)
+    if args.clik_weights is not None:
+        load_clik_weights(args.clik_weights)
+
+
 def cmd_bench(args) -> int:
     from space_capture.bench import BenchConfig, envelope_table, run_bench, suite_table, table
     from space_capture.envs.envelope import envelope_suite, oracle
@@ -96,6 +106,7 @@ def cmd_bench(args) -> int:
     _check_size(args.width, args.height)
     _check_output(args.markdown, "--markdown")
     _check_output(args.json, "--json")
+    _check_lambda_files(args)
     scenarios = list(args.scenario or [])
     if args.suite == "random":
         scenarios += random_suite(args.n, args.seed)
@@ -149,6 +160,9 @@ def cmd_fis_plot(args) -> int:
     _emit_json({"figure": str(path)}, args.json)
     return 0
 
+
+_LAMBDA_HELP = ("Lambda JSON or shipped name for fis-clik: default (= multi_scenario), paper_protocol "
+                "(the paper's GA run, the README's paper table), multi_scenario, hand_designed")
 
 #: train flags that a checkpoint fixes (each names its GASettings field)
 _RUN_FLAGS = ("problem", "generations", "population", "elitism", "tournament_size",
@@ -259,7 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scenario", default="training", help="shipped name or TOML path")
     r.add_argument("--out", default="capture.mp4", help="output MP4 path")
     r.add_argument("--controller", default="zero", help="zero, clik or fis-clik")
-    r.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
+    r.add_argument("--lambda", dest="lambda_path", default=None, help=_LAMBDA_HELP)
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
@@ -281,8 +295,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     _add_trajectory(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
-    b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
-    b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")
+    b.add_argument("--lambda", dest="lambda_path", default=None, help=_LAMBDA_HELP)
+    b.add_argument("--clik-weights", default=None,
+                   help="weights JSON or shipped name for clik-tuned (default: clik_tuned)")
     b.add_argument("--plots", type=Path, default=None, help="write figures to DIR")
     b.add_argument("--video", type=Path, default=None, help="write one MP4 per run to DIR")
     b.add_argument("--width", type=int, default=640)
@@ -293,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_bench)
 
     f = sub.add_parser("fis-plot", help="plot the MFs and rules of a Lambda")
-    f.add_argument("lambda_file", nargs="?", default=None, help="Lambda JSON (default: shipped)")
+    f.add_argument("lambda_file", nargs="?", default=None, help=_LAMBDA_HELP)
     f.add_argument("--out", default="fis.png", help="output PNG")
     f.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
     f.set_defaults(func=cmd_fis_plot)

@@ -146,3 +146,13 @@ def test_a_second_trainer_on_the_same_folder_is_refused(tmp_path, capsys):
         rc = main(["train", "--out", str(out), "--generations", "1", "--population", "4",
                    "--workers", "1", "--no-video", "--no-progress"])
     assert rc == 2 and "another trainer" in capsys.readouterr().err
+
+
+def test_lambda_names_work_on_the_command_line_and_unknown_ones_list_the_shipped(tmp_path, capsys):
+    out = tmp_path / "fis.png"
+    assert main(["fis-plot", "paper_protocol", "--out", str(out)]) == 0 and out.stat().st_size > 10_000
+    capsys.readouterr()
+    rc = main(["bench", "--scenario", "training", "--controller", "fis-clik", "--lambda", "nosuch",
+               "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "'nosuch'" in err[0] and "paper_protocol" in err[0]

@@ -54,11 +54,10 @@ def test_bad_normalisations_are_rejected():
         FISCLIK(safe_distance=0.0)
 
 
-def test_shipped_default_lambda_is_the_papers_ga_run_and_reproduces_its_j():
-    from space_capture.controllers.fis_clik import DEFAULT_LAMBDA_FILE
+def test_shipped_paper_protocol_lambda_is_the_papers_ga_run_and_reproduces_its_j():
     from space_capture.train.fitness import evaluate
 
-    lam, meta = G.load_lambda(DEFAULT_LAMBDA_FILE)
+    lam, meta = G.load_lambda("paper_protocol")
     s = meta["settings"]
     assert (s["population"], s["generations"], s["scenario"], s["seed"]) == (20, 100, "training", 0)
     assert (s["crossover_probability"], s["mutation_probability"], s["elitism"], s["tournament_size"]) \
@@ -81,3 +80,11 @@ def test_shipped_multi_scenario_lambda_records_its_training_set():
     lam, meta = G.load_lambda(LAMBDA_DIR / "multi_scenario.json")
     assert meta["scenario"] == "training" and len(meta["extra_scenarios"]) == 3
     assert meta["settings"]["generations"] == 100 and meta["settings"]["population"] == 20
+
+
+def test_the_default_fis_clik_uses_the_shipped_default_lambda():
+    from space_capture.controllers import make_controller
+
+    np.testing.assert_array_equal(FISCLIK().lam, G.load_lambda("multi_scenario")[0])
+    paper = make_controller("fis-clik", lambda_path="paper_protocol")
+    np.testing.assert_array_equal(paper.lam, G.load_lambda("paper_protocol")[0])

@@ -118,3 +118,46 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_every_shipped_name_resolves_inside_the_package_and_loads():
+    from pathlib import Path
+
+    import space_capture.assets as assets
+
+    root = Path(assets.__file__).resolve().parent
+    for name in G.SHIPPED_LAMBDAS:
+        path = G.resolve_lambda(name)
+        assert path.is_file() and root in path.resolve().parents
+        assert G.load_lambda(name)[0].shape == (30,)
+    for name in G.SHIPPED_WEIGHTS:
+        assert G.load_clik_weights(name)[0].shape == (5,)
+    named = {*G.SHIPPED_LAMBDAS.values(), *G.SHIPPED_WEIGHTS.values()}
+    assert named == {p.name for p in (root / "lambdas").glob("*.json")}  # no file without a name
+
+
+def test_default_is_the_multi_scenario_lambda_trained_without_the_testing_scenario():
+    lam, meta = G.load_lambda("default")
+    np.testing.assert_array_equal(lam, G.load_lambda("multi_scenario")[0])
+    trained_on = [meta["scenario"], *meta["extra_scenarios"]]
+    assert "testing" not in trained_on and len(trained_on) == 4
+    paper = G.load_lambda("paper_protocol")[1]
+    assert paper["scenario"] == "training" and "extra_scenarios" not in paper
+
+
+def test_unknown_names_are_one_line_errors_listing_the_shipped_ones():
+    with pytest.raises(LambdaError) as err:
+        G.load_lambda("paper")
+    msg = str(err.value)
+    assert "\n" not in msg and "'paper'" in msg
+    assert all(name in msg for name in G.SHIPPED_LAMBDAS)
+    with pytest.raises(LambdaError, match="clik_tuned"):
+        G.load_clik_weights("tuned")
+
+
+def test_a_path_still_loads_and_a_missing_json_path_is_not_taken_for_a_name(tmp_path):
+    path = G.save_lambda(tmp_path / "mine.json", hand_designed_lambda())
+    np.testing.assert_array_equal(G.load_lambda(str(path))[0], hand_designed_lambda())
+    with pytest.raises(LambdaError) as err:
+        G.load_lambda(tmp_path / "missing.json")
+    assert "shipped names" not in str(err.value)

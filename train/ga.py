@@ -219,7 +219,7 @@ class Trainer:
     def _default_genes(self) -> np.ndarray:
         if self.problem.name == "fis-clik":  # the hand design, fixed in code: the run stays
             from space_capture.controllers import hand_designed_lambda  # reproducible after
-            return hand_designed_lambda()  # its result ships as the default Lambda
+            return hand_designed_lambda()  # its result ships as paper_protocol.json
         from space_capture.controllers import CLIK
         c = CLIK()
         return np.concatenate([c.p, c.w.reshape(-1)])
