@@ -23,6 +23,9 @@ _BAD_STATE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
 )
+#: ``render_quality``: "fast" renders without shadows and reflections (the default, for
+#: RL and quick looks), "high" with the MJCF's shadows and reflections (the CLI's videos).
+RENDER_QUALITIES = ("fast", "high")
 _INTEGRATORS = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                 "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
@@ -133,7 +136,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     (clearance below which ``collided`` is set), ``divergence_speed`` [rad/s],
     ``render_mode`` (``"rgb_array"``, ``"depth_array"``, ``"rgbd_tuple"``, or ``"human"`` where
     a display exists; without one ``"human"`` raises :class:`~space_capture.errors.EnvError`),
-    ``width``, ``height``, ``camera_name`` (an unknown name is an error), ``model_path``;
+    ``width``, ``height``, ``camera_name`` (an unknown name is an error), ``model_path``,
+    ``render_quality`` (``"fast"``, the default: no shadows and no reflections, for RL and
+    quick looks; ``"high"``: the MJCF's shadows and reflections, as the ``render`` and
+    ``bench`` CLIs record their videos);
     ``torque_limit`` [N m] (a number or 5 values: the motors' symmetric range; ``None`` keeps
     the MJCF's +-1000 N m, the paper's; CLIK needs at most 245 N m on the paper's scenarios),
     ``normalize_actions`` (the action space becomes ``Box(-1, 1)``, mapped linearly onto the
@@ -148,7 +154,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ## Version history
     * v0: initial release. Later additions that keep every earlier result: the ``captured``
       and ``capture_time_s`` info keys and ``terminate_on_capture``; ``torque_limit``,
-      ``normalize_actions``, ``reset_noise_scale``, ``rgbd_tuple`` and the v5 keywords (0.2).
+      ``normalize_actions``, ``reset_noise_scale``, ``rgbd_tuple``, the v5 keywords and
+      ``render_quality`` (0.2; ``rgb_array`` frames are now ``"fast"`` unless asked).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 10}
@@ -180,6 +187,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         camera_id: int | None = None,
         max_geom: int = 1000,
         visual_options: dict | None = None,
+        render_quality: str = "fast",
     ):
         utils.EzPickle.__init__(
             self, scenario=scenario, physics_dt=physics_dt, integrator=integrator,
@@ -191,8 +199,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             model_path=model_path, torque_limit=torque_limit, normalize_actions=normalize_actions,
             reset_noise_scale=reset_noise_scale, xml_file=xml_file, frame_skip=frame_skip,
             default_camera_config=default_camera_config, camera_id=camera_id, max_geom=max_geom,
-            visual_options=visual_options,
+            visual_options=visual_options, render_quality=render_quality,
         )
+        if render_quality not in RENDER_QUALITIES:
+            raise EnvError(f"render_quality={render_quality!r} must be one of {list(RENDER_QUALITIES)}")
         if xml_file is not None and model_path is not None and Path(xml_file) != Path(model_path):
             raise EnvError(f"xml_file={str(xml_file)!r} and model_path={str(model_path)!r} name two "
                            "models; give one")
@@ -258,6 +268,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             visual_options={} if visual_options is None else visual_options,  # gymnasium 1.1 needs a dict
         )
         check_public_names(self.model)
+        self.render_quality = render_quality
+        if render_quality == "fast":  # visual-only fields: the physics is the same
+            self.model.light_castshadow[:] = 0
+            self.model.mat_reflectance[:] = 0.0
         if camera_name is not None and mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name) < 0:
             cams = [self.model.camera(i).name for i in range(self.model.ncam)]
             raise EnvError(f"camera_name={camera_name!r}: the model has no such camera (it has {cams})")

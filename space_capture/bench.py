@@ -29,6 +29,7 @@ class BenchConfig:
     width: int = 640
     height: int = 480
     camera: str = "overview"
+    render_quality: str = "high"  # the videos' quality (--quality; the env's default is "fast")
     success_tolerance: float = 0.02
     trajectory: str = "direct"  # the CLIK family's reference (--trajectory)
     until_capture: bool = False  # end each episode at capture (--until-capture)
@@ -60,6 +61,7 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
             env = gym.make("SpaceCapture-v0", scenario=scenario,
                            render_mode="rgb_array" if render else None,
                            width=config.width, height=config.height, camera_name=config.camera,
+                           render_quality=config.render_quality,
                            terminate_on_capture=config.until_capture)
         per_scenario = []
         for name in controllers:

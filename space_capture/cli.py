@@ -69,7 +69,7 @@ def cmd_render(args) -> int:
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
     env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
                    width=args.width, height=args.height, camera_name=args.camera,
-                   terminate_on_capture=args.until_capture)
+                   terminate_on_capture=args.until_capture, render_quality=args.quality)
     ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory)
     result = rollout(env, ctrl, render=True)
     path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
@@ -118,7 +118,8 @@ def cmd_bench(args) -> int:
         scenarios = ["training", "testing"]
     config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
                          plots_dir=args.plots, video_dir=args.video,
-                         width=args.width, height=args.height, trajectory=args.trajectory,
+                         width=args.width, height=args.height, render_quality=args.quality,
+                         trajectory=args.trajectory,
                          until_capture=args.until_capture, timelines_only=args.suite == "envelope")
     results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
                         progress=not args.no_progress, stream=sys.stderr)
@@ -159,6 +160,11 @@ def cmd_fis_plot(args) -> int:
     _log(args)(f"wrote {path}")
     _emit_json({"figure": str(path)}, args.json)
     return 0
+
+
+def _add_quality(parser) -> None:
+    parser.add_argument("--quality", default="high", choices=("fast", "high"),
+                        help="video quality: high (shadows and reflections, the default) or fast")
 
 
 _LAMBDA_HELP = ("Lambda JSON or shipped name for fis-clik: default (= multi_scenario), paper_protocol "
@@ -277,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
+    _add_quality(r)
     _add_trajectory(r)
     r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
     r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
@@ -302,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--video", type=Path, default=None, help="write one MP4 per run to DIR")
     b.add_argument("--width", type=int, default=640)
     b.add_argument("--height", type=int, default=480)
+    _add_quality(b)
     b.add_argument("--markdown", default=None, help="write the table as Markdown to FILE")
     b.add_argument("--json", default=None, help="write the results to FILE ('-' = stdout)")
     b.add_argument("--no-progress", action="store_true", help="hide the progress bar")

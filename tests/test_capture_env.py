@@ -284,6 +284,30 @@ def test_rgbd_tuple_renders_colour_and_depth():
     env.close()
 
 
+def test_fast_rendering_drops_shadows_and_reflections_and_high_keeps_the_mjcf():
+    from space_capture.envs import load_model
+
+    mjcf = load_model()
+    frames = {}
+    for quality in ("fast", "high"):
+        env = gym.make("SpaceCapture-v0", render_mode="rgb_array", width=96, height=72,
+                       camera_name="oblique", render_quality=quality)
+        env.reset(seed=0)
+        frames[quality] = env.render().astype(int)
+        m = env.unwrapped.model
+        if quality == "high":
+            np.testing.assert_array_equal(m.mat_reflectance, mjcf.mat_reflectance)
+            np.testing.assert_array_equal(m.light_castshadow, mjcf.light_castshadow)
+            assert m.light_castshadow.any() and m.mat_reflectance.any()
+        else:
+            assert not m.light_castshadow.any() and not m.mat_reflectance.any()
+        env.close()
+    assert np.abs(frames["fast"] - frames["high"]).max() > 30  # the shadows are gone
+    assert gym.make("SpaceCapture-v0").unwrapped.render_quality == "fast"  # the default
+    with pytest.raises(EnvError, match="render_quality='best'"):
+        gym.make("SpaceCapture-v0", render_quality="best")
+
+
 def test_reset_noise_follows_the_seed():
     env = gym.make("SpaceCapture-v0", reset_noise_scale=0.01).unwrapped
     a, b, c = env.reset(seed=1)[0], env.reset(seed=2)[0], env.reset(seed=1)[0]

@@ -156,3 +156,13 @@ def test_lambda_names_work_on_the_command_line_and_unknown_ones_list_the_shipped
                "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "'nosuch'" in err[0] and "paper_protocol" in err[0]
+
+
+def test_render_and_bench_videos_keep_the_high_quality_by_default():
+    from space_capture.bench import BenchConfig
+    from space_capture.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["render"]).quality == "high"
+    assert parser.parse_args(["bench"]).quality == "high" and BenchConfig().render_quality == "high"
+    assert parser.parse_args(["render", "--quality", "fast"]).quality == "fast"

@@ -60,7 +60,7 @@ def write_video(path: Path, problem, genes: np.ndarray, scenario: str, trajector
     from space_capture.rollout import rollout
     from space_capture.video import write_mp4
 
-    env = gym.make("SpaceCapture-v0", scenario=scenario, render_mode="rgb_array")
+    env = gym.make("SpaceCapture-v0", scenario=scenario, render_mode="rgb_array", render_quality="high")
     ctrl = problem.make_controller(trajectory)
     problem.apply(ctrl, genes)
     r = rollout(env, ctrl, render=True, catch_errors=True)
