@@ -155,7 +155,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     * v0: initial release. Later additions that keep every earlier result: the ``captured``
       and ``capture_time_s`` info keys and ``terminate_on_capture``; ``torque_limit``,
       ``normalize_actions``, ``reset_noise_scale``, ``rgbd_tuple``, the v5 keywords and
-      ``render_quality`` (0.2; ``rgb_array`` frames are now ``"fast"`` unless asked).
+      ``render_quality`` (0.2; ``rgb_array`` frames are now ``"fast"`` unless asked). Since
+      0.2 the env no longer truncates itself: ``gym.make``'s ``TimeLimit`` does, at the same
+      step for the scenario's default.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 10}
