@@ -9,7 +9,8 @@ from space_capture.controllers.fis_clik import FISCLIK, default_lambda, hand_des
 from space_capture.controllers.generalized import (
     JACOBIANS, DynamicSingularityError, FloatingOwnModel, make_own_model,
 )
-from space_capture.controllers.genes import GENES, load_lambda, save_lambda, validate_lambda
+from space_capture.controllers.genes import (GENES, SHIPPED_LAMBDAS, SHIPPED_WEIGHTS, load_lambda, resolve_lambda,
+                                             save_lambda, validate_lambda)
 from space_capture.errors import ControllerError
 
 CONTROLLERS = ("zero", "clik", "clik-tuned", "fis-clik")
@@ -19,8 +20,10 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
                     base: str = "fixed", jacobian: str = "generalized", **kwargs) -> Controller:
     """Build a controller by its CLI name (``zero``, ``clik``, ``clik-tuned``, ``fis-clik``).
 
-    ``lambda_path`` selects a Lambda file for ``fis-clik``; ``weights_path`` a weights file
-    for ``clik-tuned`` (default: the shipped ``assets/lambdas/clik_tuned.json``);
+    ``lambda_path`` selects a Lambda file or shipped name for ``fis-clik`` (default: the
+    shipped ``default``, :data:`~space_capture.controllers.genes.SHIPPED_LAMBDAS`);
+    ``weights_path`` a weights file or shipped name for ``clik-tuned`` (default:
+    ``clik_tuned``);
     ``trajectory`` the primary task's reference of the CLIK family (``"direct"``, the paper,
     or ``"predictive"``; :mod:`~space_capture.controllers.trajectory`); ``kwargs`` go to the
     constructor. The zero controller has no reference and ignores ``trajectory``.
@@ -38,9 +41,7 @@ def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="
     if name == "clik":
         return _ablation_name(CLIK(**kwargs), base, jacobian)
     if name == "clik-tuned":
-        from space_capture.assets import LAMBDA_DIR
-
-        ctrl = CLIK.from_weights(weights_path or LAMBDA_DIR / "clik_tuned.json", **kwargs)
+        ctrl = CLIK.from_weights(weights_path or "clik_tuned", **kwargs)
         return _ablation_name(ctrl, base, jacobian)
     if name == "fis-clik":
         ctrl = FISCLIK.from_lambda(lambda_path, **kwargs) if lambda_path else FISCLIK(**kwargs)
@@ -58,6 +59,7 @@ def _ablation_name(ctrl: Controller, base: str, jacobian: str) -> Controller:
 __all__ = [
     "CLIK", "CONTROLLERS", "Controller", "DynamicSingularityError", "FISCLIK",
     "FloatingOwnModel", "GENES", "JACOBIANS", "make_own_model", "MFSet", "MamdaniFIS",
+    "SHIPPED_LAMBDAS", "SHIPPED_WEIGHTS", "resolve_lambda",
     "SingularJacobianError", "Zero", "default_lambda", "hand_designed_lambda", "load_lambda",
     "make_controller", "save_lambda", "systems_from_lambda", "to_skfuzzy", "validate_lambda",
 ]

@@ -18,6 +18,9 @@ from space_capture.envs.observation import OBS_BOUND, obs_dim
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import ActionError, EnvError, ScenarioError
 
+#: ``render_quality``: "fast" renders without shadows and reflections (the default, for
+#: RL and quick looks), "high" with the MJCF's shadows and reflections (the CLI's videos).
+RENDER_QUALITIES = ("fast", "high")
 _INTEGRATORS = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
                 "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                 "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
@@ -93,8 +96,14 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ``dt`` is the scenario's ``control_dt`` (0.1 s in the paper). Within it the action is
     held and the physics takes ``control_dt / physics_dt`` steps (0.01 s, RK4 by default).
     The disturbance ``d(t)`` of the scenario is applied as a generalised force (eq. 10),
-    updated at every physics step. An episode is truncated after ``duration / control_dt``
-    steps (50 for the paper's scenarios).
+    updated at every physics step.
+
+    ## Episode length
+    By Gymnasium's rules the env never truncates itself: ``gym.make`` wraps it in a
+    ``TimeLimit`` at the scenario's ``duration / control_dt`` steps (:attr:`episode_steps`,
+    50 for the paper's scenarios, re-read at each reset), or at an explicit
+    ``max_episode_steps``, which wins and may run past the scenario's duration
+    (:mod:`space_capture.envs.time_limit`). The bare class has no limit.
 
     ## Reward
     ``r = reward_tracking + reward_effort + reward_penalty`` with
@@ -105,7 +114,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
       violation or divergence, else 0; on a step whose failure ends the episode
       (divergence, or a violation with ``terminate_on_violation``) it is
       ``-worst_step_cost() * (steps left + 1)`` instead, so that no failure is ever cheaper
-      than any continuation without one (:meth:`worst_step_cost` bounds one step's cost).
+      than any continuation without one (:meth:`worst_step_cost` bounds one step's cost;
+      the steps left count to the time limit, :attr:`horizon`).
 
     Each term is in ``info``.
 
@@ -141,7 +151,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     (clearance below which ``collided`` is set), ``divergence_speed`` [rad/s],
     ``render_mode`` (``"rgb_array"``, ``"depth_array"``, ``"rgbd_tuple"``, or ``"human"`` where
     a display exists; without one ``"human"`` raises :class:`~space_capture.errors.EnvError`),
-    ``width``, ``height``, ``camera_name`` (an unknown name is an error), ``model_path``;
+    ``width``, ``height``, ``camera_name`` (an unknown name is an error), ``model_path``,
+    ``render_quality`` (``"fast"``, the default: no shadows and no reflections, for RL and
+    quick looks; ``"high"``: the MJCF's shadows and reflections, as the ``render`` and
+    ``bench`` CLIs record their videos);
     ``torque_limit`` [N m] (a number or 5 values: the motors' symmetric range; ``None`` keeps
     the MJCF's +-1000 N m, the paper's; CLIK needs at most 245 N m on the paper's scenarios),
     ``normalize_actions`` (the action space becomes ``Box(-1, 1)``, mapped linearly onto the
@@ -157,7 +170,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ## Version history
     * v0: initial release. Later additions that keep every earlier result: the ``captured``
       and ``capture_time_s`` info keys and ``terminate_on_capture``; ``torque_limit``,
-      ``normalize_actions``, ``reset_noise_scale``, ``rgbd_tuple`` and the v5 keywords (0.2).
+      ``normalize_actions``, ``reset_noise_scale``, ``rgbd_tuple``, the v5 keywords and
+      ``render_quality`` (0.2; ``rgb_array`` frames are now ``"fast"`` unless asked). Since
+      0.2 the env no longer truncates itself: ``gym.make``'s ``TimeLimit`` does, at the same
+      step for the scenario's default.
       ``base="free-floating"`` and its six observation entries (0.3).
     """
 
@@ -191,6 +207,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         max_geom: int = 1000,
         visual_options: dict | None = None,
         base: str | None = None,
+        render_quality: str = "fast",
     ):
         utils.EzPickle.__init__(
             self, scenario=scenario, physics_dt=physics_dt, integrator=integrator,
@@ -202,8 +219,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             model_path=model_path, torque_limit=torque_limit, normalize_actions=normalize_actions,
             reset_noise_scale=reset_noise_scale, xml_file=xml_file, frame_skip=frame_skip,
             default_camera_config=default_camera_config, camera_id=camera_id, max_geom=max_geom,
-            visual_options=visual_options, base=base,
+            visual_options=visual_options, base=base, render_quality=render_quality,
         )
+        if render_quality not in RENDER_QUALITIES:
+            raise EnvError(f"render_quality={render_quality!r} must be one of {list(RENDER_QUALITIES)}")
         if xml_file is not None and model_path is not None and Path(xml_file) != Path(model_path):
             raise EnvError(f"xml_file={str(xml_file)!r} and model_path={str(model_path)!r} name two "
                            "models; give one")
@@ -270,6 +289,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             visual_options={} if visual_options is None else visual_options,  # gymnasium 1.1 needs a dict
         )
         check_public_names(self.model)
+        self.render_quality = render_quality
+        if render_quality == "fast":  # visual-only fields: the physics is the same
+            self.model.light_castshadow[:] = 0
+            self.model.mat_reflectance[:] = 0.0
         if camera_name is not None and mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name) < 0:
             cams = [self.model.camera(i).name for i in range(self.model.ncam)]
             raise EnvError(f"camera_name={camera_name!r}: the model has no such camera (it has {cams})")
@@ -298,6 +321,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             terminate_on_capture=self.terminate_on_capture)
         self._lockstep = core.Lockstep([self.model], [self.data], self.idx, self.semantics)
         self._episode = core.Episode(self.scenario)
+        self.time_limit_steps: int | None = None  # set by gym.make's explicit max_episode_steps
 
     # -- simulation set-up -------------------------------------------------------------
     def _frame_skip_for(self, scenario: Scenario) -> int:
@@ -374,10 +398,22 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         lo, hi = self.torque_bounds
         reward, terminated, truncated, info = core.outcome(
             self.semantics, self._episode, self.data, self.idx, obs, tau, lo, hi, self.dt,
-            float(clearance), bool(violated), bool(diverged))
+            float(clearance), bool(violated), bool(diverged), horizon=self.horizon)
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info  # TimeLimit truncates (truncated is False)
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps of the scenario's episode, ``duration / control_dt``: the default
+        time limit that ``gym.make`` applies."""
+        return self.scenario.n_steps
+
+    @property
+    def horizon(self) -> int:
+        """The time limit in steps: an explicit ``max_episode_steps`` of ``gym.make``
+        (:attr:`time_limit_steps`), else :attr:`episode_steps`."""
+        return self.time_limit_steps if self.time_limit_steps is not None else self.episode_steps
 
     def worst_step_cost(self) -> float:
         """An upper bound of one step's cost that does not end the episode
@@ -469,7 +505,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         state["_sim"] = {
             "scenario": self.scenario, "qpos": self.data.qpos.copy(), "qvel": self.data.qvel.copy(),
             "time": self.data.time, "ctrl": self.data.ctrl.copy(), "step": ep.step,
-            "J": ep.J, "capture": ep.capture,
+            "J": ep.J, "capture": ep.capture, "time_limit_steps": self.time_limit_steps,
         }
         return state
 
@@ -486,3 +522,4 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             ep = self._episode
             ep.step, ep.J = sim["step"], sim["J"]
             ep.capture = sim.get("capture", ep.capture)
+            self.time_limit_steps = sim.get("time_limit_steps")

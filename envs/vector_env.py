@@ -38,6 +38,9 @@ class SpaceCaptureVectorEnv(VectorEnv):
         num_envs: the number of sub-envs N (>= 1).
         nthread: threads stepping the physics (default: ``min(N, os.cpu_count())``; 0 =
             the calling thread).
+        max_episode_steps: the time limit of every sub-env [steps]; by default each
+            truncates at its scenario's ``duration / control_dt``, as ``gym.make``'s
+            ``TimeLimit`` does for the single env.
         **kwargs: the single env's constructor arguments (``scenario``, ``physics_dt``, the
             reward weights, ``torque_limit``, ``normalize_actions``, ...), shared by all.
             ``render_mode`` may be ``"rgb_array"``: :meth:`render` returns one frame per
@@ -46,7 +49,8 @@ class SpaceCaptureVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
 
-    def __init__(self, num_envs: int, nthread: int | None = None, **kwargs):
+    def __init__(self, num_envs: int, nthread: int | None = None, max_episode_steps: int | None = None,
+                 **kwargs):
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise EnvError(f"num_envs={num_envs!r} must be an integer >= 1")
         if kwargs.get("render_mode") not in (None, "rgb_array"):
@@ -57,7 +61,12 @@ class SpaceCaptureVectorEnv(VectorEnv):
         if not (isinstance(nthread, (int, np.integer)) and not isinstance(nthread, bool) and nthread >= 0):
             raise EnvError(f"nthread={nthread!r} must be an integer >= 0")
         self.num_envs = int(num_envs)
+        if max_episode_steps is not None and not (
+                isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1):
+            raise EnvError(f"max_episode_steps={max_episode_steps!r} must be an integer >= 1")
         self.envs = [SpaceCaptureEnv(**kwargs) for _ in range(self.num_envs)]
+        for env in self.envs:  # each sub-env truncates at its scenario's duration, or this
+            env.time_limit_steps = None if max_episode_steps is None else int(max_episode_steps)
         first = self.envs[0]
         self.render_mode = kwargs.get("render_mode")
         self.single_observation_space = first.observation_space
@@ -141,7 +150,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
             lo, hi = env.torque_bounds
             r, term, trunc, info = core.outcome(
                 env.semantics, env._episode, env.data, env.idx, obs, taus[j], lo, hi, env.dt,
-                float(clearance[j]), bool(violated[j]), bool(diverged[j]))
+                float(clearance[j]), bool(violated[j]), bool(diverged[j]), horizon=env.horizon, truncate=True)
             out.append((obs, r, term, trunc, info))
         return out
 

@@ -316,3 +316,23 @@ def test_train_base_free_floating_is_checkpointed_and_resume_refuses_another_bas
     assert best["meta"]["settings"]["base"] == "free-floating"
     rc = main(["train", "--resume", str(out), "--base", "fixed", "--no-progress", "--no-video"])
     assert rc == 2 and "--base 'fixed' (checkpoint: 'free-floating')" in capsys.readouterr().err
+
+
+def test_lambda_names_work_on_the_command_line_and_unknown_ones_list_the_shipped(tmp_path, capsys):
+    out = tmp_path / "fis.png"
+    assert main(["fis-plot", "paper_protocol", "--out", str(out)]) == 0 and out.stat().st_size > 10_000
+    capsys.readouterr()
+    rc = main(["bench", "--scenario", "training", "--controller", "fis-clik", "--lambda", "nosuch",
+               "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "'nosuch'" in err[0] and "paper_protocol" in err[0]
+
+
+def test_render_and_bench_videos_keep_the_high_quality_by_default():
+    from space_capture.bench import BenchConfig
+    from space_capture.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["render"]).quality == "high"
+    assert parser.parse_args(["bench"]).quality == "high" and BenchConfig().render_quality == "high"
+    assert parser.parse_args(["render", "--quality", "fast"]).quality == "fast"
