@@ -28,14 +28,14 @@ def episode(scenario: str, controller: str, physics_dt: float) -> tuple[float, f
     arm = [m.body("link1").id, m.body("link2").id]
     com0 = d.subtree_com[b.body].copy()
     p_err = p_arm = com = drift = 0.0
-    done = False
-    while not done:
-        obs, _, term, trunc, _ = env.step(ctrl(obs))
-        done = term or trunc
+    for _ in range(env.horizon):  # the bare env never truncates itself
+        obs, _, term, _, _ = env.step(ctrl(obs))
         p_err = max(p_err, float(np.linalg.norm(F.linear_momentum(m, d, b))))
         p_arm = max(p_arm, float(np.linalg.norm(F.arm_momentum(m, d, arm))))
         com = max(com, float(np.linalg.norm(d.subtree_com[b.body] - com0)))
         drift = max(drift, float(np.linalg.norm(obs[SLICES["base_pos"]])))
+        if term:
+            break
     return p_err, p_arm, com, drift
 
 

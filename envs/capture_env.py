@@ -174,7 +174,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
       ``render_quality`` (0.2; ``rgb_array`` frames are now ``"fast"`` unless asked). Since
       0.2 the env no longer truncates itself: ``gym.make``'s ``TimeLimit`` does, at the same
       step for the scenario's default.
-      ``base="free-floating"`` and its six observation entries (0.3).
+      ``base="free-floating"`` and its six observation entries (0.3); the physics through
+      ``mujoco.rollout`` and the clearance from the MJCF's ``<distance>`` sensors, every
+      result bit-identical, and the native vector env of :mod:`~space_capture.envs.vector_env`
+      (0.3).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 10}

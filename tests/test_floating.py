@@ -64,14 +64,14 @@ def _episode(physics_dt, scenario="training", controller="clik"):
     com0 = d.subtree_com[b.body].copy()
     p_err = p_arm = com_drift = 0.0
     base = [obs[SLICES["base_pos"]].copy()]
-    done = False
-    while not done:
-        obs, _, term, trunc, _ = env.step(ctrl(obs))
-        done = term or trunc
+    for _ in range(env.horizon):  # the bare env never truncates itself
+        obs, _, term, _, _ = env.step(ctrl(obs))
         p_err = max(p_err, np.linalg.norm(F.linear_momentum(m, d, b)))
         p_arm = max(p_arm, np.linalg.norm(F.arm_momentum(m, d, arm)))
         com_drift = max(com_drift, np.linalg.norm(d.subtree_com[b.body] - com0))
         base.append(obs[SLICES["base_pos"]].copy())
+        if term:
+            break
     env.close()
     return p_err, p_arm, com_drift, np.array(base)
 
