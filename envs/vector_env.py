@@ -31,6 +31,20 @@ from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
 
 
+_MISSING = object()
+_TYPES = {bool: (bool, np.bool_), float: (int, float, np.number)}
+
+
+def _kind(values) -> type:
+    """The array type of an ``info`` key: bool, float or object."""
+    present = [v for v in values if v is not _MISSING]
+    if all(isinstance(v, (bool, np.bool_)) for v in present):
+        return bool
+    if all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in present):
+        return float
+    return object
+
+
 class SpaceCaptureVectorEnv(VectorEnv):
     """N ``SpaceCapture-v0`` sub-envs stepped in lockstep (module docstring).
 
@@ -77,6 +91,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self.lockstep = core.Lockstep([e.model for e in self.envs], [e.data for e in self.envs],
                                       first.idx, first.semantics, nthread=int(nthread))
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
+        self._kinds: dict = {}  # info key -> array type, learned from the first values
         self._obs = np.zeros((self.num_envs, *self.single_observation_space.shape))
 
     # -- Gymnasium vector API -------------------------------------------------------------
@@ -169,19 +184,23 @@ class SpaceCaptureVectorEnv(VectorEnv):
         """Gymnasium's vector ``info``: each key an array over the sub-envs (bool, float or
         object), with its ``_key`` mask of the sub-envs that reported it."""
         out: dict = {}
+        if not rows:
+            return out
         keys = dict.fromkeys(k for _, info in rows for k in info)
+        index = np.array([i for i, _ in rows])
         for key in keys:
-            have = [(i, info[key]) for i, info in rows if key in info]
-            values = [v for _, v in have]
-            if all(isinstance(v, (bool, np.bool_)) for v in values):
-                arr = np.zeros(self.num_envs, dtype=bool)
-            elif all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in values):
-                arr = np.zeros(self.num_envs)
-            else:
-                arr = np.full(self.num_envs, None, dtype=object)
+            values = [info.get(key, _MISSING) for _, info in rows]
+            have = np.array([v is not _MISSING for v in values])
+            kind = self._kinds.get(key) or self._kinds.setdefault(key, _kind(values))
+            arr = np.zeros(self.num_envs, dtype=kind) if kind is not object else \
+                np.full(self.num_envs, None, dtype=object)
             mask = np.zeros(self.num_envs, dtype=bool)
-            for i, v in have:
-                arr[i], mask[i] = v, True
+            if kind is not object and not all(isinstance(v, _TYPES[kind]) for v in values if v is not _MISSING):
+                kind, arr = object, np.full(self.num_envs, None, dtype=object)
+            sel = index[have]
+            arr[sel] = [v for v in values if v is not _MISSING] if kind is object else \
+                np.array([v for v in values if v is not _MISSING], dtype=kind)
+            mask[sel] = True
             out[key], out["_" + key] = arr, mask
         return out
 
