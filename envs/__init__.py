@@ -8,6 +8,7 @@ from space_capture.envs.model import PAPER_JOINTS, Indices, PhysicalParameters, 
 from space_capture.envs.observation import OBS_DIM, Observation
 from space_capture.envs.random_env import SpaceCaptureRandomEnv
 from space_capture.envs.scenario import Disturbance, Scenario, load_scenario, shipped_scenarios
+from space_capture.envs.time_limit import ScenarioTimeLimit
 
 ENV_ID = "SpaceCapture-v0"
 RANDOM_ENV_ID = "SpaceCaptureRandom-v0"
@@ -17,15 +18,18 @@ def register_envs() -> None:
     """Register ``SpaceCapture-v0`` and ``SpaceCaptureRandom-v0`` with Gymnasium (idempotent)."""
     import gymnasium as gym
 
+    # No fixed max_episode_steps and no registered wrapper (make_vec's native vector env
+    # refuses one): the entry points apply the scenario's TimeLimit themselves, and an
+    # explicit max_episode_steps wins (space_capture.envs.time_limit).
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="space_capture.envs:SpaceCaptureEnv",
+        gym.register(id=ENV_ID, entry_point="space_capture.envs.time_limit:make_env",
                      vector_entry_point="space_capture.envs.vector_env:SpaceCaptureVectorEnv")
     if RANDOM_ENV_ID not in gym.registry:
-        gym.register(id=RANDOM_ENV_ID, entry_point="space_capture.envs:SpaceCaptureRandomEnv")
+        gym.register(id=RANDOM_ENV_ID, entry_point="space_capture.envs.time_limit:make_random_env")
 
 
 __all__ = [
     "BASES", "ENV_ID", "OBS_DIM", "RANDOM_ENV_ID", "SpaceCaptureRandomEnv", "PAPER_JOINTS", "Disturbance", "Indices", "Observation",
-    "PhysicalParameters", "envelope_scenario", "envelope_suite", "oracle", "Scenario", "SpaceCaptureEnv", "load_model", "load_scenario",
+    "PhysicalParameters", "ScenarioTimeLimit", "envelope_scenario", "envelope_suite", "oracle", "Scenario", "SpaceCaptureEnv", "load_model", "load_scenario",
     "random_scenario", "random_suite", "register_envs", "shipped_scenarios",
 ]

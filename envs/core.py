@@ -305,9 +305,11 @@ def worst_step_cost(sem: Semantics, lo: np.ndarray, hi: np.ndarray, dt: float) -
 
 def outcome(sem: Semantics, ep: Episode, data, idx: Indices, obs: np.ndarray, tau: np.ndarray,
             lo: np.ndarray, hi: np.ndarray, dt: float, clearance: float, violated: bool,
-            diverged: bool) -> tuple[float, bool, bool, dict]:
+            diverged: bool, horizon: int, truncate: bool = False) -> tuple[float, bool, bool, dict]:
     """``(reward, terminated, truncated, info)`` of a step whose physics is done (module
-    docstring); updates ``ep``."""
+    docstring); updates ``ep``. ``horizon`` is the time limit [steps]: a failure that ends
+    the episode pays for every step up to it. With ``truncate`` the episode is truncated at
+    it (the vector env); else a ``TimeLimit`` wrapper does that (the single env)."""
     applied = np.clip(tau, lo, hi)
     ep.step += 1
     effort = float(applied @ applied) * dt if not diverged else 0.0
@@ -334,9 +336,9 @@ def outcome(sem: Semantics, ep: Episode, data, idx: Indices, obs: np.ndarray, ta
     }
     failed_out = bool(diverged) or (sem.terminate_on_violation and (collided or violated))
     if failed_out:  # a failure that ends the episode pays for every step it skips
-        info["reward_penalty"] = -worst_step_cost(sem, lo, hi, dt) * (ep.scenario.n_steps - ep.step + 1)
+        info["reward_penalty"] = -worst_step_cost(sem, lo, hi, dt) * (max(horizon - ep.step, 0) + 1)
     reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
     terminated = failed_out or (sem.terminate_on_capture and captured)
     ep.terminated = bool(terminated)
-    truncated = ep.step >= ep.scenario.n_steps and not terminated
+    truncated = truncate and ep.step >= horizon and not terminated
     return float(reward), bool(terminated), bool(truncated), info

@@ -88,7 +88,7 @@ def cmd_render(args) -> int:
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
     env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
                    width=args.width, height=args.height, camera_name=args.camera,
-                   terminate_on_capture=args.until_capture,
+                   terminate_on_capture=args.until_capture, render_quality=args.quality,
                    **({"base": args.base} if args.base else {}))
     ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory,
                            base=env.unwrapped.base, jacobian=args.jacobian)
@@ -110,6 +110,16 @@ def cmd_render(args) -> int:
     return 0
 
 
+def _check_lambda_files(args) -> None:
+    """Load ``--lambda`` and ``--clik-weights`` (files or shipped names) before any episode."""
+    from space_capture.controllers.genes import load_clik_weights, load_lambda
+
+    if args.lambda_path is not None:
+        load_lambda(args.lambda_path)
+    if args.clik_weights is not None:
+        load_clik_weights(args.clik_weights)
+
+
 def cmd_bench(args) -> int:
     from space_capture.bench import BenchConfig, envelope_table, run_bench, suite_table, table
     from space_capture.envs.envelope import envelope_suite, oracle
@@ -121,6 +131,7 @@ def cmd_bench(args) -> int:
     _check_output(args.json, "--json")
     _check_output_dir(args.plots, "--plots")
     _check_output_dir(args.video, "--video")
+    _check_lambda_files(args)
     scenarios = list(args.scenario or [])
     if args.suite == "random":
         scenarios += random_suite(args.n, args.seed)
@@ -132,7 +143,8 @@ def cmd_bench(args) -> int:
         scenarios = ["training", "testing"]
     config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
                          plots_dir=args.plots, video_dir=args.video,
-                         width=args.width, height=args.height, trajectory=args.trajectory,
+                         width=args.width, height=args.height, render_quality=args.quality,
+                         trajectory=args.trajectory,
                          until_capture=args.until_capture, timelines_only=args.suite == "envelope",
                          base=args.base, jacobian=args.jacobian)
     failed: list[str] = []  # figures and videos that could not be written: reported at the end
@@ -179,6 +191,14 @@ def cmd_fis_plot(args) -> int:
     _emit_json({"figure": str(path)}, args.json)
     return 0
 
+
+def _add_quality(parser) -> None:
+    parser.add_argument("--quality", default="high", choices=("fast", "high"),
+                        help="video quality: high (shadows and reflections, the default) or fast")
+
+
+_LAMBDA_HELP = ("Lambda JSON or shipped name for fis-clik: default (= multi_scenario), paper_protocol "
+                "(the paper's GA run, the README's paper table), multi_scenario, hand_designed")
 
 #: train flags that a checkpoint fixes (each names its GASettings field)
 _RUN_FLAGS = ("problem", "generations", "population", "elitism", "tournament_size",
@@ -318,10 +338,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scenario", default="training", help="shipped name or TOML path")
     r.add_argument("--out", default="capture.mp4", help="output MP4 path")
     r.add_argument("--controller", default="zero", help="zero, clik or fis-clik")
-    r.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
+    r.add_argument("--lambda", dest="lambda_path", default=None, help=_LAMBDA_HELP)
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
+    _add_quality(r)
     _add_trajectory(r)
     _add_base(r)
     r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
@@ -342,19 +363,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_trajectory(b)
     _add_base(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
-    b.add_argument("--lambda", dest="lambda_path", default=None, help="Lambda JSON for fis-clik")
-    b.add_argument("--clik-weights", default=None, help="weights JSON for clik-tuned")
+    b.add_argument("--lambda", dest="lambda_path", default=None, help=_LAMBDA_HELP)
+    b.add_argument("--clik-weights", default=None,
+                   help="weights JSON or shipped name for clik-tuned (default: clik_tuned)")
     b.add_argument("--plots", type=Path, default=None, help="write figures to DIR")
     b.add_argument("--video", type=Path, default=None, help="write one MP4 per run to DIR")
     b.add_argument("--width", type=int, default=640)
     b.add_argument("--height", type=int, default=480)
+    _add_quality(b)
     b.add_argument("--markdown", default=None, help="write the table as Markdown to FILE")
     b.add_argument("--json", default=None, help="write the results to FILE ('-' = stdout)")
     b.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     b.set_defaults(func=cmd_bench)
 
     f = sub.add_parser("fis-plot", help="plot the MFs and rules of a Lambda")
-    f.add_argument("lambda_file", nargs="?", default=None, help="Lambda JSON (default: shipped)")
+    f.add_argument("lambda_file", nargs="?", default=None, help=_LAMBDA_HELP)
     f.add_argument("--out", default="fis.png", help="output PNG")
     f.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
     f.set_defaults(func=cmd_fis_plot)
