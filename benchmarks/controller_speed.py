@@ -56,7 +56,7 @@ def best_of(fn, repeat: int) -> float:
 
 ROOT = Path(__file__).resolve().parents[1]
 #: main just before the batched controllers were merged (the single path, the same env)
-BASELINE = "381f920"
+BASELINE = "8bcdb5f"
 BATCH = 20
 
 

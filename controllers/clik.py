@@ -200,15 +200,18 @@ class CLIK(Controller):
     def accelerations(self, o: Observation) -> tuple[np.ndarray, np.ndarray]:
         """``(qdd_P, qdd_S)`` of eqs. 26 and 29 for a parsed observation ((5,) each), or for
         one whose fields have a leading axis of n rows ((n, 5) each; singular rows NaN)."""
-        single = np.ndim(o.q) == 1
-        rows = _as_rows(o) if single else o
-        qdd_p, qdd_s, diag, errors = self._accelerations_rows(rows, self._trajectories(len(rows.q)))
-        if single:
-            if errors[0]:
-                raise (self.own.singular_error or SingularJacobianError)(errors[0])
-            self.diagnostics = _first_row(diag)
+        if np.ndim(o.q) == 1:
+            qdd_p, qdd_s = self._one_row(_as_rows(o))
             return qdd_p[0], qdd_s[0]
-        self.diagnostics = diag
+        qdd_p, qdd_s, self.diagnostics, _ = self._accelerations_rows(o, self._trajectories(len(o.q)))
+        return qdd_p, qdd_s
+
+    def _one_row(self, rows: Observation) -> tuple[np.ndarray, np.ndarray]:
+        """The law for one row, raising where the batch would report the row."""
+        qdd_p, qdd_s, diag, errors = self._accelerations_rows(rows, self._trajectories(1))
+        if errors[0]:
+            raise (self.own.singular_error or SingularJacobianError)(errors[0])
+        self.diagnostics = _first_row(diag)
         return qdd_p, qdd_s
 
     def _accelerations_rows(self, o: Observation, trajectories: list):
@@ -269,13 +272,15 @@ class CLIK(Controller):
         trajectory's ``info`` entries as lists of n).
         """
         arr = np.asarray(observation, dtype=np.float64)
-        if arr.ndim == 1:
-            o = Observation.parse(arr)
-            qdd_p, qdd_s = self.accelerations(o)
+        if arr.ndim == 1:  # the one-row case, raising instead of reporting
+            o, errors = parse_rows(arr[None], arr.shape)
+            if errors[0]:
+                raise ControllerError(errors[0].split(": ", 1)[1])
+            qdd_p, qdd_s = self._one_row(o)
             self.row_errors = [None]
-            tau = self._models.inverse_dynamics((qdd_p + qdd_s)[None])[0]
+            tau = self._models.inverse_dynamics(qdd_p + qdd_s)[0]
             if not np.all(np.isfinite(tau)):
-                raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q!r}")
+                raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q[0]!r}")
             return tau
         o, errors = parse_rows(arr)
         good = np.array([e is None for e in errors])
@@ -351,12 +356,12 @@ def _scatter(diag: dict, good: np.ndarray) -> dict:
     return out
 
 
-def parse_rows(arr: np.ndarray) -> tuple[Observation, list]:
+def parse_rows(arr: np.ndarray, shown=None) -> tuple[Observation, list]:
     """Observations (n, 35) as an :class:`Observation` with (n, k) fields, and per row the
     error message of a non-finite observation (else None)."""
-    if arr.ndim != 2 or arr.shape[1] not in (OBS_DIM, OBS_DIM_FLOATING):
+    if arr.ndim != 2 or arr.shape[1] not in (OBS_DIM, OBS_DIM_FLOATING) or len(arr) == 0:
         raise ControllerError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), or "
-                              f"{OBS_DIM_FLOATING} entries for the free-floating base, got {arr.shape}")
+                              f"{OBS_DIM_FLOATING} entries for the free-floating base, got {shown or arr.shape}")
     slices = {n: s for n, s in SLICES.items() if s.stop <= arr.shape[1]}
     finite = np.isfinite(arr)
     errors = [None] * len(arr)

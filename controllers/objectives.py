@@ -82,6 +82,7 @@ class Objectives:
         self.q_range = p.q_range
         self.q_mid = p.q_range.mean(axis=1)
         self.q_span = p.q_range[:, 1] - p.q_range[:, 0]
+        self._g1 = 2.0 / (self.q_span**2) / 5.0
         self.cp_local = np.array(CP_FRACTIONS) * 2 * p.rho[2]
         self.op_local = obstacle_points(p.rho[3])
 
@@ -92,7 +93,8 @@ class Objectives:
         return float(np.sum(p * u * u) / 5.0)
 
     def grad_gamma1(self, q, p) -> np.ndarray:
-        return 2.0 * p * (np.asarray(q) - self.q_mid) / (self.q_span**2) / 5.0
+        """``d gamma_1 / dq = 2/5 p_i (q_i - qbar_i) / (max_i - min_i)^2``."""
+        return p * (np.asarray(q) - self.q_mid) * self._g1
 
     # -- gamma_3 (beyond the paper) ------------------------------------------------------------
     def _barrier(self, q):
