@@ -284,9 +284,11 @@ class CLIK(Controller):
             trajectories = self._trajectories(len(arr))
             sub = Observation(**{f: None if getattr(o, f) is None else getattr(o, f)[good]
                                  for f in Observation.__dataclass_fields__})
-            qdd_p, qdd_s, diag, errs = self._accelerations_rows(
-                sub, [t for t, g in zip(trajectories, good) if g])
-            tau_good = self._models.inverse_dynamics(qdd_p + qdd_s)
+            # a row's NaN (a CP on an OP, a runaway state) is that row's error, not the batch's
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                qdd_p, qdd_s, diag, errs = self._accelerations_rows(
+                    sub, [t for t, g in zip(trajectories, good) if g])
+                tau_good = self._models.inverse_dynamics(qdd_p + qdd_s)
             finite = np.isfinite(tau_good).all(axis=1)
             singular = (self.own.singular_error or SingularJacobianError).__name__
             for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite):

@@ -131,6 +131,14 @@ class FISCLIK(CLIK):
         rate = 0.5 + 0.5 * qdot * np.sign(offset) / self.rate_scale
         distance = np.asarray(prox.distance).reshape(n, -1) / self.safe_distance
         velocity = 0.5 - 0.5 * np.asarray(prox.rate).reshape(n, -1) / self.velocity_scale
+        bad = None
+        if not single:  # a row's NaN input (a CP on an OP) spoils that row only: NaN weights
+            bad = ~np.all(np.isfinite(np.hstack([angle, rate, distance, velocity])), axis=1)
+            if bad.any():
+                angle, rate, distance, velocity = (np.where(bad[:, None], 0.5, x)
+                                                   for x in (angle, rate, distance, velocity))
         p = self.p * (self.fis1(angle, rate) + 0.5)
         w = self.w * (self.fis2(distance, velocity).reshape(n, 3, 2) + 0.5)
+        if bad is not None and bad.any():
+            p, w = np.where(bad[:, None], np.nan, p), np.where(bad[:, None, None], np.nan, w)
         return (p[0], w[0]) if single else (p, w)

@@ -10,7 +10,8 @@ J is the partial effort plus ``Delta``. pygad maximises, so its fitness is ``-J`
 
 A batch of gene vectors (a backend's share of a generation) runs in lockstep: one vector env
 of N rows steps all the episodes together (:func:`~space_capture.rollout.rollout_batch`).
-Each process keeps that vector env and its N controllers per (problem, scenario, N) and only
+Each process keeps that vector env and one controller batched over its N rows
+(:mod:`~space_capture.controllers`, one gene vector per row) per (problem, scenario, N) and only
 swaps the genes in (:func:`evaluate_batch`), so nothing heavy is rebuilt or pickled per
 generation. A row's J does not depend on the other rows of its batch, so every backend and
 every split of a generation gives the same numbers. Given
@@ -42,8 +43,8 @@ _CACHE: dict = {}
 
 
 def _workspace(problem_name: str, scenario, trajectory: str, n: int):
-    """The problem, a vector env of ``n`` rows and ``n`` controllers for ``scenario``, kept per
-    process so that nothing heavy is rebuilt per generation."""
+    """The problem, a vector env of ``n`` rows and one controller batched over them for
+    ``scenario``, kept per process so that nothing heavy is rebuilt per generation."""
     import space_capture  # noqa: F401
     from space_capture.envs.scenario import load_scenario
     from space_capture.envs.vector_env import SpaceCaptureVectorEnv
@@ -54,8 +55,7 @@ def _workspace(problem_name: str, scenario, trajectory: str, n: int):
         sc = load_scenario(scenario)
         problem = get_problem(problem_name)
         venv = SpaceCaptureVectorEnv(n, nthread=0, scenario=sc)
-        base = venv.envs[0].base
-        _CACHE[key] = (problem, venv, [problem.make_controller(trajectory, base=base) for _ in range(n)], sc)
+        _CACHE[key] = (problem, venv, problem.make_controller(trajectory, base=venv.envs[0].base), sc)
     return _CACHE[key]
 
 
@@ -86,11 +86,10 @@ def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PE
         return []
     # Loading the scenario and applying the genes are not episode outcomes: a failure there
     # (an unloadable file, a gene vector the problem rejects) stops the run with its message.
-    problem, venv, ctrls, sc = _workspace(problem_name, scenario, trajectory, len(batch))
-    for ctrl, genes in zip(ctrls, batch, strict=True):
-        problem.apply(ctrl, genes)
+    problem, venv, ctrl, sc = _workspace(problem_name, scenario, trajectory, len(batch))
+    problem.apply(ctrl, np.array([np.asarray(g, dtype=float) for g in batch]))  # one row per gene vector
     # The episodes themselves never raise: a controller or env failure is a penalised outcome.
-    r = rollout_batch(venv, ctrls, [sc] * len(batch), stop_on_failure=True)
+    r = rollout_batch(venv, ctrl, [sc] * len(batch), stop_on_failure=True)
     out = []
     for i in range(len(batch)):
         if r.failure[i]:
