@@ -222,27 +222,28 @@ def _batched_call(controller, obs: np.ndarray) -> tuple[np.ndarray, list]:
 
 def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) -> BatchResult:
     """Run one episode per row of ``venv`` (a
-    :class:`~space_capture.envs.vector_env.SpaceCaptureVectorEnv` with ``len(scenarios)``
+    :class:`~space_capture.envs.vector_env.SpaceCaptureVectorEnv`; its first ``len(scenarios)``
     sub-envs) in lockstep: the same semantics as :func:`rollout` with ``catch_errors``
     (and ``stop_on_failure``), for the GA. ``controller`` is a batched controller (obs (N,
     35) -> torques (N, 5), per-row errors in ``row_errors``) or a list of N controllers.
     Rows that end stop stepping; a batched controller keeps seeing their last observation.
     """
     n = len(scenarios)
-    if venv.num_envs != n:
+    if not 1 <= n <= venv.num_envs:
         raise SpaceCaptureError(f"rollout_batch: {len(scenarios)} scenarios for {venv.num_envs} sub-envs")
     rows = list(range(n))
     obs = venv.reset_rows(rows, scenarios)
+    envs = venv.envs[:n]
     if isinstance(controller, (list, tuple)):
-        for c, e in zip(controller, venv.envs, strict=True):
+        for c, e in zip(controller, envs, strict=True):
             c.reset(e.scenario)
     else:
-        controller.reset([e.scenario for e in venv.envs])
+        controller.reset([e.scenario for e in envs])
     taus: list[list] = [[] for _ in rows]
     collided, violated, diverged = (np.zeros(n, dtype=bool) for _ in range(3))
     failure: list = [None] * n
     active = np.ones(n, dtype=bool)
-    bounds = [e.torque_bounds for e in venv.envs]
+    bounds = [e.torque_bounds for e in envs]
     while active.any():
         tau, errors = _batched_call(controller, obs)
         live = []
@@ -265,6 +266,6 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     J = np.empty(n)
     for i in rows:
         tau_i = np.array(taus[i]).reshape(-1, 5)
-        J[i] = float(np.sum(tau_i * tau_i) * venv.envs[i].dt)
+        J[i] = float(np.sum(tau_i * tau_i) * envs[i].dt)
     return BatchResult(J, collided, violated, diverged, tuple(failure),
                        np.array([len(t) for t in taus]))

@@ -10,8 +10,8 @@ J is the partial effort plus ``Delta``. pygad maximises, so its fitness is ``-J`
 
 A batch of gene vectors (a backend's share of a generation) runs in lockstep: one vector env
 of N rows steps all the episodes together (:func:`~space_capture.rollout.rollout_batch`).
-Each process keeps that vector env and one controller batched over its N rows
-(:mod:`~space_capture.controllers`, one gene vector per row) per (problem, scenario, N) and only
+Each process keeps that vector env and one controller batched over its rows
+(:mod:`~space_capture.controllers`, one gene vector per row) per (problem, scenario) and only
 swaps the genes in (:func:`evaluate_batch`), so nothing heavy is rebuilt or pickled per
 generation. A row's J does not depend on the other rows of its batch, so every backend and
 every split of a generation gives the same numbers. Given
@@ -43,17 +43,21 @@ _CACHE: dict = {}
 
 
 def _workspace(problem_name: str, scenario, trajectory: str, n: int):
-    """The problem, a vector env of ``n`` rows and one controller batched over them for
-    ``scenario``, kept per process so that nothing heavy is rebuilt per generation."""
+    """The problem, a vector env of at least ``n`` rows and one controller batched over
+    them for ``scenario``, kept per process so that nothing heavy is rebuilt per generation
+    (a larger batch than any before grows the vector env once)."""
     import space_capture  # noqa: F401
     from space_capture.envs.scenario import load_scenario
     from space_capture.envs.vector_env import SpaceCaptureVectorEnv
     from space_capture.train.problems import get_problem
 
-    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario), trajectory, n)
-    if key not in _CACHE:
+    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario), trajectory)
+    cached = _CACHE.get(key)
+    if cached is None or cached[1].num_envs < n:
         sc = load_scenario(scenario)
         problem = get_problem(problem_name)
+        if cached is not None:
+            cached[1].close()
         venv = SpaceCaptureVectorEnv(n, nthread=0, scenario=sc)
         _CACHE[key] = (problem, venv, problem.make_controller(trajectory, base=venv.envs[0].base), sc)
     return _CACHE[key]
