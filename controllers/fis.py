@@ -55,15 +55,7 @@ class MFSet:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Memberships, shape ``x.shape + (3,)``."""
-        lo, hi = UNIVERSE
-        c, s = self.centre, self.spread
-        x = np.asarray(x, dtype=float)
-        out = np.empty(x.shape + (3,))
-        out[..., 0] = (c - x) / (c - lo)
-        out[..., 1] = 1.0 - np.abs(x - c) / s
-        out[..., 2] = (x - c) / (hi - c)
-        np.maximum(out, 0.0, out=out)
-        return np.minimum(out, 1.0, out=out)
+        return _memberships(np.asarray(x, dtype=float), self.centre, self.spread)
 
 
 @dataclass(frozen=True)
