@@ -89,7 +89,7 @@ def window_track(scenario: Scenario, dt: float | None = None):
     """``(times, distance [m], facing [rad])`` of the capture point over the episode, from an
     independent integration of eq. 20 (scipy), sampled every ``dt`` (the control step)."""
     dt = scenario.control_dt if dt is None else dt
-    times = np.arange(int(round(scenario.duration / dt)) + 1) * dt
+    times = np.arange(round(scenario.duration / dt) + 1) * dt
     r_c, normals = capture_point_track(scenario, times)
     dist, facing = geometry(r_c, normals)
     return times, dist, facing

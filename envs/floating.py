@@ -60,7 +60,7 @@ def free_floating_spec(path: str | Path) -> mujoco.MjSpec:
     hinges = [{a: _copy(getattr(j, a)) for a in _JOINT_ATTRS} | {"name": j.name} for j in body.joints]
     for j in list(body.joints):  # MuJoCo 4: spec.delete(element); 3.3: element.delete()
         spec.delete(j) if hasattr(spec, "delete") else j.delete()
-    for name, axis in zip(BASE_JOINTS, np.eye(3)):
+    for name, axis in zip(BASE_JOINTS, np.eye(3), strict=True):
         body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, limited=0)
     for attrs in hinges:
         body.add_joint(**attrs)
@@ -114,7 +114,7 @@ class BaseIndices:
     body: int  # the servicer body (root of the servicer-arm subtree)
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> "BaseIndices":
+    def from_model(cls, model: mujoco.MjModel) -> BaseIndices:
         ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in BASE_JOINTS]
         if min(ids) < 0:
             raise ModelError(f"model has no free-floating base: joints {list(BASE_JOINTS)} missing")

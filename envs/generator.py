@@ -51,11 +51,11 @@ def target_track(scenario: Scenario, times: np.ndarray, rtol: float = 1e-8, atol
     """
     from scipy.integrate import solve_ivp
 
-    I = np.array(scenario.target_inertia or _params().inertia[3])
+    inertia = np.array(scenario.target_inertia or _params().inertia[3])  # principal [kg m^2]
 
     def rhs(_, y):
         w, (qw, qx, qy, qz) = y[:3], y[3:]
-        return np.concatenate([-np.cross(w, I * w) / I, 0.5 * np.array([
+        return np.concatenate([-np.cross(w, inertia * w) / inertia, 0.5 * np.array([
             -qx * w[0] - qy * w[1] - qz * w[2], qw * w[0] + qy * w[2] - qz * w[1],
             qw * w[1] + qz * w[0] - qx * w[2], qw * w[2] + qx * w[1] - qy * w[0]])])
 

@@ -56,7 +56,7 @@ def _id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str) -> int:
 
 def check_public_names(model: mujoco.MjModel) -> None:
     """Raise :class:`ModelError` if a public MJCF name is missing."""
-    for name in PAPER_JOINTS + (TARGET_JOINT,):
+    for name in (*PAPER_JOINTS, TARGET_JOINT):
         _id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
     for name in BODIES:
         _id(model, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -80,7 +80,7 @@ class Indices:
     target_geoms: np.ndarray  # collision geoms of the target
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> "Indices":
+    def from_model(cls, model: mujoco.MjModel) -> Indices:
         joints = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in PAPER_JOINTS]
         actuator = []
         for j in joints:
@@ -129,7 +129,7 @@ class PhysicalParameters:
         return rho0 + 2 * rho1 + 2 * rho2
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> "PhysicalParameters":
+    def from_model(cls, model: mujoco.MjModel) -> PhysicalParameters:
         body = {b: _id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in BODIES}
         link1, link2 = body["link1"], body["link2"]
         rho0 = float(model.body_pos[link1][0])

@@ -72,7 +72,7 @@ class Observation:
     base_vel: np.ndarray | None = None
 
     @classmethod
-    def parse(cls, obs) -> "Observation":
+    def parse(cls, obs) -> Observation:
         from space_capture.errors import ControllerError
 
         arr = np.asarray(obs, dtype=np.float64)

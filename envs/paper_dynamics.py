@@ -119,8 +119,8 @@ class PaperDynamics:
         LJ, _ = self.linear_jacobians(q)
         AJ = self.angular_jacobians(q)
         H = 0.0
-        for m, Jl, Ja, R, I in zip(self.mass, LJ, AJ, self.body_rotations(q), self.inertia):
-            H = H + m * Jl.T @ Jl + Ja.T @ (R @ I @ R.T) @ Ja
+        for m, Jl, Ja, R, inertia in zip(self.mass, LJ, AJ, self.body_rotations(q), self.inertia, strict=True):
+            H = H + m * Jl.T @ Jl + Ja.T @ (R @ inertia @ R.T) @ Ja
         return H
 
     def mass_matrix_derivatives(self, q, h: float = 1e-20) -> np.ndarray:

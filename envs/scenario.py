@@ -115,9 +115,9 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         """Control steps in an episode: duration / control_dt."""
-        return int(round(self.duration / self.control_dt))
+        return round(self.duration / self.control_dt)
 
-    def with_(self, **changes) -> "Scenario":
+    def with_(self, **changes) -> Scenario:
         """A copy with some fields changed, validated again."""
         return replace(self, **changes)
 
@@ -294,7 +294,7 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
-def load_scenario(spec: "str | Path | Scenario") -> Scenario:
+def load_scenario(spec: str | Path | Scenario) -> Scenario:
     """Load a scenario from a shipped name (``"training"``, ``"testing"``) or a TOML path."""
     if isinstance(spec, Scenario):
         return spec

@@ -44,7 +44,8 @@ class SpaceCaptureVectorEnv(VectorEnv):
             sub-env.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
+    # an instance attribute in gymnasium (copied per env in __init__), so not a ClassVar
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
 
     def __init__(self, num_envs: int, nthread: int | None = None, **kwargs):
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):

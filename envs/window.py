@@ -113,7 +113,7 @@ def find_window(times, distance, facing, reach: float, spec: WindowSpec, t_from:
         raise SpaceCaptureError(f"find_window: transfer_time must be one finite duration >= 0 per "
                                 f"grid time, got shape {tt.shape}")
     n1 = np.ceil(tt / dt - 1e-9).astype(int)
-    n2 = int(math.ceil((spec.dock_time + spec.track_time) / dt - 1e-9))
+    n2 = math.ceil((spec.dock_time + spec.track_time) / dt - 1e-9)
     first = 0 if t_from is None else int(np.searchsorted(t, t_from - 1e-9))
     starts = np.arange(first, len(t))
     starts = starts[starts + n1[starts] + n2 <= len(t) - 1]  # schedules that fit on the track

@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from space_capture.envs.model import PhysicalParameters, load_model  # noqa: E402
-from space_capture.rotations import euler321_to_matrix, quat_to_matrix  # noqa: E402
+from space_capture.envs.model import PhysicalParameters, load_model
+from space_capture.rotations import euler321_to_matrix, quat_to_matrix
 
 Q_LABELS = (r"$\phi_s$", r"$\theta_s$", r"$\psi_s$", r"$\theta_1$", r"$\theta_2$")
 _PARAMS: PhysicalParameters | None = None
@@ -47,7 +47,7 @@ def plot_motion(result, path: Path, snapshots: int = 6) -> Path:
     ax = fig.add_subplot(projection="3d")
     idx = np.linspace(0, len(result.t) - 1, snapshots).round().astype(int)
     colours = plt.cm.viridis(np.linspace(0, 1, snapshots))
-    for k, c in zip(idx, colours):
+    for k, c in zip(idx, colours, strict=True):
         centre = _base_at(result, k)
         pts = arm_points(result.q[k]) + centre
         ax.plot(*pts[1:].T, "-o", color=c, lw=2, ms=3, label=f"t = {result.t[k]:.1f} s")
@@ -225,8 +225,8 @@ def plot_fis(lam, path: Path) -> Path:
     fig, axes = plt.subplots(2, 4, figsize=(14, 6))
     x = np.linspace(*UNIVERSE, 401)
     names = (("angle", "rate", "p output"), ("distance", "velocity", "w output"))
-    for row, (fis, labels) in enumerate(zip(systems_from_lambda(lam), names)):
-        for col, (mfs, lab) in enumerate(zip((fis.in1, fis.in2, fis.out), labels)):
+    for row, (fis, labels) in enumerate(zip(systems_from_lambda(lam), names, strict=True)):
+        for col, (mfs, lab) in enumerate(zip((fis.in1, fis.in2, fis.out), labels, strict=True)):
             mu = mfs(x)
             for k, level in enumerate(LEVELS):
                 axes[row, col].plot(x, mu[:, k], label=level)

@@ -126,7 +126,7 @@ def rollout(
         try:
             action = np.asarray(controller(obs), dtype=np.float64)  # torques [N m]
             obs, _, term, trunc, info = env.step(base.action_from_torque(action))
-        except Exception as exc:  # noqa: BLE001 - reported, optionally re-raised
+        except Exception as exc:
             if not catch_errors:
                 raise
             failure, diverged = f"{type(exc).__name__}: {exc}", True

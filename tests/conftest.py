@@ -2,11 +2,11 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import gymnasium as gym
+import numpy as np
+import pytest
 
-import space_capture  # noqa: E402,F401  (registers SpaceCapture-v0)
+import space_capture  # noqa: F401  (registers SpaceCapture-v0)
 
 
 @pytest.fixture

@@ -49,8 +49,9 @@ def test_random_suite_reports_success_rate_and_j_distribution(capsys, tmp_path):
 
 
 def test_table_reports_change_against_clik():
-    from space_capture.rollout import RolloutResult
     import numpy as np
+
+    from space_capture.rollout import RolloutResult
 
     def fake(ctrl, J):
         z = np.zeros((1, 3))

@@ -8,8 +8,8 @@ import warnings
 import gymnasium as gym
 import mujoco
 import numpy as np
-from conftest import full_mass_matrix
 import pytest
+from conftest import full_mass_matrix
 from gymnasium.utils.env_checker import check_env
 
 from space_capture.envs import OBS_DIM, SpaceCaptureEnv, load_scenario
@@ -179,11 +179,11 @@ def test_bad_action_raises_a_named_error(env, action, fragment):
 def test_runaway_state_ends_episode_with_diverged_flag_and_finite_obs():
     env = SpaceCaptureEnv(scenario="training", divergence_speed=1.0)
     env.reset()
-    obs, r, term, trunc, info = env.step(np.array([0, 0, 0, 0, 1000.0]))
+    obs, r, term, _trunc, info = env.step(np.array([0, 0, 0, 0, 1000.0]))
     assert term and info["diverged"] and np.all(np.isfinite(obs)) and np.isfinite(r)
     env.reset()
     env.data.qvel[env.idx.dof[0]] = np.nan
-    obs, r, term, trunc, info = env.step(np.zeros(5))
+    obs, _r, term, _trunc, info = env.step(np.zeros(5))
     assert term and info["diverged"] and np.all(np.isfinite(obs))
 
 
@@ -202,7 +202,7 @@ def test_arm_through_the_target_is_a_collision():
     s = load_scenario("training").with_(q0=(0.0, 0.0, 0.0, 0.0, 0.0))
     env = SpaceCaptureEnv(scenario=s)
     _, info0 = env.reset()
-    _, r, _, _, info = env.step(np.zeros(5))
+    _, _, _, _, info = env.step(np.zeros(5))
     assert info0["min_clearance"] < 0 and info["collided"]
     assert info["reward_penalty"] == -env.violation_penalty
 

@@ -94,7 +94,8 @@ def test_bad_outputs_are_refused_before_any_episode(argv, message, capsys):
 
 
 def test_bench_survives_a_degenerate_row_and_writes_its_json(tmp_path):
-    straight = load_scenario("training").with_(name="straight", q0=(1.5707963267948966, -1.0471975511965976, 0.0, 0.0, 0.0))
+    q0 = (1.5707963267948966, -1.0471975511965976, 0.0, 0.0, 0.0)
+    straight = load_scenario("training").with_(name="straight", q0=q0)
     path = tmp_path / "straight.toml"
     path.write_text(straight.to_toml())
     out = tmp_path / "r.json"

@@ -75,7 +75,7 @@ def test_ensure_writable_dir_refuses_a_file(tmp_path):
 
 def test_ensure_writable_dir_refuses_a_full_or_read_only_folder(tmp_path, monkeypatch):
     monkeypatch.setattr("space_capture.fileio.tempfile.TemporaryFile", _raise(errno.EROFS))
-    with pytest.raises(OutputError, match="--out .*: cannot write there \\(Read-only file system\\)"):
+    with pytest.raises(OutputError, match=r"--out .*: cannot write there \(Read-only file system\)"):
         ensure_writable_dir(tmp_path, "--out")
 
 
@@ -109,5 +109,5 @@ def test_a_full_device_is_an_output_error_and_stays_a_device():
 def test_ensure_writable_file_probes_the_folder(tmp_path, monkeypatch):
     assert ensure_writable_file(tmp_path / "new" / "x.json") == tmp_path / "new" / "x.json"
     monkeypatch.setattr("space_capture.fileio.tempfile.TemporaryFile", _raise(errno.ENOSPC))
-    with pytest.raises(OutputError, match="--json .*: its folder .*No space left on device"):
+    with pytest.raises(OutputError, match=r"--json .*: its folder .*No space left on device"):
         ensure_writable_file(tmp_path / "y.json", "--json")

@@ -23,7 +23,7 @@ def test_vectorised_fis_equals_scikit_fuzzy_at_random_inputs(seed):
     ours = systems_from_lambda(lam)
     ref = to_skfuzzy(lam)
     names = [("angle", "rate", "p"), ("distance", "velocity", "w")]
-    for fis, system, (a, b, out) in zip(ours, ref, names):
+    for fis, system, (a, b, out) in zip(ours, ref, names, strict=True):
         sim = ctrl.ControlSystemSimulation(system)
         x = rng.uniform(*UNIVERSE, size=(60, 2))
         expected = []

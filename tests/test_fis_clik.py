@@ -4,7 +4,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from space_capture.controllers import FISCLIK, genes as G, hand_designed_lambda
+from space_capture.controllers import FISCLIK, hand_designed_lambda
+from space_capture.controllers import genes as G
 from space_capture.controllers.objectives import Proximity
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
@@ -39,7 +40,7 @@ def test_collision_weight_rises_as_an_obstacle_comes_close_and_approaches():
     near = ctrl.weights(o, _prox(0.1, 0.0))[1][0, 0]
     closing = ctrl.weights(o, _prox(0.1, -0.4))[1][0, 0]
     assert far < near < closing
-    assert 0 < far and closing < 2 * ctrl.w[0, 0]
+    assert far > 0 and closing < 2 * ctrl.w[0, 0]
 
 
 def test_from_lambda_loads_a_file_and_keeps_its_meta(tmp_path):
@@ -71,13 +72,13 @@ def test_shipped_default_lambda_is_the_papers_ga_run_and_reproduces_its_j():
 def test_shipped_hand_designed_file_is_the_hand_design():
     from space_capture.assets import LAMBDA_DIR
 
-    lam, meta = G.load_lambda(LAMBDA_DIR / "hand_designed.json")
+    lam, _meta = G.load_lambda(LAMBDA_DIR / "hand_designed.json")
     np.testing.assert_array_equal(lam, hand_designed_lambda())
 
 
 def test_shipped_multi_scenario_lambda_records_its_training_set():
     from space_capture.assets import LAMBDA_DIR
 
-    lam, meta = G.load_lambda(LAMBDA_DIR / "multi_scenario.json")
+    _lam, meta = G.load_lambda(LAMBDA_DIR / "multi_scenario.json")
     assert meta["scenario"] == "training" and len(meta["extra_scenarios"]) == 3
     assert meta["settings"]["generations"] == 100 and meta["settings"]["population"] == 20

@@ -142,7 +142,7 @@ def test_gym_make_takes_base_and_the_scenarios_base_is_the_default(tmp_path):
 
 def test_reset_to_a_scenario_of_another_base_is_refused_unless_the_env_fixed_the_base():
     s = load_scenario("training").with_(base="free-floating")
-    with pytest.raises(ScenarioError, match="servicer.base"):
+    with pytest.raises(ScenarioError, match=r"servicer\.base"):
         SpaceCaptureEnv("training").reset(options={"scenario": s})
     assert SpaceCaptureEnv("training", base="fixed").reset(options={"scenario": s})[0].shape == (OBS_DIM,)
 

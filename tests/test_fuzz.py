@@ -137,7 +137,7 @@ def test_any_json_value_as_a_scenario_dict_builds_or_raises(value):
 
 # -- Lambda files ------------------------------------------------------------------------
 
-VALID_LAMBDA = {"lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, default_lambda())],
+VALID_LAMBDA = {"lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, default_lambda(), strict=True)],
                 "gene_names": [g.name for g in GENES], "meta": {}}
 
 
@@ -260,7 +260,7 @@ def test_a_checkpoint_with_any_field_changed_resumes_or_raises_a_checkpoint_erro
         try:
             for k in path[:-1]:
                 node = node[k]
-            node[path[-1]]  # noqa: B018 - the place still exists after the earlier changes
+            node[path[-1]]  # the place still exists after the earlier changes
         except (KeyError, IndexError, TypeError):
             continue
         if isinstance(node, dict if isinstance(path[-1], str) else list):
@@ -296,7 +296,7 @@ def test_any_action_steps_or_raises_an_action_error(action_env, action):
     from space_capture.errors import ActionError
 
     try:
-        obs, reward, terminated, truncated, info = action_env.step(action)
+        obs, reward, terminated, truncated, _info = action_env.step(action)
     except ActionError:
         return
     assert np.all(np.isfinite(obs)) and math.isfinite(reward)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from space_capture.cli import main
-from space_capture.controllers import FISCLIK, genes as G
+from space_capture.controllers import FISCLIK
+from space_capture.controllers import genes as G
 from space_capture.errors import CheckpointError, SpaceCaptureError
 from space_capture.train import GASettings, Trainer
 

@@ -6,13 +6,15 @@ import pytest
 
 from space_capture.controllers import CLIK, FISCLIK, SingularJacobianError, make_controller
 from space_capture.controllers.generalized import (
-    DynamicSingularityError, FloatingOwnModel, make_own_model,
+    DynamicSingularityError,
+    FloatingOwnModel,
+    make_own_model,
 )
 from space_capture.controllers.kinematics import OwnModel
 from space_capture.envs import SpaceCaptureEnv, load_model
 from space_capture.envs.floating import BaseIndices, zero_momentum_base_velocity
-from space_capture.envs.observation import Observation
 from space_capture.envs.model import Indices, PhysicalParameters
+from space_capture.envs.observation import Observation
 from space_capture.envs.paper_dynamics import FreeFloatingDynamics
 from space_capture.errors import ControllerError
 from space_capture.rollout import rollout

@@ -35,7 +35,7 @@ def test_rule_for_angle_a_and_rate_r_is_gene_7_plus_3a_plus_r(a, r):
 
 def test_gene_space_follows_the_table():
     space = G.gene_space()
-    for gene, s in zip(G.GENES, space):
+    for gene, s in zip(G.GENES, space, strict=True):
         if gene.integer:
             assert s == [0, 1, 2]
         else:
@@ -105,7 +105,7 @@ def test_lambda_files_with_odd_structure_raise_lambda_errors(tmp_path):
         load_lambda(odd)
     deep = tmp_path / "deep.json"
     deep.write_text("[" * 100000 + "]" * 100000)
-    with pytest.raises(LambdaError, match="nested too deeply|not valid JSON"):
+    with pytest.raises(LambdaError, match=r"nested too deeply|not valid JSON"):
         load_lambda(deep)
 
 

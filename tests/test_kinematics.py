@@ -47,9 +47,9 @@ def test_jacobian_rate_matches_finite_difference_along_the_motion(rng):
 def test_link2_point_jacobians_match_finite_differences(rng):
     own = OwnModel()
     x = np.array([0.25, 0.5, 0.75])
-    q, qd = _state(rng)
+    q, _qd = _state(rng)
     own.set_positions(q)
-    pts, jac = own.link2_points(x)
+    _pts, jac = own.link2_points(x)
     for i in range(5):
         dq = np.zeros(5)
         dq[i] = 1e-6

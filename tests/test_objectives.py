@@ -26,7 +26,7 @@ def test_gradient_of_gamma_matches_finite_differences(rng):
         obj.own.set_state(q, np.zeros(5))
         prox = obj.proximity(np.zeros(5), op_pos, op_vel)
 
-        def gamma(qq):
+        def gamma(qq, p=p, w=w, prox=prox):
             obj.own.set_positions(qq)
             cps, _ = obj.own.link2_points(obj.cp_local)
             d = np.linalg.norm(cps[:, None] - prox.op, axis=2)

@@ -2,8 +2,8 @@
 
 import mujoco
 import numpy as np
-from conftest import full_mass_matrix
 import pytest
+from conftest import full_mass_matrix
 
 from space_capture.envs import Indices, PhysicalParameters, load_model
 from space_capture.envs.paper_dynamics import PaperDynamics
@@ -42,7 +42,7 @@ def test_mujoco_mass_matrix_equals_eq17_at_random_states(sim, rng):
 
 
 def test_mujoco_bias_force_equals_christoffel_coriolis_eqs18_19(sim, rng):
-    m, d, idx, pd = sim
+    _m, d, idx, pd = sim
     for _ in range(100):
         q, qd = _random_state(rng)
         _set(sim, q, qd)
@@ -70,7 +70,7 @@ def test_paper_positions_match_mujoco_sites_and_centres(sim, rng):
 
 
 def test_servicer_angular_velocity_uses_corrected_eq8(sim, rng):
-    m, d, idx, _ = sim
+    m, d, _idx, _ = sim
     q, qd = _random_state(rng)
     _set(sim, q, qd)
     phi, theta = q[0], q[1]
@@ -149,7 +149,7 @@ def test_free_floating_base_block_is_the_system_mass_and_the_actuated_block_is_e
 def test_free_floating_positions_translate_with_the_base(ff_sim, rng):
     m, d, idx, _, ffd = ff_sim
     q8, _, _ = _ff_state(ff_sim, rng)
-    r1, r2, ee = ffd.positions(q8)
+    _r1, r2, ee = ffd.positions(q8)
     np.testing.assert_allclose(ee, d.site_xpos[idx.ee_site], atol=1e-12)
     np.testing.assert_allclose(r2, d.xipos[m.body("link2").id], atol=1e-12)
     np.testing.assert_allclose(ffd.frame_points(q8)[0], q8[5:], atol=1e-12)

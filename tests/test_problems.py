@@ -27,7 +27,7 @@ def test_clik_weights_problem_sets_p_and_w():
     np.testing.assert_array_equal(ctrl.p, genes[:5])
     np.testing.assert_array_equal(ctrl.w.reshape(-1), genes[5:])
     assert len(prob.gene_space()) == 11 and prob.gene_space()[0] == {"low": 0.01, "high": 5.0}
-    with pytest.raises(LambdaError, match="clik.p1"):
+    with pytest.raises(LambdaError, match=r"clik\.p1"):
         prob.apply(ctrl, np.full(11, 10.0))
 
 

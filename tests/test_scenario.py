@@ -70,7 +70,7 @@ def test_bad_scenario_names_file_key_and_value(mutate, key, fragment):
 def test_invalid_toml_and_missing_file_fail_clearly(tmp_path):
     p = tmp_path / "broken.toml"
     p.write_text("name = [unclosed")
-    with pytest.raises(ScenarioError, match="broken.toml.*not valid TOML"):
+    with pytest.raises(ScenarioError, match=r"broken\.toml.*not valid TOML"):
         load_scenario(p)
     with pytest.raises(ScenarioError, match="unknown scenario 'nosuch'"):
         load_scenario("nosuch")
@@ -109,7 +109,7 @@ def test_a_folder_that_hides_a_shipped_scenario_is_named_as_such(tmp_path, monke
     (tmp_path / "training").mkdir()
     with pytest.raises(ScenarioError, match="training: is a folder, not a scenario file \\(it hides the shipped"):
         load_scenario("training")
-    with pytest.raises(ScenarioError, match="is a folder, not a scenario file$"):
+    with pytest.raises(ScenarioError, match=r"is a folder, not a scenario file$"):
         load_scenario(tmp_path)
 
 

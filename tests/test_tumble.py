@@ -24,11 +24,11 @@ def test_prediction_matches_the_env_target_over_a_whole_episode():
 
 
 def test_prediction_conserves_energy_and_angular_momentum():
-    I = np.array([14.0, 18.0, 22.0])
-    p = predict_tumble([1, 0, 0, 0], [0.1, -0.3, 0.25], I, 0.1, 300)
-    energy = np.einsum("ki,i,ki->k", p.omega, I, p.omega)
+    inertia = np.array([14.0, 18.0, 22.0])
+    p = predict_tumble([1, 0, 0, 0], [0.1, -0.3, 0.25], inertia, 0.1, 300)
+    energy = np.einsum("ki,i,ki->k", p.omega, inertia, p.omega)
     assert np.ptp(energy) < 1e-8 * energy[0]
-    h_body = p.omega * I
+    h_body = p.omega * inertia
     # the inertial angular momentum C_NT (I omega) stays fixed
     from space_capture.rotations import quat_to_matrix
     h = np.array([quat_to_matrix(q) @ hb for q, hb in zip(p.quat, h_body, strict=True)])
@@ -36,8 +36,8 @@ def test_prediction_conserves_energy_and_angular_momentum():
 
 
 def test_euler_acceleration_is_eq_20():
-    I, w = np.array([14.0, 18.0, 22.0]), np.array([0.1, -0.3, 0.25])
-    np.testing.assert_allclose(euler_acceleration(w, I), np.cross(I * w, w) / I, atol=1e-15)
+    inertia, w = np.array([14.0, 18.0, 22.0]), np.array([0.1, -0.3, 0.25])
+    np.testing.assert_allclose(euler_acceleration(w, inertia), np.cross(inertia * w, w) / inertia, atol=1e-15)
 
 
 def test_degenerate_inputs_are_rejected_with_the_project_error():

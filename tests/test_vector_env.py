@@ -75,7 +75,7 @@ def test_sub_envs_autoreset_on_the_next_step():
 
 def test_seeds_and_scenarios_per_sub_env():
     venv = SpaceCaptureVectorEnv(2, nthread=0)
-    obs, info = venv.reset(options={"scenario": ["training", "testing"]})
+    _obs, info = venv.reset(options={"scenario": ["training", "testing"]})
     assert list(info["scenario"]) == ["training", "testing"]
     with pytest.raises(EnvError, match="3 scenarios for 2"):
         venv.reset(options={"scenario": ["training"] * 3})

@@ -59,7 +59,7 @@ def _mujoco_track(scenario):
     r_c, normals = [], []
     for k in range(len(times)):
         if k:
-            mujoco.mj_step(m, d, int(round(scenario.control_dt / m.opt.timestep)))
+            mujoco.mj_step(m, d, round(scenario.control_dt / m.opt.timestep))
         mujoco.mj_kinematics(m, d)
         normals.append(d.xmat[idx.target_body].reshape(3, 3)[:, 2].copy())
         r_c.append(d.site_xpos[idx.capture_site].copy())
@@ -84,8 +84,8 @@ def test_oracle_agrees_with_a_brute_force_check_on_mujoco_motion():
 
 def test_window_track_is_independent_of_mujoco_but_agrees_with_it():
     s = envelope_suite(1, 3, duration=10.0)[0]
-    t, dist, facing = window_track(s)
-    t2, dist2, facing2, _ = _mujoco_track(s)
+    _t, dist, facing = window_track(s)
+    _t2, dist2, facing2, _ = _mujoco_track(s)
     np.testing.assert_allclose(dist, dist2, atol=1e-6)
     np.testing.assert_allclose(facing, facing2, atol=1e-5)
 

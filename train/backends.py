@@ -9,6 +9,7 @@ the gene vectors (30 floats) travel per evaluation.
 from __future__ import annotations
 
 import abc
+import contextlib
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 
@@ -80,10 +81,8 @@ def _worker_init(parent: int) -> None:
         import ctypes
         import signal
 
-        try:
+        with contextlib.suppress(OSError):  # an exotic libc: no parent-death signal
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except OSError:  # pragma: no cover - an exotic libc
-            pass
 
     def watch() -> None:
         while True:

@@ -53,8 +53,8 @@ from space_capture.controllers.trajectory import TRAJECTORIES
 from space_capture.envs.floating import BASES
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import CheckpointError, LambdaError, SpaceCaptureError
-from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
 from space_capture.fileio import write_atomic
+from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
 from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
 from space_capture.train.fitness import PENALTY
 from space_capture.train.problems import get_problem
@@ -140,7 +140,7 @@ class GASettings:
         return names if self.extra_scenarios else names[0]
 
     @classmethod
-    def from_dict(cls, d: dict) -> "GASettings":
+    def from_dict(cls, d: dict) -> GASettings:
         names = {f.name for f in fields(cls)}
         unknown = set(d) - names
         if unknown:
@@ -252,7 +252,7 @@ class Trainer:
 
     # -- resume -------------------------------------------------------------------------
     @classmethod
-    def resume(cls, out_dir: str | Path, expect: GASettings | None = None, **kwargs) -> "Trainer":
+    def resume(cls, out_dir: str | Path, expect: GASettings | None = None, **kwargs) -> Trainer:
         """A trainer that continues the run checkpointed in ``out_dir``."""
         state = load_checkpoint(Path(out_dir) / CHECKPOINT)
         try:
@@ -351,7 +351,7 @@ class Trainer:
         todo = [i for i, g in enumerate(sols) if _key(g) not in self.cache]
         if todo:
             results = self._backend.map([sols[i] for i in todo])
-            for i, r in zip(todo, results):
+            for i, r in zip(todo, results, strict=True):
                 self.cache[_key(sols[i])] = float(r.J)
                 self.evaluations += 1
                 self._gen_evals += 1
