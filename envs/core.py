@@ -23,6 +23,7 @@ these functions.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import mujoco.rollout
@@ -316,7 +317,7 @@ def outcome(sem: Semantics, ep: Episode, data, idx: Indices, obs: np.ndarray, ta
     error = tracking_error(data, idx)
     bad = collided or violated or diverged
     captured = ep.capture.update(float(data.time), *capture_errors(obs), failed=bad)
-    info = {
+    info: dict[str, Any] = {
         "effort": effort,
         "J": ep.J,
         "tracking_error": error,

@@ -143,10 +143,11 @@ class PhysicalParameters:
         cap = _id(model, mujoco.mjtObj.mjOBJ_SITE, CAPTURE_SITE)
         rho3 = float(model.site_pos[cap][2])
         names = ("servicer", "link1", "link2", "target")
+        m0, m1, m2, m3 = (float(model.body_mass[body[n]]) for n in names)
         joints = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in PAPER_JOINTS]
         return cls(
             rho=(rho0, rho1, rho2, rho3),
-            mass=tuple(float(model.body_mass[body[n]]) for n in names),
+            mass=(m0, m1, m2, m3),
             inertia=np.array([model.body_inertia[body[n]] for n in names]),
             target_position=model.body_pos[body["target"]].copy(),
             q_range=model.jnt_range[joints].copy(),

@@ -118,7 +118,7 @@ class PaperDynamics:
         """``H_s(q)`` of eq. 17, (5, 5) [kg m^2]."""
         LJ, _ = self.linear_jacobians(q)
         AJ = self.angular_jacobians(q)
-        H = 0.0
+        H = np.zeros((len(q), len(q)))
         for m, Jl, Ja, R, inertia in zip(self.mass, LJ, AJ, self.body_rotations(q), self.inertia, strict=True):
             H = H + m * Jl.T @ Jl + Ja.T @ (R @ inertia @ R.T) @ Ja
         return H

@@ -27,6 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from space_capture.envs import core
 from space_capture.envs.capture_env import SpaceCaptureEnv
+from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
 
@@ -69,7 +70,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self.lockstep = core.Lockstep([e.model for e in self.envs], [e.data for e in self.envs],
                                       first.idx, first.semantics, nthread=int(nthread))
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
-        self._obs = np.zeros((self.num_envs, *self.single_observation_space.shape))
+        self._obs = np.zeros((self.num_envs, obs_dim(first.base)))
 
     # -- Gymnasium vector API -------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
@@ -96,11 +97,11 @@ class SpaceCaptureVectorEnv(VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         rows = []
         stepping = [i for i in range(self.num_envs) if not self._needs_reset[i]]
-        for i in np.flatnonzero(self._needs_reset):  # NEXT_STEP autoreset
+        for i in np.flatnonzero(self._needs_reset).tolist():  # NEXT_STEP autoreset
             obs, info = self.envs[i].reset()
-            self.lockstep.mark_good(int(i))
+            self.lockstep.mark_good(i)
             self._obs[i] = obs
-            rows.append((int(i), info))
+            rows.append((i, info))
         for i, (obs, r, term, trunc, info) in zip(stepping, self.step_rows(stepping, actions[stepping]), strict=True):
             self._obs[i], rewards[i], terminated[i], truncated[i] = obs, r, term, trunc
             rows.append((i, info))

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
 
 from space_capture.controllers import make_controller
+from space_capture.envs.capture_env import SpaceCaptureEnv
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import OutputError, ScenarioError
 from space_capture.rollout import RolloutResult, rollout
@@ -59,9 +61,9 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
     from space_capture import plots
     from space_capture.video import write_mp4
 
-    scenarios = [load_scenario(s) for s in scenarios]
+    suite = [load_scenario(s) for s in scenarios]
     seen: dict[str, str] = {}
-    for s in scenarios:  # rows, figures and the dJ column are keyed by the name
+    for s in suite:  # rows, figures and the dJ column are keyed by the name
         if s.name in seen:
             raise ScenarioError(f"{s.source}: key 'name' = {s.name!r}: already used by {seen[s.name]}; "
                                 "scenarios in one bench need distinct names")
@@ -70,21 +72,23 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
         make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path,
                         trajectory=config.trajectory)
     results: list[RolloutResult] = []
-    render = config.video_dir is not None
-    env = None
-    bar = tqdm(total=len(scenarios) * len(controllers), disable=not progress, file=stream,
+    video_dir = config.video_dir
+    render = video_dir is not None
+    env: gym.Env | None = None
+    bar = tqdm(total=len(suite) * len(controllers), disable=not progress, file=stream,
                desc="bench", unit="episode")
-    for scenario in scenarios:
+    for scenario in suite:
         base = config.base or scenario.base
-        if env is None or env.unwrapped.scenario.control_dt != scenario.control_dt \
-                or env.unwrapped.base != base:
+        if env is None or cast(SpaceCaptureEnv, env.unwrapped).scenario.control_dt != scenario.control_dt \
+                or cast(SpaceCaptureEnv, env.unwrapped).base != base:
             if env is not None:
                 env.close()
+            base_kwargs: dict[str, Any] = {} if base == "fixed" else {"base": base}
             env = gym.make("SpaceCapture-v0", scenario=scenario,
                            render_mode="rgb_array" if render else None,
                            width=config.width, height=config.height, camera_name=config.camera,
                            terminate_on_capture=config.until_capture,
-                           **({} if base == "fixed" else {"base": base}))
+                           **base_kwargs)
         per_scenario = []
         for name in controllers:
             ctrl = make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path,
@@ -96,8 +100,8 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
                 tag += f"_{config.trajectory}"
             if base != "fixed":
                 tag += f"_{base}"
-            if render:
-                save(write_mp4, r.frames, Path(config.video_dir) / f"{tag}.mp4",
+            if video_dir is not None:
+                save(write_mp4, r.frames, Path(video_dir) / f"{tag}.mp4",
                      fps=env.unwrapped.metadata["render_fps"])
             if config.plots_dir is not None:
                 d = Path(config.plots_dir)
@@ -135,7 +139,7 @@ def envelope_table(results: list[RolloutResult], labels: dict[str, str], markdow
             sub = [r for r in rs if labels[r.scenario] == lab]
             got = sum(r.captured for r in sub)
             cells.append(f"{got}/{len(sub)} ({100 * got / len(sub):.1f} %)" if sub else "0/0")
-        times = [r.capture_time_s for r in rs if r.captured]
+        times = [r.capture_time_s for r in rs if r.captured and r.capture_time_s is not None]
         rows.append([name, rs[0].trajectory, str(len(rs)), " / ".join(map(str, counts)), *cells,
                      str(sum(r.collided for r in rs)), str(sum(r.joint_limit_violated for r in rs)),
                      str(sum(r.diverged for r in rs)),

@@ -19,4 +19,4 @@ def is_real(value) -> bool:
 
 def is_count(value) -> bool:
     """A non-negative integer (numpy integers included), not a bool."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= 0
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and int(value) >= 0

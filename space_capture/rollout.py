@@ -206,7 +206,8 @@ class BatchResult:
 def _batched_call(controller, obs: np.ndarray) -> tuple[np.ndarray, list]:
     """Torques (N, 5) and per-row error texts from a batched controller or a list of them."""
     if isinstance(controller, (list, tuple)):
-        tau, errors = np.full((len(controller), 5), np.nan), [None] * len(controller)
+        tau = np.full((len(controller), 5), np.nan)
+        errors: list[str | None] = [None] * len(controller)
         for i, (c, o) in enumerate(zip(controller, obs, strict=True)):
             try:
                 tau[i] = np.asarray(c(o), dtype=np.float64)
@@ -243,12 +244,12 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     while active.any():
         tau, errors = _batched_call(controller, obs)
         live = []
-        for i in np.flatnonzero(active):
+        for i in np.flatnonzero(active).tolist():
             if errors[i] is not None or not np.all(np.isfinite(tau[i])):
                 failure[i] = errors[i] or f"ControllerError: non-finite torques {tau[i]!r}"
                 diverged[i], active[i] = True, False
             else:
-                live.append(int(i))
+                live.append(i)
         actions = np.array([venv.envs[i].action_from_torque(tau[i]) for i in live]).reshape(-1, 5)
         for i, (o, _, term, trunc, info) in zip(live, venv.step_rows(live, actions), strict=True):
             lo, hi = bounds[i]

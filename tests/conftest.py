@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import space_capture  # noqa: F401  (registers SpaceCapture-v0)
+from space_capture.envs import SpaceCaptureEnv
 
 
 @pytest.fixture
@@ -14,9 +15,16 @@ def rng():
     return np.random.default_rng(12345)
 
 
+def unwrapped(env: gym.Env) -> SpaceCaptureEnv:
+    """The :class:`SpaceCaptureEnv` under Gymnasium's wrappers, checked and typed as one."""
+    inner = env.unwrapped
+    assert isinstance(inner, SpaceCaptureEnv), type(inner)
+    return inner
+
+
 @pytest.fixture
 def env():
-    e = gym.make("SpaceCapture-v0", scenario="training").unwrapped
+    e = unwrapped(gym.make("SpaceCapture-v0", scenario="training"))
     yield e
     e.close()
 

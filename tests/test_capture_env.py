@@ -9,7 +9,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from conftest import full_mass_matrix
+from conftest import full_mass_matrix, unwrapped
 from gymnasium.utils.env_checker import check_env
 
 from space_capture.envs import OBS_DIM, SpaceCaptureEnv, load_scenario
@@ -27,8 +27,8 @@ DRIFT = load_scenario("training").with_(
 def test_check_env_passes_with_only_the_action_normalisation_advisory():
     # The action is tau_s in N m by contract (eq. 10), so check_env's advice to normalise
     # the action box to [-1, 1] is declined; RL users wrap with gymnasium's RescaleAction.
-    env = gym.make("SpaceCapture-v0", scenario="testing", render_mode="rgb_array",
-                   width=64, height=48).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="testing", render_mode="rgb_array",
+                             width=64, height=48))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env)
@@ -88,7 +88,7 @@ def test_observation_fields_match_mujoco(env):
 
 
 def test_docstring_observation_table_matches_the_layout():
-    assert markdown_table() in SpaceCaptureEnv.__doc__.replace("\n    ", "\n")
+    assert markdown_table() in (SpaceCaptureEnv.__doc__ or "").replace("\n    ", "\n")
 
 
 def _energy_and_momenta(env):
@@ -113,8 +113,8 @@ def test_energy_and_angular_momentum_are_conserved_without_torque():
         assert not term
     E1, La1, Lt1 = _energy_and_momenta(env)
     assert abs(E1 - E0) <= 1e-7 * E0
-    np.testing.assert_allclose(La1, La0, rtol=0, atol=1e-7 * np.linalg.norm(La0))
-    np.testing.assert_allclose(Lt1, Lt0, rtol=0, atol=1e-7 * np.linalg.norm(Lt0))
+    np.testing.assert_allclose(La1, La0, rtol=0, atol=1e-7 * float(np.linalg.norm(La0)))
+    np.testing.assert_allclose(Lt1, Lt0, rtol=0, atol=1e-7 * float(np.linalg.norm(Lt0)))
     assert info["J"] == 0.0
 
 
@@ -157,12 +157,13 @@ def test_disturbance_enters_as_a_generalised_force():
     quiet = SpaceCaptureEnv(scenario="testing")
     calm = SpaceCaptureEnv(scenario=load_scenario("testing").with_(
         disturbance=load_scenario("training").disturbance))
+    final = {}
     for e in (quiet, calm):
         e.reset()
         for _ in range(10):
             obs, *_ = e.step(np.zeros(5))
-        e.final = obs[SLICES["qdot"]]
-    assert np.abs(quiet.final[:3] - calm.final[:3]).max() > 1e-6
+        final[e] = obs[SLICES["qdot"]]
+    assert np.abs(final[quiet][:3] - final[calm][:3]).max() > 1e-6
     np.testing.assert_array_equal(quiet.data.qfrc_applied[quiet.idx.dof][3:], 0.0)
 
 
@@ -190,10 +191,11 @@ def test_runaway_state_ends_episode_with_diverged_flag_and_finite_obs():
 def test_joint_limit_violation_is_flagged_unless_enforced():
     push = np.array([0, 0, 0, -150.0, 0])
     free, hard = SpaceCaptureEnv("training"), SpaceCaptureEnv("training", enforce_joint_limits=True)
+    flags = {}
     for e in (free, hard):
         e.reset()
-        e.flags = [e.step(push)[4]["joint_limit_violated"] for _ in range(20)]
-    assert any(free.flags)
+        flags[e] = [e.step(push)[4]["joint_limit_violated"] for _ in range(20)]
+    assert any(flags[free])
     assert free.q()[3] < -np.pi / 2
     assert hard.q()[3] > -np.pi / 2 - 0.05
 
@@ -223,16 +225,18 @@ def test_reset_options_switch_the_scenario(env):
 def test_docstring_names_every_constructor_argument():
     import inspect
 
-    doc = SpaceCaptureEnv.__doc__
+    doc = SpaceCaptureEnv.__doc__ or ""
     for name in inspect.signature(SpaceCaptureEnv.__init__).parameters:
         if name != "self":
             assert f"``{name}``" in doc, name
 
 
 def test_torque_limit_sets_the_motor_range_and_normalised_actions_map_onto_it():
-    env = gym.make("SpaceCapture-v0", torque_limit=[300, 300, 300, 200, 100]).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", torque_limit=[300, 300, 300, 200, 100]))
+    assert isinstance(env.action_space, gym.spaces.Box)
     np.testing.assert_array_equal(env.action_space.high, [300, 300, 300, 200, 100])
-    norm = gym.make("SpaceCapture-v0", torque_limit=[300, 300, 300, 200, 100], normalize_actions=True).unwrapped
+    norm = unwrapped(gym.make("SpaceCapture-v0", torque_limit=[300, 300, 300, 200, 100], normalize_actions=True))
+    assert isinstance(norm.action_space, gym.spaces.Box)
     assert norm.action_space.low.tolist() == [-1] * 5 and norm.action_space.high.tolist() == [1] * 5
     np.testing.assert_allclose(norm.torque_from_action(np.array([1, -1, 0, 0.5, 1])), [300, -300, 0, 100, 100])
     tau = np.array([12.0, -40.0, 3.0, 150.0, -99.0])
@@ -254,8 +258,8 @@ def test_a_controller_gives_the_same_episode_with_normalised_actions():
 def test_v5_keywords_are_accepted_and_contradictions_rejected():
     from space_capture.assets import SCENE_XML
 
-    env = gym.make("SpaceCapture-v0", xml_file=str(SCENE_XML), frame_skip=10, max_geom=500,
-                   default_camera_config={"distance": 6.0}, visual_options={}).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", xml_file=str(SCENE_XML), frame_skip=10, max_geom=500,
+                             default_camera_config={"distance": 6.0}, visual_options={}))
     assert env.frame_skip == 10
     with pytest.raises(EnvError, match="frame_skip=5 contradicts"):
         gym.make("SpaceCapture-v0", frame_skip=5)
@@ -285,17 +289,19 @@ def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
 def test_rgbd_tuple_renders_colour_and_depth():
     env = gym.make("SpaceCapture-v0", render_mode="rgbd_tuple", width=64, height=48)
     env.reset()
-    rgb, depth = env.render()
+    frame = env.render()
+    assert isinstance(frame, tuple)
+    rgb, depth = frame
     assert rgb.shape == (48, 64, 3) and depth.shape == (48, 64)
     env.close()
 
 
 def test_reset_noise_follows_the_seed():
-    env = gym.make("SpaceCapture-v0", reset_noise_scale=0.01).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", reset_noise_scale=0.01))
     a, b, c = env.reset(seed=1)[0], env.reset(seed=2)[0], env.reset(seed=1)[0]
     np.testing.assert_array_equal(a, c)
     assert 0 < np.abs(a[:10] - b[:10]).max() <= 0.02
-    exact = gym.make("SpaceCapture-v0").unwrapped
+    exact = unwrapped(gym.make("SpaceCapture-v0"))
     np.testing.assert_array_equal(exact.reset(seed=1)[0], exact.reset(seed=2)[0])
 
 
@@ -311,7 +317,7 @@ def test_record_video_wrapper_writes_an_mp4(tmp_path):
 
 
 def test_a_divergence_costs_more_than_any_continuation_could():
-    env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="training"))
     env.reset()
     env.step(np.zeros(5))
     env.data.qvel[:] = 1e6  # beyond divergence_speed: the next step diverges
@@ -326,7 +332,7 @@ def test_a_divergence_costs_more_than_any_continuation_could():
 
 
 def test_stepping_after_termination_raises_instead_of_teleporting():
-    env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="training"))
     env.reset()
     env.data.qvel[:] = 1e6
     _, _, terminated, _, _ = env.step(np.zeros(5))

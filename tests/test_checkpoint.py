@@ -26,7 +26,7 @@ def test_failed_write_keeps_the_old_file(tmp_path):
 
 
     with pytest.raises(TypeError):
-        write_atomic(path, 123)  # not text: the write fails half-way
+        write_atomic(path, 123)  # type: ignore[arg-type]  # not text: the write fails half-way
     assert path.read_text() == "old" and len(list(tmp_path.iterdir())) == 1
 
 

@@ -277,7 +277,7 @@ def test_bad_controllers_workers_and_arguments_are_one_line_before_any_work(tmp_
     try:
         rc = main([a.format(d=tmp_path) for a in argv])
     except SystemExit as exc:  # argparse's own errors
-        rc = exc.code
+        rc = exc.code  # type: ignore[assignment]  # argparse exits with an int
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and message in err
 

@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import unwrapped
 
 from space_capture.controllers import CLIK, FISCLIK, SingularJacobianError
 from space_capture.envs import load_scenario
@@ -19,7 +20,7 @@ def _random_obs(rng, env):
 
 
 def test_null_space_projection_and_secondary_acceleration_leave_the_task_alone(rng):
-    env = gym.make("SpaceCapture-v0", scenario="testing").unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="testing"))
     ctrl = CLIK()
     for _ in range(10):
         o = Observation.parse(_random_obs(rng, env))
@@ -50,7 +51,7 @@ def test_lambda_dot_matches_the_change_of_lambda_along_the_motion():
 
     from space_capture.rotations import quat_to_matrix
 
-    env = gym.make("SpaceCapture-v0", scenario="testing", physics_dt=0.001).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="testing", physics_dt=0.001))
     obs, _ = env.reset()
     for _ in range(5):
         obs, *_ = env.step(np.zeros(5))
@@ -121,7 +122,7 @@ def test_stretched_arm_is_reported_not_nan(rng):
     tau = CLIK(damping=0.05)(obs)
     assert np.all(np.isfinite(tau))
     r = rollout(env, CLIK(), catch_errors=True)
-    assert r.diverged and "singular" in r.failure
+    assert r.diverged and r.failure is not None and "singular" in r.failure
 
 
 @pytest.mark.parametrize("kwargs, name", [

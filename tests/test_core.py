@@ -5,6 +5,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from conftest import unwrapped
 
 from space_capture.controllers import make_controller
 from space_capture.envs import core
@@ -51,8 +52,8 @@ def _reference_step(env, tau):
 def test_lockstep_interval_equals_a_loop_of_mj_step(scenario):
     """Bit for bit over a whole episode, the disturbance of the testing scenario included."""
     s = random_suite(1, 7)[0] if scenario == "random" else scenario
-    env = gym.make("SpaceCapture-v0", scenario=s).unwrapped
-    ref = gym.make("SpaceCapture-v0", scenario=s).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario=s))
+    ref = unwrapped(gym.make("SpaceCapture-v0", scenario=s))
     ctrl = make_controller("clik")
     obs, _ = env.reset()
     ref.reset()
@@ -69,7 +70,7 @@ def test_lockstep_interval_equals_a_loop_of_mj_step(scenario):
 
 
 def test_a_diverging_row_goes_back_to_its_last_finite_state():
-    env = gym.make("SpaceCapture-v0", divergence_speed=1.0).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", divergence_speed=1.0))
     env.reset()
     q0 = env.data.qpos.copy()
     _, _, term, _, info = env.step(np.array([0, 0, 0, 0, 1000.0]))
@@ -80,4 +81,4 @@ def test_a_diverging_row_goes_back_to_its_last_finite_state():
 def test_lockstep_refuses_mismatched_rows():
     m = load_model()
     with pytest.raises(EnvError, match="models"):
-        core.Lockstep([m, m], [mujoco.MjData(m)], None, core.Semantics(frame_skip=10))
+        core.Lockstep([m, m], [mujoco.MjData(m)], None, core.Semantics(frame_skip=10))  # type: ignore[arg-type]  # the wrong type is the test

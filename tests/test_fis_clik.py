@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import unwrapped
 
 from space_capture.controllers import FISCLIK, hand_designed_lambda
 from space_capture.controllers import genes as G
@@ -18,7 +19,7 @@ def _prox(distance, rate):
 
 
 def _obs(q, qdot):
-    env = gym.make("SpaceCapture-v0").unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0"))
     obs, _ = env.reset()
     obs[0:5], obs[5:10] = q, qdot
     return Observation.parse(obs)

@@ -4,6 +4,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from conftest import unwrapped
 
 from space_capture.assets import MODEL_XML, SCENE_XML
 from space_capture.controllers import make_controller
@@ -60,6 +61,7 @@ def _episode(physics_dt, scenario="training", controller="clik"):
     obs, _ = env.reset()
     ctrl.reset(env.scenario)
     m, d, b = env.model, env.data, env.base_idx
+    assert b is not None
     arm = [m.body("link1").id, m.body("link2").id]
     com0 = d.subtree_com[b.body].copy()
     p_err = p_arm = com_drift = 0.0
@@ -68,9 +70,9 @@ def _episode(physics_dt, scenario="training", controller="clik"):
     while not done:
         obs, _, term, trunc, _ = env.step(ctrl(obs))
         done = term or trunc
-        p_err = max(p_err, np.linalg.norm(F.linear_momentum(m, d, b)))
-        p_arm = max(p_arm, np.linalg.norm(F.arm_momentum(m, d, arm)))
-        com_drift = max(com_drift, np.linalg.norm(d.subtree_com[b.body] - com0))
+        p_err = max(p_err, float(np.linalg.norm(F.linear_momentum(m, d, b))))
+        p_arm = max(p_arm, float(np.linalg.norm(F.arm_momentum(m, d, arm))))
+        com_drift = max(com_drift, float(np.linalg.norm(d.subtree_com[b.body] - com0)))
         base.append(obs[SLICES["base_pos"]].copy())
     env.close()
     return p_err, p_arm, com_drift, np.array(base)
@@ -107,6 +109,7 @@ def test_an_episode_starts_with_zero_linear_momentum_even_when_the_arm_moves():
     s = load_scenario("training").with_(qdot0=(0.1, -0.2, 0.05, 0.3, -0.4))
     env = SpaceCaptureEnv(s, base="free-floating")
     obs, _ = env.reset()
+    assert env.base_idx is not None
     p = F.linear_momentum(env.model, env.data, env.base_idx)
     assert np.linalg.norm(obs[SLICES["base_vel"]]) > 1e-3  # the base moves against the arm
     assert np.linalg.norm(p) < 1e-10
@@ -118,6 +121,7 @@ def test_free_floating_observation_appends_base_position_and_velocity():
     assert obs.shape == env.observation_space.shape == (OBS_DIM_FLOATING,)
     for _ in range(5):
         obs, *_ = env.step(np.array([0.0, 0.0, 0.0, 80.0, -60.0]))
+    assert env.base_idx is not None
     np.testing.assert_array_equal(obs[SLICES["base_pos"]], env.data.qpos[env.base_idx.qpos])
     np.testing.assert_array_equal(obs[SLICES["base_vel"]], env.data.qvel[env.base_idx.dof])
     assert np.linalg.norm(obs[SLICES["base_vel"]]) > 0  # the arm's torque pushed the base
@@ -126,12 +130,12 @@ def test_free_floating_observation_appends_base_position_and_velocity():
 
 
 def test_env_docstring_documents_the_free_floating_rows():
-    assert markdown_table("free-floating") in SpaceCaptureEnv.__doc__.replace("\n    ", "\n")
+    assert markdown_table("free-floating") in (SpaceCaptureEnv.__doc__ or "").replace("\n    ", "\n")
 
 
 def test_gym_make_takes_base_and_the_scenarios_base_is_the_default(tmp_path):
     env = gym.make("SpaceCapture-v0", base="free-floating")
-    assert env.unwrapped.base == "free-floating"
+    assert unwrapped(env).base == "free-floating"
     assert env.reset()[0].shape == (OBS_DIM_FLOATING,)
     path = tmp_path / "ff.toml"
     path.write_text(load_scenario("training").with_(base="free-floating").to_toml())

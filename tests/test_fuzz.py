@@ -234,10 +234,10 @@ def _state_paths(state):
 
 
 def test_the_checkpoint_fixture_resumes(checkpoint_state):
-    from space_capture.train import GASettings
+    from space_capture.train import GASettings, Trainer
 
     t = _resume(checkpoint_state)
-    assert t is not None and t.generation == 2
+    assert isinstance(t, Trainer) and t.generation == 2
     _assert_valid_trainer(t, GASettings)
 
 

@@ -17,6 +17,7 @@ def test_random_scenarios_respect_their_bounds():
     for s in random_suite(200, seed=0, max_tilt=0.25, max_rate=0.3, max_disturbance=0.003):
         assert np.all(np.abs(s.target_euler0) <= 0.25)
         assert np.linalg.norm(s.target_omega0) <= 0.3 + 1e-12
+        assert s.target_inertia is not None
         a, b, c = s.target_inertia
         assert a + b >= c and b + c >= a and a + c >= b
         assert np.all(np.abs(s.disturbance.amplitude) <= 0.003)

@@ -5,13 +5,14 @@ import os
 
 import gymnasium as gym
 import numpy as np
+from conftest import unwrapped
 
 
 def test_a_diverging_step_logs_a_warning_and_writes_no_mujoco_log(tmp_path, caplog):
     cwd = os.getcwd()
     os.chdir(tmp_path)
     try:
-        env = gym.make("SpaceCapture-v0", scenario="training").unwrapped
+        env = unwrapped(gym.make("SpaceCapture-v0", scenario="training"))
         env.reset()
         with caplog.at_level(logging.WARNING, logger="space_capture.mujoco"):
             env.data.qvel[:] = np.nan  # force MuJoCo's bad-state warning

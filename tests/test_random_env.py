@@ -6,6 +6,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import unwrapped
 from gymnasium.utils.env_checker import check_env
 
 from space_capture.errors import EnvError
@@ -24,21 +25,21 @@ def test_same_seed_same_episode_other_seed_other_episode():
     a, b, c = _episode(env, 0), _episode(env, 123), _episode(env, 0)
     np.testing.assert_array_equal(a, c)
     assert np.abs(a - b).max() > 0.1
-    assert env.unwrapped.scenario.duration == 30.0
+    assert unwrapped(env).scenario.duration == 30.0
 
 
 def test_random_suite_and_explicit_scenario_are_honoured():
     env = gym.make("SpaceCaptureRandom-v0", suite="random")
     env.reset(seed=1)
-    assert env.unwrapped.scenario.duration == 5.0
+    assert unwrapped(env).scenario.duration == 5.0
     env.reset(options={"scenario": "testing"})
-    assert env.unwrapped.scenario.name == "testing"
+    assert unwrapped(env).scenario.name == "testing"
     with pytest.raises(EnvError, match="suite='spiral'"):
         gym.make("SpaceCaptureRandom-v0", suite="spiral")
 
 
 def test_normalised_random_task_passes_check_env_without_advisories():
-    env = gym.make("SpaceCaptureRandom-v0", normalize_actions=True).unwrapped
+    env = unwrapped(gym.make("SpaceCaptureRandom-v0", normalize_actions=True))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=True)
@@ -46,6 +47,6 @@ def test_normalised_random_task_passes_check_env_without_advisories():
 
 
 def test_random_env_pickles_with_its_suite():
-    env = gym.make("SpaceCaptureRandom-v0", suite="random").unwrapped
+    env = unwrapped(gym.make("SpaceCaptureRandom-v0", suite="random"))
     clone = pickle.loads(pickle.dumps(env))
     assert clone.suite == "random"

@@ -35,7 +35,7 @@ def test_zero_torque_does_not_succeed_and_clik_does():
     idle, good = rollout(env, Zero()), rollout(env, CLIK())
     assert not idle.success and idle.J == 0.0
     assert good.success and good.max_error_last_1s_m < 0.02
-    assert good.cp_op_distances.shape == (50, 3, 2)
+    assert good.cp_op_distances is not None and good.cp_op_distances.shape == (50, 3, 2)
 
 
 def test_success_tolerance_is_a_parameter():
@@ -49,7 +49,7 @@ def test_controller_exception_is_caught_as_a_failed_episode_when_asked():
     with pytest.raises(RuntimeError):
         rollout(env, Exploding())
     r = rollout(env, Exploding(), catch_errors=True)
-    assert r.diverged and r.failed and "boom" in r.failure and not r.success
+    assert r.diverged and r.failed and r.failure is not None and "boom" in r.failure and not r.success
 
 
 def test_stop_on_failure_ends_at_the_first_violation():

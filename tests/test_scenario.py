@@ -81,7 +81,7 @@ def test_invalid_toml_and_missing_file_fail_clearly(tmp_path):
 def test_scenario_is_frozen():
     s = load_scenario("training")
     with pytest.raises(AttributeError):
-        s.duration = 1.0
+        s.duration = 1.0  # type: ignore[misc]  # frozen: the assignment is the test
 
 
 @pytest.mark.parametrize("changes, key", [

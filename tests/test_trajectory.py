@@ -54,7 +54,7 @@ def test_unknown_trajectory_and_bad_options_are_rejected():
     with pytest.raises(ControllerError, match="standoff=True"):
         Predictive(standoff=True)
     with pytest.raises(ControllerError, match="spec='x'"):
-        Predictive(spec="x")
+        Predictive(spec="x")  # type: ignore[arg-type]  # the wrong type is the test
     ctrl = CLIK(trajectory="predictive")
     with pytest.raises(ControllerError, match="reset"):
         ctrl(gym.make("SpaceCapture-v0").reset()[0])

@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 import numpy as np
+from conftest import unwrapped
 
 from space_capture.controllers.tumble import euler_acceleration, predict_tumble
 from space_capture.envs.envelope import envelope_suite
@@ -10,7 +11,7 @@ from space_capture.envs.observation import SLICES
 
 def test_prediction_matches_the_env_target_over_a_whole_episode():
     s = envelope_suite(1, 11, duration=20.0)[0]
-    env = gym.make("SpaceCapture-v0", scenario=s).unwrapped
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario=s))
     obs, _ = env.reset()
     pred = predict_tumble(obs[SLICES["target_quat"]], obs[SLICES["target_omega"]], s.target_inertia,
                           s.control_dt, s.n_steps)

@@ -4,6 +4,7 @@ envs bit for bit, over whole episodes, failing ones included."""
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import unwrapped
 
 import space_capture  # noqa: F401
 from space_capture.controllers import make_controller
@@ -39,10 +40,10 @@ def test_vector_env_agrees_with_single_envs_over_whole_episodes(nthread):
     np.testing.assert_array_equal(vobs, obs)
     ctrls = [make_controller("fis-clik") for _ in range(n)]
     for c, e in zip(ctrls, singles, strict=True):
-        c.reset(e.unwrapped.scenario)
+        c.reset(unwrapped(e).scenario)
     done = np.zeros(n, dtype=bool)
     flags = set()
-    for _ in range(max(e.unwrapped.scenario.n_steps for e in singles)):
+    for _ in range(max(unwrapped(e).scenario.n_steps for e in singles)):
         acts = np.array([c(o) if not dn else np.zeros(5) for c, o, dn in zip(ctrls, obs, done, strict=True)])
         vobs, vrew, vterm, vtrunc, vinfo = venv.step(acts)
         for i, e in enumerate(singles):

@@ -28,6 +28,7 @@ def test_window_needs_the_whole_approach_and_tracking_time():
     assert w is None  # 2 s of window, 2.5 s of transfer, docking and tracking
     facing = np.where((t >= 3.0) & (t <= 6.5), 0.1, 2.0)
     w = find_window(t, np.full_like(t, 2.0), facing, 2.5, spec)
+    assert w is not None
     assert (w.start, w.dock, w.open, w.close) == pytest.approx((3.0, 4.0, 3.0, 6.5))
     assert find_window(t, np.full_like(t, 2.4), facing, 2.5, spec) is None  # out of reach
 
@@ -96,7 +97,7 @@ def test_envelope_suite_is_deterministic_and_spans_the_envelope():
     assert envelope_suite(1, 6)[0] != a[0]
     rates = [np.linalg.norm(s.target_omega0) for s in a]
     assert min(rates) >= 0.05 and max(rates) <= 0.4 and all(s.duration == 30.0 for s in a)
-    assert all(len(set(s.target_inertia)) == 3 and s.disturbance.active for s in a)
+    assert all(s.target_inertia is not None and len(set(s.target_inertia)) == 3 and s.disturbance.active for s in a)
 
 
 def test_bad_arguments_are_rejected_with_their_name():
@@ -125,7 +126,7 @@ def test_find_window_checks_its_grid_and_arrays():
     with pytest.raises(SpaceCaptureError, match="transfer_time"):
         find_window(t, np.zeros(10), np.zeros(10), 2.5, WindowSpec(), transfer_time=0.5)
     with pytest.raises(SpaceCaptureError, match="spec"):
-        find_window(t, np.zeros(10), np.zeros(10), 2.5, None)
+        find_window(t, np.zeros(10), np.zeros(10), 2.5, None)  # type: ignore[arg-type]  # the wrong type is the test
 
 
 def test_suites_reject_a_negative_or_non_integer_seed():
@@ -134,6 +135,6 @@ def test_suites_reject_a_negative_or_non_integer_seed():
     with pytest.raises(ScenarioError, match="seed=-1"):
         envelope_suite(2, -1)
     with pytest.raises(ScenarioError, match="seed='a'"):
-        envelope_suite(2, "a")
+        envelope_suite(2, "a")  # type: ignore[arg-type]  # the wrong type is the test
     with pytest.raises(ScenarioError, match="seed=-1"):
         random_suite(2, -1)

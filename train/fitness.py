@@ -22,8 +22,12 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from space_capture.envs.capture_env import SpaceCaptureEnv
 
 log = logging.getLogger("space_capture.train")
 
@@ -96,8 +100,8 @@ def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PE
         if r.failure[i]:
             log.info("rollout failed: %s", r.failure[i])
         effort = float(r.J[i]) if np.isfinite(r.J[i]) else 0.0
-        bad = bool(r.failed[i]) or not np.isfinite(r.J[i])
-        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bad, r.failure[i]))
+        failed = bool(r.failed[i]) or not np.isfinite(r.J[i])
+        out.append(Evaluation(effort + (penalty if failed else 0.0), effort, failed, r.failure[i]))
     return out
 
 
@@ -115,7 +119,7 @@ def evaluate_episodes(batch: list, problem_name: str, scenario, penalty: float =
     scenarios = scenario if isinstance(scenario, (tuple, list)) else (scenario,)
     problem, out = get_problem(problem_name), []
     envs = [gym.make("SpaceCapture-v0", scenario=load_scenario(s)) for s in scenarios]
-    ctrl = problem.make_controller(trajectory, base=envs[0].unwrapped.base)
+    ctrl = problem.make_controller(trajectory, base=cast("SpaceCaptureEnv", envs[0].unwrapped).base)
     for genes in batch:
         problem.apply(ctrl, genes)
         runs = [rollout(env, ctrl, stop_on_failure=True, catch_errors=True) for env in envs]

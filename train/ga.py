@@ -51,7 +51,7 @@ import numpy as np
 from space_capture.checks import is_count, is_real
 from space_capture.controllers.trajectory import TRAJECTORIES
 from space_capture.envs.floating import BASES
-from space_capture.envs.scenario import load_scenario
+from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import CheckpointError, LambdaError, SpaceCaptureError
 from space_capture.fileio import write_atomic
 from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
@@ -134,7 +134,7 @@ class GASettings:
     def scenarios(self):
         """The fitness scenario(s): one name or path, or a tuple when several are summed;
         on the free-floating base, the loaded scenarios with that base."""
-        names = (self.scenario, *self.extra_scenarios)
+        names: tuple[str | Scenario, ...] = (self.scenario, *self.extra_scenarios)
         if self.base != "fixed":
             names = tuple(load_scenario(n).with_(base=self.base) for n in names)
         return names if self.extra_scenarios else names[0]
@@ -224,7 +224,7 @@ def _locked(out: Path):
 
 @dataclass
 class TrainResult:
-    best_genes: np.ndarray
+    best_genes: np.ndarray | None  # None: interrupted before the first generation
     best_J: float
     generations: int
     evaluations: int
@@ -411,7 +411,7 @@ class Trainer:
         write_atomic(self.out / "history.csv", buf.getvalue(), "history")
         if self.history:
             write_fitness_plot(self.out / "fitness.png", self.history, self.settings)
-        if self.video and not result.interrupted:
+        if self.video and not result.interrupted and result.best_genes is not None:
             scenario = self.settings.scenarios
             scenario = scenario[0] if isinstance(scenario, tuple) else scenario
             write_video(self.out / "best.mp4", self.problem, result.best_genes, scenario,

@@ -5,8 +5,12 @@ from __future__ import annotations
 import platform
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from space_capture.envs.capture_env import SpaceCaptureEnv
 
 
 def package_versions() -> dict[str, str]:
@@ -61,7 +65,7 @@ def write_video(path: Path, problem, genes: np.ndarray, scenario: str, trajector
     from space_capture.video import write_mp4
 
     env = gym.make("SpaceCapture-v0", scenario=scenario, render_mode="rgb_array")
-    ctrl = problem.make_controller(trajectory, base=env.unwrapped.base)
+    ctrl = problem.make_controller(trajectory, base=cast("SpaceCaptureEnv", env.unwrapped).base)
     problem.apply(ctrl, genes)
     r = rollout(env, ctrl, render=True, catch_errors=True)
     out = write_mp4(r.frames, path, fps=env.unwrapped.metadata["render_fps"])
