@@ -37,7 +37,8 @@ CONFIGS = {  # label: (base, jacobian)
 def _run(scenarios, label: str, **config) -> list:
     base, jacobian = CONFIGS[label]
     print(f"{label}: {len(scenarios)} scenarios x {len(CONTROLLERS)} controllers", file=sys.stderr)
-    return run_bench(scenarios, CONTROLLERS, BenchConfig(base=base, jacobian=jacobian, **config),
+    # the paper-protocol Lambda, as docs/bases.md was produced (the default is multi_scenario since 0.2)
+    return run_bench(scenarios, CONTROLLERS, BenchConfig(base=base, jacobian=jacobian, lambda_path="paper_protocol", **config),
                      progress=True, stream=sys.stderr)
 
 

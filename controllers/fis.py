@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from space_capture.controllers import genes as G
+from space_capture.controllers import fis_jit, genes as G
 from space_capture.errors import FISError
 
 UNIVERSE = (-0.5, 1.5)
@@ -71,6 +71,7 @@ class MamdaniFIS:
     """A 2-input, 1-output Mamdani system with a 3x3 rule table of output MF indices.
 
     ``rules[a, b]`` is the consequent (0=S, 1=M, 2=L) of "if input1 is a and input2 is b".
+    Inference is the one-row case of :class:`FISBank`.
     """
 
     in1: MFSet
@@ -78,84 +79,135 @@ class MamdaniFIS:
     out: MFSet
     rules: np.ndarray
     name: str = "fis"
-    _knots: np.ndarray = field(init=False, repr=False, compare=False)
-    _consequent_rules: list = field(init=False, repr=False, compare=False)
-    _edge_at: tuple = field(init=False, repr=False, compare=False)
-    _edge_level: np.ndarray = field(init=False, repr=False, compare=False)
+    _bank: "FISBank" = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         rules = np.asarray(self.rules)
         if rules.shape != (3, 3) or not np.isin(rules, (0, 1, 2)).all():
             raise FISError(f"{self.name}: rules must be a 3x3 table of 0, 1, 2, got {self.rules!r}")
         object.__setattr__(self, "rules", rules.astype(int))
-        object.__setattr__(self, "_knots", _fixed_knots(self.out))
-        lo, hi = UNIVERSE
-        c, sp = self.out.centre, self.out.spread
-        # edge k reaches level s at y = offset_k + slope_k * s
-        offset = np.array([c, c - sp, c + sp, c])
-        slope = np.array([-(c - lo), sp, -sp, hi - c])
-        object.__setattr__(self, "_edge_at", (np.tile(offset, 3), np.tile(slope, 3)))
-        object.__setattr__(self, "_edge_level", np.repeat(np.arange(3), 4))
-        masks = np.zeros((9, 3), dtype=bool)
-        masks[np.arange(9), rules.reshape(9)] = True
-        object.__setattr__(self, "_consequent_rules", [np.flatnonzero(masks[:, k]) for k in range(3)])
+        object.__setattr__(self, "_bank", FISBank.stack([self]))
 
     def __call__(self, x1, x2) -> np.ndarray:
         """Crisp outputs in the universe for inputs of any matching shape (clipped)."""
-        x1 = np.asarray(x1, dtype=float)
-        x2 = np.asarray(x2, dtype=float)
-        if np.isnan(x1).any() or np.isnan(x2).any():
-            raise FISError(f"{self.name}: NaN input (input1={x1!r}, input2={x2!r})")
-        shape = np.broadcast_shapes(x1.shape, x2.shape)
-        if x1.shape != shape or x2.shape != shape:
-            x1, x2 = np.broadcast_to(x1, shape), np.broadcast_to(x2, shape)
-        x1 = np.minimum(np.maximum(x1.ravel(), UNIVERSE[0]), UNIVERSE[1])
-        x2 = np.minimum(np.maximum(x2.ravel(), UNIVERSE[0]), UNIVERSE[1])
-        fire = np.minimum(self.in1(x1)[:, :, None], self.in2(x2)[:, None, :]).reshape(-1, 9)
-        strength = np.zeros((fire.shape[0], 3))  # max over the rules of each consequent
-        for k, idx in enumerate(self._consequent_rules):
-            if idx.size:
-                strength[:, k] = fire[:, idx].max(axis=1)
-        return self.defuzzify(strength).reshape(shape)
+        x1, x2 = _checked_inputs(self.name, x1, x2)
+        shape = x1.shape
+        return self._bank(x1.reshape(1, -1), x2.reshape(1, -1)).reshape(shape)
 
     def defuzzify(self, strength: np.ndarray) -> np.ndarray:
-        """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (n, 3).
+        """Centroid of ``max_k min(strength_k, MF_k(y))`` for rows of strengths (n, 3)."""
+        strength = np.asarray(strength, dtype=float)
+        return _defuzzify(strength, np.array(self.out.centre), np.array(self.out.spread))
 
-        The aggregate is piecewise linear with kinks only at the MF corners, the crossings
-        of two MFs (both input-independent) and the points where an MF edge crosses a cut
-        level; sampled at exactly those points, the polyline centroid is the exact centroid.
-        """
-        n = len(strength)
-        knots = self._knots
-        y = np.empty((n, knots.size + 12))
-        y[:, : knots.size] = knots
-        # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level
-        y[:, knots.size :] = self._edge_at[0] + self._edge_at[1] * strength[:, self._edge_level]
-        np.maximum(y, UNIVERSE[0], out=y)
-        np.minimum(y, UNIVERSE[1], out=y)
-        y.sort(axis=1)
-        # max_k min(s_k, MF_k(y)); the cut s_k <= 1 already caps each MF at 1
+
+@dataclass(frozen=True)
+class FISBank:
+    """R Mamdani systems of the same structure evaluated together (a GA population, or one
+    system): row r has the MF parameters ``params[r] = (c1, s1, c2, s2, c_out, s_out)`` and
+    the rule table ``rules[r]`` (3, 3). Built from validated systems by :meth:`stack`.
+    """
+
+    params: np.ndarray  # (R, 6)
+    rules: np.ndarray  # (R, 3, 3) consequent indices
+    name: str = "fis"
+    _consequent: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        # _consequent[r, 0, rule, k]: whether rule (a, b) of system r concludes k
+        object.__setattr__(self, "_consequent", (self.rules.reshape(-1, 1, 9, 1) == np.arange(3)).astype(float))
+
+    @classmethod
+    def stack(cls, systems) -> "FISBank":
+        systems = list(systems)
+        params = np.array([[f.in1.centre, f.in1.spread, f.in2.centre, f.in2.spread,
+                            f.out.centre, f.out.spread] for f in systems], dtype=float)
+        return cls(params, np.array([f.rules for f in systems], dtype=int), systems[0].name)
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    def __call__(self, x1, x2) -> np.ndarray:
+        """Crisp outputs (n, k) for inputs (n, k) (clipped): row i by system i, or every row
+        by the only system (R = 1)."""
+        x1, x2 = _checked_inputs(self.name, x1, x2)
+        if x1.ndim != 2 or len(self) not in (1, x1.shape[0]):
+            raise FISError(f"{self.name}: inputs of shape {x1.shape} need (n, k) with n = {len(self)}")
+        if fis_jit.ENABLED:
+            return fis_jit.infer(x1, x2, self.params, self.rules)
+        return self.infer_numpy(x1, x2)
+
+    def infer_numpy(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+        """The numpy path of :meth:`__call__` (checked inputs (n, k)); without numba the only one."""
         lo, hi = UNIVERSE
-        c, sp = self.out.centre, self.out.spread
-        s0, s1, s2 = strength[:, 0:1], strength[:, 1:2], strength[:, 2:3]
-        mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))),
-                        np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
-        np.maximum(mu, np.minimum(s2, (y - c) * (1.0 / (hi - c))), out=mu)
-        np.maximum(mu, 0.0, out=mu)
-        return _centroid_rows(y, mu)
+        par = self.params[:, None, :]  # (R, 1, 6): broadcasts over the k inputs
+        u = np.minimum(np.maximum(x1, lo), hi)
+        v = np.minimum(np.maximum(x2, lo), hi)
+        fire = np.minimum(_memberships(u, par[:, :, 0], par[:, :, 1])[..., :, None],
+                          _memberships(v, par[:, :, 2], par[:, :, 3])[..., None, :])
+        # max over the rules of each consequent (0 where none concludes it; fire >= 0)
+        strength = (fire.reshape(fire.shape[:2] + (9, 1)) * self._consequent).max(axis=2)
+        return _defuzzify(strength, par[:, :, 4], par[:, :, 5])
 
 
-def _fixed_knots(mfs: MFSet) -> np.ndarray:
-    """MF corners and pairwise MF crossings of an output variable (input-independent)."""
+def _checked_inputs(name, x1, x2) -> tuple[np.ndarray, np.ndarray]:
+    x1 = np.asarray(x1, dtype=float)
+    x2 = np.asarray(x2, dtype=float)
+    if np.isnan(x1).any() or np.isnan(x2).any():
+        raise FISError(f"{name}: NaN input (input1={x1!r}, input2={x2!r})")
+    if x1.shape != x2.shape:
+        shape = np.broadcast_shapes(x1.shape, x2.shape)
+        x1, x2 = np.broadcast_to(x1, shape), np.broadcast_to(x2, shape)
+    return x1, x2
+
+
+def _memberships(x: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Memberships ``x.shape + (3,)`` in S, M, L; ``c``, ``s`` broadcast against ``x``."""
     lo, hi = UNIVERSE
-    c, s = mfs.centre, mfs.spread
-    pts = list(mfs.corners())
-    # S = (c - y)/(c - lo) meets M's rising edge 1 - (c - y)/s; L meets M's falling edge.
-    pts.append(c - s * (c - lo) / (c - lo + s) * 1.0)
-    pts.append(c + s * (hi - c) / (hi - c + s))
-    pts.append(c)  # S and L meet (at zero) in c
-    pts = np.clip(np.array(pts), lo, hi)
-    return np.unique(pts)
+    out = np.empty(x.shape + (3,))
+    out[..., 0] = (c - x) / (c - lo)
+    out[..., 1] = 1.0 - np.abs(x - c) / s
+    out[..., 2] = (x - c) / (hi - c)
+    np.maximum(out, 0.0, out=out)
+    return np.minimum(out, 1.0, out=out)
+
+
+def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarray:
+    """Centroid of ``max_k min(strength_k, MF_k(y))`` for strengths (..., 3) and output MF
+    parameters ``c``, ``sp`` that broadcast against ``strength[..., 0]``.
+
+    The aggregate is piecewise linear with kinks only at the MF corners, the crossings
+    of two MFs (both input-independent) and the points where an MF edge crosses a cut
+    level; sampled at exactly those points, the polyline centroid is the exact centroid
+    (a point that occurs twice adds a segment of zero width, which adds nothing).
+    """
+    lo, hi = UNIVERSE
+    shape = strength.shape[:-1]
+    c, sp = np.asarray(c)[..., None], np.asarray(sp)[..., None]
+    y = np.empty(shape + (5, 4))
+    # MF corners; S meets M's rising edge, L meets M's falling edge; S and L meet (at 0) in c
+    knots = y[..., :2, :]
+    knots[..., 0, 0:1], knots[..., 0, 1:2], knots[..., 0, 2:3], knots[..., 0, 3:4] = lo, c - sp, c, c + sp
+    knots[..., 1, 0:1] = hi
+    knots[..., 1, 1:2] = c - sp * (c - lo) / (c - lo + sp) * 1.0
+    knots[..., 1, 2:3] = c + sp * (hi - c) / (hi - c + sp)
+    knots[..., 1, 3:4] = c
+    # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level s:
+    # edge k reaches level s at y = offset_k + slope_k * s
+    offset, slope = np.empty(shape + (1, 4)), np.empty(shape + (1, 4))
+    offset[..., 0, 0:1], offset[..., 0, 1:2], offset[..., 0, 2:3], offset[..., 0, 3:4] = c, c - sp, c + sp, c
+    slope[..., 0, 0:1], slope[..., 0, 1:2], slope[..., 0, 2:3], slope[..., 0, 3:4] = -(c - lo), sp, -sp, hi - c
+    y[..., 2:, :] = offset + slope * strength[..., :, None]
+    y = y.reshape(shape + (20,))
+    np.maximum(y, lo, out=y)
+    np.minimum(y, hi, out=y)
+    y.sort(axis=-1)
+    # max_k min(s_k, MF_k(y)); the cut s_k <= 1 already caps each MF at 1
+    s0, s1, s2 = strength[..., 0:1], strength[..., 1:2], strength[..., 2:3]
+    mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))),
+                    np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
+    np.maximum(mu, np.minimum(s2, (y - c) * (1.0 / (hi - c))), out=mu)
+    np.maximum(mu, 0.0, out=mu)
+    return _centroid_rows(y, mu)
 
 
 def _centroid_rows(x: np.ndarray, mu: np.ndarray) -> np.ndarray:
@@ -164,13 +216,13 @@ def _centroid_rows(x: np.ndarray, mu: np.ndarray) -> np.ndarray:
     Per segment: area ``dx (y1 + y2) / 2`` and first moment
     ``dx (y1 (2 x1 + x2) + y2 (x1 + 2 x2)) / 6``.
     """
-    x1, x2 = x[:, :-1], x[:, 1:]
-    y1, y2 = mu[:, :-1], mu[:, 1:]
+    x1, x2 = x[..., :-1], x[..., 1:]
+    y1, y2 = mu[..., :-1], mu[..., 1:]
     dx = x2 - x1
     ysum = y1 + y2
-    area = np.einsum("ij,ij->i", dx, ysum)
+    area = np.einsum("...j,...j->...", dx, ysum)
     # y1 (2 x1 + x2) + y2 (x1 + 2 x2) = (x1 + x2)(y1 + y2) + x1 y1 + x2 y2
-    moment = np.einsum("ij,ij->i", dx, (x1 + x2) * ysum + x1 * y1 + x2 * y2)
+    moment = np.einsum("...j,...j->...", dx, (x1 + x2) * ysum + x1 * y1 + x2 * y2)
     return moment / (3.0 * area)
 
 

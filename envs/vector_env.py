@@ -32,6 +32,20 @@ from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
 
 
+_MISSING = object()
+_TYPES = {bool: (bool, np.bool_), float: (int, float, np.number)}
+
+
+def _kind(values) -> type:
+    """The array type of an ``info`` key: bool, float or object."""
+    present = [v for v in values if v is not _MISSING]
+    if all(isinstance(v, (bool, np.bool_)) for v in present):
+        return bool
+    if all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in present):
+        return float
+    return object
+
+
 class SpaceCaptureVectorEnv(VectorEnv):
     """N ``SpaceCapture-v0`` sub-envs stepped in lockstep (module docstring).
 
@@ -39,6 +53,9 @@ class SpaceCaptureVectorEnv(VectorEnv):
         num_envs: the number of sub-envs N (>= 1).
         nthread: threads stepping the physics (default: ``min(N, os.cpu_count())``; 0 =
             the calling thread).
+        max_episode_steps: the time limit of every sub-env [steps]; by default each
+            truncates at its scenario's ``duration / control_dt``, as ``gym.make``'s
+            ``TimeLimit`` does for the single env.
         **kwargs: the single env's constructor arguments (``scenario``, ``physics_dt``, the
             reward weights, ``torque_limit``, ``normalize_actions``, ...), shared by all.
             ``render_mode`` may be ``"rgb_array"``: :meth:`render` returns one frame per
@@ -48,7 +65,8 @@ class SpaceCaptureVectorEnv(VectorEnv):
     # an instance attribute in gymnasium (copied per env in __init__), so not a ClassVar
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
 
-    def __init__(self, num_envs: int, nthread: int | None = None, **kwargs):
+    def __init__(self, num_envs: int, nthread: int | None = None, max_episode_steps: int | None = None,
+                 **kwargs):
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise EnvError(f"num_envs={num_envs!r} must be an integer >= 1")
         if kwargs.get("render_mode") not in (None, "rgb_array"):
@@ -59,7 +77,12 @@ class SpaceCaptureVectorEnv(VectorEnv):
         if not (isinstance(nthread, (int, np.integer)) and not isinstance(nthread, bool) and nthread >= 0):
             raise EnvError(f"nthread={nthread!r} must be an integer >= 0")
         self.num_envs = int(num_envs)
+        if max_episode_steps is not None and not (
+                isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1):
+            raise EnvError(f"max_episode_steps={max_episode_steps!r} must be an integer >= 1")
         self.envs = [SpaceCaptureEnv(**kwargs) for _ in range(self.num_envs)]
+        for env in self.envs:  # each sub-env truncates at its scenario's duration, or this
+            env.time_limit_steps = None if max_episode_steps is None else int(max_episode_steps)
         first = self.envs[0]
         self.render_mode = kwargs.get("render_mode")
         self.single_observation_space = first.observation_space
@@ -70,6 +93,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self.lockstep = core.Lockstep([e.model for e in self.envs], [e.data for e in self.envs],
                                       first.idx, first.semantics, nthread=int(nthread))
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
+        self._kinds: dict = {}  # info key -> array type, learned from the first values
         self._obs = np.zeros((self.num_envs, obs_dim(first.base)))
 
     # -- Gymnasium vector API -------------------------------------------------------------
@@ -143,7 +167,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
             lo, hi = env.torque_bounds
             r, term, trunc, info = core.outcome(
                 env.semantics, env._episode, env.data, env.idx, obs, taus[j], lo, hi, env.dt,
-                float(clearance[j]), bool(violated[j]), bool(diverged[j]))
+                float(clearance[j]), bool(violated[j]), bool(diverged[j]), horizon=env.horizon, truncate=True)
             out.append((obs, r, term, trunc, info))
         return out
 
@@ -162,19 +186,23 @@ class SpaceCaptureVectorEnv(VectorEnv):
         """Gymnasium's vector ``info``: each key an array over the sub-envs (bool, float or
         object), with its ``_key`` mask of the sub-envs that reported it."""
         out: dict = {}
+        if not rows:
+            return out
         keys = dict.fromkeys(k for _, info in rows for k in info)
+        index = np.array([i for i, _ in rows])
         for key in keys:
-            have = [(i, info[key]) for i, info in rows if key in info]
-            values = [v for _, v in have]
-            if all(isinstance(v, (bool, np.bool_)) for v in values):
-                arr = np.zeros(self.num_envs, dtype=bool)
-            elif all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in values):
-                arr = np.zeros(self.num_envs)
-            else:
-                arr = np.full(self.num_envs, None, dtype=object)
+            values = [info.get(key, _MISSING) for _, info in rows]
+            have = np.array([v is not _MISSING for v in values])
+            kind = self._kinds.get(key) or self._kinds.setdefault(key, _kind(values))
+            arr = np.zeros(self.num_envs, dtype=kind) if kind is not object else \
+                np.full(self.num_envs, None, dtype=object)
             mask = np.zeros(self.num_envs, dtype=bool)
-            for i, v in have:
-                arr[i], mask[i] = v, True
+            if kind is not object and not all(isinstance(v, _TYPES[kind]) for v in values if v is not _MISSING):
+                kind, arr = object, np.full(self.num_envs, None, dtype=object)
+            sel = index[have]
+            arr[sel] = [v for v in values if v is not _MISSING] if kind is object else \
+                np.array([v for v in values if v is not _MISSING], dtype=kind)
+            mask[sel] = True
             out[key], out["_" + key] = arr, mask
         return out
 
