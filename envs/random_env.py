@@ -42,7 +42,7 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
             return self.scenario.n_steps
         from space_capture.envs.envelope import DURATION
 
-        return int(round(DURATION / self._base.control_dt))
+        return round(DURATION / self._base.control_dt)
 
     def _draw(self):
         if self.suite == "envelope":

@@ -22,10 +22,15 @@ scenario's limit; the bare :class:`~space_capture.envs.SpaceCaptureEnv` has none
 from __future__ import annotations
 
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 from gymnasium.wrappers import TimeLimit
+
+if TYPE_CHECKING:
+    from types import FrameType
+
+    from space_capture.envs.capture_env import SpaceCaptureEnv
 
 
 class ScenarioTimeLimit(TimeLimit):
@@ -33,11 +38,11 @@ class ScenarioTimeLimit(TimeLimit):
     (:attr:`SpaceCaptureEnv.episode_steps`), re-read at every reset."""
 
     def __init__(self, env: gym.Env):
-        super().__init__(env, int(env.unwrapped.episode_steps))
+        super().__init__(env, int(cast("SpaceCaptureEnv", env.unwrapped).episode_steps))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         out = super().reset(seed=seed, options=options)
-        steps = int(self.env.unwrapped.episode_steps)  # after the reset: its scenario
+        steps = int(cast("SpaceCaptureEnv", self.env.unwrapped).episode_steps)  # after the reset: its scenario
         if steps != self._max_episode_steps:
             self._max_episode_steps = steps
             self._cached_spec = None
@@ -58,7 +63,7 @@ def _explicit_max_episode_steps() -> int | None:
     env, if any. Gymnasium hands an entry point only the env's kwargs and applies its own
     ``TimeLimit`` afterwards, so the entry point looks it up in that call's frame (the
     tests pin this to every supported Gymnasium)."""
-    frame = sys._getframe(1)
+    frame: FrameType | None = sys._getframe(1)
     while frame is not None:
         code = frame.f_code
         if code.co_name == "make" and frame.f_globals.get("__name__") == "gymnasium.envs.registration":
@@ -75,7 +80,7 @@ def with_time_limit(env: gym.Env) -> gym.Env:
     explicit = _explicit_max_episode_steps()
     if explicit is None:
         return ScenarioTimeLimit(env)
-    env.unwrapped.time_limit_steps = explicit
+    cast("SpaceCaptureEnv", env.unwrapped).time_limit_steps = explicit
     return env
 
 

@@ -31,7 +31,6 @@ from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
 
-
 _MISSING = object()
 _TYPES = {bool: (bool, np.bool_), float: (int, float, np.number)}
 

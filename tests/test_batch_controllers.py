@@ -4,7 +4,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from space_capture.controllers import CLIK, FISCLIK, SingularJacobianError, genes as G, make_controller
+from space_capture.controllers import CLIK, FISCLIK, SingularJacobianError, make_controller
+from space_capture.controllers import genes as G
 from space_capture.controllers.fis import FISBank, systems_from_lambda
 from space_capture.envs import envelope_suite, load_scenario, random_suite
 from space_capture.errors import ControllerError, FISError, LambdaError
@@ -23,12 +24,12 @@ def _side_by_side(make, scenarios, batch, steps, **env_kwargs):
     envs = [gym.make("SpaceCapture-v0", scenario=s, **env_kwargs) for s in scenarios]
     singles = [make(i) for i in range(len(scenarios))]
     obs = np.array([env.reset()[0] for env in envs])
-    for ctrl, s in zip(singles, scenarios):
+    for ctrl, s in zip(singles, scenarios, strict=True):
         ctrl.reset(s)
     batch.reset(list(scenarios))
     worst, done = 0.0, 0
     for _ in range(steps):
-        tau = np.array([ctrl(o) for ctrl, o in zip(singles, obs)])
+        tau = np.array([ctrl(o) for ctrl, o in zip(singles, obs, strict=True)])
         tau_b = batch(obs)
         assert batch.row_errors == [None] * len(envs)
         worst = max(worst, float(np.max(np.abs(tau_b - tau) / (1.0 + np.abs(tau)))))
@@ -36,7 +37,7 @@ def _side_by_side(make, scenarios, batch, steps, **env_kwargs):
             for key in ("cp_op_distances", "x_d", "lambda"):
                 np.testing.assert_allclose(batch.diagnostics[key][0], ctrl.diagnostics[key], atol=1e-9)
             assert batch.diagnostics["phase"][0] == ctrl.diagnostics["phase"]
-        out = [env.step(t) for env, t in zip(envs, tau)]
+        out = [env.step(t) for env, t in zip(envs, tau, strict=True)]
         done += 1
         if any(o[2] or o[3] for o in out):
             break
@@ -60,7 +61,7 @@ def test_clik_with_weights_per_row_equals_single_controllers():
     problem = get_problem("clik-weights")
     batch = CLIK()
     problem.apply(batch, genes)
-    assert batch.p.shape == (3, 5) and batch.w.shape == (3, 3, 2)
+    assert batch.p.shape == (3, 5) and np.shape(batch.w) == (3, 3, 2)  # (CLIK.w is typed 3x2)
 
     def single(i):
         ctrl = CLIK()
@@ -75,6 +76,7 @@ def test_clik_with_weights_per_row_equals_single_controllers():
 def test_predictive_trajectory_rows_plan_alone_and_equal_single_controllers(name):
     scenarios = envelope_suite(3, seed=5)
     batch = make_controller(name, trajectory="predictive")
+    assert isinstance(batch, CLIK)
     worst, steps = _side_by_side(lambda i: make_controller(name, trajectory="predictive"),
                                  scenarios, batch, 120)
     assert steps > 60 and worst < 1e-9
@@ -138,6 +140,7 @@ def test_bad_shapes_and_mismatched_rows_are_refused():
     with pytest.raises(ControllerError, match="p has shape"):
         clik(np.stack([obs, obs]))
     planned = make_controller("clik", trajectory="predictive")
+    assert isinstance(planned, CLIK)  # whose reset takes one scenario per row
     planned.reset([load_scenario("training")] * 2)
     with pytest.raises(ControllerError, match="reset"):
         planned(np.stack([obs, obs, obs]))
@@ -186,5 +189,5 @@ def test_row_dcms_equal_the_single_quaternion_conversion(rng):
 
     quats = rng.normal(size=(8, 4))
     R = quat_to_matrix_rows(quats)
-    for q, Ri in zip(quats, R):
+    for q, Ri in zip(quats, R, strict=True):
         np.testing.assert_allclose(Ri, quat_to_matrix(q), atol=1e-15)

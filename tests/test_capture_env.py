@@ -307,8 +307,10 @@ def test_fast_rendering_drops_shadows_and_reflections_and_high_keeps_the_mjcf():
         env = gym.make("SpaceCapture-v0", render_mode="rgb_array", width=96, height=72,
                        camera_name="oblique", render_quality=quality)
         env.reset(seed=0)
-        frames[quality] = env.render().astype(int)
-        m = env.unwrapped.model
+        frame = env.render()
+        assert isinstance(frame, np.ndarray)
+        frames[quality] = frame.astype(int)
+        m = unwrapped(env).model
         if quality == "high":
             np.testing.assert_array_equal(m.mat_reflectance, mjcf.mat_reflectance)
             np.testing.assert_array_equal(m.light_castshadow, mjcf.light_castshadow)
@@ -317,7 +319,7 @@ def test_fast_rendering_drops_shadows_and_reflections_and_high_keeps_the_mjcf():
             assert not m.light_castshadow.any() and not m.mat_reflectance.any()
         env.close()
     assert np.abs(frames["fast"] - frames["high"]).max() > 30  # the shadows are gone
-    assert gym.make("SpaceCapture-v0").unwrapped.render_quality == "fast"  # the default
+    assert unwrapped(gym.make("SpaceCapture-v0")).render_quality == "fast"  # the default
     with pytest.raises(EnvError, match="render_quality='best'"):
         gym.make("SpaceCapture-v0", render_quality="best")
 

@@ -89,4 +89,5 @@ def test_the_default_fis_clik_uses_the_shipped_default_lambda():
 
     np.testing.assert_array_equal(FISCLIK().lam, G.load_lambda("multi_scenario")[0])
     paper = make_controller("fis-clik", lambda_path="paper_protocol")
+    assert isinstance(paper, FISCLIK)
     np.testing.assert_array_equal(paper.lam, G.load_lambda("paper_protocol")[0])

@@ -6,12 +6,18 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import unwrapped
 from gymnasium.wrappers import TimeAwareObservation
 
 from space_capture.envs import SpaceCaptureEnv, load_scenario
 from space_capture.envs.time_limit import ScenarioTimeLimit, find_time_limit
 
 LONG = load_scenario("training").with_(name="long", duration=8.0)  # 80 steps
+
+
+def _spec(env: gym.Env) -> gym.envs.registration.EnvSpec:
+    assert env.spec is not None
+    return env.spec
 
 
 def _length(env, seed=0, cap=1000):
@@ -27,18 +33,18 @@ def _length(env, seed=0, cap=1000):
 def test_default_limit_is_the_scenario_duration_and_lives_in_the_spec():
     env = gym.make("SpaceCapture-v0")
     assert isinstance(find_time_limit(env), ScenarioTimeLimit)
-    assert env.spec.max_episode_steps == 50 and _length(env) == 50
+    assert _spec(env).max_episode_steps == 50 and _length(env) == 50
 
 
 def test_a_scenario_given_to_make_sets_the_limit():
     env = gym.make("SpaceCapture-v0", scenario=LONG)
-    assert env.spec.max_episode_steps == 80 and _length(env) == 80
+    assert _spec(env).max_episode_steps == 80 and _length(env) == 80
 
 
 def test_reset_with_another_scenario_follows_its_duration():
     env = gym.make("SpaceCapture-v0")
     env.reset(options={"scenario": LONG})
-    assert env.spec.max_episode_steps == 80 and _length(env) == 80
+    assert _spec(env).max_episode_steps == 80 and _length(env) == 80
     env.reset(options={"scenario": "testing"})
     assert _length(env) == 50
 
@@ -47,8 +53,8 @@ def test_reset_with_another_scenario_follows_its_duration():
 def test_explicit_max_episode_steps_wins_before_and_past_the_duration(steps):
     env = gym.make("SpaceCapture-v0", scenario="testing", max_episode_steps=steps)
     assert type(find_time_limit(env)) is gym.wrappers.TimeLimit  # one limit, Gymnasium's own
-    assert env.spec.max_episode_steps == steps and _length(env) == steps
-    assert env.unwrapped.horizon == steps
+    assert _spec(env).max_episode_steps == steps and _length(env) == steps
+    assert unwrapped(env).horizon == steps
 
 
 def test_a_failure_past_the_duration_still_pays_for_every_step_to_the_limit():
@@ -56,15 +62,16 @@ def test_a_failure_past_the_duration_still_pays_for_every_step_to_the_limit():
     env.reset()
     for _ in range(60):
         env.step(np.zeros(5))
-    env.unwrapped.data.qvel[:] = 1e6  # the next step diverges
+    unwrapped(env).data.qvel[:] = 1e6  # the next step diverges
     _, reward, terminated, _, info = env.step(np.zeros(5))
     assert terminated and info["diverged"]
-    assert reward <= -env.unwrapped.worst_step_cost() * (200 - 61 + 1)
+    assert float(reward) <= -unwrapped(env).worst_step_cost() * (200 - 61 + 1)
 
 
 def test_time_aware_observation_reads_the_limit():
     env = TimeAwareObservation(gym.make("SpaceCapture-v0"))
     obs, _ = env.reset(seed=0)
+    assert isinstance(env.observation_space, gym.spaces.Box)
     assert obs.shape == (36,) and env.observation_space.high[-1] == 50
     obs, *_ = env.step(np.zeros(5))
     assert obs[-1] == 1
@@ -72,10 +79,10 @@ def test_time_aware_observation_reads_the_limit():
 
 def test_random_task_limit_follows_its_draws():
     env = gym.make("SpaceCaptureRandom-v0")
-    assert env.spec.max_episode_steps == 300  # 30 s envelope tumbles
+    assert _spec(env).max_episode_steps == 300  # 30 s envelope tumbles
     assert _length(env, seed=3) == 300
     short = gym.make("SpaceCaptureRandom-v0", suite="random")
-    assert short.spec.max_episode_steps == 50 and _length(short, seed=3) == 50
+    assert _spec(short).max_episode_steps == 50 and _length(short, seed=3) == 50
 
 
 def test_the_bare_env_never_truncates_itself():
@@ -88,7 +95,7 @@ def test_the_bare_env_never_truncates_itself():
 def test_vector_envs_and_pickles_keep_the_limit():
     venv = gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="sync")
     venv.reset(seed=0)
-    for n in range(1, 51):
+    for _ in range(50):
         _, _, _, trunc, _ = venv.step(np.zeros((2, 5)))
     assert trunc.all()
     clone = pickle.loads(pickle.dumps(gym.make("SpaceCapture-v0", max_episode_steps=70)))
