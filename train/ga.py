@@ -51,10 +51,10 @@ import numpy as np
 from space_capture.checks import is_count, is_real
 from space_capture.controllers.trajectory import TRAJECTORIES
 from space_capture.envs.floating import BASES
-from space_capture.envs.scenario import load_scenario
+from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.errors import CheckpointError, LambdaError, SpaceCaptureError
-from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
 from space_capture.fileio import write_atomic
+from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
 from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
 from space_capture.train.fitness import PENALTY
 from space_capture.train.problems import get_problem
@@ -134,13 +134,13 @@ class GASettings:
     def scenarios(self):
         """The fitness scenario(s): one name or path, or a tuple when several are summed;
         on the free-floating base, the loaded scenarios with that base."""
-        names = (self.scenario, *self.extra_scenarios)
+        names: tuple[str | Scenario, ...] = (self.scenario, *self.extra_scenarios)
         if self.base != "fixed":
             names = tuple(load_scenario(n).with_(base=self.base) for n in names)
         return names if self.extra_scenarios else names[0]
 
     @classmethod
-    def from_dict(cls, d: dict) -> "GASettings":
+    def from_dict(cls, d: dict) -> GASettings:
         names = {f.name for f in fields(cls)}
         unknown = set(d) - names
         if unknown:
@@ -224,7 +224,7 @@ def _locked(out: Path):
 
 @dataclass
 class TrainResult:
-    best_genes: np.ndarray
+    best_genes: np.ndarray | None  # None: interrupted before the first generation
     best_J: float
     generations: int
     evaluations: int
@@ -252,7 +252,7 @@ class Trainer:
 
     # -- resume -------------------------------------------------------------------------
     @classmethod
-    def resume(cls, out_dir: str | Path, expect: GASettings | None = None, **kwargs) -> "Trainer":
+    def resume(cls, out_dir: str | Path, expect: GASettings | None = None, **kwargs) -> Trainer:
         """A trainer that continues the run checkpointed in ``out_dir``."""
         state = load_checkpoint(Path(out_dir) / CHECKPOINT)
         try:
@@ -351,7 +351,7 @@ class Trainer:
         todo = [i for i, g in enumerate(sols) if _key(g) not in self.cache]
         if todo:
             results = self._backend.map([sols[i] for i in todo])
-            for i, r in zip(todo, results):
+            for i, r in zip(todo, results, strict=True):
                 self.cache[_key(sols[i])] = float(r.J)
                 self.evaluations += 1
                 self._gen_evals += 1
@@ -411,7 +411,7 @@ class Trainer:
         write_atomic(self.out / "history.csv", buf.getvalue(), "history")
         if self.history:
             write_fitness_plot(self.out / "fitness.png", self.history, self.settings)
-        if self.video and not result.interrupted:
+        if self.video and not result.interrupted and result.best_genes is not None:
             scenario = self.settings.scenarios
             scenario = scenario[0] if isinstance(scenario, tuple) else scenario
             write_video(self.out / "best.mp4", self.problem, result.best_genes, scenario,
