@@ -126,7 +126,7 @@ def test_bad_settings_are_rejected():
 def test_ctrl_c_writes_the_checkpoint_and_exits_cleanly(tmp_path):
     out = tmp_path / "int"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "space_capture.cli", "train", "--generations", "200", "--population", "6",
+        [sys.executable, "-m", "space_capture.cli", "train", "--generations", "100000", "--population", "6",
          "--elitism", "1", "--tournament-size", "2", "--workers", "2", "--out", str(out),
          "--no-video", "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -139,7 +139,7 @@ def test_ctrl_c_writes_the_checkpoint_and_exits_cleanly(tmp_path):
     assert proc.returncode == 130
     assert "interrupted after generation" in err and "Traceback" not in err
     state = json.loads(ckpt.read_text())
-    assert 1 <= state["generation"] < 200
+    assert 1 <= state["generation"] < 100000  # far more generations than a run reaches before the signal
     resumed = Trainer.resume(out, workers=1, progress=False, video=False)
     assert resumed.generation == state["generation"]
 
