@@ -38,8 +38,13 @@ def _run(scenarios, label: str, **config) -> list:
     base, jacobian = CONFIGS[label]
     print(f"{label}: {len(scenarios)} scenarios x {len(CONTROLLERS)} controllers", file=sys.stderr)
     # the paper-protocol Lambda, as docs/bases.md was produced (the default is multi_scenario since 0.2)
-    return run_bench(scenarios, CONTROLLERS, BenchConfig(base=base, jacobian=jacobian, lambda_path="paper_protocol", **config),
-                     progress=True, stream=sys.stderr)
+    return run_bench(
+        scenarios,
+        CONTROLLERS,
+        BenchConfig(base=base, jacobian=jacobian, lambda_path="paper_protocol", **config),
+        progress=True,
+        stream=sys.stderr,
+    )
 
 
 def main() -> None:
@@ -49,15 +54,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("docs/bases.md"))
     ap.add_argument("--json", type=Path, default=Path("docs/bases.json"))
-    ap.add_argument("--no-envelope-ablation", action="store_true",
-                    help="skip the fixed-Jacobian ablation on the envelope (the longest part)")
+    ap.add_argument(
+        "--no-envelope-ablation",
+        action="store_true",
+        help="skip the fixed-Jacobian ablation on the envelope (the longest part)",
+    )
     args = ap.parse_args()
     cmd = " ".join(["python benchmarks/bases.py", *sys.argv[1:]])
     sets = {
         "paper": (["training", "testing"], {}),
         "random": (random_suite(args.n_random, args.seed), {}),
-        "envelope": (envelope_suite(args.n_envelope, args.seed),
-                     {"trajectory": "predictive", "until_capture": True}),
+        "envelope": (envelope_suite(args.n_envelope, args.seed), {"trajectory": "predictive", "until_capture": True}),
     }
     results: dict[str, dict[str, list]] = {}
     for name, (scenarios, config) in sets.items():
@@ -67,28 +74,39 @@ def main() -> None:
         results[name] = {lab: _run(scenarios, lab, **config) for lab in labels}
 
     verdicts = {s.name: oracle(s).label for s in sets["envelope"][0]}
-    md = ["# CLIK and FIS+CLIK on both bases", "",
-          f"Produced by `{cmd}`. `fixed` is the paper's servicer; `free-floating` has its "
-          "thrusters off (linear momentum conserved) and uses the Generalized Jacobian; "
-          "`free-floating, fixed J` is the ablation: the fixed-base Jacobian and inverse dynamics "
-          "on the free-floating plant. J is the median over a suite; *captured* is the env's "
-          "capture test (2 cm, 0.05 m/s for 1 s); the drift is the largest distance of the "
-          "servicer's centre from its start.", ""]
-    titles = {"paper": "The paper's scenarios (training, testing)",
-              "random": f"Random suite ({args.n_random} scenarios, seed {args.seed})",
-              "envelope": f"Tumbling envelope ({args.n_envelope} tumbles, seed {args.seed}, "
-                          "predictive trajectory, ending at capture)"}
+    md = [
+        "# CLIK and FIS+CLIK on both bases",
+        "",
+        f"Produced by `{cmd}`. `fixed` is the paper's servicer; `free-floating` has its "
+        "thrusters off (linear momentum conserved) and uses the Generalized Jacobian; "
+        "`free-floating, fixed J` is the ablation: the fixed-base Jacobian and inverse dynamics "
+        "on the free-floating plant. J is the median over a suite; *captured* is the env's "
+        "capture test (2 cm, 0.05 m/s for 1 s); the drift is the largest distance of the "
+        "servicer's centre from its start.",
+        "",
+    ]
+    titles = {
+        "paper": "The paper's scenarios (training, testing)",
+        "random": f"Random suite ({args.n_random} scenarios, seed {args.seed})",
+        "envelope": f"Tumbling envelope ({args.n_envelope} tumbles, seed {args.seed}, "
+        "predictive trajectory, ending at capture)",
+    }
     for name, by_base in results.items():
         md += [f"## {titles[name]}", "", bases_table(by_base, markdown=True), ""]
-    md += ["## The paper's scenarios, every run", "",
-           table([r for rs in results["paper"].values() for r in rs], markdown=True), ""]
+    md += [
+        "## The paper's scenarios, every run",
+        "",
+        table([r for rs in results["paper"].values() for r in rs], markdown=True),
+        "",
+    ]
     md += ["## The envelope by capture window (the oracle's labels), per base", ""]
     for lab, rs in results["envelope"].items():
         md += [f"**{lab}**", "", envelope_table(rs, verdicts, markdown=True), ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(md))
-    payload = {name: {lab: [r.summary() for r in rs] for lab, rs in by_base.items()}
-               for name, by_base in results.items()}
+    payload = {
+        name: {lab: [r.summary() for r in rs] for lab, rs in by_base.items()} for name, by_base in results.items()
+    }
     args.json.write_text(json.dumps(payload, indent=2) + "\n")
     print("\n".join(md))
 

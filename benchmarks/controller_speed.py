@@ -40,8 +40,7 @@ import mujoco
 import numpy as np
 
 import space_capture  # noqa: F401
-from space_capture.controllers import (CLIK, FISCLIK, default_lambda, make_controller, systems_from_lambda,
-                                      to_skfuzzy)
+from space_capture.controllers import CLIK, FISCLIK, default_lambda, make_controller, systems_from_lambda, to_skfuzzy
 from space_capture.rollout import rollout
 
 
@@ -70,7 +69,7 @@ def main() -> None:
         ap.error(f"--repeat={args.repeat} must be >= 1")
     if args.single_episode:  # child mode: one line of episode times [ms]
         gym_env = gym.make("SpaceCapture-v0", scenario="training")
-        times = [best_of(lambda: rollout(gym_env, c), args.repeat) for c in (CLIK(), FISCLIK())]
+        times = [best_of(lambda c=c: rollout(gym_env, c), args.repeat) for c in (CLIK(), FISCLIK())]
         print(" ".join(f"{t * 1e3:.4f}" for t in times))
         return
 
@@ -89,26 +88,34 @@ def main() -> None:
     obs, _ = env.reset()
     for _ in range(10):
         obs, *_ = env.step(np.zeros(5))
-    print(f"bare physics: {t_bare * 1e3:.2f} ms per 5 s episode ({n_phys} mj_step, "
-          f"{t_bare_step * 1e6:.0f} us per 0.1 s control interval)")
+    print(
+        f"bare physics: {t_bare * 1e3:.2f} ms per 5 s episode ({n_phys} mj_step, "
+        f"{t_bare_step * 1e6:.0f} us per 0.1 s control interval)"
+    )
     for ctrl in (CLIK(), FISCLIK()):
-        t = best_of(lambda: [ctrl(obs) for _ in range(50)], args.repeat) / 50
-        print(f"{ctrl.name:>9} control step: {t * 1e6:7.0f} us = {t / t_bare_step:5.2f} x bare "
-              f"mj_step over the same 0.1 s")
+        t = best_of(lambda ctrl=ctrl: [ctrl(obs) for _ in range(50)], args.repeat) / 50
+        print(
+            f"{ctrl.name:>9} control step: {t * 1e6:7.0f} us = {t / t_bare_step:5.2f} x bare "
+            f"mj_step over the same 0.1 s"
+        )
 
     gym_env = gym.make("SpaceCapture-v0", scenario="training")
     for ctrl in (CLIK(), FISCLIK()):
-        t = best_of(lambda: rollout(gym_env, ctrl), args.repeat)
-        print(f"{ctrl.name:>9} episode (env + controller): {t * 1e3:6.1f} ms = "
-              f"{t / t_bare:5.2f} x bare physics of the episode")
+        t = best_of(lambda ctrl=ctrl: rollout(gym_env, ctrl), args.repeat)
+        print(
+            f"{ctrl.name:>9} episode (env + controller): {t * 1e3:6.1f} ms = "
+            f"{t / t_bare:5.2f} x bare physics of the episode"
+        )
     for name in ("clik", "fis-clik"):  # the capture planner against the paper's reference
         direct, planned = (make_controller(name, trajectory=tr) for tr in ("direct", "predictive"))
         t_d = t_p = float("inf")
         for _ in range(args.repeat):  # interleaved, so that both see the same machine load
-            t_d = min(t_d, best_of(lambda: rollout(gym_env, direct), 1))
-            t_p = min(t_p, best_of(lambda: rollout(gym_env, planned), 1))
-        print(f"{name:>9} episode, predictive / direct trajectory: {t_p * 1e3:6.1f} / {t_d * 1e3:6.1f} ms "
-              f"= {t_p / t_d:4.2f} x")
+            t_d = min(t_d, best_of(lambda direct=direct: rollout(gym_env, direct), 1))
+            t_p = min(t_p, best_of(lambda planned=planned: rollout(gym_env, planned), 1))
+        print(
+            f"{name:>9} episode, predictive / direct trajectory: {t_p * 1e3:6.1f} / {t_d * 1e3:6.1f} ms "
+            f"= {t_p / t_d:4.2f} x"
+        )
     t_env = best_of(lambda: rollout(gym_env, _ZeroCached()), args.repeat)
     print(f"     zero episode (env alone):        {t_env * 1e3:6.1f} ms = {t_env / t_bare:5.2f} x bare physics")
 
@@ -131,14 +138,18 @@ def main() -> None:
     a1, a2 = np.ascontiguousarray(x[..., 0]), np.ascontiguousarray(x[..., 1])
     t_sk = best_of(sk, args.repeat) / x[..., 0].size
     jit, fis_jit.ENABLED = fis_jit.ENABLED, False
-    t_np = best_of(lambda: [fis1(u, v) for u, v in zip(a1, a2)], args.repeat) / a1.size
+    t_np = best_of(lambda: [fis1(u, v) for u, v in zip(a1, a2, strict=True)], args.repeat) / a1.size
     fis_jit.ENABLED = jit
-    print(f"FIS1 per evaluation: scikit-fuzzy {t_sk * 1e6:.0f} us, vectorised numpy (5 inputs "
-          f"per call) {t_np * 1e6:.1f} us: speed-up {t_sk / t_np:.0f} x")
+    print(
+        f"FIS1 per evaluation: scikit-fuzzy {t_sk * 1e6:.0f} us, vectorised numpy (5 inputs "
+        f"per call) {t_np * 1e6:.1f} us: speed-up {t_sk / t_np:.0f} x"
+    )
     if jit:
-        t_jit = best_of(lambda: [fis1(u, v) for u, v in zip(a1, a2)], args.repeat) / a1.size
-        print(f"FIS1 per evaluation, numba kernel (5 inputs per call): {t_jit * 1e6:.2f} us = "
-              f"{t_np / t_jit:.0f} x the numpy path")
+        t_jit = best_of(lambda: [fis1(u, v) for u, v in zip(a1, a2, strict=True)], args.repeat) / a1.size
+        print(
+            f"FIS1 per evaluation, numba kernel (5 inputs per call): {t_jit * 1e6:.2f} us = "
+            f"{t_np / t_jit:.0f} x the numpy path"
+        )
 
     print(warm_up)
     batched(env, t_bare, args.repeat)
@@ -157,8 +168,10 @@ def jit_warm_up() -> str:
     then = best_of(lambda: fis1(x, x), 20)
     if not fis_jit.ENABLED:
         return "numba: not installed or SPACE_CAPTURE_NUMBA=0; the FIS runs on numpy"
-    return (f"numba: the FIS kernel compiles in the first call of a process: {first:.2f} s "
-            f"(then {then * 1e6:.1f} us per call of 5 inputs)")
+    return (
+        f"numba: the FIS kernel compiles in the first call of a process: {first:.2f} s "
+        f"(then {then * 1e6:.1f} us per call of 5 inputs)"
+    )
 
 
 def record_batch(ctrl, scenario, n: int) -> np.ndarray:
@@ -189,24 +202,26 @@ def batched(env, t_bare: float, repeat: int) -> None:
 
     scenario = env.scenario
     jit = fis_jit.ENABLED
-    cases = [("fis-clik", jit, FISCLIK(lams), [FISCLIK(lam) for lam in lams]),
-             ("clik", jit, CLIK(), [CLIK() for _ in range(BATCH)])]
+    cases = [
+        ("fis-clik", jit, FISCLIK(lams), [FISCLIK(lam) for lam in lams]),
+        ("clik", jit, CLIK(), [CLIK() for _ in range(BATCH)]),
+    ]
     if jit:
         cases.insert(1, ("fis-clik", False, FISCLIK(lams), [FISCLIK(lam) for lam in lams]))
     for name, use_jit, batch, singles in cases:
         fis_jit.ENABLED = use_jit
         obs = record_batch(batch, scenario, BATCH)
 
-        def run_batch():
+        def run_batch(batch=batch, obs=obs):
             batch.reset([scenario] * BATCH)
             for o in obs:
                 batch(o)
 
-        def run_singles():
+        def run_singles(singles=singles, obs=obs):
             for c in singles:
                 c.reset(scenario)
             for o in obs:
-                for c, row in zip(singles, o):
+                for c, row in zip(singles, o, strict=True):
                     c(row)
 
         t_b = t_s = float("inf")
@@ -217,18 +232,22 @@ def batched(env, t_bare: float, repeat: int) -> None:
         amortised = t_b / BATCH + t_bare
         fis_jit.ENABLED = jit
         label = f"{name} ({'numba' if use_jit else 'numpy'} FIS)" if name == "fis-clik" else name
-        print(f"{label:>20} batched N = {BATCH}: {t_b / steps * 1e6:6.1f} us per row and control step "
-              f"({t_s / steps * 1e6:6.1f} us as {BATCH} single calls: {t_s / t_b:4.1f} x); "
-              f"amortised episode (controller / {BATCH} + bare physics) {amortised * 1e3:5.2f} ms = "
-              f"{amortised / t_bare:4.2f} x bare physics")
+        print(
+            f"{label:>20} batched N = {BATCH}: {t_b / steps * 1e6:6.1f} us per row and control step "
+            f"({t_s / steps * 1e6:6.1f} us as {BATCH} single calls: {t_s / t_b:4.1f} x); "
+            f"amortised episode (controller / {BATCH} + bare physics) {amortised * 1e3:5.2f} ms = "
+            f"{amortised / t_bare:4.2f} x bare physics"
+        )
 
 
 def baseline_tree(rev: str, where: Path) -> Path:
     """A copy of revision ``rev`` laid out as the installed package (pyproject's package-dir);
     returns the folder to put on PYTHONPATH."""
-    blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "space_capture", "envs",
-                           "controllers", "train", "assets"],
-                          check=True, capture_output=True).stdout
+    blob = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", rev, "space_capture", "envs", "controllers", "train", "assets"],
+        check=True,
+        capture_output=True,
+    ).stdout
     src = where / "src"
     with tarfile.open(fileobj=BytesIO(blob)) as tar:
         tar.extractall(src, filter="data")
@@ -246,15 +265,27 @@ def _child(script: Path, pythonpath: str | None, repeat: int, numba: bool = True
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
     # a copy of another revision is found through PYTHONPATH only without the editable install's finder
-    code = ("import sys, runpy; root = sys.argv[3]; sys.argv = [sys.argv[1], '--single-episode', '--repeat', sys.argv[2]]; "
-            + ("sys.meta_path[:] = [f for f in sys.meta_path if not getattr(f, '__module__', '').startswith('__editable__')]; "
-               if pythonpath else "")
-            + "import space_capture; assert space_capture.__file__.startswith(root), space_capture.__file__; "
-            "runpy.run_path(sys.argv[0], run_name='__main__')")
+    code = (
+        "import sys, runpy; root = sys.argv[3]; sys.argv = [sys.argv[1], '--single-episode', '--repeat', sys.argv[2]]; "
+        + (
+            "sys.meta_path[:] = [f for f in sys.meta_path "
+            "if not getattr(f, '__module__', '').startswith('__editable__')]; "
+            if pythonpath
+            else ""
+        )
+        + "import space_capture; assert space_capture.__file__.startswith(root), space_capture.__file__; "
+        "runpy.run_path(sys.argv[0], run_name='__main__')"
+    )
     root = pythonpath or str(ROOT)
     # run from outside this tree: "python -c" puts the working directory first on sys.path
-    out = subprocess.run([sys.executable, "-c", code, str(script), str(repeat), root], cwd=tempfile.gettempdir(),
-                         check=True, capture_output=True, text=True, env=env).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(script), str(repeat), root],
+        cwd=tempfile.gettempdir(),
+        check=True,
+        capture_output=True,
+        text=True,
+        env=env,
+    ).stdout
     return [float(x) for x in out.split()]
 
 
@@ -264,12 +295,14 @@ def single_against_baseline(rev: str, repeat: int) -> None:
         old_path, script = str(baseline_tree(rev, Path(tmp))), Path(__file__).resolve()
         old = new = plain = [float("inf")] * 2
         for _ in range(3):  # alternated fresh processes, best of each
-            old = [min(a, b) for a, b in zip(old, _child(script, old_path, repeat))]
-            new = [min(a, b) for a, b in zip(new, _child(script, None, repeat))]
-            plain = [min(a, b) for a, b in zip(plain, _child(script, None, repeat, False))]
-    for name, t_old, t_new, t_plain in zip(("clik", "fis-clik"), old, new, plain):
-        print(f"{name:>9} single episode (env + controller), this tree / {rev}: {t_new:6.1f} / {t_old:6.1f} ms "
-              f"= {t_new / t_old:4.2f} x (with SPACE_CAPTURE_NUMBA=0: {t_plain:6.1f} ms = {t_plain / t_old:4.2f} x)")
+            old = [min(a, b) for a, b in zip(old, _child(script, old_path, repeat), strict=True)]
+            new = [min(a, b) for a, b in zip(new, _child(script, None, repeat), strict=True)]
+            plain = [min(a, b) for a, b in zip(plain, _child(script, None, repeat, False), strict=True)]
+    for name, t_old, t_new, t_plain in zip(("clik", "fis-clik"), old, new, plain, strict=True):
+        print(
+            f"{name:>9} single episode (env + controller), this tree / {rev}: {t_new:6.1f} / {t_old:6.1f} ms "
+            f"= {t_new / t_old:4.2f} x (with SPACE_CAPTURE_NUMBA=0: {t_plain:6.1f} ms = {t_plain / t_old:4.2f} x)"
+        )
 
 
 class _ZeroCached:

@@ -32,24 +32,32 @@ def main() -> None:
     env = gym.make("SpaceCapture-v0", scenario="training", terminate_on_capture=True)
     tumbles = envelope_suite(args.n, args.seed)
     labels = [oracle(s).label for s in tumbles]
-    print(f"envelope seed {args.seed}, {args.n} tumbles, model_error={args.model_error}, "
-          f"paper disturbance; clear / marginal / none = "
-          + " / ".join(str(labels.count(k)) for k in ("clear", "marginal", "none")))
+    print(
+        f"envelope seed {args.seed}, {args.n} tumbles, model_error={args.model_error}, "
+        f"paper disturbance; clear / marginal / none = "
+        + " / ".join(str(labels.count(k)) for k in ("clear", "marginal", "none"))
+    )
     for name in ("clik", "fis-clik"):
         counts = dict(collided=0, limit=0, diverged=0, clear=0, captured_clear=0)
         for i, (s, label) in enumerate(tqdm(list(zip(tumbles, labels, strict=True)), desc=name)):
-            ctrl = make_controller(name, lambda_path="paper_protocol", trajectory="predictive",
-                                   model_error=args.model_error,
-                                   model_error_seed=i)
+            ctrl = make_controller(
+                name,
+                lambda_path="paper_protocol",
+                trajectory="predictive",
+                model_error=args.model_error,
+                model_error_seed=i,
+            )
             r = rollout(env, ctrl, scenario=s.with_(disturbance=disturbance), catch_errors=True)
             counts["collided"] += r.collided
             counts["limit"] += r.joint_limit_violated
             counts["diverged"] += r.diverged
             counts["clear"] += label == "clear"
             counts["captured_clear"] += r.captured and label == "clear"
-        print(f"{name}: collided {counts['collided']}, limit {counts['limit']}, diverged "
-              f"{counts['diverged']}, captured {counts['captured_clear']}/{counts['clear']} of the "
-              f"tumbles with a clear window")
+        print(
+            f"{name}: collided {counts['collided']}, limit {counts['limit']}, diverged "
+            f"{counts['diverged']}, captured {counts['captured_clear']}/{counts['clear']} of the "
+            f"tumbles with a clear window"
+        )
 
 
 if __name__ == "__main__":

@@ -49,8 +49,10 @@ def main() -> None:
     for dt in (0.01, 0.005):
         p_err, p_arm, com, drift = episode(args.scenario, args.controller, dt)
         rel[dt] = p_err / p_arm
-        print(f"physics_dt {dt} s: max |p| {p_err:.3e} kg m/s = {rel[dt]:.3e} of the arm's max "
-              f"momentum {p_arm:.2f} kg m/s; centre of mass drift {com:.2e} m; base drift {drift:.4f} m")
+        print(
+            f"physics_dt {dt} s: max |p| {p_err:.3e} kg m/s = {rel[dt]:.3e} of the arm's max "
+            f"momentum {p_arm:.2f} kg m/s; centre of mass drift {com:.2e} m; base drift {drift:.4f} m"
+        )
     print(f"halving the step divides the momentum error by {rel[0.01] / rel[0.005]:.1f}")
 
 

@@ -28,9 +28,11 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=3)
     args = ap.parse_args()
     size = dict(render_mode="rgb_array", width=args.width, height=args.height)
-    envs = {"Reacher-v5": gym.make("Reacher-v5", **size),
-            "SpaceCapture-v0 fast (default)": gym.make("SpaceCapture-v0", render_quality="fast", **size),
-            "SpaceCapture-v0 high (render CLI)": gym.make("SpaceCapture-v0", render_quality="high", **size)}
+    envs = {
+        "Reacher-v5": gym.make("Reacher-v5", **size),
+        "SpaceCapture-v0 fast (default)": gym.make("SpaceCapture-v0", render_quality="fast", **size),
+        "SpaceCapture-v0 high (render CLI)": gym.make("SpaceCapture-v0", render_quality="high", **size),
+    }
     times: dict[str, list[float]] = {name: [] for name in envs}
     for env in envs.values():
         env.reset(seed=0)

@@ -50,8 +50,7 @@ class PolicyController:
 
 
 def make_env(args, seed_offset: int = 0):
-    env = gym.make("SpaceCaptureRandom-v0", suite=args.suite, normalize_actions=True,
-                   torque_limit=args.torque_limit)
+    env = gym.make("SpaceCaptureRandom-v0", suite=args.suite, normalize_actions=True, torque_limit=args.torque_limit)
     env.reset(seed=args.seed + seed_offset)
     return env
 
@@ -70,7 +69,7 @@ def episode_counter():
             infos, dones = self.locals["infos"], self.locals["dones"]
             if self._bad is None:
                 self._bad = [[False, False] for _ in infos]
-            for k, (info, done) in enumerate(zip(infos, dones)):
+            for k, (info, done) in enumerate(zip(infos, dones, strict=True)):
                 self._bad[k][0] |= bool(info.get("collided", False))
                 self._bad[k][1] |= bool(info.get("joint_limit_violated", False))
                 if done:
@@ -98,18 +97,28 @@ def train(kind: str, steps: int, args):
     model.learn(total_timesteps=steps, callback=counter)
     wall = time.perf_counter() - t0
     n = max(counter.episodes, 1)
-    print(f"{kind.upper()}: {model.num_timesteps} steps in {wall:.0f} s, {counter.episodes} training episodes: "
-          f"diverged {counter.diverged} ({100 * counter.diverged / n:.1f} %), collided {counter.collided} "
-          f"({100 * counter.collided / n:.1f} %), joint limit {counter.violated} ({100 * counter.violated / n:.1f} %)",
-          flush=True)
+    print(
+        f"{kind.upper()}: {model.num_timesteps} steps in {wall:.0f} s, {counter.episodes} training episodes: "
+        f"diverged {counter.diverged} ({100 * counter.diverged / n:.1f} %), collided {counter.collided} "
+        f"({100 * counter.collided / n:.1f} %), joint limit {counter.violated} ({100 * counter.violated / n:.1f} %)",
+        flush=True,
+    )
     return PolicyController(kind, model, env)
+
+
+def _peaks(results) -> np.ndarray:
+    """The largest |tau| of each motor over the episodes [N m]."""
+    return np.max([np.abs(r.tau).max(axis=0, initial=0.0) for r in results], axis=0)
 
 
 def evaluate(controllers, args) -> list[str]:
     env = make_env(args)
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
-    rows = ["| policy | episodes | captured | collided | limit | diverged | J median | J IQR (25-75 %) | peak torque [N m] |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| policy | episodes | captured | collided | limit | diverged | J median | J IQR (25-75 %) "
+        "| peak torque [N m] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for ctrl in controllers:
         results = []
         for s in seeds:
@@ -118,10 +127,12 @@ def evaluate(controllers, args) -> list[str]:
         n = len(results)
         J = np.array([r.J for r in results])
         q1, med, q3 = np.percentile(J, [25, 50, 75])
-        rows.append(f"| {ctrl.name} | {n} | {sum(r.captured for r in results)}/{n} | "
-                    f"{sum(r.collided for r in results)} | {sum(r.joint_limit_violated for r in results)} | "
-                    f"{sum(r.diverged for r in results)} | {med:.1f} | {q1:.1f}-{q3:.1f} | "
-                    f"{', '.join(f'{v:.0f}' for v in np.max([np.abs(r.tau).max(axis=0, initial=0.0) for r in results], axis=0))} |")
+        rows.append(
+            f"| {ctrl.name} | {n} | {sum(r.captured for r in results)}/{n} | "
+            f"{sum(r.collided for r in results)} | {sum(r.joint_limit_violated for r in results)} | "
+            f"{sum(r.diverged for r in results)} | {med:.1f} | {q1:.1f}-{q3:.1f} | "
+            f"{', '.join(f'{v:.0f}' for v in _peaks(results))} |"
+        )
     return rows
 
 
@@ -129,16 +140,27 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ppo-steps", type=int, default=20_000, help="PPO's budget [env steps]")
     ap.add_argument("--sac-steps", type=int, default=10_000, help="SAC's budget [env steps]")
-    ap.add_argument("--suite", default="random", choices=("random", "envelope"),
-                    help="SpaceCaptureRandom-v0's suite: 'random' (5 s feasible tumbles) or 'envelope' (30 s)")
-    ap.add_argument("--torque-limit", default="50,300,75,150,75",
-                    help="the motors' range [N m]: one number or 5, comma-separated (paper order)")
+    ap.add_argument(
+        "--suite",
+        default="random",
+        choices=("random", "envelope"),
+        help="SpaceCaptureRandom-v0's suite: 'random' (5 s feasible tumbles) or 'envelope' (30 s)",
+    )
+    ap.add_argument(
+        "--torque-limit",
+        default="50,300,75,150,75",
+        help="the motors' range [N m]: one number or 5, comma-separated (paper order)",
+    )
     ap.add_argument("--seed", type=int, default=0, help="training seed (SB3 and the env's first reset)")
     ap.add_argument("--eval-seed", type=int, default=10_000, help="first held-out seed")
     ap.add_argument("--eval-episodes", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
-    ap.add_argument("--log-std-init", type=float, default=None,
-                    help="initial log std of the Gaussian policies (default: SB3's, 0 for PPO, -3 for SAC)")
+    ap.add_argument(
+        "--log-std-init",
+        type=float,
+        default=None,
+        help="initial log std of the Gaussian policies (default: SB3's, 0 for PPO, -3 for SAC)",
+    )
     args = ap.parse_args(argv)
     try:
         limits = [float(v) for v in args.torque_limit.split(",")]
@@ -156,11 +178,14 @@ def main(argv=None) -> int:
         print('rl_baseline: needs the [rl] extra: pip install -e ".[rl]"', file=sys.stderr)
         return 2
     logging.getLogger("space_capture.mujoco").setLevel(logging.ERROR)  # divergences are counted
-    print(f"SpaceCaptureRandom-v0, suite={args.suite}, normalize_actions=True, torque_limit={args.torque_limit} N m, "
-          f"seed {args.seed}; evaluation on seeds {args.eval_seed}..{args.eval_seed + args.eval_episodes - 1}",
-          flush=True)
-    learned = [train(kind, steps, args) for kind, steps in (("ppo", args.ppo_steps), ("sac", args.sac_steps))
-               if steps > 0]
+    print(
+        f"SpaceCaptureRandom-v0, suite={args.suite}, normalize_actions=True, torque_limit={args.torque_limit} N m, "
+        f"seed {args.seed}; evaluation on seeds {args.eval_seed}..{args.eval_seed + args.eval_episodes - 1}",
+        flush=True,
+    )
+    learned = [
+        train(kind, steps, args) for kind, steps in (("ppo", args.ppo_steps), ("sac", args.sac_steps)) if steps > 0
+    ]
     baselines = [make_controller("clik"), make_controller("fis-clik")]
     print("\n".join(evaluate(learned + baselines, args)))
     return 0

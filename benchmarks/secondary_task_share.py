@@ -22,8 +22,10 @@ def main() -> None:
         env = gym.make("SpaceCapture-v0", scenario=scenario)
         full = rollout(env, CLIK())
         bare = rollout(env, CLIK(p=1e-9, w=1e-9))
-        print(f"{scenario:>8}: J with secondary task {full.J:.1f}, with weights 1e-9 {bare.J:.1f} "
-              f"({100 * (bare.J / full.J - 1):+.2f} %); collided without it: {bare.collided}")
+        print(
+            f"{scenario:>8}: J with secondary task {full.J:.1f}, with weights 1e-9 {bare.J:.1f} "
+            f"({100 * (bare.J / full.J - 1):+.2f} %); collided without it: {bare.collided}"
+        )
 
 
 if __name__ == "__main__":

@@ -40,8 +40,10 @@ class EpisodePool(PoolBackend):
 
     def map(self, genes):
         chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
-        futures = [self._pool.submit(evaluate_episodes, c, self.problem, self.scenario, self.penalty,
-                                     self.trajectory) for c in chunks]
+        futures = [
+            self._pool.submit(evaluate_episodes, c, self.problem, self.scenario, self.penalty, self.trajectory)
+            for c in chunks
+        ]
         return [e for f in futures for e in f.result()]
 
 
@@ -75,8 +77,11 @@ def _timed(fn) -> tuple[float, object]:
 
 
 def _full_ga(workers: int, episode_path: bool) -> tuple[float, object]:
-    patch = mock.patch.object(ga_module, "make_backend", lambda p, s, pen, w, d, tr, to: EpisodePool(
-        p, s, pen, w, tr)) if episode_path else contextlib.nullcontext()
+    patch = (
+        mock.patch.object(ga_module, "make_backend", lambda p, s, pen, w, d, tr, to: EpisodePool(p, s, pen, w, tr))
+        if episode_path
+        else contextlib.nullcontext()
+    )
     with tempfile.TemporaryDirectory() as out, patch:
         return _timed(lambda: Trainer(GASettings(), out, workers=workers, progress=False, video=False).run())
 
@@ -90,8 +95,10 @@ def main() -> None:
     lams = random_lambdas(args.episodes)
     cores = min(args.workers, os.cpu_count() or 1)
     t_bare, n_phys = bare_episode_seconds()
-    print(f"{os.cpu_count()} cores, mujoco {mujoco.__version__}; one bare episode: {t_bare * 1e3:.2f} ms "
-          f"for {n_phys} mj_step")
+    print(
+        f"{os.cpu_count()} cores, mujoco {mujoco.__version__}; one bare episode: {t_bare * 1e3:.2f} ms "
+        f"for {n_phys} mj_step"
+    )
 
     evaluate_batch(lams[:2], "fis-clik", "training")  # warm: build the envs once
     evaluate_batch(lams, "fis-clik", "training")
@@ -100,16 +107,22 @@ def main() -> None:
     assert res == ref, "the lockstep path disagrees with the per-episode path"
     steps = sum(not r.penalised for r in res)
     print(f"{args.episodes} random-Lambda evaluations ({steps} whole episodes, the rest stopped at a violation)")
-    print(f"in process:  lockstep {args.episodes / t_lock:6.1f} /s, per episode {args.episodes / t_epis:6.1f} /s"
-          f"  (lockstep {t_epis / t_lock:.2f}x)")
-    with PoolBackend("fis-clik", "training", 1e9, workers=args.workers) as pool, \
-            EpisodePool("fis-clik", "training", 1e9, workers=args.workers) as old:
+    print(
+        f"in process:  lockstep {args.episodes / t_lock:6.1f} /s, per episode {args.episodes / t_epis:6.1f} /s"
+        f"  (lockstep {t_epis / t_lock:.2f}x)"
+    )
+    with (
+        PoolBackend("fis-clik", "training", 1e9, workers=args.workers) as pool,
+        EpisodePool("fis-clik", "training", 1e9, workers=args.workers) as old,
+    ):
         pool.map(lams), old.map(lams)  # warm the workers
         t_pool, res_pool = _timed(lambda: pool.map(lams))
         t_old, res_old = _timed(lambda: old.map(lams))
     assert res_pool == res == res_old, "backends disagree"
-    print(f"{args.workers} workers:   lockstep {args.episodes / t_pool:6.1f} /s, per episode "
-          f"{args.episodes / t_old:6.1f} /s  (lockstep {t_old / t_pool:.2f}x)")
+    print(
+        f"{args.workers} workers:   lockstep {args.episodes / t_pool:6.1f} /s, per episode "
+        f"{args.episodes / t_old:6.1f} /s  (lockstep {t_old / t_pool:.2f}x)"
+    )
 
     if args.full:
         wall_new, new = _full_ga(args.workers, episode_path=False)
@@ -119,8 +132,10 @@ def main() -> None:
         print(f"  physics floor ({cores} cores): {floor:.1f} s")
         print(f"  lockstep:     {wall_new:.1f} s = {wall_new / floor:.2f}x the floor, best J = {new.best_J:.4f}")
         print(f"  per episode:  {wall_old:.1f} s = {wall_old / floor:.2f}x the floor, best J = {old_r.best_J:.4f}")
-        print(f"  lockstep is {wall_old / wall_new:.2f}x faster; same best Lambda: "
-              f"{np.array_equal(new.best_genes, old_r.best_genes)}")
+        print(
+            f"  lockstep is {wall_old / wall_new:.2f}x faster; same best Lambda: "
+            f"{np.array_equal(new.best_genes, old_r.best_genes)}"
+        )
 
 
 if __name__ == "__main__":

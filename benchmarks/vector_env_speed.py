@@ -55,8 +55,9 @@ def main() -> None:
     runs = {
         "sync": lambda: gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="sync"),
         "native": lambda: gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point"),
-        "native (1 thread)": lambda: gym.make_vec("SpaceCapture-v0", num_envs=n,
-                                                  vectorization_mode="vector_entry_point", nthread=0),
+        "native (1 thread)": lambda: gym.make_vec(
+            "SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point", nthread=0
+        ),
     }
     best = {k: 0.0 for k in runs}
     phys = 0.0

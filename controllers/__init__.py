@@ -7,17 +7,34 @@ from space_capture.controllers.clik import CLIK, SingularJacobianError
 from space_capture.controllers.fis import MamdaniFIS, MFSet, systems_from_lambda, to_skfuzzy
 from space_capture.controllers.fis_clik import FISCLIK, default_lambda, hand_designed_lambda
 from space_capture.controllers.generalized import (
-    JACOBIANS, DynamicSingularityError, FloatingOwnModel, make_own_model,
+    JACOBIANS,
+    DynamicSingularityError,
+    FloatingOwnModel,
+    make_own_model,
 )
-from space_capture.controllers.genes import (GENES, SHIPPED_LAMBDAS, SHIPPED_WEIGHTS, load_lambda, resolve_lambda,
-                                             save_lambda, validate_lambda)
+from space_capture.controllers.genes import (
+    GENES,
+    SHIPPED_LAMBDAS,
+    SHIPPED_WEIGHTS,
+    load_lambda,
+    resolve_lambda,
+    save_lambda,
+    validate_lambda,
+)
 from space_capture.errors import ControllerError
 
 CONTROLLERS = ("zero", "clik", "clik-tuned", "fis-clik")
 
 
-def make_controller(name: str, lambda_path=None, weights_path=None, trajectory="direct",
-                    base: str = "fixed", jacobian: str = "generalized", **kwargs) -> Controller:
+def make_controller(
+    name: str,
+    lambda_path=None,
+    weights_path=None,
+    trajectory="direct",
+    base: str = "fixed",
+    jacobian: str = "generalized",
+    **kwargs,
+) -> Controller:
     """Build a controller by its CLI name (``zero``, ``clik``, ``clik-tuned``, ``fis-clik``).
 
     ``lambda_path`` selects a Lambda file or shipped name for ``fis-clik`` (default: the
@@ -57,9 +74,28 @@ def _ablation_name(ctrl: Controller, base: str, jacobian: str) -> Controller:
 
 
 __all__ = [
-    "CLIK", "CONTROLLERS", "Controller", "DynamicSingularityError", "FISCLIK",
-    "FloatingOwnModel", "GENES", "JACOBIANS", "make_own_model", "MFSet", "MamdaniFIS",
-    "SHIPPED_LAMBDAS", "SHIPPED_WEIGHTS", "resolve_lambda",
-    "SingularJacobianError", "Zero", "default_lambda", "hand_designed_lambda", "load_lambda",
-    "make_controller", "save_lambda", "systems_from_lambda", "to_skfuzzy", "validate_lambda",
+    "CLIK",
+    "CONTROLLERS",
+    "FISCLIK",
+    "GENES",
+    "JACOBIANS",
+    "SHIPPED_LAMBDAS",
+    "SHIPPED_WEIGHTS",
+    "Controller",
+    "DynamicSingularityError",
+    "FloatingOwnModel",
+    "MFSet",
+    "MamdaniFIS",
+    "SingularJacobianError",
+    "Zero",
+    "default_lambda",
+    "hand_designed_lambda",
+    "load_lambda",
+    "make_controller",
+    "make_own_model",
+    "resolve_lambda",
+    "save_lambda",
+    "systems_from_lambda",
+    "to_skfuzzy",
+    "validate_lambda",
 ]

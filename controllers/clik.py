@@ -26,6 +26,7 @@ switches to damped least squares, ``J+ = J^T (J J^T + damping^2 I)^-1`` (then
 from __future__ import annotations
 
 import copy
+from typing import Any
 
 import numpy as np
 
@@ -42,10 +43,12 @@ class SingularJacobianError(ControllerError):
 
 
 def _gain(name: str, value, size: int, allow_zero: bool = False) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy() \
-        if np.ndim(value) == 0 else np.asarray(value, dtype=float)
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or \
-            np.any(arr < 0 if allow_zero else arr <= 0):
+    arr = (
+        np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
+        if np.ndim(value) == 0
+        else np.asarray(value, dtype=float)
+    )
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr < 0 if allow_zero else arr <= 0):
         sign = ">= 0" if allow_zero else "> 0"
         raise ControllerError(f"{name}={value!r} must be a finite scalar or {size} values {sign}")
     return arr
@@ -77,10 +80,23 @@ class CLIK(Controller):
 
     name = "clik"
 
-    def __init__(self, kp=4.0, kd=4.0, kn=2.0, p=1.0, w=0.05, damping: float = 0.0,
-                 singular_threshold: float = 1e-3, fd_step: float = 1e-4,
-                 model_error: float = 0.0, model_error_seed: int = 0, mass_scale=None,
-                 trajectory="direct", base: str = "fixed", jacobian: str = "generalized"):
+    def __init__(
+        self,
+        kp=4.0,
+        kd=4.0,
+        kn=2.0,
+        p=1.0,
+        w=0.05,
+        damping: float = 0.0,
+        singular_threshold: float = 1e-3,
+        fd_step: float = 1e-4,
+        model_error: float = 0.0,
+        model_error_seed: int = 0,
+        mass_scale=None,
+        trajectory="direct",
+        base: str = "fixed",
+        jacobian: str = "generalized",
+    ):
         from space_capture.controllers.generalized import make_own_model
 
         self.kp = _gain("kp", kp, 3)
@@ -96,8 +112,9 @@ class CLIK(Controller):
         self.damping = float(damping)
         self.singular_threshold = float(singular_threshold)
         self.fd_step = float(fd_step)
-        self.own: OwnModel = make_own_model(base, jacobian, model_error=model_error,
-                                            model_error_seed=model_error_seed, mass_scale=mass_scale)
+        self.own: OwnModel = make_own_model(
+            base, jacobian, model_error=model_error, model_error_seed=model_error_seed, mass_scale=mass_scale
+        )
         self._models = RowModels(self.own)
         self.trajectory = make_trajectory(trajectory)
         self.objectives = Objectives(self.own, barrier_onset=self.trajectory.barrier_onset)
@@ -116,7 +133,7 @@ class CLIK(Controller):
                 raise ControllerError("reset: scenarios=[] must hold at least one scenario")
             self._scenario, self._shared = None, False
             self._rows = [self.trajectory] + [copy.copy(self.trajectory) for _ in scenario[1:]]
-            for traj, s in zip(self._rows, scenario):
+            for traj, s in zip(self._rows, scenario, strict=True):
                 traj.reset(s, self.own)
         else:
             self._scenario, self._shared = scenario, True
@@ -130,29 +147,30 @@ class CLIK(Controller):
         rows = getattr(self, "_rows", None)
         if rows is None:  # no reset: the predictive planner raises its own error at n = 1
             if n > 1 and not isinstance(self.trajectory, Direct):
-                raise ControllerError(f"{self.name}: call reset(scenario) or reset(scenarios) "
-                                      f"before the first step")
+                raise ControllerError(f"{self.name}: call reset(scenario) or reset(scenarios) before the first step")
             rows = [self.trajectory]
         if len(rows) == n:
             return rows
         if isinstance(self.trajectory, Direct):
             return [self.trajectory] * n
         if not (self._shared and self._steps == 0):
-            raise ControllerError(f"{self.name}: {n} observation rows, but the episode has {len(rows)}; "
-                                  f"call reset(scenarios) with one scenario per row")
+            raise ControllerError(
+                f"{self.name}: {n} observation rows, but the episode has {len(rows)}; "
+                f"call reset(scenarios) with one scenario per row"
+            )
         self._rows = [self.trajectory] + [copy.copy(self.trajectory) for _ in range(n - 1)]
         for traj in self._rows[1:]:
             traj.reset(self._scenario, self.own)
         return self._rows
 
     @classmethod
-    def from_weights(cls, path, **kwargs) -> "CLIK":
+    def from_weights(cls, path, **kwargs) -> CLIK:
         """CLIK with tuned constant weights from a file written by ``train --problem clik-weights``."""
         from space_capture.controllers.genes import load_clik_weights
 
         p, w, meta = load_clik_weights(path)
         ctrl = cls(p=p, w=w, **kwargs)
-        ctrl.name, ctrl.meta = "clik-tuned", meta
+        ctrl.name, ctrl.meta = "clik-tuned", meta  # type: ignore[attr-defined]  # meta only on tuned CLIK
         return ctrl
 
     # -- weights: constant here, fuzzy in FISCLIK --------------------------------------------
@@ -165,8 +183,9 @@ class CLIK(Controller):
     def pseudo_inverse(self, J: np.ndarray, Jdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``J+`` (eq. 25, or damped) and its exact time derivative, for ``J`` (3, 5) or
         (n, 3, 5); raises :class:`SingularJacobianError` where ``J`` is singular."""
-        pinv, pinv_dot, smin = self._pseudo_inverse_rows(np.asarray(J)[None] if np.ndim(J) == 2 else J,
-                                                         np.asarray(Jdot)[None] if np.ndim(J) == 2 else Jdot)
+        pinv, pinv_dot, smin = self._pseudo_inverse_rows(
+            np.asarray(J)[None] if np.ndim(J) == 2 else J, np.asarray(Jdot)[None] if np.ndim(J) == 2 else Jdot
+        )
         bad = self._singular(smin)
         if bad is not None:
             raise (self.own.singular_error or SingularJacobianError)(next(m for m in bad if m))
@@ -176,9 +195,13 @@ class CLIK(Controller):
         """Per row, the singular-Jacobian message or None; None where every row is regular."""
         if self.damping > 0 or np.all(smin >= self.singular_threshold):
             return None
-        return [None if s >= self.singular_threshold else
-                f"{self.own.jacobian_name} is singular: smallest singular value {s:.3g} m "
-                f"< singular_threshold={self.singular_threshold}; use damping > 0" for s in smin]
+        return [
+            None
+            if s >= self.singular_threshold
+            else f"{self.own.jacobian_name} is singular: smallest singular value {s:.3g} m "
+            f"< singular_threshold={self.singular_threshold}; use damping > 0"
+            for s in smin
+        ]
 
     def _pseudo_inverse_rows(self, J, Jdot):
         """``J+``, its rate (n, 5, 3) and the smallest singular value of each ``J`` [m]."""
@@ -219,8 +242,9 @@ class CLIK(Controller):
         own, obj, rows = self.own, self.objectives, self._models
         n = len(o.q)
         q, qdot = o.q, o.qdot
-        singles = [_row(o, i) for i in range(n)] \
-            if not isinstance(self.trajectory, Direct) or own.base != "fixed" else None
+        singles = (
+            [_row(o, i) for i in range(n)] if not isinstance(self.trajectory, Direct) or own.base != "fixed" else None
+        )
         kin = rows.states(q, qdot, None if singles is None else singles.__getitem__)
         J, Jdot = kin.J, kin.Jdot
         if isinstance(self.trajectory, Direct):
@@ -228,7 +252,7 @@ class CLIK(Controller):
         if singles is None:
             x_d, xdot_d, xddot_d = o.capture_pos, o.capture_vel, o.capture_acc
         else:
-            refs = [tr(oi) for tr, oi in zip(trajectories, singles)]
+            refs = [tr(oi) for tr, oi in zip(trajectories, singles, strict=True)]
             x_d, xdot_d, xddot_d = (np.array([r[k] for r in refs], dtype=float) for k in range(3))
         self._steps = getattr(self, "_steps", 0) + 1
         e = x_d - kin.ee
@@ -241,24 +265,36 @@ class CLIK(Controller):
         pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
         qdd_p = _mv(pinv, xddot_d + self.kd * edot + self.kp * e - _mv(Jdot, qdot))
         h = self.fd_step
-        aligns = [None] * n if singles is None else [tr.alignment(oi) for tr, oi in zip(trajectories, singles)]
+        aligns = (
+            [None] * n if singles is None else [tr.alignment(oi) for tr, oi in zip(trajectories, singles, strict=True)]
+        )
         # the face normal moves with the target: n(t +- h) = n +- h ndot
         cur = [None if a is None else (a[0], a[2]) for a in aligns]
         fwd = [None if a is None else (a[0] + h * a[1], a[2]) for a in aligns]
         back = [None if a is None else (a[0] - h * a[1], a[2]) for a in aligns]
         lam = -obj.gradient_rows(q, p, prox.op, w, kin.link2, cur)
         qf, qb = q + h * qdot, q - h * qdot
-        lam_dot = -(obj.gradient_rows(qf, p, prox.op + h * prox.op_vel, w, rows.link2_frames(qf), fwd)
-                    - obj.gradient_rows(qb, p, prox.op - h * prox.op_vel, w, rows.link2_frames(qb), back)) / (2 * h)
+        lam_dot = -(
+            obj.gradient_rows(qf, p, prox.op + h * prox.op_vel, w, rows.link2_frames(qf), fwd)
+            - obj.gradient_rows(qb, p, prox.op - h * prox.op_vel, w, rows.link2_frames(qb), back)
+        ) / (2 * h)
         N = np.eye(5) - pinv @ J
         err_n = _mv(N, lam - qdot)
         qdd_s = _mv(N, lam_dot + self.kn * err_n) - _mv((pinv @ Jdot @ pinv + pinv_dot) @ J, lam - qdot)
         infos = [tr.info for tr in trajectories]
-        diag = {"cp_op_distances": prox.distance, "cp_op_rates": prox.rate,
-                "op_index": prox.op_index, "p": np.array(p), "w": np.array(w),
-                "lambda": lam, "lambda_dot": lam_dot,
-                "qdd_primary": qdd_p, "qdd_secondary": qdd_s, "x_d": x_d,
-                **{k: [info[k] for info in infos] for k in infos[0]}}
+        diag = {
+            "cp_op_distances": prox.distance,
+            "cp_op_rates": prox.rate,
+            "op_index": prox.op_index,
+            "p": np.array(p),
+            "w": np.array(w),
+            "lambda": lam,
+            "lambda_dot": lam_dot,
+            "qdd_primary": qdd_p,
+            "qdd_secondary": qdd_s,
+            "x_d": x_d,
+            **{k: [info[k] for info in infos] for k in infos[0]},
+        }
         return qdd_p, qdd_s, diag, self._singular(smin) or [None] * n
 
     def __call__(self, observation) -> np.ndarray:
@@ -287,16 +323,16 @@ class CLIK(Controller):
         tau = np.full((len(arr), 5), np.nan)
         if good.any():
             trajectories = self._trajectories(len(arr))
-            sub = Observation(**{f: None if getattr(o, f) is None else getattr(o, f)[good]
-                                 for f in Observation.__dataclass_fields__})
+            sub = o.map(lambda a: a[good])
             # a row's NaN (a CP on an OP, a runaway state) is that row's error, not the batch's
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 qdd_p, qdd_s, diag, errs = self._accelerations_rows(
-                    sub, [t for t, g in zip(trajectories, good) if g])
+                    sub, [t for t, g in zip(trajectories, good, strict=True) if g]
+                )
                 tau_good = self._models.inverse_dynamics(qdd_p + qdd_s)
             finite = np.isfinite(tau_good).all(axis=1)
             singular = (self.own.singular_error or SingularJacobianError).__name__
-            for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite):
+            for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):
                 if msg is not None:
                     msg = f"{singular}: {msg}"
                 elif not ok:
@@ -319,21 +355,18 @@ def _per_row(name: str, value, n: int, shape: tuple) -> np.ndarray:
     """A weight given once (``shape``) or per row ((n,) + ``shape``), as (n,) + ``shape``."""
     arr = np.asarray(value, dtype=float)
     if arr.shape == shape:
-        return np.broadcast_to(arr, (n,) + shape)
-    if arr.shape != (n,) + shape:
-        raise ControllerError(f"{name} has shape {arr.shape}; {n} observation rows need {shape} "
-                              f"or {(n,) + shape}")
+        return np.broadcast_to(arr, (n, *shape))
+    if arr.shape != (n, *shape):
+        raise ControllerError(f"{name} has shape {arr.shape}; {n} observation rows need {shape} or {(n, *shape)}")
     return arr
 
 
 def _as_rows(o: Observation) -> Observation:
-    return Observation(**{f: None if getattr(o, f) is None else np.asarray(getattr(o, f))[None]
-                          for f in Observation.__dataclass_fields__})
+    return o.map(lambda a: np.asarray(a)[None])
 
 
 def _row(o: Observation, i: int) -> Observation:
-    return Observation(**{f: None if getattr(o, f) is None else getattr(o, f)[i]
-                          for f in Observation.__dataclass_fields__})
+    return o.map(lambda a: a[i])
 
 
 def _first_row(diag: dict) -> dict:
@@ -346,13 +379,16 @@ def _scatter(diag: dict, good: np.ndarray) -> dict:
     out = {}
     for k, v in diag.items():
         if isinstance(v, list):
-            full = [None] * len(good)
-            for i, x in zip(idx, v):
+            full: Any = [None] * len(good)
+            for i, x in zip(idx, v, strict=True):
                 full[i] = x
         else:
             v = np.asarray(v)
-            full = np.full((len(good),) + v.shape[1:], -1 if v.dtype.kind == "i" else np.nan,
-                           dtype=v.dtype if v.dtype.kind == "i" else float)
+            full = np.full(
+                (len(good), *v.shape[1:]),
+                -1 if v.dtype.kind == "i" else np.nan,
+                dtype=v.dtype if v.dtype.kind == "i" else float,
+            )
             full[idx] = v
         out[k] = full
     return out
@@ -362,11 +398,13 @@ def parse_rows(arr: np.ndarray, shown=None) -> tuple[Observation, list]:
     """Observations (n, 35) as an :class:`Observation` with (n, k) fields, and per row the
     error message of a non-finite observation (else None)."""
     if arr.ndim != 2 or arr.shape[1] not in (OBS_DIM, OBS_DIM_FLOATING) or len(arr) == 0:
-        raise ControllerError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), or "
-                              f"{OBS_DIM_FLOATING} entries for the free-floating base, got {shown or arr.shape}")
+        raise ControllerError(
+            f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), or "
+            f"{OBS_DIM_FLOATING} entries for the free-floating base, got {shown or arr.shape}"
+        )
     slices = {n: s for n, s in SLICES.items() if s.stop <= arr.shape[1]}
     finite = np.isfinite(arr)
-    errors = [None] * len(arr)
+    errors: list[str | None] = [None] * len(arr)
     for i in np.flatnonzero(~finite.all(axis=1)):
         bad = [n for n, s in slices.items() if not finite[i, s].all()]
         errors[i] = f"ControllerError: observation fields {bad} hold non-finite values"
@@ -379,8 +417,11 @@ def quat_to_matrix_rows(quat: np.ndarray) -> np.ndarray:
     quat = np.asarray(quat, dtype=float)
     u = quat / np.sqrt(np.einsum("ni,ni->n", quat, quat))[:, None]
     w, v = u[:, 0, None, None], u[:, 1:]
-    return (2.0 * v[:, :, None] * v[:, None, :] + (w * w - np.einsum("ni,ni->n", v, v)[:, None, None]) * _EYE
-            + 2.0 * w * np.einsum("ijk,nk->nij", _SKEW, v))
+    return (
+        2.0 * v[:, :, None] * v[:, None, :]
+        + (w * w - np.einsum("ni,ni->n", v, v)[:, None, None]) * _EYE
+        + 2.0 * w * np.einsum("ijk,nk->nij", _SKEW, v)
+    )
 
 
 _EYE = np.eye(3)

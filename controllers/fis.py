@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from space_capture.controllers import fis_jit, genes as G
+from space_capture.controllers import fis_jit
+from space_capture.controllers import genes as G
 from space_capture.errors import FISError
 
 UNIVERSE = (-0.5, 1.5)
@@ -40,8 +41,9 @@ class MFSet:
     def __post_init__(self):
         lo, hi = UNIVERSE
         if not (lo < self.centre < hi) or not (self.spread > 0) or not np.isfinite(self.spread):
-            raise FISError(f"MF parameters centre={self.centre!r}, spread={self.spread!r} "
-                           f"need centre in {UNIVERSE} and spread > 0")
+            raise FISError(
+                f"MF parameters centre={self.centre!r}, spread={self.spread!r} need centre in {UNIVERSE} and spread > 0"
+            )
 
     def corners(self) -> np.ndarray:
         c, s = self.centre, self.spread
@@ -71,7 +73,7 @@ class MamdaniFIS:
     out: MFSet
     rules: np.ndarray
     name: str = "fis"
-    _bank: "FISBank" = field(init=False, repr=False, compare=False)
+    _bank: FISBank = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         rules = np.asarray(self.rules)
@@ -109,10 +111,12 @@ class FISBank:
         object.__setattr__(self, "_consequent", (self.rules.reshape(-1, 1, 9, 1) == np.arange(3)).astype(float))
 
     @classmethod
-    def stack(cls, systems) -> "FISBank":
+    def stack(cls, systems) -> FISBank:
         systems = list(systems)
-        params = np.array([[f.in1.centre, f.in1.spread, f.in2.centre, f.in2.spread,
-                            f.out.centre, f.out.spread] for f in systems], dtype=float)
+        params = np.array(
+            [[f.in1.centre, f.in1.spread, f.in2.centre, f.in2.spread, f.out.centre, f.out.spread] for f in systems],
+            dtype=float,
+        )
         return cls(params, np.array([f.rules for f in systems], dtype=int), systems[0].name)
 
     def __len__(self) -> int:
@@ -134,10 +138,12 @@ class FISBank:
         par = self.params[:, None, :]  # (R, 1, 6): broadcasts over the k inputs
         u = np.minimum(np.maximum(x1, lo), hi)
         v = np.minimum(np.maximum(x2, lo), hi)
-        fire = np.minimum(_memberships(u, par[:, :, 0], par[:, :, 1])[..., :, None],
-                          _memberships(v, par[:, :, 2], par[:, :, 3])[..., None, :])
+        fire = np.minimum(
+            _memberships(u, par[:, :, 0], par[:, :, 1])[..., :, None],
+            _memberships(v, par[:, :, 2], par[:, :, 3])[..., None, :],
+        )
         # max over the rules of each consequent (0 where none concludes it; fire >= 0)
-        strength = (fire.reshape(fire.shape[:2] + (9, 1)) * self._consequent).max(axis=2)
+        strength = (fire.reshape((*fire.shape[:2], 9, 1)) * self._consequent).max(axis=2)
         return _defuzzify(strength, par[:, :, 4], par[:, :, 5])
 
 
@@ -152,10 +158,10 @@ def _checked_inputs(name, x1, x2) -> tuple[np.ndarray, np.ndarray]:
     return x1, x2
 
 
-def _memberships(x: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+def _memberships(x: np.ndarray, c: np.ndarray | float, s: np.ndarray | float) -> np.ndarray:
     """Memberships ``x.shape + (3,)`` in S, M, L; ``c``, ``s`` broadcast against ``x``."""
     lo, hi = UNIVERSE
-    out = np.empty(x.shape + (3,))
+    out = np.empty((*x.shape, 3))
     out[..., 0] = (c - x) / (c - lo)
     out[..., 1] = 1.0 - np.abs(x - c) / s
     out[..., 2] = (x - c) / (hi - c)
@@ -175,7 +181,7 @@ def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarra
     lo, hi = UNIVERSE
     shape = strength.shape[:-1]
     c, sp = np.asarray(c)[..., None], np.asarray(sp)[..., None]
-    y = np.empty(shape + (5, 4))
+    y = np.empty((*shape, 5, 4))
     # MF corners; S meets M's rising edge, L meets M's falling edge; S and L meet (at 0) in c
     knots = y[..., :2, :]
     knots[..., 0, 0:1], knots[..., 0, 1:2], knots[..., 0, 2:3], knots[..., 0, 3:4] = lo, c - sp, c, c + sp
@@ -185,18 +191,17 @@ def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarra
     knots[..., 1, 3:4] = c
     # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level s:
     # edge k reaches level s at y = offset_k + slope_k * s
-    offset, slope = np.empty(shape + (1, 4)), np.empty(shape + (1, 4))
+    offset, slope = np.empty((*shape, 1, 4)), np.empty((*shape, 1, 4))
     offset[..., 0, 0:1], offset[..., 0, 1:2], offset[..., 0, 2:3], offset[..., 0, 3:4] = c, c - sp, c + sp, c
     slope[..., 0, 0:1], slope[..., 0, 1:2], slope[..., 0, 2:3], slope[..., 0, 3:4] = -(c - lo), sp, -sp, hi - c
     y[..., 2:, :] = offset + slope * strength[..., :, None]
-    y = y.reshape(shape + (20,))
+    y = y.reshape((*shape, 20))
     np.maximum(y, lo, out=y)
     np.minimum(y, hi, out=y)
     y.sort(axis=-1)
     # max_k min(s_k, MF_k(y)); the cut s_k <= 1 already caps each MF at 1
     s0, s1, s2 = strength[..., 0:1], strength[..., 1:2], strength[..., 2:3]
-    mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))),
-                    np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
+    mu = np.maximum(np.minimum(s0, (c - y) * (1.0 / (c - lo))), np.minimum(s1, 1.0 - np.abs(y - c) * (1.0 / sp)))
     np.maximum(mu, np.minimum(s2, (y - c) * (1.0 / (hi - c))), out=mu)
     np.maximum(mu, 0.0, out=mu)
     return _centroid_rows(y, mu)
@@ -227,8 +232,10 @@ def _fis_from_genes(lam: np.ndarray, mf_idx: np.ndarray, rule_idx: np.ndarray, n
 def systems_from_lambda(lam) -> tuple[MamdaniFIS, MamdaniFIS]:
     """FIS1 (angle, rate -> p) and FIS2 (distance, velocity -> w) from a 30-gene Lambda."""
     lam = G.validate_lambda(lam)
-    return (_fis_from_genes(lam, G.FIS1_MF, G.FIS1_RULES, "FIS1"),
-            _fis_from_genes(lam, G.FIS2_MF, G.FIS2_RULES, "FIS2"))
+    return (
+        _fis_from_genes(lam, G.FIS1_MF, G.FIS1_RULES, "FIS1"),
+        _fis_from_genes(lam, G.FIS2_MF, G.FIS2_RULES, "FIS2"),
+    )
 
 
 _LABELS = {"FIS1": ("angle", "rate", "p"), "FIS2": ("distance", "velocity", "w")}
@@ -248,17 +255,22 @@ def to_skfuzzy(lam) -> tuple:
     for fis in systems_from_lambda(lam):
         n1, n2, no = _LABELS[fis.name]
         variables = []
-        for mfs, label, kind in ((fis.in1, n1, ctrl.Antecedent), (fis.in2, n2, ctrl.Antecedent),
-                                 (fis.out, no, ctrl.Consequent)):
+        for mfs, label, kind in (
+            (fis.in1, n1, ctrl.Antecedent),
+            (fis.in2, n2, ctrl.Antecedent),
+            (fis.out, no, ctrl.Consequent),
+        ):
             universe = np.union1d(np.linspace(*UNIVERSE, GRID_POINTS), mfs.corners())
             universe = universe[(universe >= UNIVERSE[0]) & (universe <= UNIVERSE[1])]
-            var = kind(universe, label, defuzzify_method="centroid") if kind is ctrl.Consequent \
-                else kind(universe, label)
-            for level, tri in zip(G.LEVELS, mfs.triangles()):
+            var = (
+                kind(universe, label, defuzzify_method="centroid") if kind is ctrl.Consequent else kind(universe, label)
+            )
+            for level, tri in zip(G.LEVELS, mfs.triangles(), strict=True):
                 var[level] = fuzz.trimf(universe, tri)
             variables.append(var)
         a, b, c = variables
-        rules = [ctrl.Rule(a[G.LEVELS[i]] & b[G.LEVELS[j]], c[G.LEVELS[fis.rules[i, j]]])
-                 for i in range(3) for j in range(3)]
+        rules = [
+            ctrl.Rule(a[G.LEVELS[i]] & b[G.LEVELS[j]], c[G.LEVELS[fis.rules[i, j]]]) for i in range(3) for j in range(3)
+        ]
         out.append(ctrl.ControlSystem(rules))
     return tuple(out)

@@ -17,6 +17,8 @@ FIS can scale it between 0 and twice that.
 
 from __future__ import annotations
 
+import functools
+import operator
 from pathlib import Path
 
 import numpy as np
@@ -47,13 +49,20 @@ def hand_designed_lambda() -> np.ndarray:
       one, and more so when the CP approaches it: rows distance S, M, L; columns as above.
     """
     mf = [0.5, 0.4, 0.5, 0.4, 0.5, 0.5]
-    fis1_rules = [[S, S, S],   # angle S: far from any limit
-                  [S, S, M],   # angle M
-                  [M, L, L]]   # angle L: near a limit
-    fis2_rules = [[M, L, L],   # distance S: close to the OP
-                  [S, M, L],   # distance M
-                  [S, S, M]]   # distance L: beyond the safe distance
-    lam = np.array(mf + sum(fis1_rules, []) + mf + sum(fis2_rules, []), dtype=float)
+    fis1_rules = [
+        [S, S, S],  # angle S: far from any limit
+        [S, S, M],  # angle M
+        [M, L, L],
+    ]  # angle L: near a limit
+    fis2_rules = [
+        [M, L, L],  # distance S: close to the OP
+        [S, M, L],  # distance M
+        [S, S, M],
+    ]  # distance L: beyond the safe distance
+    lam = np.array(
+        mf + functools.reduce(operator.iadd, fis1_rules, []) + mf + functools.reduce(operator.iadd, fis2_rules, []),
+        dtype=float,
+    )
     return G.validate_lambda(lam, "hand_designed_lambda")
 
 
@@ -78,11 +87,15 @@ class FISCLIK(CLIK):
 
     name = "fis-clik"
 
-    def __init__(self, lam=None, rate_scale: float = 0.5, safe_distance: float = 0.5,
-                 velocity_scale: float = 0.5, **kwargs):
+    def __init__(
+        self, lam=None, rate_scale: float = 0.5, safe_distance: float = 0.5, velocity_scale: float = 0.5, **kwargs
+    ):
         super().__init__(**kwargs)
-        for key, v in (("rate_scale", rate_scale), ("safe_distance", safe_distance),
-                       ("velocity_scale", velocity_scale)):
+        for key, v in (
+            ("rate_scale", rate_scale),
+            ("safe_distance", safe_distance),
+            ("velocity_scale", velocity_scale),
+        ):
             if not (np.isfinite(v) and v > 0):
                 raise ControllerError(f"{key}={v!r} must be finite and > 0")
         self.set_lambda(default_lambda() if lam is None else lam)
@@ -109,7 +122,7 @@ class FISCLIK(CLIK):
         self.fis1, self.fis2 = (FISBank.stack(s[k] for s in systems) for k in range(2))
 
     @classmethod
-    def from_lambda(cls, path: str | Path, **kwargs) -> "FISCLIK":
+    def from_lambda(cls, path: str | Path, **kwargs) -> FISCLIK:
         """Load a Lambda JSON file (``lambda``, ``gene_names``, ``meta``) or a shipped Lambda
         by name (``"paper_protocol"``, ``"multi_scenario"``, ...)."""
         lam, meta = G.load_lambda(path)
@@ -135,8 +148,9 @@ class FISCLIK(CLIK):
         if not single:  # a row's NaN input (a CP on an OP) spoils that row only: NaN weights
             bad = ~np.all(np.isfinite(np.hstack([angle, rate, distance, velocity])), axis=1)
             if bad.any():
-                angle, rate, distance, velocity = (np.where(bad[:, None], 0.5, x)
-                                                   for x in (angle, rate, distance, velocity))
+                angle, rate, distance, velocity = (
+                    np.where(bad[:, None], 0.5, x) for x in (angle, rate, distance, velocity)
+                )
         p = self.p * (self.fis1(angle, rate) + 0.5)
         w = self.w * (self.fis2(distance, velocity).reshape(n, 3, 2) + 0.5)
         if bad is not None and bad.any():

@@ -72,8 +72,7 @@ def _infer(x1, x2, params, rules, out):
                     u -= 1
                 y[u + 1] = v
             for t in range(20):
-                v = max(min(st[0], (c - y[t]) * (1.0 / (c - LO))),
-                        min(st[1], 1.0 - abs(y[t] - c) * (1.0 / sp)))
+                v = max(min(st[0], (c - y[t]) * (1.0 / (c - LO))), min(st[1], 1.0 - abs(y[t] - c) * (1.0 / sp)))
                 v = max(v, min(st[2], (y[t] - c) * (1.0 / (HI - c))))
                 mu[t] = max(v, 0.0)
             area = 0.0
@@ -94,6 +93,11 @@ if ENABLED:
 def infer(x1: np.ndarray, x2: np.ndarray, params: np.ndarray, rules: np.ndarray) -> np.ndarray:
     """The compiled FIS bank (``ENABLED``), else the same loops in plain Python (tests)."""
     out = np.empty(x1.shape)
-    _infer(np.ascontiguousarray(x1, dtype=float), np.ascontiguousarray(x2, dtype=float),
-           np.ascontiguousarray(params, dtype=float), np.ascontiguousarray(rules.reshape(len(rules), 9), dtype=np.int64), out)
+    _infer(
+        np.ascontiguousarray(x1, dtype=float),
+        np.ascontiguousarray(x2, dtype=float),
+        np.ascontiguousarray(params, dtype=float),
+        np.ascontiguousarray(rules.reshape(len(rules), 9), dtype=np.int64),
+        out,
+    )
     return out

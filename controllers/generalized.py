@@ -69,11 +69,10 @@ class FloatingOwnModel(OwnModel):
     """
 
     base = "free-floating"
-    singular_error = DynamicSingularityError
+    singular_error: type[SingularJacobianError] = DynamicSingularityError
     jacobian_name = "generalized Jacobian J* (dynamic singularity)"
 
-    def __init__(self, model_error: float = 0.0, model_error_seed: int = 0, mass_scale=None,
-                 generalized: bool = True):
+    def __init__(self, model_error: float = 0.0, model_error_seed: int = 0, mass_scale=None, generalized: bool = True):
         super().__init__(model_error, model_error_seed, mass_scale)
         self.generalized = bool(generalized)
         if not self.generalized:
@@ -93,9 +92,11 @@ class FloatingOwnModel(OwnModel):
     def observe(self, o) -> None:
         """Read the base position and locate the centre of mass ``r_com = r_b + c(q_a)``."""
         if o.base_pos is None:
-            raise ControllerError("a free-floating controller needs the free-floating observation "
-                                  "(41 entries, base_pos and base_vel); make the env with "
-                                  "base='free-floating'")
+            raise ControllerError(
+                "a free-floating controller needs the free-floating observation "
+                "(41 entries, base_pos and base_vel); make the env with "
+                "base='free-floating'"
+            )
         d, bq = self.data, self.bidx.qpos
         self.base_pos = np.array(o.base_pos, dtype=float)
         d.qpos[self.idx.qpos] = o.q

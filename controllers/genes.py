@@ -71,8 +71,9 @@ INTEGER = np.array([g.integer for g in GENES])
 
 
 def _block(prefix: str, kind: str) -> np.ndarray:
-    return np.array([i for i, g in enumerate(GENES)
-                     if g.name.startswith(prefix) and (".rule." in g.name) == (kind == "rule")])
+    return np.array(
+        [i for i, g in enumerate(GENES) if g.name.startswith(prefix) and (".rule." in g.name) == (kind == "rule")]
+    )
 
 
 FIS1_MF, FIS1_RULES = _block("fis1.", "mf"), _block("fis1.", "rule")
@@ -83,8 +84,11 @@ FIS2_MF, FIS2_RULES = _block("fis2.", "mf"), _block("fis2.", "rule")
 #: tuned by the same GA as a fairer baseline for FIS+CLIK.
 CLIK_WEIGHT_GENES: tuple[Gene, ...] = tuple(
     [Gene(f"clik.p{i + 1}", 0.01, 5.0, False, f"joint-limit weight p_{i + 1} (eq. 32)") for i in range(5)]
-    + [Gene(f"clik.w{j + 1}{k + 1}", 0.001, 0.2, False, f"collision weight w_{j + 1}{k + 1} [m^2] (eq. 33)")
-       for j in range(3) for k in range(2)]
+    + [
+        Gene(f"clik.w{j + 1}{k + 1}", 0.001, 0.2, False, f"collision weight w_{j + 1}{k + 1} [m^2] (eq. 33)")
+        for j in range(3)
+        for k in range(2)
+    ]
 )
 
 
@@ -109,7 +113,7 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
         raise LambdaError(f"{source}: holds an integer too large for a float") from None
     if x.shape != (len(table),):
         raise LambdaError(f"{source}: must hold {len(table)} genes, got shape {x.shape}")
-    for i, (g, v) in enumerate(zip(table, x)):
+    for i, (g, v) in enumerate(zip(table, x, strict=True)):
         where = f"{source}: gene {i + 1} ({g.name}) = {float(v)!r}"
         if not np.isfinite(v):
             raise LambdaError(f"{where} is not finite")
@@ -129,8 +133,12 @@ def _short(value, limit: int = 120) -> str:
 #: FIS+CLIK's default: the best-generalising shipped Lambda trained without the testing
 #: scenario (training + 3 random scenarios); ``paper_protocol`` is the paper's GA run on the
 #: training scenario alone (the README's paper table).
-SHIPPED_LAMBDAS = {"default": "multi_scenario.json", "multi_scenario": "multi_scenario.json",
-                   "paper_protocol": "paper_protocol.json", "hand_designed": "hand_designed.json"}
+SHIPPED_LAMBDAS = {
+    "default": "multi_scenario.json",
+    "multi_scenario": "multi_scenario.json",
+    "paper_protocol": "paper_protocol.json",
+    "hand_designed": "hand_designed.json",
+}
 #: The shipped tuned-CLIK weights files by name (``clik-tuned``'s default is ``clik_tuned``).
 SHIPPED_WEIGHTS = {"clik_tuned": "clik_tuned.json"}
 
@@ -145,8 +153,7 @@ def _resolve(name_or_path: str | Path, shipped: dict[str, str], what: str) -> Pa
         return LAMBDA_DIR / shipped[text]
     path = Path(name_or_path)
     if not path.exists() and path.suffix == "" and len(path.parts) == 1:
-        raise LambdaError(f"{what} {text!r}: no such shipped name or file; shipped names: "
-                          f"{', '.join(sorted(shipped))}")
+        raise LambdaError(f"{what} {text!r}: no such shipped name or file; shipped names: {', '.join(sorted(shipped))}")
     return path
 
 
@@ -173,10 +180,7 @@ def load_clik_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
 
 def gene_space(table: tuple[Gene, ...] = GENES) -> list:
     """pygad's ``gene_space``: ``{"low", "high"}`` for reals, a range for integers."""
-    return [
-        list(range(int(g.low), int(g.high) + 1)) if g.integer else {"low": g.low, "high": g.high}
-        for g in table
-    ]
+    return [list(range(int(g.low), int(g.high) + 1)) if g.integer else {"low": g.low, "high": g.high} for g in table]
 
 
 def validate_lambda(values, source: str = "Lambda") -> np.ndarray:
@@ -187,8 +191,11 @@ def validate_lambda(values, source: str = "Lambda") -> np.ndarray:
 def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:
     """Write a Lambda JSON file (``lambda``, ``gene_names``, ``meta``) atomically."""
     lam = validate_lambda(values)
-    payload = {"lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, lam)],
-               "gene_names": list(GENE_NAMES), "meta": dict(meta or {})}
+    payload = {
+        "lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, lam, strict=True)],
+        "gene_names": list(GENE_NAMES),
+        "meta": dict(meta or {}),
+    }
     return write_atomic(path, json.dumps(payload, indent=2) + "\n", "Lambda file")
 
 
@@ -203,10 +210,12 @@ def load_lambda(path: str | Path) -> tuple[np.ndarray, dict]:
     if names is not None and (not isinstance(names, list) or not all(isinstance(n, str) for n in names)):
         raise LambdaError(f"{path}: key 'gene_names' = {names!r} must be a list of names")
     if names is not None and list(names) != list(GENE_NAMES):
-        bad = next((i for i, (a, b) in enumerate(zip(names, GENE_NAMES)) if a != b), len(GENE_NAMES))
+        bad = next((i for i, (a, b) in enumerate(zip(names, GENE_NAMES, strict=False)) if a != b), len(GENE_NAMES))
         got = names[bad] if bad < len(names) else None
-        raise LambdaError(f"{path}: key 'gene_names' differs from the gene table at gene "
-                          f"{bad + 1}: {got!r} != {GENE_NAMES[bad] if bad < N_GENES else None!r}")
+        raise LambdaError(
+            f"{path}: key 'gene_names' differs from the gene table at gene "
+            f"{bad + 1}: {got!r} != {GENE_NAMES[bad] if bad < N_GENES else None!r}"
+        )
     meta = payload.get("meta", {})
     if not isinstance(meta, dict):
         raise LambdaError(f"{path}: key 'meta' = {meta!r} must be an object")

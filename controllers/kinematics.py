@@ -18,7 +18,7 @@ from space_capture.envs.model import ARM_BODIES, Indices, PhysicalParameters, lo
 from space_capture.errors import ControllerError
 
 #: Bodies whose mass and inertia ``model_error`` perturbs.
-PERTURBED_BODIES = ("servicer",) + ARM_BODIES
+PERTURBED_BODIES = ("servicer", *ARM_BODIES)
 
 
 class OwnModel:
@@ -38,15 +38,16 @@ class OwnModel:
     jacobian_name = "end-effector Jacobian"
     singular_error: type | None = None
 
-    def __init__(self, model_error: float = 0.0, model_error_seed: int = 0,
-                 mass_scale: tuple[float, float, float] | None = None):
+    def __init__(
+        self, model_error: float = 0.0, model_error_seed: int = 0, mass_scale: tuple[float, float, float] | None = None
+    ):
         if not (np.isfinite(model_error) and 0 <= model_error < 0.5):
             raise ControllerError(f"model_error={model_error!r} must be in [0, 0.5)")
         self.model = load_model(scene=False, base=self.base)
         self.data = mujoco.MjData(self.model)
         self.idx = Indices.from_model(self.model)
         self.params = PhysicalParameters.from_model(self.model)
-        self.target_scale = 1.0
+        self.target_scale: float | np.ndarray = 1.0
         if mass_scale is None and model_error > 0:
             rng = np.random.default_rng(model_error_seed)
             mass_scale = tuple(np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0))
@@ -67,7 +68,7 @@ class OwnModel:
         scale = np.asarray(scale, dtype=float)
         if scale.shape != (3,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
             raise ControllerError(f"mass_scale={tuple(scale)!r} must be 3 positive factors")
-        for name, k in zip(PERTURBED_BODIES, scale):
+        for name, k in zip(PERTURBED_BODIES, scale, strict=True):
             b = self.model.body(name).id
             self.model.body_mass[b] *= k
             self.model.body_inertia[b] *= k

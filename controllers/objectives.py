@@ -17,8 +17,9 @@ lock at ``|theta| = pi/2`` makes the mass matrix H_s of eq. 17 singular (the sim
 diverges), and the arm joints (eq. 35). With ``c_i`` the centre and ``h_i`` the half-width
 of coordinate i's range, ``a_i = |q_i - c_i|``, onset ``o_i h_i``:
 ``gamma_3 = k_b sum_i u_i^2 / (h_i - a_i)``, ``u_i = a_i - o_i h_i`` beyond the onset and
-0 before it (C1 there); its gradient saturates smoothly at 5 rad/s. It is off (``barrier_onset=None``) for the paper's direct
-trajectory, so those runs are exactly the paper's, and on for the predictive one
+0 before it (C1 there); its gradient saturates smoothly at 5 rad/s. It is off
+(``barrier_onset=None``) for the paper's direct trajectory, so those runs are exactly the
+paper's, and on for the predictive one
 (:attr:`~space_capture.controllers.trajectory.Trajectory.barrier_onset`), whose long holds
 and approaches otherwise drift into the lock or a joint limit.
 """
@@ -141,8 +142,9 @@ class Objectives:
         result then has a leading n axis."""
         if points is None:
             cps, jac = self.own.link2_points(self.cp_local)
-            prox = self.proximity(np.asarray(qdot)[None], np.asarray(op_pos)[None],
-                                  np.asarray(op_vel)[None], (cps[None], jac[None]))
+            prox = self.proximity(
+                np.asarray(qdot)[None], np.asarray(op_pos)[None], np.asarray(op_vel)[None], (cps[None], jac[None])
+            )
             return Proximity(*(np.asarray(getattr(prox, f))[0] for f in Proximity.__dataclass_fields__))
         cps, jac = points
         diff = cps[:, :, None, :] - op_pos[:, None, :, :]  # (n, 3, 25, 3)
@@ -165,8 +167,9 @@ class Objectives:
         """d gamma_2 / dq at configuration ``q`` for fixed OP positions (3, 2, 3) and weights
         (the one-row case of :meth:`grad_gamma2_rows`)."""
         self.own.set_positions(q)
-        return self.grad_gamma2_rows(self.own_frames(), np.asarray(op_positions)[None],
-                                     np.asarray(w, dtype=float)[None])[0]
+        return self.grad_gamma2_rows(
+            self.own_frames(), np.asarray(op_positions)[None], np.asarray(w, dtype=float)[None]
+        )[0]
 
     def grad_gamma2_rows(self, frames, op_positions, w) -> np.ndarray:
         """d gamma_2 / dq (n, 5) with link 2's ``frames`` at n configurations, fixed OP
@@ -181,8 +184,7 @@ class Objectives:
         delta = cps[:, :, None, :] - op_positions  # (n, 3, 2, 3)
         d2 = np.einsum("njkx,njkx->njk", delta, delta)
         force = np.einsum("njk,njkx->njx", -2.0 * w / d2**2, delta)  # (n, 3, 3)
-        return ((force.sum(axis=1)[:, None, :] @ frames.jp)[:, 0]
-                + ((s @ force)[:, None, :] @ frames.axis_jac)[:, 0])
+        return (force.sum(axis=1)[:, None, :] @ frames.jp)[:, 0] + ((s @ force)[:, None, :] @ frames.axis_jac)[:, 0]
 
     # -- gamma_4 (beyond the paper) ------------------------------------------------------------
     def grad_gamma4(self, normal, weight: float) -> np.ndarray:
@@ -208,9 +210,14 @@ class Objectives:
         ``(normal, weight)`` adds gamma_4 (the one-row case of :meth:`gradient_rows`)."""
         self.own.set_positions(q)
         frames = self.own_frames()
-        return self.gradient_rows(np.asarray(q, dtype=float)[None], np.asarray(p, dtype=float)[None],
-                                  np.asarray(op_positions)[None], np.asarray(w, dtype=float)[None],
-                                  frames, [align])[0]
+        return self.gradient_rows(
+            np.asarray(q, dtype=float)[None],
+            np.asarray(p, dtype=float)[None],
+            np.asarray(op_positions)[None],
+            np.asarray(w, dtype=float)[None],
+            frames,
+            [align],
+        )[0]
 
     def own_frames(self):
         """Link 2's frame at the positions last written to the own model, as one row."""

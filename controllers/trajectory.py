@@ -88,7 +88,7 @@ class TargetState:
     omega: np.ndarray
     omega_dot: np.ndarray
 
-    def advanced(self, h: float) -> "TargetState":
+    def advanced(self, h: float) -> TargetState:
         """The state ``h`` [s] later, to third order: ``C_NT exp([omega h + omega_dot h^2/2]x)``."""
         phi = self.omega * h + 0.5 * self.omega_dot * h * h
         angle = float(np.linalg.norm(phi))
@@ -127,8 +127,7 @@ class OnNormal(Segment):
     def at(self, t, s):
         p = np.array([0.0, 0.0, self.rho3 + self.height])
         wxp = cross3(s.omega, p)
-        return (s.centre + s.R @ p, s.R @ wxp,
-                s.R @ (cross3(s.omega_dot, p) + cross3(s.omega, wxp)))
+        return (s.centre + s.R @ p, s.R @ wxp, s.R @ (cross3(s.omega_dot, p) + cross3(s.omega, wxp)))
 
 
 def smoothstep(u: float) -> tuple[float, float, float]:
@@ -137,8 +136,7 @@ def smoothstep(u: float) -> tuple[float, float, float]:
         return 0.0, 0.0, 0.0
     if u >= 1.0:
         return 1.0, 0.0, 0.0
-    return (u**3 * (10 - 15 * u + 6 * u * u), 30 * u * u * (1 - u) ** 2,
-            60 * u * (1 - u) * (1 - 2 * u))
+    return (u**3 * (10 - 15 * u + 6 * u * u), 30 * u * u * (1 - u) ** 2, 60 * u * (1 - u) * (1 - 2 * u))
 
 
 @dataclass(frozen=True)
@@ -183,10 +181,7 @@ class ArcBlend(Blend):
         da, db = ua / ra, ub / rb
         sg = smoothstep((t - self.t0) / self.duration)[0]
         omega = math.acos(max(-1.0, min(1.0, float(da @ db))))
-        if omega < 1e-9:
-            d = da
-        else:
-            d = (math.sin((1 - sg) * omega) * da + math.sin(sg * omega) * db) / math.sin(omega)
+        d = da if omega < 1e-09 else (math.sin((1 - sg) * omega) * da + math.sin(sg * omega) * db) / math.sin(omega)
         return s.centre + ((1 - sg) * ra + sg * rb) * d
 
     def at(self, t, s):
@@ -231,16 +226,27 @@ class Predictive(Trajectory):
     #: the docking waits at the standoff point until link 2 is this close to the normal [rad]
     align_gate = math.radians(60.0)
 
-    def __init__(self, spec: WindowSpec | None = None, standoff: float = 0.4,
-                 hold_distance: float = 1.15, hold_time: float = 2.0, horizon: float = 30.0,
-                 replan_tolerance: float = 0.02, transfer_speed: float = 0.5):
+    def __init__(
+        self,
+        spec: WindowSpec | None = None,
+        standoff: float = 0.4,
+        hold_distance: float = 1.15,
+        hold_time: float = 2.0,
+        horizon: float = 30.0,
+        replan_tolerance: float = 0.02,
+        transfer_speed: float = 0.5,
+    ):
         if spec is not None and not isinstance(spec, WindowSpec):
             raise ControllerError(f"predictive trajectory: spec={spec!r} must be a WindowSpec")
         self.spec = spec or WindowSpec()
-        for key, v, low in (("standoff", standoff, 0.0), ("hold_distance", hold_distance, 0.0),
-                            ("hold_time", hold_time, 0.0), ("horizon", horizon, 0.0),
-                            ("replan_tolerance", replan_tolerance, 0.0),
-                            ("transfer_speed", transfer_speed, 0.0)):
+        for key, v, low in (
+            ("standoff", standoff, 0.0),
+            ("hold_distance", hold_distance, 0.0),
+            ("hold_time", hold_time, 0.0),
+            ("horizon", horizon, 0.0),
+            ("replan_tolerance", replan_tolerance, 0.0),
+            ("transfer_speed", transfer_speed, 0.0),
+        ):
             if not (is_real(v) and v > low):
                 raise ControllerError(f"predictive trajectory: {key}={v!r} must be a finite number > {low}")
         self.standoff, self.hold_distance, self.hold_time = float(standoff), float(hold_distance), float(hold_time)
@@ -264,20 +270,47 @@ class Predictive(Trajectory):
         self.replans = 0
         self._schedule_end = 0.0
 
+    # -- checked state: set by reset() and the first call ---------------------------------
+    @property
+    def _pred(self) -> TumblePrediction:
+        assert self.prediction is not None, "no prediction before the first step"
+        return self.prediction
+
+    @property
+    def _win(self) -> Window:
+        assert self.window is not None, "no window scheduled"
+        return self.window
+
+    @property
+    def _seg(self) -> Segment:
+        assert self.segment is not None, "no segment before the first step"
+        return self.segment
+
+    @property
+    def _model(self):
+        assert self._own is not None, "call reset() first"
+        return self._own
+
     # -- planning ------------------------------------------------------------------------
     def _predict(self, o: Observation) -> None:
-        steps = max(2, int(math.ceil(min(self.horizon, self.end - self.t) / self.dt - 1e-9)))
-        self.prediction = predict_tumble(o.target_quat, o.target_omega, self.inertia, self.dt,
-                                         steps, t0=self.t)
+        steps = max(2, math.ceil(min(self.horizon, self.end - self.t) / self.dt - 1e-9))
+        self.prediction = predict_tumble(o.target_quat, o.target_omega, self.inertia, self.dt, steps, t0=self.t)
         normals = self.prediction.normals()
         self._dist, self._facing = geometry(o.target_position + self.rho3 * normals, normals)
 
     def _plan(self, o: Observation) -> None:
         """Find the earliest window from now and schedule the approach."""
         self._predict(o)
-        p = self.prediction
-        self.window = find_window(p.times, self._dist, self._facing, self.reach, self.spec,
-                                  t_from=self.t, transfer_time=self._transfer_times(o))
+        p = self._pred
+        self.window = find_window(
+            p.times,
+            self._dist,
+            self._facing,
+            self.reach,
+            self.spec,
+            t_from=self.t,
+            transfer_time=self._transfer_times(o),
+        )
         self.events = []
         if self.window is None:
             return
@@ -293,9 +326,10 @@ class Predictive(Trajectory):
         """The transfer's duration for each start on the prediction grid [s]: the way from the
         reference at the start to the standoff point at ``transfer_speed`` on average, and at
         least ``spec.transfer_time``."""
-        p = self.prediction
+        p = self._pred
         standoff = o.target_position + (self.rho3 + self.standoff) * p.normals()
-        ref = np.array([self.segment.at(t, None)[0] for t in p.times])
+        # before the transfer the reference holds points at rest: no target state needed
+        ref = np.array([self._seg.at(t, None)[0] for t in p.times])  # type: ignore[arg-type]
         way = np.linalg.norm(standoff - ref, axis=1)
         return np.maximum(self.spec.transfer_time, way / self.transfer_speed)
 
@@ -322,26 +356,26 @@ class Predictive(Trajectory):
         self._predict(o)
         if self.phase not in ("transfer", "align", "dock", "track"):
             return  # retreating: re-plan once back at the hold point
-        times = self.prediction.times
+        times = self._pred.times
         ok = (self._dist <= self.r_max) & (self._facing <= self.spec.max_facing)
-        t_dock = self.window.dock
+        t_dock = self._win.dock
         i_from = int(np.searchsorted(times, max(self.t, t_dock) - 1e-9))
         i_need = int(np.searchsorted(times, min(self._schedule_end, times[-1]) - 1e-9))
-        if not ok[i_from:i_need + 1].all():
+        if not ok[i_from : i_need + 1].all():
             self.events = [(self.t, "retreat"), (self.t + self.spec.dock_time, "withdraw")]
             return
         hi = i_need
         while hi < len(times) - 1 and ok[hi + 1]:
             hi += 1
-        w = self.window
-        self.window = replace(w, close=float(times[hi]), truncated=hi == len(times) - 1)
-        self._schedule_retreat(self.window)
+        w = replace(self._win, close=float(times[hi]), truncated=hi == len(times) - 1)
+        self.window = w
+        self._schedule_retreat(w)
 
     # -- events ---------------------------------------------------------------------------
     def _aligned(self, o: Observation, target: TargetState) -> bool:
         """Whether link 2 points down the docking axis within ``align_gate``."""
-        self._own.set_positions(o.q)
-        axis, _ = self._own.link2_axis()
+        self._model.set_positions(o.q)
+        axis, _ = self._model.link2_axis()
         n = target.R[:, 2]
         return math.acos(max(-1.0, min(1.0, -float(axis @ n)))) <= self.align_gate
 
@@ -349,18 +383,18 @@ class Predictive(Trajectory):
         """Postpone the docking by one step while link 2 aligns, if the capture still fits in
         the window; else give the window up and withdraw."""
         sp = self.spec
-        if t0 + self.dt + sp.dock_time + CaptureCriterion().hold_time > self.window.close + 1e-9:
+        if t0 + self.dt + sp.dock_time + CaptureCriterion().hold_time > self._win.close + 1e-9:
             self.events = [(t0, "withdraw")]
             return
         shifted = [(te + self.dt, n) for te, n in self.events if n == "track"]
         self.events = sorted([(t0 + self.dt, "dock"), *shifted])
         self._schedule_end += self.dt
-        self._schedule_retreat(self.window)
+        self._schedule_retreat(self._win)
         self.phase = "align"
 
     def _apply(self, name: str, t0: float, target: TargetState, o: Observation) -> None:
         sp = self.spec
-        cur = self.segment
+        cur = self._seg
         if name == "dock" and not self._aligned(o, target):
             self._hold_at_standoff(t0)
             return
@@ -383,8 +417,7 @@ class Predictive(Trajectory):
 
     def __call__(self, o: Observation) -> Reference:
         if self._own is None:
-            raise ControllerError("predictive trajectory: call the controller's reset(scenario) "
-                                  "before the first step")
+            raise ControllerError("predictive trajectory: call the controller's reset(scenario) before the first step")
         t = self.t
         if self.segment is None:  # first step: move from where the arm is to the hold point
             rt = np.array(o.target_position, dtype=float)
@@ -393,17 +426,25 @@ class Predictive(Trajectory):
             self._plan(o)
         elif self._drifted(o):
             self._replan(o)
-        self._target = target = TargetState(
-            np.asarray(o.target_position), quat_to_matrix(o.target_quat), np.asarray(o.target_omega),
-            euler_acceleration(o.target_omega, self.inertia))
+        self._target: TargetState = TargetState(
+            np.asarray(o.target_position),
+            quat_to_matrix(o.target_quat),
+            np.asarray(o.target_omega),
+            euler_acceleration(o.target_omega, self.inertia),
+        )
+        target = self._target
         while self.events and self.events[0][0] <= t + 1e-9:
             t0, name = self.events.pop(0)
             self._apply(name, t0, target, o)
             if name == "hold":
                 self._plan(o)
-        if self.phase == "hold" and self.window is None and self.prediction is not None \
-                and t >= self.prediction.times[-1] - self.spec.approach_time - self.spec.track_time \
-                and self.prediction.times[-1] < self.end - 1e-9:
+        if (
+            self.phase == "hold"
+            and self.window is None
+            and self.prediction is not None
+            and t >= self.prediction.times[-1] - self.spec.approach_time - self.spec.track_time
+            and self.prediction.times[-1] < self.end - 1e-9
+        ):
             self._plan(o)  # the horizon slides on
         ref = self._within_reach(*self.segment.at(t, target))
         self.t = t + self.dt
@@ -441,10 +482,13 @@ class Predictive(Trajectory):
     @property
     def info(self) -> dict:
         w = self.window
-        return {"phase": self.phase,
-                "window": None if w is None else (w.open, w.close),
-                "approach_start": None if w is None else w.start,
-                "no_window": w is None, "replans": self.replans}
+        return {
+            "phase": self.phase,
+            "window": None if w is None else (w.open, w.close),
+            "approach_start": None if w is None else w.start,
+            "no_window": w is None,
+            "replans": self.replans,
+        }
 
 
 def make_trajectory(spec) -> Trajectory:

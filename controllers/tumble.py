@@ -42,10 +42,17 @@ class TumblePrediction:
         return self.quat[k]
 
 
-def _rhs(w0, w1, w2, qw, qx, qy, qz, a, b, c):
-    return (a * w1 * w2, b * w2 * w0, c * w0 * w1,
-            -0.5 * (qx * w0 + qy * w1 + qz * w2), 0.5 * (qw * w0 + qy * w2 - qz * w1),
-            0.5 * (qw * w1 + qz * w0 - qx * w2), 0.5 * (qw * w2 + qx * w1 - qy * w0))
+def _rhs(y, a, b, c):
+    w0, w1, w2, qw, qx, qy, qz = y
+    return (
+        a * w1 * w2,
+        b * w2 * w0,
+        c * w0 * w1,
+        -0.5 * (qx * w0 + qy * w1 + qz * w2),
+        0.5 * (qw * w0 + qy * w2 - qz * w1),
+        0.5 * (qw * w1 + qz * w0 - qx * w2),
+        0.5 * (qw * w2 + qx * w1 - qy * w0),
+    )
 
 
 def predict_tumble(quat, omega, inertia, dt: float, n_steps: int, t0: float = 0.0) -> TumblePrediction:
@@ -60,19 +67,20 @@ def predict_tumble(quat, omega, inertia, dt: float, n_steps: int, t0: float = 0.
     y = [float(v) for v in omega] + [float(v) for v in quat]
     norm = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
     if not (norm > 0 and math.isfinite(norm) and all(math.isfinite(v) for v in y[:3])):
-        raise ControllerError(f"predict_tumble: quat={tuple(quat)!r} and omega={tuple(omega)!r} must "
-                              "be a non-zero quaternion and finite rates")
+        raise ControllerError(
+            f"predict_tumble: quat={tuple(quat)!r} and omega={tuple(omega)!r} must "
+            "be a non-zero quaternion and finite rates"
+        )
     y[3:] = [v / norm for v in y[3:]]
     out = np.empty((n_steps + 1, 7))
     out[0] = y
     h, h2 = dt, 0.5 * dt
     for k in range(1, n_steps + 1):
-        k1 = _rhs(*y, a, b, c)
-        k2 = _rhs(*[yi + h2 * ki for yi, ki in zip(y, k1, strict=True)], a, b, c)
-        k3 = _rhs(*[yi + h2 * ki for yi, ki in zip(y, k2, strict=True)], a, b, c)
-        k4 = _rhs(*[yi + h * ki for yi, ki in zip(y, k3, strict=True)], a, b, c)
-        y = [yi + h / 6.0 * (p + 2 * q + 2 * r + s)
-             for yi, p, q, r, s in zip(y, k1, k2, k3, k4, strict=True)]
+        k1 = _rhs(y, a, b, c)
+        k2 = _rhs([yi + h2 * ki for yi, ki in zip(y, k1, strict=True)], a, b, c)
+        k3 = _rhs([yi + h2 * ki for yi, ki in zip(y, k2, strict=True)], a, b, c)
+        k4 = _rhs([yi + h * ki for yi, ki in zip(y, k3, strict=True)], a, b, c)
+        y = [yi + h / 6.0 * (p + 2 * q + 2 * r + s) for yi, p, q, r, s in zip(y, k1, k2, k3, k4, strict=True)]
         norm = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
         y[3:] = [v / norm for v in y[3:]]
         out[k] = y

@@ -22,14 +22,36 @@ def register_envs() -> None:
     # refuses one): the entry points apply the scenario's TimeLimit themselves, and an
     # explicit max_episode_steps wins (space_capture.envs.time_limit).
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="space_capture.envs.time_limit:make_env",
-                     vector_entry_point="space_capture.envs.vector_env:SpaceCaptureVectorEnv")
+        gym.register(
+            id=ENV_ID,
+            entry_point="space_capture.envs.time_limit:make_env",
+            vector_entry_point="space_capture.envs.vector_env:SpaceCaptureVectorEnv",
+        )
     if RANDOM_ENV_ID not in gym.registry:
         gym.register(id=RANDOM_ENV_ID, entry_point="space_capture.envs.time_limit:make_random_env")
 
 
 __all__ = [
-    "BASES", "ENV_ID", "OBS_DIM", "RANDOM_ENV_ID", "SpaceCaptureRandomEnv", "PAPER_JOINTS", "Disturbance", "Indices", "Observation",
-    "PhysicalParameters", "ScenarioTimeLimit", "envelope_scenario", "envelope_suite", "oracle", "Scenario", "SpaceCaptureEnv", "load_model", "load_scenario",
-    "random_scenario", "random_suite", "register_envs", "shipped_scenarios",
+    "BASES",
+    "ENV_ID",
+    "OBS_DIM",
+    "PAPER_JOINTS",
+    "RANDOM_ENV_ID",
+    "Disturbance",
+    "Indices",
+    "Observation",
+    "PhysicalParameters",
+    "Scenario",
+    "ScenarioTimeLimit",
+    "SpaceCaptureEnv",
+    "SpaceCaptureRandomEnv",
+    "envelope_scenario",
+    "envelope_suite",
+    "load_model",
+    "load_scenario",
+    "oracle",
+    "random_scenario",
+    "random_suite",
+    "register_envs",
+    "shipped_scenarios",
 ]

@@ -91,8 +91,10 @@ def capture_time(t, distance, speed, failed=None, criterion: CaptureCriterion | 
     if failed.dtype != bool:
         raise SpaceCaptureError(f"capture_time: failed must hold booleans, got dtype {failed.dtype}")
     if not (t.shape == distance.shape == speed.shape == failed.shape) or t.ndim != 1:
-        raise SpaceCaptureError(f"capture_time: t, distance, speed and failed need one shape, got "
-                                f"{t.shape}, {distance.shape}, {speed.shape}, {failed.shape}")
+        raise SpaceCaptureError(
+            f"capture_time: t, distance, speed and failed need one shape, got "
+            f"{t.shape}, {distance.shape}, {speed.shape}, {failed.shape}"
+        )
     if not (np.isfinite(t).all() and (np.diff(t) > 0).all()):
         raise SpaceCaptureError("capture_time: t must be finite and increasing [s]")
     monitor = CaptureMonitor(criterion)

@@ -21,9 +21,12 @@ from space_capture.errors import ActionError, EnvError, ScenarioError
 #: ``render_quality``: "fast" renders without shadows and reflections (the default, for
 #: RL and quick looks), "high" with the MJCF's shadows and reflections (the CLI's videos).
 RENDER_QUALITIES = ("fast", "high")
-_INTEGRATORS = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
-                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+_INTEGRATORS = {
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
 
 
 def _has_display() -> bool:
@@ -180,7 +183,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
       (0.3).
     """
 
-    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 10}
+    # a per-instance copy replaces it in __init__ (Gymnasium reads metadata per env)
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 10}  # noqa: RUF012
 
     def __init__(
         self,
@@ -213,26 +217,45 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         render_quality: str = "fast",
     ):
         utils.EzPickle.__init__(
-            self, scenario=scenario, physics_dt=physics_dt, integrator=integrator,
-            enforce_joint_limits=enforce_joint_limits, terminate_on_violation=terminate_on_violation,
-            terminate_on_capture=terminate_on_capture, tracking_weight=tracking_weight,
-            effort_weight=effort_weight, violation_penalty=violation_penalty,
-            collision_margin=collision_margin, divergence_speed=divergence_speed,
-            render_mode=render_mode, width=width, height=height, camera_name=camera_name,
-            model_path=model_path, torque_limit=torque_limit, normalize_actions=normalize_actions,
-            reset_noise_scale=reset_noise_scale, xml_file=xml_file, frame_skip=frame_skip,
-            default_camera_config=default_camera_config, camera_id=camera_id, max_geom=max_geom,
-            visual_options=visual_options, base=base, render_quality=render_quality,
+            self,
+            scenario=scenario,
+            physics_dt=physics_dt,
+            integrator=integrator,
+            enforce_joint_limits=enforce_joint_limits,
+            terminate_on_violation=terminate_on_violation,
+            terminate_on_capture=terminate_on_capture,
+            tracking_weight=tracking_weight,
+            effort_weight=effort_weight,
+            violation_penalty=violation_penalty,
+            collision_margin=collision_margin,
+            divergence_speed=divergence_speed,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera_name=camera_name,
+            model_path=model_path,
+            torque_limit=torque_limit,
+            normalize_actions=normalize_actions,
+            reset_noise_scale=reset_noise_scale,
+            xml_file=xml_file,
+            frame_skip=frame_skip,
+            default_camera_config=default_camera_config,
+            camera_id=camera_id,
+            max_geom=max_geom,
+            visual_options=visual_options,
+            base=base,
+            render_quality=render_quality,
         )
         if render_quality not in RENDER_QUALITIES:
             raise EnvError(f"render_quality={render_quality!r} must be one of {list(RENDER_QUALITIES)}")
         if xml_file is not None and model_path is not None and Path(xml_file) != Path(model_path):
-            raise EnvError(f"xml_file={str(xml_file)!r} and model_path={str(model_path)!r} name two "
-                           "models; give one")
+            raise EnvError(f"xml_file={str(xml_file)!r} and model_path={str(model_path)!r} name two models; give one")
         model_path = xml_file if xml_file is not None else model_path
         if render_mode == "human" and not _has_display():
-            raise EnvError("render_mode='human' needs a display ($DISPLAY or $WAYLAND_DISPLAY); "
-                           "use 'rgb_array' (or `space-capture render`) to record videos headless")
+            raise EnvError(
+                "render_mode='human' needs a display ($DISPLAY or $WAYLAND_DISPLAY); "
+                "use 'rgb_array' (or `space-capture render`) to record videos headless"
+            )
         if not (is_real(collision_margin) and collision_margin >= 0):  # < 0 would allow penetration
             raise EnvError(f"collision_margin={collision_margin!r} must be a finite number >= 0 [m]")
         if not (is_real(divergence_speed) and divergence_speed > 0):  # inf would never diverge
@@ -246,23 +269,27 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             raise ScenarioError(f"physics_dt={physics_dt!r} must be a finite positive number")
         if integrator not in _INTEGRATORS:
             raise ScenarioError(f"integrator={integrator!r} must be one of {sorted(_INTEGRATORS)}")
-        for name, v in (("tracking_weight", tracking_weight), ("effort_weight", effort_weight),
-                        ("violation_penalty", violation_penalty),
-                        ("divergence_speed", divergence_speed)):
+        for name, v in (
+            ("tracking_weight", tracking_weight),
+            ("effort_weight", effort_weight),
+            ("violation_penalty", violation_penalty),
+            ("divergence_speed", divergence_speed),
+        ):
             if not (np.isfinite(v) and v >= 0):
                 raise ScenarioError(f"{name}={v!r} must be finite and >= 0")
         self._physics_dt = float(physics_dt)
         self._integrator = integrator
         steps = self._frame_skip_for(self.scenario)
         if frame_skip is not None and frame_skip != steps:
-            raise EnvError(f"frame_skip={frame_skip!r} contradicts control_dt / physics_dt = "
-                           f"{self.scenario.control_dt} / {self._physics_dt} = {steps}; set physics_dt "
-                           "instead (frame_skip follows from it)")
+            raise EnvError(
+                f"frame_skip={frame_skip!r} contradicts control_dt / physics_dt = "
+                f"{self.scenario.control_dt} / {self._physics_dt} = {steps}; set physics_dt "
+                "instead (frame_skip follows from it)"
+            )
         # Per instance: the frame rate follows the scenario's dt, and "human" (a GLFW window)
         # is offered only where a display exists.
         modes = [m for m in self.metadata["render_modes"] if m != "human" or _has_display()]
-        self.metadata = dict(self.metadata, render_modes=modes,
-                             render_fps=int(round(1.0 / self.scenario.control_dt)))
+        self.metadata = dict(self.metadata, render_modes=modes, render_fps=round(1.0 / self.scenario.control_dt))
         self.tracking_weight = float(tracking_weight)
         self.effort_weight = float(effort_weight)
         self.violation_penalty = float(violation_penalty)
@@ -280,8 +307,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self,
             path,
             steps,
-            observation_space=spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(obs_dim(self.base),),
-                                         dtype=np.float64),
+            observation_space=spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(obs_dim(self.base),), dtype=np.float64),
             render_mode=render_mode,
             width=width,
             height=height,
@@ -317,11 +343,15 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self._default_target_inertia = self.model.body_inertia[self.idx.target_body].copy()
         self._jac = np.zeros((3, self.model.nv))
         self.semantics = core.Semantics(
-            frame_skip=self.frame_skip, collision_margin=self.collision_margin,
-            divergence_speed=self.divergence_speed, tracking_weight=self.tracking_weight,
-            effort_weight=self.effort_weight, violation_penalty=self.violation_penalty,
+            frame_skip=self.frame_skip,
+            collision_margin=self.collision_margin,
+            divergence_speed=self.divergence_speed,
+            tracking_weight=self.tracking_weight,
+            effort_weight=self.effort_weight,
+            violation_penalty=self.violation_penalty,
             terminate_on_violation=self.terminate_on_violation,
-            terminate_on_capture=self.terminate_on_capture)
+            terminate_on_capture=self.terminate_on_capture,
+        )
         self._lockstep = core.Lockstep([self.model], [self.data], self.idx, self.semantics)
         self._episode = core.Episode(self.scenario)
         self.time_limit_steps: int | None = None  # set by gym.make's explicit max_episode_steps
@@ -334,7 +364,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                 f"{scenario.source}: key 'control_dt' = {scenario.control_dt!r}: must be a whole "
                 f"multiple of physics_dt={self._physics_dt!r}"
             )
-        return int(round(ratio))
+        return round(ratio)
 
     def _initialize_simulation(self):
         if self.base == "fixed":
@@ -369,10 +399,13 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         noise = None
         if self.reset_noise_scale > 0:  # v5's reset noise on the servicer and the arm
             k, idx = self.reset_noise_scale, self.idx
-            noise = (self.np_random.uniform(-k, k, size=len(idx.qpos)),
-                     self.np_random.uniform(-k, k, size=len(idx.dof)))
-        self._episode = core.reset_row(self.model, self.data, self.idx, self.scenario,
-                                       self._default_target_inertia, noise, self.base_idx)
+            noise = (
+                self.np_random.uniform(-k, k, size=len(idx.qpos)),
+                self.np_random.uniform(-k, k, size=len(idx.dof)),
+            )
+        self._episode = core.reset_row(
+            self.model, self.data, self.idx, self.scenario, self._default_target_inertia, noise, self.base_idx
+        )
         self._lockstep.mark_good(0)
         obs = self._get_obs()
         self._episode.capture.update(0.0, *core.capture_errors(obs))
@@ -380,9 +413,15 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     def _get_reset_info(self) -> dict[str, Any]:
         clearance = self._clearance()
-        return {"tracking_error": self.tracking_error(), "min_clearance": clearance,
-                "J": 0.0, "time": 0.0, "scenario": self.scenario.name,
-                "captured": self.capture.captured, "capture_time_s": self.capture.capture_time}
+        return {
+            "tracking_error": self.tracking_error(),
+            "min_clearance": clearance,
+            "J": 0.0,
+            "time": 0.0,
+            "scenario": self.scenario.name,
+            "captured": self.capture.captured,
+            "capture_time_s": self.capture.capture_time,
+        }
 
     @property
     def capture(self):
@@ -391,17 +430,30 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     def step(self, action):
         if self._episode.terminated:
-            raise EnvError("step() after the episode terminated (divergence, a violation with "
-                           "terminate_on_violation, or a capture with terminate_on_capture): call reset()")
+            raise EnvError(
+                "step() after the episode terminated (divergence, a violation with "
+                "terminate_on_violation, or a capture with terminate_on_capture): call reset()"
+            )
         tau = self.torque_from_action(self._check_action(action))
         disturbance = self.scenario.disturbance if self.scenario.disturbance.active else None
-        (clearance,), (violated,), (diverged,) = self._lockstep.advance(
-            [0], tau[None], [disturbance])
+        (clearance,), (violated,), (diverged,) = self._lockstep.advance([0], tau[None], [disturbance])
         obs = self._get_obs()
         lo, hi = self.torque_bounds
         reward, terminated, truncated, info = core.outcome(
-            self.semantics, self._episode, self.data, self.idx, obs, tau, lo, hi, self.dt,
-            float(clearance), bool(violated), bool(diverged), horizon=self.horizon)
+            self.semantics,
+            self._episode,
+            self.data,
+            self.idx,
+            obs,
+            tau,
+            lo,
+            hi,
+            self.dt,
+            float(clearance),
+            bool(violated),
+            bool(diverged),
+            horizon=self.horizon,
+        )
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info  # TimeLimit truncates (truncated is False)
@@ -429,8 +481,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         ``ctrlrange``; ``None`` keeps the MJCF's (the paper's +-1000 N m)."""
         if torque_limit is None:
             return
-        lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (5,)) if np.ndim(torque_limit) == 0 \
+        lim = (
+            np.broadcast_to(np.asarray(torque_limit, dtype=float), (5,))
+            if np.ndim(torque_limit) == 0
             else np.asarray(torque_limit, dtype=float)
+        )
         if lim.shape != (5,) or not (np.all(np.isfinite(lim)) and np.all(lim > 0)):
             raise EnvError(f"torque_limit={torque_limit!r} must be a number or 5 numbers > 0 [N m]")
         self.model.actuator_ctrlrange[self.idx.actuator] = np.stack([-lim, lim], axis=1)
@@ -506,9 +561,15 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         state = utils.EzPickle.__getstate__(self)
         ep = self._episode
         state["_sim"] = {
-            "scenario": self.scenario, "qpos": self.data.qpos.copy(), "qvel": self.data.qvel.copy(),
-            "time": self.data.time, "ctrl": self.data.ctrl.copy(), "step": ep.step,
-            "J": ep.J, "capture": ep.capture, "time_limit_steps": self.time_limit_steps,
+            "scenario": self.scenario,
+            "qpos": self.data.qpos.copy(),
+            "qvel": self.data.qvel.copy(),
+            "time": self.data.time,
+            "ctrl": self.data.ctrl.copy(),
+            "step": ep.step,
+            "J": ep.J,
+            "capture": ep.capture,
+            "time_limit_steps": self.time_limit_steps,
         }
         return state
 

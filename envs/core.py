@@ -74,8 +74,9 @@ def clearance_sensors(model: mujoco.MjModel) -> np.ndarray:
     for name in CLEARANCE_SENSORS:
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
         if sid < 0:
-            raise EnvError(f"the MJCF has no <distance> sensor named {name!r}: it measures the "
-                           "arm's clearance from the target")
+            raise EnvError(
+                f"the MJCF has no <distance> sensor named {name!r}: it measures the arm's clearance from the target"
+            )
         out.append(int(model.sensor_adr[sid]))
     return np.array(out)
 
@@ -88,14 +89,23 @@ def limit_checks(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 # -- reset and observation ------------------------------------------------------------------
-def reset_row(model: mujoco.MjModel, data: mujoco.MjData, idx: Indices, scenario: Scenario,
-              default_inertia: np.ndarray, noise=None, base_idx=None) -> Episode:
+def reset_row(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    idx: Indices,
+    scenario: Scenario,
+    default_inertia: np.ndarray,
+    noise=None,
+    base_idx=None,
+) -> Episode:
     """Put ``scenario``'s initial state (plus ``noise = (dq, dqdot)``) into ``data``; on the
     free-floating base (``base_idx``), with zero linear momentum (:mod:`~space_capture.envs.floating`)."""
     s, m, d = scenario, model, data
     inertia = s.target_inertia if s.target_inertia is not None else default_inertia
-    if not (np.array_equal(m.body_inertia[idx.target_body], inertia)
-            and np.array_equal(m.body_pos[idx.target_body], s.target_position)):
+    if not (
+        np.array_equal(m.body_inertia[idx.target_body], inertia)
+        and np.array_equal(m.body_pos[idx.target_body], s.target_position)
+    ):
         m.body_inertia[idx.target_body] = inertia
         m.body_pos[idx.target_body] = s.target_position
         # MuJoCo derives constants from these at compile time; without mj_setConst the
@@ -132,8 +142,7 @@ def capture_kinematics(model, data, idx: Indices) -> tuple[np.ndarray, np.ndarra
     wdot = d.qacc[idx.target_dof : idx.target_dof + 3]
     p = model.site_pos[idx.capture_site]
     wxp = cross3(w, p)
-    return (d.site_xpos[idx.capture_site].copy(), R @ wxp,
-            R @ (cross3(wdot, p) + cross3(w, wxp)))
+    return (d.site_xpos[idx.capture_site].copy(), R @ wxp, R @ (cross3(wdot, p) + cross3(w, wxp)))
 
 
 def observe(model, data, idx: Indices, jac: np.ndarray, base_idx=None) -> np.ndarray:
@@ -250,11 +259,19 @@ class Lockstep:
         models = [self.models[r] for r in rows]
         states, sensors = self._states[:k], self._sensor[:k]
         if self._pool is None:
-            mujoco.rollout.rollout(models, self._scratch[0], self._state0[:k], ctrl,
-                                   control_spec=_CONTROL, state=states, sensordata=sensors)
+            mujoco.rollout.rollout(
+                models,
+                self._scratch[0],
+                self._state0[:k],
+                ctrl,
+                control_spec=_CONTROL,
+                state=states,
+                sensordata=sensors,
+            )
         else:
-            self._pool.rollout(models, self._scratch, self._state0[:k], ctrl,
-                               control_spec=_CONTROL, state=states, sensordata=sensors)
+            self._pool.rollout(
+                models, self._scratch, self._state0[:k], ctrl, control_spec=_CONTROL, state=states, sensordata=sensors
+            )
         # every check at once, on the recorded states (N, frame_skip, nstate)
         h = np.array([m.opt.timestep for m in models])
         t0 = self._state0[:k, self._time_col]
@@ -264,8 +281,9 @@ class Lockstep:
         qpos, qvel = states[:, :, self._qpos_cols], states[:, :, self._qvel_cols]
         finite = np.isfinite(qpos).all(axis=(1, 2)) & np.isfinite(qvel).all(axis=(1, 2))
         with np.errstate(invalid="ignore"):
-            runaway = (np.abs(qvel[:, -1]).max(axis=1) > self.divergence_speed) | \
-                (np.abs(qpos[:, -1]).max(axis=1) > OBS_BOUND)
+            runaway = (np.abs(qvel[:, -1]).max(axis=1) > self.divergence_speed) | (
+                np.abs(qpos[:, -1]).max(axis=1) > OBS_BOUND
+            )
             lim = qpos[:, :, self.limit_adr]
             violated = np.any((lim <= self.limit_lo) | (lim >= self.limit_hi), axis=(1, 2))
         diverged = reset | ~finite | runaway
@@ -304,9 +322,22 @@ def worst_step_cost(sem: Semantics, lo: np.ndarray, hi: np.ndarray, dt: float) -
     return sem.violation_penalty + sem.tracking_weight * 6.0 + sem.effort_weight * full
 
 
-def outcome(sem: Semantics, ep: Episode, data, idx: Indices, obs: np.ndarray, tau: np.ndarray,
-            lo: np.ndarray, hi: np.ndarray, dt: float, clearance: float, violated: bool,
-            diverged: bool, horizon: int, truncate: bool = False) -> tuple[float, bool, bool, dict]:
+def outcome(
+    sem: Semantics,
+    ep: Episode,
+    data,
+    idx: Indices,
+    obs: np.ndarray,
+    tau: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    dt: float,
+    clearance: float,
+    violated: bool,
+    diverged: bool,
+    horizon: int,
+    truncate: bool = False,
+) -> tuple[float, bool, bool, dict]:
     """``(reward, terminated, truncated, info)`` of a step whose physics is done (module
     docstring); updates ``ep``. ``horizon`` is the time limit [steps]: a failure that ends
     the episode pays for every step up to it. With ``truncate`` the episode is truncated at

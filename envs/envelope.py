@@ -40,16 +40,33 @@ DURATION = 30.0
 
 #: A window that leaves room: 10 degrees more facing and 2 % more reach in hand, one more
 #: second of tracking than the planner's nominal schedule.
-CLEAR_SPEC = WindowSpec(max_facing=math.radians(65.0), transfer_facing=math.radians(80.0),
-                        reach_fraction=0.9, track_time=WindowSpec().track_time + 1.0)
+CLEAR_SPEC = WindowSpec(
+    max_facing=math.radians(65.0),
+    transfer_facing=math.radians(80.0),
+    reach_fraction=0.9,
+    track_time=WindowSpec().track_time + 1.0,
+)
 
 
-def envelope_scenario(rng: np.random.Generator, *, name: str = "envelope", base: Scenario | str = "training",
-                      min_rate: float = 0.05, max_rate: float = 0.4, duration: float = DURATION,
-                      inertia_spread: float = 0.3, max_disturbance: float = 0.004) -> Scenario:
+def envelope_scenario(
+    rng: np.random.Generator,
+    *,
+    name: str = "envelope",
+    base: Scenario | str = "training",
+    min_rate: float = 0.05,
+    max_rate: float = 0.4,
+    duration: float = DURATION,
+    inertia_spread: float = 0.3,
+    max_disturbance: float = 0.004,
+) -> Scenario:
     """Draw one tumble of the envelope (module docstring)."""
-    for key, v in (("min_rate", min_rate), ("max_rate", max_rate), ("duration", duration),
-                   ("inertia_spread", inertia_spread), ("max_disturbance", max_disturbance)):
+    for key, v in (
+        ("min_rate", min_rate),
+        ("max_rate", max_rate),
+        ("duration", duration),
+        ("inertia_spread", inertia_spread),
+        ("max_disturbance", max_disturbance),
+    ):
         if not (is_real(v) and v >= 0):
             raise ScenarioError(f"envelope_scenario: {key}={v!r} must be a finite number >= 0")
     if min_rate > max_rate:
@@ -64,10 +81,15 @@ def envelope_scenario(rng: np.random.Generator, *, name: str = "envelope", base:
     omega = axis * rng.uniform(min_rate, max_rate)
     inertia = random_inertia(rng, base.target_inertia, inertia_spread)
     disturbance = random_disturbance(rng, max_disturbance)
-    return base.with_(name=name, duration=float(duration),
-                      target_euler0=tuple(float(x) for x in quat_to_euler321(quat)),
-                      target_omega0=tuple(float(x) for x in omega), target_inertia=inertia,
-                      disturbance=disturbance, source=f"envelope_scenario({name})")
+    return base.with_(
+        name=name,
+        duration=float(duration),
+        target_euler0=tuple(float(x) for x in quat_to_euler321(quat)),
+        target_omega0=tuple(float(x) for x in omega),
+        target_inertia=inertia,
+        disturbance=disturbance,
+        source=f"envelope_scenario({name})",
+    )
 
 
 def envelope_suite(n: int, seed: int, **kwargs) -> list[Scenario]:

@@ -35,9 +35,27 @@ BASES: tuple[str, ...] = ("fixed", "free-floating")
 BASE_JOINTS: tuple[str, ...] = ("servicer_x", "servicer_y", "servicer_z")
 #: The body that carries the slides; it and its subtree (the arm) form the momentum system.
 BASE_BODY = "servicer"
-_JOINT_ATTRS = ("type", "axis", "pos", "range", "limited", "damping", "armature", "frictionloss",
-                "stiffness", "springref", "ref", "margin", "group", "actfrclimited", "actfrcrange",
-                "solref_limit", "solimp_limit", "solref_friction", "solimp_friction")
+_JOINT_ATTRS = (
+    "type",
+    "axis",
+    "pos",
+    "range",
+    "limited",
+    "damping",
+    "armature",
+    "frictionloss",
+    "stiffness",
+    "springref",
+    "ref",
+    "margin",
+    "group",
+    "actfrclimited",
+    "actfrcrange",
+    "solref_limit",
+    "solimp_limit",
+    "solref_friction",
+    "solimp_friction",
+)
 
 
 def check_base(base, what: str = "base") -> str:
@@ -79,14 +97,23 @@ def _add_start_marker(spec: mujoco.MjSpec) -> None:
     half = np.asarray(visual.size if visual is not None else (0.5, 0.5, 0.5), dtype=float)
     world = spec.worldbody
     common = dict(contype=0, conaffinity=0, group=2, density=0)
-    world.add_geom(name="base_start_ghost", type=mujoco.mjtGeom.mjGEOM_BOX, size=half * 1.001,
-                   rgba=[0.6, 0.9, 1.0, 0.22], **common)
-    for name, axis, rgba in (("base_start_axis_y", 1, [0.2, 1.0, 0.3, 0.9]),
-                             ("base_start_axis_z", 2, [0.3, 0.5, 1.0, 0.9])):
+    world.add_geom(
+        name="base_start_ghost", type=mujoco.mjtGeom.mjGEOM_BOX, size=half * 1.001, rgba=[0.6, 0.9, 1.0, 0.22], **common
+    )
+    for name, axis, rgba in (
+        ("base_start_axis_y", 1, [0.2, 1.0, 0.3, 0.9]),
+        ("base_start_axis_z", 2, [0.3, 0.5, 1.0, 0.9]),
+    ):
         end = np.zeros(3)
         end[axis] = 2.0 * half[axis]
-        world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*(-end), *end],
-                       size=[0.008, 0, 0], rgba=rgba, **common)
+        world.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            fromto=[*(-end), *end],
+            size=[0.008, 0, 0],
+            rgba=rgba,
+            **common,
+        )
 
 
 def _copy(v):
@@ -118,8 +145,11 @@ class BaseIndices:
         ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in BASE_JOINTS]
         if min(ids) < 0:
             raise ModelError(f"model has no free-floating base: joints {list(BASE_JOINTS)} missing")
-        return cls(model.jnt_qposadr[ids].copy(), model.jnt_dofadr[ids].copy(),
-                   mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BASE_BODY))
+        return cls(
+            model.jnt_qposadr[ids].copy(),
+            model.jnt_dofadr[ids].copy(),
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BASE_BODY),
+        )
 
 
 def system_mass(model: mujoco.MjModel, base: BaseIndices) -> float:
@@ -150,8 +180,7 @@ def arm_momentum(model: mujoco.MjModel, data: mujoco.MjData, bodies) -> np.ndarr
     return p
 
 
-def zero_momentum_base_velocity(model: mujoco.MjModel, data: mujoco.MjData,
-                                base: BaseIndices) -> np.ndarray:
+def zero_momentum_base_velocity(model: mujoco.MjModel, data: mujoco.MjData, base: BaseIndices) -> np.ndarray:
     """The base velocity [m/s] that makes ``p = 0`` for the other rates in ``data``.
 
     The slides translate every body of the system, so the centre of mass's Jacobian has

@@ -42,8 +42,7 @@ def _params():
     return PhysicalParameters.from_model(load_model(scene=False))
 
 
-def target_track(scenario: Scenario, times: np.ndarray, rtol: float = 1e-8, atol: float = 1e-10,
-                 method: str = "RK45"):
+def target_track(scenario: Scenario, times: np.ndarray, rtol: float = 1e-8, atol: float = 1e-10, method: str = "RK45"):
     """Body rates (n, 3) and attitude quaternions (n, 4) of the torque-free target.
 
     Euler's equations (eq. 20) with the quaternion kinematics, integrated by scipy's
@@ -55,13 +54,23 @@ def target_track(scenario: Scenario, times: np.ndarray, rtol: float = 1e-8, atol
 
     def rhs(_, y):
         w, (qw, qx, qy, qz) = y[:3], y[3:]
-        return np.concatenate([-np.cross(w, inertia * w) / inertia, 0.5 * np.array([
-            -qx * w[0] - qy * w[1] - qz * w[2], qw * w[0] + qy * w[2] - qz * w[1],
-            qw * w[1] + qz * w[0] - qx * w[2], qw * w[2] + qx * w[1] - qy * w[0]])])
+        return np.concatenate(
+            [
+                -np.cross(w, inertia * w) / inertia,
+                0.5
+                * np.array(
+                    [
+                        -qx * w[0] - qy * w[1] - qz * w[2],
+                        qw * w[0] + qy * w[2] - qz * w[1],
+                        qw * w[1] + qz * w[0] - qx * w[2],
+                        qw * w[2] + qx * w[1] - qy * w[0],
+                    ]
+                ),
+            ]
+        )
 
     y0 = np.concatenate([scenario.target_omega0, euler321_to_quat(scenario.target_euler0)])
-    sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, t_eval=times, rtol=rtol, atol=atol,
-                    method=method)
+    sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, t_eval=times, rtol=rtol, atol=atol, method=method)
     return sol.y[:3].T, sol.y[3:].T
 
 
@@ -72,8 +81,14 @@ def capture_point_track(scenario: Scenario, times: np.ndarray):
     return np.asarray(scenario.target_position) + _params().rho[3] * normals, normals
 
 
-def is_feasible(scenario: Scenario, reach: float | None = None, *, settle: float = 1.5,
-                reach_margin: float = 0.97, min_facing: float = 0.1) -> bool:
+def is_feasible(
+    scenario: Scenario,
+    reach: float | None = None,
+    *,
+    settle: float = 1.5,
+    reach_margin: float = 0.97,
+    min_facing: float = 0.1,
+) -> bool:
     """Whether a capture is geometrically possible at the end of ``scenario`` (see module)."""
     reach = _reach() if reach is None else reach
     times = np.linspace(max(0.0, scenario.duration - settle), scenario.duration, 16)
@@ -108,13 +123,19 @@ def random_scenario(
         s = _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance)
         if is_feasible(s, reach):
             return s
-    raise ScenarioError(f"random_scenario: no feasible scenario in {MAX_ATTEMPTS} draws; "
-                        f"relax max_tilt={max_tilt!r} or max_rate={max_rate!r}")
+    raise ScenarioError(
+        f"random_scenario: no feasible scenario in {MAX_ATTEMPTS} draws; "
+        f"relax max_tilt={max_tilt!r} or max_rate={max_rate!r}"
+    )
 
 
 def _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance):
-    for key, v in (("max_tilt", max_tilt), ("max_rate", max_rate),
-                   ("inertia_spread", inertia_spread), ("max_disturbance", max_disturbance)):
+    for key, v in (
+        ("max_tilt", max_tilt),
+        ("max_rate", max_rate),
+        ("inertia_spread", inertia_spread),
+        ("max_disturbance", max_disturbance),
+    ):
         if not np.isfinite(v) or v < 0:
             raise ScenarioError(f"random_scenario: {key}={v!r} must be finite and >= 0")
     if inertia_spread >= 1:
@@ -124,8 +145,7 @@ def _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_
     direction = rng.normal(size=3)
     direction /= np.linalg.norm(direction)
     omega = direction * rng.uniform(0.0, max_rate)
-    inertia = random_inertia(rng, base.target_inertia, inertia_spread) if anisotropic \
-        else base.target_inertia
+    inertia = random_inertia(rng, base.target_inertia, inertia_spread) if anisotropic else base.target_inertia
     disturbance = random_disturbance(rng, max_disturbance)
     return base.with_(
         name=name,

@@ -85,8 +85,7 @@ class Indices:
         actuator = []
         for j in joints:
             hits = np.flatnonzero(
-                (model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT)
-                & (model.actuator_trnid[:, 0] == j)
+                (model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT) & (model.actuator_trnid[:, 0] == j)
             )
             if len(hits) != 1:
                 raise ModelError(f"joint {model.joint(j).name!r} needs exactly one motor")

@@ -8,6 +8,7 @@ The observation holds what the servicer knows under the paper's assumptions (sec
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +50,8 @@ OBS_DIM_FLOATING: int = OBS_DIM + sum(f[1] for f in FLOATING_FIELDS)
 def obs_dim(base: str = "fixed") -> int:
     """The observation size for a base (``"fixed"`` or ``"free-floating"``)."""
     return OBS_DIM if base == "fixed" else OBS_DIM_FLOATING
+
+
 #: Finite bound of the observation box. The env's divergence check keeps every entry within
 #: it: rates are capped by ``divergence_speed`` and a coordinate beyond it counts as divergence.
 OBS_BOUND: float = 1e6
@@ -71,14 +74,24 @@ class Observation:
     base_pos: np.ndarray | None = None  # free-floating base only
     base_vel: np.ndarray | None = None
 
+    def map(self, fn) -> Observation:
+        """The observation with ``fn`` applied to each field present (rows of a batch, ...)."""
+        mapped: dict[str, Any] = {}
+        for f in self.__dataclass_fields__:
+            v = getattr(self, f)
+            mapped[f] = None if v is None else fn(v)
+        return Observation(**mapped)
+
     @classmethod
     def parse(cls, obs) -> Observation:
         from space_capture.errors import ControllerError
 
         arr = np.asarray(obs, dtype=np.float64)
         if arr.shape not in ((OBS_DIM,), (OBS_DIM_FLOATING,)):
-            raise ControllerError(f"observation must have shape ({OBS_DIM},) or "
-                                  f"({OBS_DIM_FLOATING},) (free-floating base), got {arr.shape}")
+            raise ControllerError(
+                f"observation must have shape ({OBS_DIM},) or "
+                f"({OBS_DIM_FLOATING},) (free-floating base), got {arr.shape}"
+            )
         slices = {n: s for n, s in SLICES.items() if s.stop <= len(arr)}
         if not np.all(np.isfinite(arr)):
             bad = [n for n, s in slices.items() if not np.all(np.isfinite(arr[s]))]
@@ -90,7 +103,7 @@ def markdown_table(base: str = "fixed") -> str:
     """The observation table as Markdown rows (used by the env docstring test); with
     ``base="free-floating"`` the rows appended for that base alone."""
     rows = ["| Index | Name | Unit | Description |", "|---|---|---|---|"]
-    for name, _size, unit, desc in (FIELDS if base == "fixed" else FLOATING_FIELDS):
+    for name, _size, unit, desc in FIELDS if base == "fixed" else FLOATING_FIELDS:
         s = SLICES[name]
         rows.append(f"| {s.start}-{s.stop - 1} | `{name}` | {unit} | {desc} |")
     return "\n".join(rows)

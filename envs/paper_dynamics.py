@@ -82,8 +82,7 @@ class PaperDynamics:
         for vec, d1, d2 in (
             (inner1, C @ dR1 @ self.b1, None),
             (tip2(self.b2), C @ dR1 @ (2 * self.b1 + R2 @ self.b2), C @ R1 @ dR2 @ self.b2),
-            (tip2(2 * self.b2), C @ dR1 @ (2 * self.b1 + R2 @ (2 * self.b2)),
-             C @ R1 @ dR2 @ (2 * self.b2)),
+            (tip2(2 * self.b2), C @ dR1 @ (2 * self.b1 + R2 @ (2 * self.b2)), C @ R1 @ dR2 @ (2 * self.b2)),
         ):
             J = np.zeros((3, 5), dtype=np.result_type(q, float))
             for k in range(3):

@@ -70,8 +70,12 @@ def _check_range(src: str, key: str, value) -> None:
         ok = all(lo <= v <= hi for v in value)
     if not ok:
         interval = f"({lo}, {hi}]" if what.startswith("value") else f"[{lo}, {hi}]"
-        _fail(src, key, list(value) if isinstance(value, tuple) else value,
-              f"outside the admissible range: {what} in {interval}")
+        _fail(
+            src,
+            key,
+            list(value) if isinstance(value, tuple) else value,
+            f"outside the admissible range: {what} in {interval}",
+        )
 
 
 @dataclass(frozen=True)
@@ -83,9 +87,7 @@ class Disturbance:
     phase: tuple[float, ...] = (0.0,) * N_Q  # [rad]
 
     def __call__(self, t: float) -> np.ndarray:
-        return np.asarray(self.amplitude) * np.sin(
-            np.asarray(self.frequency) * t + np.asarray(self.phase)
-        )
+        return np.asarray(self.amplitude) * np.sin(np.asarray(self.frequency) * t + np.asarray(self.phase))
 
     @property
     def active(self) -> bool:
@@ -208,8 +210,12 @@ def _validate(s: Scenario) -> None:
     if s.target_inertia is not None:
         a, b, c = s.target_inertia
         if min(a, b, c) <= 0 or a + b < c or b + c < a or a + c < b:
-            _fail(src, "target.inertia", list(s.target_inertia),
-                  "principal moments must be positive and satisfy the triangle inequality")
+            _fail(
+                src,
+                "target.inertia",
+                list(s.target_inertia),
+                "principal moments must be positive and satisfy the triangle inequality",
+            )
 
 
 def _read_vec(src, sec, key, raw, n):
@@ -259,8 +265,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         strings = _STRING_KEYS.get(sec, set())
         for key in body:
             if key not in keys and key not in strings:
-                _fail(source, f"{sec}.{key}", body[key],
-                      f"unknown key (allowed: {sorted(set(keys) | strings)})")
+                _fail(source, f"{sec}.{key}", body[key], f"unknown key (allowed: {sorted(set(keys) | strings)})")
         sections[sec] = {}
         for key, (n, req) in keys.items():
             if key not in body:
@@ -303,12 +308,14 @@ def load_scenario(spec: str | Path | Scenario) -> Scenario:
         path = SCENARIO_DIR / f"{spec}.toml"
         if not path.exists():
             raise ScenarioError(
-                f"unknown scenario {str(spec)!r}: not a file and not a shipped scenario "
-                f"{shipped_scenarios()}"
+                f"unknown scenario {str(spec)!r}: not a file and not a shipped scenario {shipped_scenarios()}"
             )
     if path.is_dir():
-        shadow = f" (it hides the shipped scenario {path.name!r}: rename it or give a .toml path)" \
-            if path.name in shipped_scenarios() else ""
+        shadow = (
+            f" (it hides the shipped scenario {path.name!r}: rename it or give a .toml path)"
+            if path.name in shipped_scenarios()
+            else ""
+        )
         raise ScenarioError(f"{path}: is a folder, not a scenario file{shadow}")
     if not path.is_file():
         raise ScenarioError(f"{path}: scenario file does not exist")

@@ -64,20 +64,19 @@ class SpaceCaptureVectorEnv(VectorEnv):
     # an instance attribute in gymnasium (copied per env in __init__), so not a ClassVar
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
 
-    def __init__(self, num_envs: int, nthread: int | None = None, max_episode_steps: int | None = None,
-                 **kwargs):
+    def __init__(self, num_envs: int, nthread: int | None = None, max_episode_steps: int | None = None, **kwargs):
         if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise EnvError(f"num_envs={num_envs!r} must be an integer >= 1")
         if kwargs.get("render_mode") not in (None, "rgb_array"):
-            raise EnvError(f"render_mode={kwargs['render_mode']!r}: the vector env renders "
-                           "'rgb_array' only")
+            raise EnvError(f"render_mode={kwargs['render_mode']!r}: the vector env renders 'rgb_array' only")
         if nthread is None:
             nthread = min(int(num_envs), os.cpu_count() or 1)
         if not (isinstance(nthread, (int, np.integer)) and not isinstance(nthread, bool) and nthread >= 0):
             raise EnvError(f"nthread={nthread!r} must be an integer >= 0")
         self.num_envs = int(num_envs)
         if max_episode_steps is not None and not (
-                isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1):
+            isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1
+        ):
             raise EnvError(f"max_episode_steps={max_episode_steps!r} must be an integer >= 1")
         self.envs = [SpaceCaptureEnv(**kwargs) for _ in range(self.num_envs)]
         for env in self.envs:  # each sub-env truncates at its scenario's duration, or this
@@ -89,8 +88,9 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = dict(self.metadata, render_fps=first.metadata["render_fps"])
-        self.lockstep = core.Lockstep([e.model for e in self.envs], [e.data for e in self.envs],
-                                      first.idx, first.semantics, nthread=int(nthread))
+        self.lockstep = core.Lockstep(
+            [e.model for e in self.envs], [e.data for e in self.envs], first.idx, first.semantics, nthread=int(nthread)
+        )
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
         self._kinds: dict = {}  # info key -> array type, learned from the first values
         self._obs = np.zeros((self.num_envs, obs_dim(first.base)))
@@ -136,8 +136,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         bookkeeping; returns their observations (len(rows), obs_dim)."""
         out = []
         for j, i in enumerate(rows):
-            obs, _ = self.envs[i].reset(seed=None if seeds is None else seeds[j],
-                                        options={"scenario": scenarios[j]})
+            obs, _ = self.envs[i].reset(seed=None if seeds is None else seeds[j], options={"scenario": scenarios[j]})
             self.lockstep.mark_good(int(i))
             self._obs[i] = obs
             out.append(obs)
@@ -154,10 +153,10 @@ class SpaceCaptureVectorEnv(VectorEnv):
         for i in rows:
             if self.envs[i]._episode.terminated:
                 raise EnvError(f"sub-env {i}: step after its episode terminated; reset it first")
-        taus = np.array([self.envs[i].torque_from_action(self.envs[i]._check_action(a))
-                         for i, a in zip(rows, actions, strict=True)])
-        dists = [self.envs[i].scenario.disturbance if self.envs[i].scenario.disturbance.active
-                 else None for i in rows]
+        taus = np.array(
+            [self.envs[i].torque_from_action(self.envs[i]._check_action(a)) for i, a in zip(rows, actions, strict=True)]
+        )
+        dists = [self.envs[i].scenario.disturbance if self.envs[i].scenario.disturbance.active else None for i in rows]
         clearance, violated, diverged = self.lockstep.advance(rows, taus, dists)
         out = []
         for j, i in enumerate(rows):
@@ -165,8 +164,21 @@ class SpaceCaptureVectorEnv(VectorEnv):
             obs = env._get_obs()
             lo, hi = env.torque_bounds
             r, term, trunc, info = core.outcome(
-                env.semantics, env._episode, env.data, env.idx, obs, taus[j], lo, hi, env.dt,
-                float(clearance[j]), bool(violated[j]), bool(diverged[j]), horizon=env.horizon, truncate=True)
+                env.semantics,
+                env._episode,
+                env.data,
+                env.idx,
+                obs,
+                taus[j],
+                lo,
+                hi,
+                env.dt,
+                float(clearance[j]),
+                bool(violated[j]),
+                bool(diverged[j]),
+                horizon=env.horizon,
+                truncate=True,
+            )
             out.append((obs, r, term, trunc, info))
         return out
 
@@ -193,14 +205,20 @@ class SpaceCaptureVectorEnv(VectorEnv):
             values = [info.get(key, _MISSING) for _, info in rows]
             have = np.array([v is not _MISSING for v in values])
             kind = self._kinds.get(key) or self._kinds.setdefault(key, _kind(values))
-            arr = np.zeros(self.num_envs, dtype=kind) if kind is not object else \
-                np.full(self.num_envs, None, dtype=object)
+            arr = (
+                np.zeros(self.num_envs, dtype=kind)
+                if kind is not object
+                else np.full(self.num_envs, None, dtype=object)
+            )
             mask = np.zeros(self.num_envs, dtype=bool)
             if kind is not object and not all(isinstance(v, _TYPES[kind]) for v in values if v is not _MISSING):
                 kind, arr = object, np.full(self.num_envs, None, dtype=object)
             sel = index[have]
-            arr[sel] = [v for v in values if v is not _MISSING] if kind is object else \
-                np.array([v for v in values if v is not _MISSING], dtype=kind)
+            arr[sel] = (
+                [v for v in values if v is not _MISSING]
+                if kind is object
+                else np.array([v for v in values if v is not _MISSING], dtype=kind)
+            )
             mask[sel] = True
             out[key], out["_" + key] = arr, mask
         return out

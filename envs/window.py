@@ -82,8 +82,9 @@ def geometry(r_c: np.ndarray, normals: np.ndarray, servicer=(0.0, 0.0, 0.0)) -> 
     return dist, np.arccos(np.clip(cos, -1.0, 1.0))
 
 
-def find_window(times, distance, facing, reach: float, spec: WindowSpec, t_from: float | None = None,
-                transfer_time=None) -> Window | None:
+def find_window(
+    times, distance, facing, reach: float, spec: WindowSpec, t_from: float | None = None, transfer_time=None
+) -> Window | None:
     """The earliest feasible approach starting at or after ``t_from`` (module docstring).
 
     ``times`` is a uniform grid [s]; ``distance`` and ``facing`` are sampled on it.
@@ -101,8 +102,9 @@ def find_window(times, distance, facing, reach: float, spec: WindowSpec, t_from:
         raise SpaceCaptureError("find_window: times must be a finite, increasing, uniform grid")
     distance, facing = np.asarray(distance, dtype=float), np.asarray(facing, dtype=float)
     if distance.shape != t.shape or facing.shape != t.shape:
-        raise SpaceCaptureError(f"find_window: distance {distance.shape} and facing {facing.shape} "
-                                f"must have the shape of times {t.shape}")
+        raise SpaceCaptureError(
+            f"find_window: distance {distance.shape} and facing {facing.shape} must have the shape of times {t.shape}"
+        )
     if not is_real(reach) or reach <= 0:
         raise SpaceCaptureError(f"find_window: reach={reach!r} must be a finite number > 0 [m]")
     within = np.asarray(distance) <= spec.reach_fraction * reach
@@ -110,8 +112,9 @@ def find_window(times, distance, facing, reach: float, spec: WindowSpec, t_from:
     ok_transfer = np.asarray(facing) <= spec.transfer_facing
     tt = np.full(len(t), spec.transfer_time) if transfer_time is None else np.asarray(transfer_time, float)
     if tt.shape != t.shape or not (np.isfinite(tt).all() and (tt >= 0).all()):
-        raise SpaceCaptureError(f"find_window: transfer_time must be one finite duration >= 0 per "
-                                f"grid time, got shape {tt.shape}")
+        raise SpaceCaptureError(
+            f"find_window: transfer_time must be one finite duration >= 0 per grid time, got shape {tt.shape}"
+        )
     n1 = np.ceil(tt / dt - 1e-9).astype(int)
     n2 = math.ceil((spec.dock_time + spec.track_time) / dt - 1e-9)
     first = 0 if t_from is None else int(np.searchsorted(t, t_from - 1e-9))
@@ -135,5 +138,6 @@ def find_window(times, distance, facing, reach: float, spec: WindowSpec, t_from:
     hi = k + n2
     while hi < len(t) - 1 and ok_dock[hi + 1]:
         hi += 1
-    return Window(start=float(t[i]), open=float(t[lo]), close=float(t[hi]), truncated=hi == len(t) - 1,
-                  dock=float(t[k]))
+    return Window(
+        start=float(t[i]), open=float(t[lo]), close=float(t[hi]), truncated=hi == len(t) - 1, dock=float(t[k])
+    )

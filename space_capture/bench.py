@@ -17,8 +17,10 @@ from space_capture.rollout import RolloutResult, rollout
 
 #: The paper's reported J (Results and Discussion) for its two scenarios.
 PAPER_J = {
-    ("training", "clik"): 29106.5190, ("training", "fis-clik"): 27317.0636,
-    ("testing", "clik"): 23912.2731, ("testing", "fis-clik"): 23599.8533,
+    ("training", "clik"): 29106.5190,
+    ("training", "fis-clik"): 27317.0636,
+    ("testing", "clik"): 23912.2731,
+    ("testing", "fis-clik"): 23599.8533,
 }
 
 
@@ -40,9 +42,14 @@ class BenchConfig:
     jacobian: str = "generalized"  # the CLIK family's Jacobian on the free-floating base (--jacobian)
 
 
-def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: BenchConfig,
-              progress: bool = True, stream=None,
-              output_errors: list[str] | None = None) -> list[RolloutResult]:
+def run_bench(
+    scenarios: list[Scenario | str],
+    controllers: list[str],
+    config: BenchConfig,
+    progress: bool = True,
+    stream=None,
+    output_errors: list[str] | None = None,
+) -> list[RolloutResult]:
     """Run every controller on every scenario; write plots and videos if asked.
 
     A figure or video that cannot be written (:class:`OutputError`) stops the bench, unless
@@ -66,45 +73,66 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
     seen: dict[str, str] = {}
     for s in suite:  # rows, figures and the dJ column are keyed by the name
         if s.name in seen:
-            raise ScenarioError(f"{s.source}: key 'name' = {s.name!r}: already used by {seen[s.name]}; "
-                                "scenarios in one bench need distinct names")
+            raise ScenarioError(
+                f"{s.source}: key 'name' = {s.name!r}: already used by {seen[s.name]}; "
+                "scenarios in one bench need distinct names"
+            )
         seen[s.name] = s.source
     for name in controllers:  # an unknown controller or a bad Lambda file stops it before any episode
-        make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path,
-                        trajectory=config.trajectory)
+        make_controller(
+            name, lambda_path=config.lambda_path, weights_path=config.weights_path, trajectory=config.trajectory
+        )
     results: list[RolloutResult] = []
     video_dir = config.video_dir
     render = video_dir is not None
     env: gym.Env | None = None
-    bar = tqdm(total=len(suite) * len(controllers), disable=not progress, file=stream,
-               desc="bench", unit="episode")
+    bar = tqdm(total=len(suite) * len(controllers), disable=not progress, file=stream, desc="bench", unit="episode")
     for scenario in suite:
         base = config.base or scenario.base
-        if env is None or cast(SpaceCaptureEnv, env.unwrapped).scenario.control_dt != scenario.control_dt \
-                or cast(SpaceCaptureEnv, env.unwrapped).base != base:
+        if (
+            env is None
+            or cast(SpaceCaptureEnv, env.unwrapped).scenario.control_dt != scenario.control_dt
+            or cast(SpaceCaptureEnv, env.unwrapped).base != base
+        ):
             if env is not None:
                 env.close()
             base_kwargs: dict[str, Any] = {} if base == "fixed" else {"base": base}
-            env = gym.make("SpaceCapture-v0", scenario=scenario,
-                           render_mode="rgb_array" if render else None,
-                           width=config.width, height=config.height, camera_name=config.camera,
-                           render_quality=config.render_quality,
-                           terminate_on_capture=config.until_capture,
-                           **base_kwargs)
+            env = gym.make(
+                "SpaceCapture-v0",
+                scenario=scenario,
+                render_mode="rgb_array" if render else None,
+                width=config.width,
+                height=config.height,
+                camera_name=config.camera,
+                render_quality=config.render_quality,
+                terminate_on_capture=config.until_capture,
+                **base_kwargs,
+            )
         per_scenario = []
         for name in controllers:
-            ctrl = make_controller(name, lambda_path=config.lambda_path, weights_path=config.weights_path,
-                                   trajectory=config.trajectory, base=base, jacobian=config.jacobian)
-            r = rollout(env, ctrl, scenario=scenario, render=render, catch_errors=True,
-                        success_tolerance=config.success_tolerance)
+            ctrl = make_controller(
+                name,
+                lambda_path=config.lambda_path,
+                weights_path=config.weights_path,
+                trajectory=config.trajectory,
+                base=base,
+                jacobian=config.jacobian,
+            )
+            r = rollout(
+                env,
+                ctrl,
+                scenario=scenario,
+                render=render,
+                catch_errors=True,
+                success_tolerance=config.success_tolerance,
+            )
             tag = f"{_safe(scenario.name)}_{_safe(ctrl.name)}"
             if config.trajectory != "direct":
                 tag += f"_{config.trajectory}"
             if base != "fixed":
                 tag += f"_{base}"
             if video_dir is not None:
-                save(write_mp4, r.frames, Path(video_dir) / f"{tag}.mp4",
-                     fps=env.unwrapped.metadata["render_fps"])
+                save(write_mp4, r.frames, Path(video_dir) / f"{tag}.mp4", fps=env.unwrapped.metadata["render_fps"])
             if config.plots_dir is not None:
                 d = Path(config.plots_dir)
                 if not config.timelines_only:
@@ -130,8 +158,19 @@ def run_bench(scenarios: list[Scenario | str], controllers: list[str], config: B
 def envelope_table(results: list[RolloutResult], labels: dict[str, str], markdown: bool = False) -> str:
     """Per controller on the envelope suite: captures of the tumbles with a clear window,
     failures over all tumbles, median capture time and J (``labels``: the oracle's verdicts)."""
-    head = ["controller", "trajectory", "tumbles", "clear / marginal / none", "captured (clear)",
-            "captured (marginal)", "collided", "limit", "diverged", "median capture [s]", "J median"]
+    head = [
+        "controller",
+        "trajectory",
+        "tumbles",
+        "clear / marginal / none",
+        "captured (clear)",
+        "captured (marginal)",
+        "collided",
+        "limit",
+        "diverged",
+        "median capture [s]",
+        "J median",
+    ]
     rows = []
     counts = [sum(v == lab for v in labels.values()) for lab in ("clear", "marginal", "none")]
     for name in dict.fromkeys(r.controller for r in results):
@@ -142,11 +181,20 @@ def envelope_table(results: list[RolloutResult], labels: dict[str, str], markdow
             got = sum(r.captured for r in sub)
             cells.append(f"{got}/{len(sub)} ({100 * got / len(sub):.1f} %)" if sub else "0/0")
         times = [r.capture_time_s for r in rs if r.captured and r.capture_time_s is not None]
-        rows.append([name, rs[0].trajectory, str(len(rs)), " / ".join(map(str, counts)), *cells,
-                     str(sum(r.collided for r in rs)), str(sum(r.joint_limit_violated for r in rs)),
-                     str(sum(r.diverged for r in rs)),
-                     f"{np.median(times):.1f}" if times else "-",
-                     f"{np.median([r.J for r in rs]):.1f}"])
+        rows.append(
+            [
+                name,
+                rs[0].trajectory,
+                str(len(rs)),
+                " / ".join(map(str, counts)),
+                *cells,
+                str(sum(r.collided for r in rs)),
+                str(sum(r.joint_limit_violated for r in rs)),
+                str(sum(r.diverged for r in rs)),
+                f"{np.median(times):.1f}" if times else "-",
+                f"{np.median([r.J for r in rs]):.1f}",
+            ]
+        )
     return _format(head, rows, markdown)
 
 
@@ -157,20 +205,50 @@ def _safe(name: str) -> str:
 def table(results: list[RolloutResult], markdown: bool = False) -> str:
     """One row per run: J, its change against CLIK on the same scenario, errors, flags."""
     base = {(r.scenario, r.base): r.J for r in results if r.controller == "clik"}
-    head = ["scenario", "controller", "J", "dJ vs clik", "paper J", "final err [m]",
-            "max err last 1 s [m]", "min clearance [m]", "peak torque [N m]", "violation", "success"]
+    head = [
+        "scenario",
+        "controller",
+        "J",
+        "dJ vs clik",
+        "paper J",
+        "final err [m]",
+        "max err last 1 s [m]",
+        "min clearance [m]",
+        "peak torque [N m]",
+        "violation",
+        "success",
+    ]
     rows = []
     for r in results:
         paper = PAPER_J.get((r.scenario, r.controller)) if r.base == "fixed" else None
-        flags = ",".join(f for f, on in (("collided", r.collided), ("limit", r.joint_limit_violated),
-                                         ("diverged", r.diverged)) if on) or "none"
-        dj = (f"{100 * (r.J / base[r.scenario, r.base] - 1):+.2f} %"
-              if base.get((r.scenario, r.base), 0.0) > 0 and r.controller != "clik" else "")
-        rows.append([r.scenario, r.controller, f"{r.J:.1f}", dj,
-                     f"{paper:.1f}" if paper else "", f"{r.final_error_m:.4f}",
-                     f"{r.max_error_last_1s_m:.4f}", f"{r.min_clearance_m:.3f}",
-                     f"{np.abs(r.tau).max():.1f}" if len(r.tau) else "", flags,
-                     "yes" if r.success else "no"])
+        flags = (
+            ",".join(
+                f
+                for f, on in (("collided", r.collided), ("limit", r.joint_limit_violated), ("diverged", r.diverged))
+                if on
+            )
+            or "none"
+        )
+        dj = (
+            f"{100 * (r.J / base[r.scenario, r.base] - 1):+.2f} %"
+            if base.get((r.scenario, r.base), 0.0) > 0 and r.controller != "clik"
+            else ""
+        )
+        rows.append(
+            [
+                r.scenario,
+                r.controller,
+                f"{r.J:.1f}",
+                dj,
+                f"{paper:.1f}" if paper else "",
+                f"{r.final_error_m:.4f}",
+                f"{r.max_error_last_1s_m:.4f}",
+                f"{r.min_clearance_m:.3f}",
+                f"{np.abs(r.tau).max():.1f}" if len(r.tau) else "",
+                flags,
+                "yes" if r.success else "no",
+            ]
+        )
     if any(r.base != "fixed" for r in results):  # the paper's tables stay as they were
         head = [*head, "base", "base drift [m]"]
         for row, r in zip(rows, results, strict=True):
@@ -178,8 +256,7 @@ def table(results: list[RolloutResult], markdown: bool = False) -> str:
     if any(r.trajectory != "direct" for r in results):  # the paper's tables stay as they were
         head = [*head, "trajectory", "captured", "capture time [s]"]
         for row, r in zip(rows, results, strict=True):
-            row += [r.trajectory, "yes" if r.captured else "no",
-                    f"{r.capture_time_s:.1f}" if r.captured else ""]
+            row += [r.trajectory, "yes" if r.captured else "no", f"{r.capture_time_s:.1f}" if r.captured else ""]
     return _format(head, rows, markdown)
 
 
@@ -191,9 +268,18 @@ def suite_table(results: list[RolloutResult], markdown: bool = False) -> str:
         rs = [r for r in results if r.controller == name]
         J = np.array([r.J for r in rs])
         q25, q50, q75 = np.percentile(J, [25, 50, 75])
-        rows.append([name, str(len(rs)), f"{100 * np.mean([r.success for r in rs]):.0f} %",
-                     f"{q50:.1f}", f"{q25:.1f}-{q75:.1f}", str(sum(r.collided for r in rs)),
-                     str(sum(r.joint_limit_violated for r in rs)), str(sum(r.diverged for r in rs))])
+        rows.append(
+            [
+                name,
+                str(len(rs)),
+                f"{100 * np.mean([r.success for r in rs]):.0f} %",
+                f"{q50:.1f}",
+                f"{q25:.1f}-{q75:.1f}",
+                str(sum(r.collided for r in rs)),
+                str(sum(r.joint_limit_violated for r in rs)),
+                str(sum(r.diverged for r in rs)),
+            ]
+        )
     return _format(head, rows, markdown)
 
 
@@ -203,8 +289,7 @@ def _format(head, rows, markdown: bool) -> str:
         return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
-    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))]
-                     + [fmt.format(*r) for r in rows])
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*r) for r in rows])
 
 
 def bases_table(by_base: dict[str, list[RolloutResult]], markdown: bool = False) -> str:
@@ -231,7 +316,11 @@ def bases_table(by_base: dict[str, list[RolloutResult]], markdown: bool = False)
                 row += ["", "", "", ""]
                 continue
             J = np.median([r.J for r in rs])
-            row += [f"{J:.1f}", f"{sum(r.captured for r in rs)}/{len(rs)}",
-                    str(sum(r.collided for r in rs)), f"{max(r.base_drift_m for r in rs):.3f}"]
+            row += [
+                f"{J:.1f}",
+                f"{sum(r.captured for r in rs)}/{len(rs)}",
+                str(sum(r.collided for r in rs)),
+                f"{max(r.base_drift_m for r in rs):.3f}",
+            ]
         rows.append(row)
     return _format(head, rows, markdown)

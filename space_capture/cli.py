@@ -10,6 +10,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from space_capture.errors import OutputError, SpaceCaptureError
@@ -68,7 +69,7 @@ def _check_size(width: int, height: int) -> None:
             raise SpaceCaptureError(f"{key} {v} must be between 16 and 8192 pixels")
 
 
-def _log(args) -> "callable":
+def _log(args) -> Callable[..., None]:
     stream = sys.stderr if getattr(args, "json", None) == "-" else sys.stdout
     return lambda *a: print(*a, file=stream)
 
@@ -86,12 +87,24 @@ def cmd_render(args) -> int:
     _check_output(args.json, "--json")
     if not (math.isfinite(args.snapshot_at) and 0.0 <= args.snapshot_at <= 1.0):
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
-    env = gym.make("SpaceCapture-v0", scenario=args.scenario, render_mode="rgb_array",
-                   width=args.width, height=args.height, camera_name=args.camera,
-                   terminate_on_capture=args.until_capture, render_quality=args.quality,
-                   **({"base": args.base} if args.base else {}))
-    ctrl = make_controller(args.controller, lambda_path=args.lambda_path, trajectory=args.trajectory,
-                           base=env.unwrapped.base, jacobian=args.jacobian)
+    env = gym.make(
+        "SpaceCapture-v0",
+        scenario=args.scenario,
+        render_mode="rgb_array",
+        width=args.width,
+        height=args.height,
+        camera_name=args.camera,
+        terminate_on_capture=args.until_capture,
+        render_quality=args.quality,
+        **({"base": args.base} if args.base else {}),
+    )
+    ctrl = make_controller(
+        args.controller,
+        lambda_path=args.lambda_path,
+        trajectory=args.trajectory,
+        base=env.unwrapped.base,  # type: ignore[attr-defined]  # a SpaceCaptureEnv
+        jacobian=args.jacobian,
+    )
     try:
         result = rollout(env, ctrl, render=True)
         path = write_mp4(result.frames, args.out, fps=env.unwrapped.metadata["render_fps"])
@@ -104,8 +117,10 @@ def cmd_render(args) -> int:
         with atomic_path(args.snapshot, "snapshot") as tmp:
             imageio.imwrite(tmp, result.frames[k])
     log = _log(args)
-    log(f"wrote {path} ({len(result.frames)} frames, {args.width}x{args.height}); "
-        f"J = {result.J:.4f}, final error = {result.final_error_m:.4f} m")
+    log(
+        f"wrote {path} ({len(result.frames)} frames, {args.width}x{args.height}); "
+        f"J = {result.J:.4f}, final error = {result.final_error_m:.4f} m"
+    )
     _emit_json(dict(result.summary(), video=str(path), frames=len(result.frames)), args.json)
     return 0
 
@@ -141,15 +156,29 @@ def cmd_bench(args) -> int:
         raise SpaceCaptureError(f"--suite {args.suite!r}: choose 'random' or 'envelope'")
     if not scenarios:
         scenarios = ["training", "testing"]
-    config = BenchConfig(lambda_path=args.lambda_path, weights_path=args.clik_weights,
-                         plots_dir=args.plots, video_dir=args.video,
-                         width=args.width, height=args.height, render_quality=args.quality,
-                         trajectory=args.trajectory,
-                         until_capture=args.until_capture, timelines_only=args.suite == "envelope",
-                         base=args.base, jacobian=args.jacobian)
+    config = BenchConfig(
+        lambda_path=args.lambda_path,
+        weights_path=args.clik_weights,
+        plots_dir=args.plots,
+        video_dir=args.video,
+        width=args.width,
+        height=args.height,
+        render_quality=args.quality,
+        trajectory=args.trajectory,
+        until_capture=args.until_capture,
+        timelines_only=args.suite == "envelope",
+        base=args.base,
+        jacobian=args.jacobian,
+    )
     failed: list[str] = []  # figures and videos that could not be written: reported at the end
-    results = run_bench(scenarios, args.controller or ["clik", "fis-clik"], config,
-                        progress=not args.no_progress, stream=sys.stderr, output_errors=failed)
+    results = run_bench(
+        scenarios,
+        args.controller or ["clik", "fis-clik"],
+        config,
+        progress=not args.no_progress,
+        stream=sys.stderr,
+        output_errors=failed,
+    )
     if args.suite == "envelope":
         verdicts = {s.name: oracle(s) for s in scenarios if not isinstance(s, str)}
         labels = {k: v.label for k, v in verdicts.items()}
@@ -159,24 +188,38 @@ def cmd_bench(args) -> int:
         log(text if not others else table(others) + "\n\n" + text)
         from space_capture.plots import plot_envelope
 
-        _write_all([
-            lambda: _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results],
-                               args.json),
-            lambda: args.markdown and write_atomic(
-                args.markdown, envelope_table(env_results, labels, markdown=True) + "\n", "Markdown table"),
-            lambda: args.plots is not None and plot_envelope(env_results, verdicts,
-                                                             Path(args.plots) / "envelope.png"),
-        ], failed)
+        _write_all(
+            [
+                lambda: _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results], args.json),
+                lambda: (
+                    args.markdown
+                    and write_atomic(
+                        args.markdown, envelope_table(env_results, labels, markdown=True) + "\n", "Markdown table"
+                    )
+                ),
+                lambda: (
+                    args.plots is not None and plot_envelope(env_results, verdicts, Path(args.plots) / "envelope.png")
+                ),
+            ],
+            failed,
+        )
         return 0
     text = table(results)
     if args.suite:
-        text = suite_table(results) if not args.scenario else text + "\n\n" + suite_table(
-            [r for r in results if r.scenario.startswith("random-")])
+        text = (
+            suite_table(results)
+            if not args.scenario
+            else text + "\n\n" + suite_table([r for r in results if r.scenario.startswith("random-")])
+        )
     log(text)
     md = table(results, markdown=True) if not args.suite else suite_table(results, markdown=True)
-    _write_all([lambda: _emit_json([r.summary() for r in results], args.json),
-                lambda: args.markdown and write_atomic(args.markdown, md + "\n", "Markdown table")],
-               failed)
+    _write_all(
+        [
+            lambda: _emit_json([r.summary() for r in results], args.json),
+            lambda: args.markdown and write_atomic(args.markdown, md + "\n", "Markdown table"),
+        ],
+        failed,
+    )
     return 0
 
 
@@ -193,28 +236,45 @@ def cmd_fis_plot(args) -> int:
 
 
 def _add_quality(parser) -> None:
-    parser.add_argument("--quality", default="high", choices=("fast", "high"),
-                        help="video quality: high (shadows and reflections, the default) or fast")
+    parser.add_argument(
+        "--quality",
+        default="high",
+        choices=("fast", "high"),
+        help="video quality: high (shadows and reflections, the default) or fast",
+    )
 
 
-_LAMBDA_HELP = ("Lambda JSON or shipped name for fis-clik: default (= multi_scenario), paper_protocol "
-                "(the paper's GA run, the README's paper table), multi_scenario, hand_designed")
+_LAMBDA_HELP = (
+    "Lambda JSON or shipped name for fis-clik: default (= multi_scenario), paper_protocol "
+    "(the paper's GA run, the README's paper table), multi_scenario, hand_designed"
+)
 
 #: train flags that a checkpoint fixes (each names its GASettings field)
-_RUN_FLAGS = ("problem", "generations", "population", "elitism", "tournament_size",
-              "crossover_probability", "mutation_probability", "seed", "trajectory", "base")
+_RUN_FLAGS = (
+    "problem",
+    "generations",
+    "population",
+    "elitism",
+    "tournament_size",
+    "crossover_probability",
+    "mutation_probability",
+    "seed",
+    "trajectory",
+    "base",
+)
 
 
 def _refuse_contradicting_flags(args, settings) -> None:
     """``--resume`` continues the checkpointed run: a flag given with another value than the
     checkpoint's is an error rather than silently ignored."""
     parser = args.parser
-    bad = [f"--{flag.replace('_', '-')} {getattr(args, flag)!r} (checkpoint: {getattr(settings, flag)!r})"
-           for flag in _RUN_FLAGS
-           if getattr(args, flag) != parser.get_default(flag) and getattr(args, flag) != getattr(settings, flag)]
+    bad = [
+        f"--{flag.replace('_', '-')} {getattr(args, flag)!r} (checkpoint: {getattr(settings, flag)!r})"
+        for flag in _RUN_FLAGS
+        if getattr(args, flag) != parser.get_default(flag) and getattr(args, flag) != getattr(settings, flag)
+    ]
     if args.scenario and list(args.scenario) != [settings.scenario, *settings.extra_scenarios]:
-        bad.append(f"--scenario {args.scenario!r} (checkpoint: "
-                   f"{[settings.scenario, *settings.extra_scenarios]!r})")
+        bad.append(f"--scenario {args.scenario!r} (checkpoint: {[settings.scenario, *settings.extra_scenarios]!r})")
     if bad:
         raise SpaceCaptureError(f"--resume {args.resume}: flags contradict the checkpoint: " + "; ".join(bad))
 
@@ -230,9 +290,14 @@ def cmd_train(args) -> int:
         raise SpaceCaptureError(f"--workers {args.workers} must be at least 1 (1 = serial)")
     if not (math.isfinite(args.dask_timeout) and args.dask_timeout > 0):
         raise SpaceCaptureError(f"--dask-timeout {args.dask_timeout} must be a positive number of seconds")
-    common = dict(workers=args.workers, dask=args.dask, dask_timeout=args.dask_timeout,
-                  progress=not args.no_progress,
-                  video=not args.no_video, stream=sys.stderr)
+    common = dict(
+        workers=args.workers,
+        dask=args.dask,
+        dask_timeout=args.dask_timeout,
+        progress=not args.no_progress,
+        video=not args.no_video,
+        stream=sys.stderr,
+    )
     if args.resume:
         trainer = Trainer.resume(args.resume, **common)
         _refuse_contradicting_flags(args, trainer.settings)
@@ -247,26 +312,42 @@ def cmd_train(args) -> int:
         for spec in scenarios:  # every scenario loads before the first evaluation
             load_scenario(spec)
         _check_output(Path(args.out) / "best.json", "--out")
-        settings = GASettings(problem=args.problem, scenario=scenarios[0],
-                              extra_scenarios=tuple(scenarios[1:]), population=args.population,
-                              generations=args.generations, seed=args.seed,
-                              crossover_probability=args.crossover_probability,
-                              mutation_probability=args.mutation_probability, elitism=args.elitism,
-                              tournament_size=args.tournament_size, trajectory=args.trajectory,
-                              base=args.base or "fixed")
+        settings = GASettings(
+            problem=args.problem,
+            scenario=scenarios[0],
+            extra_scenarios=tuple(scenarios[1:]),
+            population=args.population,
+            generations=args.generations,
+            seed=args.seed,
+            crossover_probability=args.crossover_probability,
+            mutation_probability=args.mutation_probability,
+            elitism=args.elitism,
+            tournament_size=args.tournament_size,
+            trajectory=args.trajectory,
+            base=args.base or "fixed",
+        )
         if (Path(args.out) / "checkpoint.json").exists():
-            raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} "
-                                    "or another --out")
+            raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} or another --out")
         trainer = Trainer(settings, args.out, **common)
     result = trainer.run()
     status = "interrupted" if result.interrupted else "done"
-    log(f"{status}: generation {result.generations}/{trainer.settings.generations}, best J = "
+    log(
+        f"{status}: generation {result.generations}/{trainer.settings.generations}, best J = "
         f"{result.best_J:.4f}, {result.evaluations} evaluations, {result.wall_time_s:.1f} s; "
-        f"outputs in {trainer.out}")
-    _emit_json({"status": status, "generations": result.generations, "best_J": result.best_J,
-                "evaluations": result.evaluations, "wall_time_s": result.wall_time_s,
-                "best": str(trainer.out / "best.json"),
-                "genes": None if result.best_genes is None else result.best_genes.tolist()}, args.json)
+        f"outputs in {trainer.out}"
+    )
+    _emit_json(
+        {
+            "status": status,
+            "generations": result.generations,
+            "best_J": result.best_J,
+            "evaluations": result.evaluations,
+            "wall_time_s": result.wall_time_s,
+            "best": str(trainer.out / "best.json"),
+            "genes": None if result.best_genes is None else result.best_genes.tolist(),
+        },
+        args.json,
+    )
     return 130 if result.interrupted else 0
 
 
@@ -302,8 +383,12 @@ def cmd_scenarios(args) -> int:
 def _add_trajectory(parser) -> None:
     from space_capture.controllers.trajectory import TRAJECTORIES
 
-    parser.add_argument("--trajectory", default="direct", choices=TRAJECTORIES,
-                        help="the CLIK family's reference: the paper's (direct) or the capture planner")
+    parser.add_argument(
+        "--trajectory",
+        default="direct",
+        choices=TRAJECTORIES,
+        help="the CLIK family's reference: the paper's (direct) or the capture planner",
+    )
 
 
 class _Parser(argparse.ArgumentParser):
@@ -317,13 +402,20 @@ def _add_base(parser, jacobian: bool = True) -> None:
     from space_capture.controllers.generalized import JACOBIANS
     from space_capture.envs.floating import BASES
 
-    parser.add_argument("--base", default=None, choices=BASES,
-                        help="the servicer's base: fixed (the paper) or free-floating (thrusters off, "
-                             "momentum conserved); default: the scenario's [servicer] base")
+    parser.add_argument(
+        "--base",
+        default=None,
+        choices=BASES,
+        help="the servicer's base: fixed (the paper) or free-floating (thrusters off, "
+        "momentum conserved); default: the scenario's [servicer] base",
+    )
     if jacobian:
-        parser.add_argument("--jacobian", default="generalized", choices=JACOBIANS,
-                            help="on the free-floating base: the Generalized Jacobian, or the "
-                                 "fixed-base one (the ablation)")
+        parser.add_argument(
+            "--jacobian",
+            default="generalized",
+            choices=JACOBIANS,
+            help="on the free-floating base: the Generalized Jacobian, or the fixed-base one (the ablation)",
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -353,19 +445,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="compare controllers on scenarios (the paper's benchmark)")
     b.add_argument("--scenario", action="append", help="shipped name or TOML path (repeatable)")
-    b.add_argument("--controller", action="append",
-                   help="zero, clik, clik-tuned, fis-clik (repeatable)")
-    b.add_argument("--suite", default=None,
-                   help="'random': feasible scenarios from the seeded generator; 'envelope': "
-                        "unfiltered 30 s tumbles labelled by the capture-window oracle")
+    b.add_argument("--controller", action="append", help="zero, clik, clik-tuned, fis-clik (repeatable)")
+    b.add_argument(
+        "--suite",
+        default=None,
+        help="'random': feasible scenarios from the seeded generator; 'envelope': "
+        "unfiltered 30 s tumbles labelled by the capture-window oracle",
+    )
     b.add_argument("--n", type=int, default=50, help="number of random scenarios")
     b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     _add_trajectory(b)
     _add_base(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
     b.add_argument("--lambda", dest="lambda_path", default=None, help=_LAMBDA_HELP)
-    b.add_argument("--clik-weights", default=None,
-                   help="weights JSON or shipped name for clik-tuned (default: clik_tuned)")
+    b.add_argument(
+        "--clik-weights", default=None, help="weights JSON or shipped name for clik-tuned (default: clik_tuned)"
+    )
     b.add_argument("--plots", type=Path, default=None, help="write figures to DIR")
     b.add_argument("--video", type=Path, default=None, help="write one MP4 per run to DIR")
     b.add_argument("--width", type=int, default=640)
@@ -383,12 +478,20 @@ def build_parser() -> argparse.ArgumentParser:
     f.set_defaults(func=cmd_fis_plot)
 
     t = sub.add_parser("train", help="tune Lambda (or CLIK's weights) with the paper's GA")
-    t.add_argument("--scenario", action="append", default=None,
-                   help="shipped name or TOML path (default training); repeat to sum J over several")
+    t.add_argument(
+        "--scenario",
+        action="append",
+        default=None,
+        help="shipped name or TOML path (default training); repeat to sum J over several",
+    )
     t.add_argument("--problem", default="fis-clik", help="fis-clik (Lambda) or clik-weights")
     _add_trajectory(t)
-    t.add_argument("--base", default=None, choices=("fixed", "free-floating"),
-                   help="the servicer's base: fixed (the paper, the default) or free-floating")
+    t.add_argument(
+        "--base",
+        default=None,
+        choices=("fixed", "free-floating"),
+        help="the servicer's base: fixed (the paper, the default) or free-floating",
+    )
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
     t.add_argument("--elitism", type=int, default=2)
@@ -398,8 +501,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--workers", type=int, default=2, help="1 = serial, N = local process pool")
     t.add_argument("--dask", default=None, help="scheduler address, or 'local' for a LocalCluster")
-    t.add_argument("--dask-timeout", type=float, default=DASK_TIMEOUT_S,
-                   help=f"seconds to wait for the --dask scheduler (default {DASK_TIMEOUT_S:g})")
+    t.add_argument(
+        "--dask-timeout",
+        type=float,
+        default=DASK_TIMEOUT_S,
+        help=f"seconds to wait for the --dask scheduler (default {DASK_TIMEOUT_S:g})",
+    )
     t.add_argument("--out", default=None, help="output folder")
     t.add_argument("--resume", default=None, help="continue the run checkpointed in DIR")
     t.add_argument("--no-video", action="store_true", help="skip best.mp4")
@@ -411,8 +518,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--n", type=int, default=5, help="number of random scenarios")
     c.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     c.add_argument("--out", default=None, help="write <suite>-<seed>-<i>.toml files to DIR")
-    c.add_argument("--suite", default="random", choices=("random", "envelope"),
-                   help="the seeded generator: feasible random scenarios or envelope tumbles")
+    c.add_argument(
+        "--suite",
+        default="random",
+        choices=("random", "envelope"),
+        help="the seeded generator: feasible random scenarios or envelope tumbles",
+    )
     c.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
     c.set_defaults(func=cmd_scenarios)
     return p

@@ -44,7 +44,6 @@ class CheckpointError(SpaceCaptureError, ValueError):
     """A training checkpoint is corrupt or does not match the requested run."""
 
 
-
 class OutputError(SpaceCaptureError, OSError):
     """An output file or folder cannot be written (read-only, full disk, no such place);
     the message names the path and the system's reason."""

@@ -57,8 +57,7 @@ def plot_motion(result, path: Path, snapshots: int = 6) -> Path:
             ax.plot(*edge.T, color=c, lw=0.4, alpha=0.3)
     ax.plot(*result.capture_pos.T, "r--", lw=1, label="capture point")
     ax.plot(*result.ee_pos.T, "k:", lw=1, label="end-effector")
-    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
-           title=f"{result.controller} on {result.scenario}: motion")
+    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title=f"{result.controller} on {result.scenario}: motion")
     ax.set_box_aspect((1, 1, 1))
     lim = np.array([[-0.8, 3.2], [-2.0, 2.0], [-1.5, 2.5]])
     ax.set_xlim(*lim[0]), ax.set_ylim(*lim[1]), ax.set_zlim(*lim[2])
@@ -80,8 +79,11 @@ def plot_base_drift(result, path: Path) -> Path:
     for i, lab in enumerate("xyz"):
         a0.plot(result.t, r[:, i] - r[0, i], label=f"{lab}")
     a0.plot(result.t, np.linalg.norm(r - r[0], axis=1), "k--", label="|r - r(0)|")
-    a0.set(xlabel="t [s]", ylabel="servicer centre - start [cm]",
-           title=f"{result.controller} on {result.scenario}: base drift")
+    a0.set(
+        xlabel="t [s]",
+        ylabel="servicer centre - start [cm]",
+        title=f"{result.controller} on {result.scenario}: base drift",
+    )
     a0.legend(fontsize=8)
     a1.plot(r[:, 0], r[:, 1], label="x-y (from above)")
     a1.plot(r[:, 0], r[:, 2], label="x-z (from the side)")
@@ -110,8 +112,7 @@ def plot_errors(results, path: Path) -> Path:
     for r in results:
         axes[0].semilogy(r.t, np.maximum(r.error, 1e-6), label=r.controller)
         for k, comp in enumerate("xyz"):
-            axes[1].plot(r.t, r.error_vec[:, k], label=f"{r.controller} e_{comp}",
-                         ls=("-", "--", ":")[k])
+            axes[1].plot(r.t, r.error_vec[:, k], label=f"{r.controller} e_{comp}", ls=("-", "--", ":")[k])
     axes[0].set(ylabel="|e| [m]", title=f"tracking error on {results[0].scenario}")
     axes[1].set(ylabel="e [m]", xlabel="t [s]")
     axes[0].axhline(0.02, color="grey", lw=0.8, ls="--")
@@ -126,14 +127,25 @@ def plot_torques(result, path: Path) -> Path:
     t = result.t[: len(result.tau)]
     for i, lab in enumerate(Q_LABELS):
         ax.step(t, result.tau[:, i], where="post", label=r"$\tau$ " + lab)
-    ax.set(xlabel="t [s]", ylabel=r"$\tau$ [N m]",
-           title=f"{result.controller} on {result.scenario}: torques, J = {result.J:.1f}")
+    ax.set(
+        xlabel="t [s]",
+        ylabel=r"$\tau$ [N m]",
+        title=f"{result.controller} on {result.scenario}: torques, J = {result.J:.1f}",
+    )
     ax.legend(ncol=5, fontsize=8)
     return _save(fig, path)
 
 
-_PHASE_COLOURS = {"hold": "#9e9e9e", "transfer": "#42a5f5", "align": "#26c6da", "dock": "#ffa726", "track": "#66bb6a",
-                  "retreat": "#ab47bc", "withdraw": "#8d6e63", "direct": "#ef5350"}
+_PHASE_COLOURS = {
+    "hold": "#9e9e9e",
+    "transfer": "#42a5f5",
+    "align": "#26c6da",
+    "dock": "#ffa726",
+    "track": "#66bb6a",
+    "retreat": "#ab47bc",
+    "withdraw": "#8d6e63",
+    "direct": "#ef5350",
+}
 
 
 def _window_geometry(result):
@@ -150,13 +162,13 @@ def plot_capture_timeline(result, path: Path) -> Path:
 
     spec, reach = WindowSpec(), _params().reach
     dist, facing = _window_geometry(result)
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True,
-                             gridspec_kw={"height_ratios": [2, 2, 0.6, 2]})
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True, gridspec_kw={"height_ratios": [2, 2, 0.6, 2]})
     t = result.t
     axes[0].plot(t, dist, label="capture point from servicer centre")
     axes[0].axhline(spec.reach_fraction * reach, color="k", ls="--", lw=0.8, label="reach margin")
-    axes[0].set(ylabel="distance [m]", title=f"{result.controller} ({result.trajectory}) on "
-                                             f"{result.scenario}: capture timeline")
+    axes[0].set(
+        ylabel="distance [m]", title=f"{result.controller} ({result.trajectory}) on {result.scenario}: capture timeline"
+    )
     axes[1].plot(t, np.degrees(facing), label="facing angle")
     axes[1].axhline(np.degrees(spec.max_facing), color="k", ls="--", lw=0.8, label="max facing")
     axes[1].set(ylabel="facing [deg]")
@@ -164,18 +176,23 @@ def plot_capture_timeline(result, path: Path) -> Path:
     for ax in (axes[0], axes[1], axes[3]):
         for lo, hi in windows:
             ax.axvspan(lo, hi, color="#66bb6a", alpha=0.12)
-    steps = t[1:len(result.phase) + 1]
+    steps = t[1 : len(result.phase) + 1]
     for k, ph in enumerate(result.phase):
         axes[2].axvspan(steps[k] - result.t[1] + result.t[0], steps[k], color=_PHASE_COLOURS.get(ph, "w"))
     axes[2].set(yticks=[], ylabel="phase")
     handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in _PHASE_COLOURS.values()]
-    axes[2].legend(handles, list(_PHASE_COLOURS), ncol=7, fontsize=7, loc="upper center",
-                   bbox_to_anchor=(0.5, -0.1), frameon=False)
+    axes[2].legend(
+        handles, list(_PHASE_COLOURS), ncol=7, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False
+    )
     axes[3].semilogy(t, np.maximum(result.error, 1e-6), label="|x_C - x_e|")
     if result.x_d is not None:
         n = len(result.x_d)  # the reference commanded at t_k against the arm at t_k
-        axes[3].semilogy(t[:n], np.maximum(np.linalg.norm(result.x_d - result.ee_pos[:n], axis=1), 1e-6),
-                         label="|x_d - x_e| (reference)", lw=0.8)
+        axes[3].semilogy(
+            t[:n],
+            np.maximum(np.linalg.norm(result.x_d - result.ee_pos[:n], axis=1), 1e-6),
+            label="|x_d - x_e| (reference)",
+            lw=0.8,
+        )
     axes[3].axhline(0.02, color="grey", ls="--", lw=0.8)
     if result.capture_time_s is not None:
         for ax in axes:
@@ -197,8 +214,9 @@ def plot_envelope(results, verdicts, path: Path) -> Path:
     for row, name in enumerate(names):
         v = verdicts[name]
         if v.window is not None:
-            ax.barh(row, v.window.close - v.window.open, left=v.window.open, height=0.7,
-                    color=colours[v.label], alpha=0.6)
+            ax.barh(
+                row, v.window.close - v.window.open, left=v.window.open, height=0.7, color=colours[v.label], alpha=0.6
+            )
     for c, (ctrl, mk) in enumerate(zip(ctrls, markers, strict=False)):
         off = (c - (len(ctrls) - 1) / 2) * 0.25
         for r in (r for r in results if r.controller == ctrl):
@@ -211,8 +229,7 @@ def plot_envelope(results, verdicts, path: Path) -> Path:
     ax.plot([], [], "x", color="r", label="collision / limit / divergence")
     for lab, col in colours.items():
         ax.add_patch(plt.Rectangle((0, -10), 0, 0, color=col, alpha=0.6, label=f"{lab}: earliest window (oracle)"))
-    ax.set(xlabel="t [s]", ylabel="tumble", ylim=(-1, len(names)),
-           title=f"tumbling envelope: {len(names)} tumbles")
+    ax.set(xlabel="t [s]", ylabel="tumble", ylim=(-1, len(names)), title=f"tumbling envelope: {len(names)} tumbles")
     ax.legend(fontsize=7, loc="upper right")
     return _save(fig, path)
 
@@ -236,8 +253,15 @@ def plot_fis(lam, path: Path) -> Path:
         ax.imshow(fis.rules, cmap="viridis", vmin=0, vmax=2)
         for (i, j), v in np.ndenumerate(fis.rules):
             ax.text(j, i, LEVELS[v], ha="center", va="center", color="w")
-        ax.set(xticks=range(3), yticks=range(3), xticklabels=LEVELS, yticklabels=LEVELS,
-               xlabel=labels[1], ylabel=labels[0], title=f"{fis.name} rules")
+        ax.set(
+            xticks=range(3),
+            yticks=range(3),
+            xticklabels=LEVELS,
+            yticklabels=LEVELS,
+            xlabel=labels[1],
+            ylabel=labels[0],
+            title=f"{fis.name} rules",
+        )
     return _save(fig, path)
 
 

@@ -13,9 +13,20 @@ from space_capture.errors import SpaceCaptureError
 
 #: Keys of :meth:`RolloutResult.summary` -- the ``bench --json`` contract.
 SUMMARY_KEYS = (
-    "scenario", "controller", "J", "final_error_m", "max_error_last_1s_m", "min_clearance_m",
-    "collided", "joint_limit_violated", "diverged", "success", "wall_time_s", "captured",
-    "capture_time_s", "trajectory",
+    "scenario",
+    "controller",
+    "J",
+    "final_error_m",
+    "max_error_last_1s_m",
+    "min_clearance_m",
+    "collided",
+    "joint_limit_violated",
+    "diverged",
+    "success",
+    "wall_time_s",
+    "captured",
+    "capture_time_s",
+    "trajectory",
 )
 #: Keys added to the summary on the free-floating base only (the fixed-base contract is unchanged).
 FLOATING_SUMMARY_KEYS = ("base", "base_drift_m")
@@ -70,13 +81,18 @@ class RolloutResult:
     def summary(self) -> dict[str, Any]:
         """The metrics under the ``bench --json`` contract keys (JSON-serialisable)."""
         return {
-            "scenario": self.scenario, "controller": self.controller, "J": float(self.J),
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "J": float(self.J),
             "final_error_m": float(self.final_error_m),
             "max_error_last_1s_m": float(self.max_error_last_1s_m),
-            "min_clearance_m": float(self.min_clearance_m), "collided": bool(self.collided),
+            "min_clearance_m": float(self.min_clearance_m),
+            "collided": bool(self.collided),
             "joint_limit_violated": bool(self.joint_limit_violated),
-            "diverged": bool(self.diverged), "success": bool(self.success),
-            "wall_time_s": float(self.wall_time_s), "captured": bool(self.captured),
+            "diverged": bool(self.diverged),
+            "success": bool(self.success),
+            "wall_time_s": float(self.wall_time_s),
+            "captured": bool(self.captured),
             "capture_time_s": None if self.capture_time_s is None else float(self.capture_time_s),
             "trajectory": self.trajectory,
         } | ({} if self.base == "fixed" else {"base": self.base, "base_drift_m": self.base_drift_m})
@@ -160,20 +176,39 @@ def rollout(
     complete = len(t) - 1 >= base.scenario.n_steps
     ok = complete and not (collided or violated or diverged) and max_last <= success_tolerance
     return RolloutResult(
-        scenario=base.scenario.name, controller=getattr(controller, "name", type(controller).__name__),
-        t=t, q=cols["q"], qdot=cols["qdot"], tau=tau, error=cols["error"],
-        error_vec=cols["error_vec"], ee_pos=cols["ee_pos"], capture_pos=cols["capture_pos"],
-        target_quat=cols["target_quat"], clearance=cols["clearance"],
-        cp_op_distances=np.array(dists) if dists else None, J=J,
-        final_error_m=float(cols["error"][-1]), max_error_last_1s_m=max_last,
-        min_clearance_m=float(np.min(cols["clearance"])), collided=bool(collided),
-        joint_limit_violated=bool(violated), diverged=bool(diverged), success=bool(ok),
-        wall_time_s=wall, failure=failure, frames=frames,
-        captured=bool(info.get("captured", False)), capture_time_s=info.get("capture_time_s"),
-        speed_error=cols["speed_error"], x_d=np.array(refs) if refs else None,
-        phase=tuple(phases), window=tuple(windows),
+        scenario=base.scenario.name,
+        controller=getattr(controller, "name", type(controller).__name__),
+        t=t,
+        q=cols["q"],
+        qdot=cols["qdot"],
+        tau=tau,
+        error=cols["error"],
+        error_vec=cols["error_vec"],
+        ee_pos=cols["ee_pos"],
+        capture_pos=cols["capture_pos"],
+        target_quat=cols["target_quat"],
+        clearance=cols["clearance"],
+        cp_op_distances=np.array(dists) if dists else None,
+        J=J,
+        final_error_m=float(cols["error"][-1]),
+        max_error_last_1s_m=max_last,
+        min_clearance_m=float(np.min(cols["clearance"])),
+        collided=bool(collided),
+        joint_limit_violated=bool(violated),
+        diverged=bool(diverged),
+        success=bool(ok),
+        wall_time_s=wall,
+        failure=failure,
+        frames=frames,
+        captured=bool(info.get("captured", False)),
+        capture_time_s=info.get("capture_time_s"),
+        speed_error=cols["speed_error"],
+        x_d=np.array(refs) if refs else None,
+        phase=tuple(phases),
+        window=tuple(windows),
         trajectory=getattr(getattr(controller, "trajectory", None), "name", "direct"),
-        base=getattr(base, "base", "fixed"), base_pos=cols.get("base_pos"),
+        base=getattr(base, "base", "fixed"),
+        base_pos=cols.get("base_pos"),
     )
 
 
@@ -181,11 +216,17 @@ def _sample(base, obs, info) -> dict[str, np.ndarray | float]:
     ev = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
     dv = obs[SLICES["capture_vel"]] - obs[SLICES["ee_vel"]]
     extra = {"base_pos": obs[SLICES["base_pos"]].copy()} if len(obs) > OBS_DIM else {}
-    return extra | {"speed_error": float(np.linalg.norm(dv)),
-        "t": float(base.data.time), "q": obs[SLICES["q"]].copy(),
-        "qdot": obs[SLICES["qdot"]].copy(), "error": float(np.linalg.norm(ev)), "error_vec": ev,
-        "ee_pos": obs[SLICES["ee_pos"]].copy(), "capture_pos": obs[SLICES["capture_pos"]].copy(),
-        "target_quat": obs[SLICES["target_quat"]].copy(), "clearance": float(info["min_clearance"]),
+    return extra | {
+        "speed_error": float(np.linalg.norm(dv)),
+        "t": float(base.data.time),
+        "q": obs[SLICES["q"]].copy(),
+        "qdot": obs[SLICES["qdot"]].copy(),
+        "error": float(np.linalg.norm(ev)),
+        "error_vec": ev,
+        "ee_pos": obs[SLICES["ee_pos"]].copy(),
+        "capture_pos": obs[SLICES["capture_pos"]].copy(),
+        "target_quat": obs[SLICES["target_quat"]].copy(),
+        "clearance": float(info["min_clearance"]),
     }
 
 
@@ -268,5 +309,4 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     for i in rows:
         tau_i = np.array(taus[i]).reshape(-1, 5)
         J[i] = float(np.sum(tau_i * tau_i) * envs[i].dt)
-    return BatchResult(J, collided, violated, diverged, tuple(failure),
-                       np.array([len(t) for t in taus]))
+    return BatchResult(J, collided, violated, diverged, tuple(failure), np.array([len(t) for t in taus]))

@@ -15,8 +15,9 @@ def write_mp4(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
     path = Path(path)
     # ffmpeg writes beside it, quietly (a failure is one OutputError); renamed when complete
     with atomic_path(path, "video") as tmp:
-        writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16,
-                                    ffmpeg_log_level="quiet")
+        writer = imageio.get_writer(
+            tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="quiet"
+        )
         with writer:  # (its __enter__ is typed as the base class, without append_data)
             for frame in frames:
                 writer.append_data(np.asarray(frame, dtype=np.uint8))

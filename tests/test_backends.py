@@ -13,10 +13,29 @@ linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="re
 
 
 def _trainer(out):
-    cmd = [sys.executable, "-m", "space_capture.cli", "train", "--workers", "2", "--generations", "50",
-           "--population", "10", "--out", str(out), "--no-video", "--no-progress"]
-    return subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    cmd = [
+        sys.executable,
+        "-m",
+        "space_capture.cli",
+        "train",
+        "--workers",
+        "2",
+        "--generations",
+        "50",
+        "--population",
+        "10",
+        "--out",
+        str(out),
+        "--no-video",
+        "--no-progress",
+    ]
+    return subprocess.Popen(
+        cmd,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
 
 
 def _children(pid):
@@ -115,8 +134,23 @@ def test_train_with_an_unreachable_dask_exits_2_with_one_line_and_no_result(tmp_
     from space_capture.cli import main
 
     out = tmp_path / "run"
-    rc = main(["train", "--out", str(out), "--generations", "1", "--population", "4", "--no-video",
-               "--no-progress", "--dask", f"tcp://127.0.0.1:{_closed_port()}", "--dask-timeout", "0.5"])
+    rc = main(
+        [
+            "train",
+            "--out",
+            str(out),
+            "--generations",
+            "1",
+            "--population",
+            "4",
+            "--no-video",
+            "--no-progress",
+            "--dask",
+            f"tcp://127.0.0.1:{_closed_port()}",
+            "--dask-timeout",
+            "0.5",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "no Dask scheduler answered" in err
     assert not (out / "best.json").exists() and not (out / "checkpoint.json").exists()

@@ -77,20 +77,25 @@ def test_predictive_trajectory_rows_plan_alone_and_equal_single_controllers(name
     scenarios = envelope_suite(3, seed=5)
     batch = make_controller(name, trajectory="predictive")
     assert isinstance(batch, CLIK)
-    worst, steps = _side_by_side(lambda i: make_controller(name, trajectory="predictive"),
-                                 scenarios, batch, 120)
+    worst, steps = _side_by_side(lambda i: make_controller(name, trajectory="predictive"), scenarios, batch, 120)
     assert steps > 60 and worst < 1e-9
     phases = {p for p in batch.diagnostics["phase"]}
-    assert len(batch.diagnostics["phase"]) == 3 and phases <= {"hold", "transfer", "align", "dock",
-                                                                 "track", "retreat", "withdraw"}
+    assert len(batch.diagnostics["phase"]) == 3 and phases <= {
+        "hold",
+        "transfer",
+        "align",
+        "dock",
+        "track",
+        "retreat",
+        "withdraw",
+    }
 
 
 @pytest.mark.parametrize("jacobian", ["generalized", "fixed"])
 def test_free_floating_rows_equal_single_controllers(jacobian):
     scenarios = [load_scenario("training"), *random_suite(2, seed=13)]
     kwargs = {"base": "free-floating", "jacobian": jacobian}
-    worst, steps = _side_by_side(lambda i: FISCLIK(**kwargs), scenarios, FISCLIK(**kwargs), 30,
-                                 base="free-floating")
+    worst, steps = _side_by_side(lambda i: FISCLIK(**kwargs), scenarios, FISCLIK(**kwargs), 30, base="free-floating")
     assert steps == 30 and worst < 1e-9
 
 
@@ -179,8 +184,9 @@ def test_numba_kernel_equals_the_numpy_path_to_1e_12():
         for bank in (FISBank.stack(systems), FISBank.stack(systems[:1])):
             x1, x2 = rng.uniform(-1, 2, (5, 6)), rng.uniform(-1, 2, (5, 6))
             x1[0, :2], x2[1, :2] = -0.5, 1.5  # the universe's edges
-            np.testing.assert_allclose(fis_jit.infer(x1, x2, bank.params, bank.rules),
-                                       bank.infer_numpy(x1, x2), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(
+                fis_jit.infer(x1, x2, bank.params, bank.rules), bank.infer_numpy(x1, x2), rtol=0, atol=1e-12
+            )
 
 
 def test_row_dcms_equal_the_single_quaternion_conversion(rng):

@@ -19,8 +19,7 @@ def short(tmp_path):
 
 
 def test_json_to_stdout_holds_only_the_contract_objects(short, capsys):
-    rc = main(["bench", "--scenario", short, "--controller", "clik", "--controller", "fis-clik",
-               "--json", "-"])
+    rc = main(["bench", "--scenario", short, "--controller", "clik", "--controller", "fis-clik", "--json", "-"])
     assert rc == 0
     payload = json.loads(capsys.readouterr().out)
     assert [p["controller"] for p in payload] == ["clik", "fis-clik"]
@@ -29,8 +28,24 @@ def test_json_to_stdout_holds_only_the_contract_objects(short, capsys):
 
 
 def test_bench_video_writes_a_decodable_mp4_and_plots(tmp_path, short):
-    rc = main(["bench", "--scenario", short, "--controller", "fis-clik", "--video", str(tmp_path),
-               "--plots", str(tmp_path), "--width", "160", "--height", "128", "--no-progress"])
+    rc = main(
+        [
+            "bench",
+            "--scenario",
+            short,
+            "--controller",
+            "fis-clik",
+            "--video",
+            str(tmp_path),
+            "--plots",
+            str(tmp_path),
+            "--width",
+            "160",
+            "--height",
+            "128",
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     frames = read_mp4(tmp_path / "short_fis-clik.mp4")
     assert frames.shape == (11, 128, 160, 3)
@@ -41,8 +56,22 @@ def test_bench_video_writes_a_decodable_mp4_and_plots(tmp_path, short):
 
 def test_random_suite_reports_success_rate_and_j_distribution(capsys, tmp_path):
     md = tmp_path / "suite.md"
-    rc = main(["bench", "--suite", "random", "--n", "2", "--seed", "5", "--controller", "clik",
-               "--no-progress", "--markdown", str(md)])
+    rc = main(
+        [
+            "bench",
+            "--suite",
+            "random",
+            "--n",
+            "2",
+            "--seed",
+            "5",
+            "--controller",
+            "clik",
+            "--no-progress",
+            "--markdown",
+            str(md),
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0 and "J median" in out and "success" in out
     assert md.read_text().startswith("| controller | runs | success |")
@@ -55,9 +84,30 @@ def test_table_reports_change_against_clik():
 
     def fake(ctrl, J):
         z = np.zeros((1, 3))
-        return RolloutResult("training", ctrl, np.zeros(1), np.zeros((1, 5)), np.zeros((1, 5)),
-                             np.zeros((0, 5)), np.zeros(1), z, z, z, np.zeros((1, 4)), np.ones(1),
-                             None, J, 0.0, 0.0, 1.0, False, False, False, True, 0.1)
+        return RolloutResult(
+            "training",
+            ctrl,
+            np.zeros(1),
+            np.zeros((1, 5)),
+            np.zeros((1, 5)),
+            np.zeros((0, 5)),
+            np.zeros(1),
+            z,
+            z,
+            z,
+            np.zeros((1, 4)),
+            np.ones(1),
+            None,
+            J,
+            0.0,
+            0.0,
+            1.0,
+            False,
+            False,
+            False,
+            True,
+            0.1,
+        )
 
     text = table([fake("clik", 100.0), fake("fis-clik", 90.0)])
     assert "-10.00 %" in text and "29106.5" in text
@@ -79,9 +129,28 @@ def test_two_scenarios_with_one_name_are_refused(tmp_path):
 def test_bench_base_free_floating_adds_base_keys_drift_figures_and_a_video(tmp_path, short, capsys):
     from space_capture.rollout import FLOATING_SUMMARY_KEYS
 
-    rc = main(["bench", "--scenario", short, "--controller", "clik", "--base", "free-floating",
-               "--plots", str(tmp_path), "--video", str(tmp_path), "--width", "160", "--height", "128",
-               "--json", str(tmp_path / "ff.json"), "--no-progress"])
+    rc = main(
+        [
+            "bench",
+            "--scenario",
+            short,
+            "--controller",
+            "clik",
+            "--base",
+            "free-floating",
+            "--plots",
+            str(tmp_path),
+            "--video",
+            str(tmp_path),
+            "--width",
+            "160",
+            "--height",
+            "128",
+            "--json",
+            str(tmp_path / "ff.json"),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     (p,) = json.loads((tmp_path / "ff.json").read_text())
     assert set(p) == set(SUMMARY_KEYS) | set(FLOATING_SUMMARY_KEYS)
@@ -93,8 +162,22 @@ def test_bench_base_free_floating_adds_base_keys_drift_figures_and_a_video(tmp_p
 
 
 def test_bench_jacobian_fixed_names_the_ablation_apart(short, capsys):
-    rc = main(["bench", "--scenario", short, "--controller", "clik", "--base", "free-floating",
-               "--jacobian", "fixed", "--json", "-", "--no-progress"])
+    rc = main(
+        [
+            "bench",
+            "--scenario",
+            short,
+            "--controller",
+            "clik",
+            "--base",
+            "free-floating",
+            "--jacobian",
+            "fixed",
+            "--json",
+            "-",
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     (p,) = json.loads(capsys.readouterr().out)
     assert p["controller"] == "clik-fixed-jacobian"

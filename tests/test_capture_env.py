@@ -19,7 +19,9 @@ from space_capture.rollout import rollout
 from space_capture.rotations import quat_to_matrix
 
 DRIFT = load_scenario("training").with_(
-    name="drift", qdot0=(0.05, -0.03, 0.04, 0.2, -0.3), target_omega0=(0.1, -0.3, 0.25),
+    name="drift",
+    qdot0=(0.05, -0.03, 0.04, 0.2, -0.3),
+    target_omega0=(0.1, -0.3, 0.25),
     target_inertia=(14.0, 18.0, 22.0),
 )
 
@@ -27,8 +29,7 @@ DRIFT = load_scenario("training").with_(
 def test_check_env_passes_with_only_the_action_normalisation_advisory():
     # The action is tau_s in N m by contract (eq. 10), so check_env's advice to normalise
     # the action box to [-1, 1] is declined; RL users wrap with gymnasium's RescaleAction.
-    env = unwrapped(gym.make("SpaceCapture-v0", scenario="testing", render_mode="rgb_array",
-                             width=64, height=48))
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="testing", render_mode="rgb_array", width=64, height=48))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env)
@@ -37,8 +38,9 @@ def test_check_env_passes_with_only_the_action_normalisation_advisory():
 
 
 def test_make_by_module_prefix_works_in_a_fresh_interpreter():
-    code = ("import gymnasium as gym; e = gym.make('space_capture:SpaceCapture-v0'); "
-            "o, _ = e.reset(seed=0); print(o.shape)")
+    code = (
+        "import gymnasium as gym; e = gym.make('space_capture:SpaceCapture-v0'); o, _ = e.reset(seed=0); print(o.shape)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == f"({OBS_DIM},)"
 
@@ -54,6 +56,7 @@ def test_reset_is_deterministic_and_episode_lasts_duration():
             trace.append(obs)
             if term or trunc:
                 return np.array(trace), k + 1, info
+
     a, n, info = run()
     b, _, _ = run()
     np.testing.assert_array_equal(a, b)
@@ -129,8 +132,7 @@ def test_target_attitude_matches_independent_euler_equation_integration():
     omega, quat = target_track(DRIFT, times, rtol=1e-12, atol=1e-12, method="DOP853")
     for k in range(50):
         obs, *_ = env.step(np.zeros(5))
-        np.testing.assert_allclose(quat_to_matrix(obs[SLICES["target_quat"]]),
-                                   quat_to_matrix(quat[k]), atol=1e-7)
+        np.testing.assert_allclose(quat_to_matrix(obs[SLICES["target_quat"]]), quat_to_matrix(quat[k]), atol=1e-7)
         np.testing.assert_allclose(obs[SLICES["target_omega"]], omega[k], atol=1e-7)
     assert np.linalg.norm(omega[-1] - DRIFT.target_omega0) > 0.05  # anisotropic: the rates change
 
@@ -157,8 +159,7 @@ def test_capture_point_velocity_is_eq22_with_corrected_sign():
 
 def test_disturbance_enters_as_a_generalised_force():
     quiet = SpaceCaptureEnv(scenario="testing")
-    calm = SpaceCaptureEnv(scenario=load_scenario("testing").with_(
-        disturbance=load_scenario("training").disturbance))
+    calm = SpaceCaptureEnv(scenario=load_scenario("testing").with_(disturbance=load_scenario("training").disturbance))
     final = {}
     for e in (quiet, calm):
         e.reset()
@@ -169,10 +170,15 @@ def test_disturbance_enters_as_a_generalised_force():
     np.testing.assert_array_equal(quiet.data.qfrc_applied[quiet.idx.dof][3:], 0.0)
 
 
-@pytest.mark.parametrize("action, fragment", [
-    (np.zeros(4), "shape"), (np.zeros((5, 1)), "shape"),
-    (np.array([0, np.nan, 0, 0, 0.0]), "servicer_pitch"), ("abc", "5 numbers"),
-])
+@pytest.mark.parametrize(
+    "action, fragment",
+    [
+        (np.zeros(4), "shape"),
+        (np.zeros((5, 1)), "shape"),
+        (np.array([0, np.nan, 0, 0, 0.0]), "servicer_pitch"),
+        ("abc", "5 numbers"),
+    ],
+)
 def test_bad_action_raises_a_named_error(env, action, fragment):
     env.reset()
     with pytest.raises(ActionError, match=fragment):
@@ -251,8 +257,7 @@ def test_a_controller_gives_the_same_episode_with_normalised_actions():
     from space_capture.controllers import make_controller
 
     plain = rollout(gym.make("SpaceCapture-v0", scenario="testing"), make_controller("clik"))
-    norm = rollout(gym.make("SpaceCapture-v0", scenario="testing", normalize_actions=True),
-                   make_controller("clik"))
+    norm = rollout(gym.make("SpaceCapture-v0", scenario="testing", normalize_actions=True), make_controller("clik"))
     assert norm.J == pytest.approx(plain.J, rel=1e-9)
     np.testing.assert_allclose(norm.q, plain.q, atol=1e-9)
 
@@ -260,8 +265,16 @@ def test_a_controller_gives_the_same_episode_with_normalised_actions():
 def test_v5_keywords_are_accepted_and_contradictions_rejected():
     from space_capture.assets import SCENE_XML
 
-    env = unwrapped(gym.make("SpaceCapture-v0", xml_file=str(SCENE_XML), frame_skip=10, max_geom=500,
-                             default_camera_config={"distance": 6.0}, visual_options={}))
+    env = unwrapped(
+        gym.make(
+            "SpaceCapture-v0",
+            xml_file=str(SCENE_XML),
+            frame_skip=10,
+            max_geom=500,
+            default_camera_config={"distance": 6.0},
+            visual_options={},
+        )
+    )
     assert env.frame_skip == 10
     with pytest.raises(EnvError, match="frame_skip=5 contradicts"):
         gym.make("SpaceCapture-v0", frame_skip=5)
@@ -273,9 +286,17 @@ def test_v5_keywords_are_accepted_and_contradictions_rejected():
         gym.make("SpaceCapture-v0", divergence_speed=0)
 
 
-@pytest.mark.parametrize("key, value", [("collision_margin", -0.01), ("collision_margin", True),
-                                        ("collision_margin", float("inf")), ("divergence_speed", float("inf")),
-                                        ("divergence_speed", -1.0), ("divergence_speed", float("nan"))])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("collision_margin", -0.01),
+        ("collision_margin", True),
+        ("collision_margin", float("inf")),
+        ("divergence_speed", float("inf")),
+        ("divergence_speed", -1.0),
+        ("divergence_speed", float("nan")),
+    ],
+)
 def test_margins_and_speeds_that_would_blind_a_check_are_refused(key, value):
     with pytest.raises(EnvError, match=f"{key}={value!r}"):
         gym.make("SpaceCapture-v0", **{key: value})
@@ -304,8 +325,14 @@ def test_fast_rendering_drops_shadows_and_reflections_and_high_keeps_the_mjcf():
     mjcf = load_model()
     frames = {}
     for quality in ("fast", "high"):
-        env = gym.make("SpaceCapture-v0", render_mode="rgb_array", width=96, height=72,
-                       camera_name="oblique", render_quality=quality)
+        env = gym.make(
+            "SpaceCapture-v0",
+            render_mode="rgb_array",
+            width=96,
+            height=72,
+            camera_name="oblique",
+            render_quality=quality,
+        )
         env.reset(seed=0)
         frame = env.render()
         assert isinstance(frame, np.ndarray)
@@ -336,7 +363,9 @@ def test_reset_noise_follows_the_seed():
 def test_record_video_wrapper_writes_an_mp4(tmp_path):
     env = gym.wrappers.RecordVideo(
         gym.make("SpaceCapture-v0", render_mode="rgb_array", width=160, height=128),
-        str(tmp_path / "videos"), episode_trigger=lambda e: True)
+        str(tmp_path / "videos"),
+        episode_trigger=lambda e: True,
+    )
     env.reset(seed=0)
     for _ in range(5):
         env.step(np.zeros(5))

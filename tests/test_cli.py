@@ -21,23 +21,65 @@ def short_scenario(tmp_path):
 
 def test_render_writes_an_mp4_whose_frames_show_the_tumbling_target(tmp_path, short_scenario):
     out = tmp_path / "capture.mp4"
-    rc = main(["render", "--scenario", str(short_scenario), "--out", str(out),
-               "--width", "160", "--height", "128", "--camera", "oblique"])
+    rc = main(
+        [
+            "render",
+            "--scenario",
+            str(short_scenario),
+            "--out",
+            str(out),
+            "--width",
+            "160",
+            "--height",
+            "128",
+            "--camera",
+            "oblique",
+        ]
+    )
     assert rc == 0
     frames = read_mp4(out)
     assert frames.shape == (11, 128, 160, 3)  # reset frame + 10 control steps
     diff = np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean()
     assert diff > 0.5
     other = tmp_path / "overview.mp4"  # the camera is honoured: another camera, another view
-    assert main(["render", "--scenario", str(short_scenario), "--out", str(other),
-                 "--width", "160", "--height", "128", "--camera", "overview"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "--scenario",
+                str(short_scenario),
+                "--out",
+                str(other),
+                "--width",
+                "160",
+                "--height",
+                "128",
+                "--camera",
+                "overview",
+            ]
+        )
+        == 0
+    )
     assert np.abs(read_mp4(other)[0].astype(int) - frames[0].astype(int)).mean() > 5
 
 
 def test_render_json_to_stdout_is_pure_json(tmp_path, short_scenario, capsys):
     out = tmp_path / "c.mp4"
-    rc = main(["render", "--scenario", str(short_scenario), "--out", str(out), "--width", "64",
-               "--height", "48", "--json", "-"])
+    rc = main(
+        [
+            "render",
+            "--scenario",
+            str(short_scenario),
+            "--out",
+            str(out),
+            "--width",
+            "64",
+            "--height",
+            "48",
+            "--json",
+            "-",
+        ]
+    )
     assert rc == 0
     payload = json.loads(capsys.readouterr().out)
     assert payload["frames"] == 11 and payload["video"] == str(out)
@@ -56,15 +98,34 @@ def test_scenarios_command_writes_loadable_random_scenarios(tmp_path, capsys):
     written = json.loads(capsys.readouterr().out)["written"]
     assert rc == 0 and len(written) == 2
     from space_capture.envs import random_suite
+
     assert load_scenario(written[1]).with_(source="x") == random_suite(2, seed=7)[1].with_(source="x")
 
 
 def test_bench_envelope_reports_the_oracle_and_capture_keys(tmp_path, capsys):
     out = tmp_path / "env.json"
     md = tmp_path / "env.md"
-    rc = main(["bench", "--suite", "envelope", "--n", "2", "--seed", "4", "--trajectory", "predictive",
-               "--until-capture", "--controller", "clik", "--markdown", str(md), "--json", str(out),
-               "--no-progress"])
+    rc = main(
+        [
+            "bench",
+            "--suite",
+            "envelope",
+            "--n",
+            "2",
+            "--seed",
+            "4",
+            "--trajectory",
+            "predictive",
+            "--until-capture",
+            "--controller",
+            "clik",
+            "--markdown",
+            str(md),
+            "--json",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     rows = json.loads(out.read_text())
     assert len(rows) == 2 and all(r["trajectory"] == "predictive" for r in rows)
@@ -80,13 +141,16 @@ def test_bench_rejects_an_unknown_suite(capsys):
     assert "'random' or 'envelope'" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["render", "--width", "0"], "--width 0"),
-    (["render", "--out", "."], "is a directory"),
-    (["render", "--out", "x.avi"], "must end in .mp4"),
-    (["render", "--snapshot-at", "nan"], "--snapshot-at nan"),
-    (["bench", "--markdown", "/proc/none/x.md"], "cannot create its folder"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["render", "--width", "0"], "--width 0"),
+        (["render", "--out", "."], "is a directory"),
+        (["render", "--out", "x.avi"], "must end in .mp4"),
+        (["render", "--snapshot-at", "nan"], "--snapshot-at nan"),
+        (["bench", "--markdown", "/proc/none/x.md"], "cannot create its folder"),
+    ],
+)
 def test_bad_outputs_are_refused_before_any_episode(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -104,15 +168,35 @@ def test_bench_survives_a_degenerate_row_and_writes_its_json(tmp_path):
     assert [r["controller"] for r in rows] == ["clik", "fis-clik"]
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--scenario", "/nonexistent.toml"], "does not exist"),
-    (["--scenario", "training", "--scenario", "typo.toml"], "typo.toml"),
-    (["--seed", "-1"], "seed=-1"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--scenario", "/nonexistent.toml"], "does not exist"),
+        (["--scenario", "training", "--scenario", "typo.toml"], "typo.toml"),
+        (["--seed", "-1"], "seed=-1"),
+    ],
+)
 def test_train_refuses_bad_scenarios_and_settings_before_any_evaluation(tmp_path, extra, message, capsys):
     out = tmp_path / "run"
-    assert main(["train", "--out", str(out), "--generations", "1", "--population", "4",
-                 "--workers", "1", "--no-video", "--no-progress", *extra]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--out",
+                str(out),
+                "--generations",
+                "1",
+                "--population",
+                "4",
+                "--workers",
+                "1",
+                "--no-video",
+                "--no-progress",
+                *extra,
+            ]
+        )
+        == 2
+    )
     assert message in capsys.readouterr().err
     assert not (out / "best.json").exists()
 
@@ -129,11 +213,35 @@ def test_more_bad_paths_get_one_line(tmp_path, capsys):
 
 def test_resume_refuses_flags_that_contradict_the_checkpoint(tmp_path, capsys):
     out = tmp_path / "run"
-    base = ["train", "--out", str(out), "--generations", "1", "--population", "4", "--workers", "1",
-            "--no-video", "--no-progress"]
+    base = [
+        "train",
+        "--out",
+        str(out),
+        "--generations",
+        "1",
+        "--population",
+        "4",
+        "--workers",
+        "1",
+        "--no-video",
+        "--no-progress",
+    ]
     assert main(base) == 0
-    rc = main(["train", "--resume", str(out), "--seed", "9", "--scenario", "testing", "--no-video",
-               "--no-progress", "--workers", "1"])
+    rc = main(
+        [
+            "train",
+            "--resume",
+            str(out),
+            "--seed",
+            "9",
+            "--scenario",
+            "testing",
+            "--no-video",
+            "--no-progress",
+            "--workers",
+            "1",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and "--seed 9 (checkpoint: 0)" in err and "--scenario" in err
 
@@ -145,8 +253,21 @@ def test_a_second_trainer_on_the_same_folder_is_refused(tmp_path, capsys):
     out.mkdir()
     with open(out / ".lock", "a+") as held:  # as a running trainer holds it
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        rc = main(["train", "--out", str(out), "--generations", "1", "--population", "4",
-                   "--workers", "1", "--no-video", "--no-progress"])
+        rc = main(
+            [
+                "train",
+                "--out",
+                str(out),
+                "--generations",
+                "1",
+                "--population",
+                "4",
+                "--workers",
+                "1",
+                "--no-video",
+                "--no-progress",
+            ]
+        )
     assert rc == 2 and "another trainer" in capsys.readouterr().err
 
 
@@ -174,17 +295,20 @@ def _unwritable(monkeypatch):
     monkeypatch.setattr("space_capture.train.Trainer.run", no_work)
 
 
-@pytest.mark.parametrize("argv", [
-    ["train", "--out", "{d}/ro", "--generations", "1", "--population", "4", "--workers", "1"],
-    ["bench", "--json", "{d}/ro/r.json"],
-    ["bench", "--markdown", "{d}/ro/r.md"],
-    ["bench", "--plots", "{d}/ro/plots"],
-    ["bench", "--video", "{d}/ro"],
-    ["render", "--out", "{d}/ro/v.mp4"],
-    ["render", "--out", "{d}/ok/v.mp4", "--snapshot", "{d}/ro/s.png"],
-    ["render", "--out", "{d}/ok/v.mp4", "--json", "{d}/ro/s.json"],
-    ["scenarios", "--out", "{d}/ro"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "--out", "{d}/ro", "--generations", "1", "--population", "4", "--workers", "1"],
+        ["bench", "--json", "{d}/ro/r.json"],
+        ["bench", "--markdown", "{d}/ro/r.md"],
+        ["bench", "--plots", "{d}/ro/plots"],
+        ["bench", "--video", "{d}/ro"],
+        ["render", "--out", "{d}/ro/v.mp4"],
+        ["render", "--out", "{d}/ok/v.mp4", "--snapshot", "{d}/ro/s.png"],
+        ["render", "--out", "{d}/ok/v.mp4", "--json", "{d}/ro/s.json"],
+        ["scenarios", "--out", "{d}/ro"],
+    ],
+)
 def test_a_read_only_or_full_output_is_refused_before_any_work(tmp_path, monkeypatch, capsys, argv):
     _unwritable(monkeypatch)
     assert main([a.format(d=tmp_path) for a in argv]) == 2
@@ -220,8 +344,20 @@ def test_a_full_disk_at_write_time_keeps_the_other_outputs(tmp_path, short_scena
 
     monkeypatch.setattr(fileio.os, "replace", replace)
     out, md = tmp_path / "r.json", tmp_path / "r.md"
-    rc = main(["bench", "--scenario", str(short_scenario), "--controller", "zero", "--json", str(out),
-               "--markdown", str(md), "--no-progress"])
+    rc = main(
+        [
+            "bench",
+            "--scenario",
+            str(short_scenario),
+            "--controller",
+            "zero",
+            "--json",
+            str(out),
+            "--markdown",
+            str(md),
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and f"{md}: cannot write the Markdown table" in err
     assert json.loads(out.read_text())[0]["controller"] == "zero"
@@ -236,39 +372,75 @@ def test_a_figure_that_cannot_be_written_loses_no_result(tmp_path, short_scenari
 
     monkeypatch.setattr("space_capture.plots.plot_motion", full)
     out = tmp_path / "r.json"
-    rc = main(["bench", "--scenario", str(short_scenario), "--controller", "zero", "--controller", "clik",
-               "--json", str(out), "--plots", str(tmp_path / "plots"), "--no-progress"])
+    rc = main(
+        [
+            "bench",
+            "--scenario",
+            str(short_scenario),
+            "--controller",
+            "zero",
+            "--controller",
+            "clik",
+            "--json",
+            str(out),
+            "--plots",
+            str(tmp_path / "plots"),
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "motion_short_zero.png" in err and "1 more" in err
     assert [r["controller"] for r in json.loads(out.read_text())] == ["zero", "clik"]
     assert (tmp_path / "plots" / "states_short_clik.png").is_file()  # the other figures were written
 
 
-def test_a_checkpoint_that_cannot_be_written_stops_training_with_one_line(tmp_path, short_scenario,
-                                                                          monkeypatch, capsys):
+def test_a_checkpoint_that_cannot_be_written_stops_training_with_one_line(
+    tmp_path, short_scenario, monkeypatch, capsys
+):
     from space_capture.errors import OutputError
 
     def full(path, state):
         raise OutputError(f"{path}: cannot write the output (No space left on device)")
 
     monkeypatch.setattr("space_capture.train.ga.save_checkpoint", full)
-    rc = main(["train", "--out", str(tmp_path / "run"), "--scenario", str(short_scenario),
-               "--generations", "1", "--population", "4", "--workers", "1", "--no-video", "--no-progress"])
+    rc = main(
+        [
+            "train",
+            "--out",
+            str(tmp_path / "run"),
+            "--scenario",
+            str(short_scenario),
+            "--generations",
+            "1",
+            "--population",
+            "4",
+            "--workers",
+            "1",
+            "--no-video",
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "checkpoint.json: cannot write" in err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["bench", "--controller", "clik", "--controller", "bogus"], "controller='bogus'"),
-    (["bench", "--controller", "clik", "--controller", "fis-clik", "--lambda", "/nonexistent.json"],
-     "/nonexistent.json"),
-    (["train", "--out", "{d}/run", "--workers", "0"], "--workers 0 must be at least 1"),
-    (["train", "--out", "{d}/run", "--dask", "local", "--dask-timeout", "0"], "--dask-timeout 0.0"),
-    (["train", "--out", "{d}/run", "--trajectory", "bogus"], "invalid choice: 'bogus'"),
-    (["render", "--width", "abc"], "invalid int value: 'abc'"),
-])
-def test_bad_controllers_workers_and_arguments_are_one_line_before_any_work(tmp_path, monkeypatch, capsys,
-                                                                              argv, message):
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["bench", "--controller", "clik", "--controller", "bogus"], "controller='bogus'"),
+        (
+            ["bench", "--controller", "clik", "--controller", "fis-clik", "--lambda", "/nonexistent.json"],
+            "/nonexistent.json",
+        ),
+        (["train", "--out", "{d}/run", "--workers", "0"], "--workers 0 must be at least 1"),
+        (["train", "--out", "{d}/run", "--dask", "local", "--dask-timeout", "0"], "--dask-timeout 0.0"),
+        (["train", "--out", "{d}/run", "--trajectory", "bogus"], "invalid choice: 'bogus'"),
+        (["render", "--width", "abc"], "invalid int value: 'abc'"),
+    ],
+)
+def test_bad_controllers_workers_and_arguments_are_one_line_before_any_work(
+    tmp_path, monkeypatch, capsys, argv, message
+):
     import space_capture.bench
 
     run_bench = space_capture.bench.run_bench
@@ -301,8 +473,7 @@ def test_unknown_base_on_the_cli_is_an_error_rc_2(capsys):
 
 def test_a_scenario_file_with_an_unknown_base_is_a_one_line_error(tmp_path, capsys):
     path = tmp_path / "bad.toml"
-    path.write_text(load_scenario("training").to_toml().replace(
-        "[servicer]\n", '[servicer]\nbase = "orbiting"\n'))
+    path.write_text(load_scenario("training").to_toml().replace("[servicer]\n", '[servicer]\nbase = "orbiting"\n'))
     assert main(["bench", "--scenario", str(path), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert "servicer.base" in err and "'orbiting'" in err and "\n" not in err
@@ -310,8 +481,25 @@ def test_a_scenario_file_with_an_unknown_base_is_a_one_line_error(tmp_path, caps
 
 def test_train_base_free_floating_is_checkpointed_and_resume_refuses_another_base(tmp_path, capsys):
     out = tmp_path / "run"
-    rc = main(["train", "--base", "free-floating", "--problem", "clik-weights", "--generations", "1",
-               "--population", "4", "--workers", "1", "--out", str(out), "--no-progress", "--no-video"])
+    rc = main(
+        [
+            "train",
+            "--base",
+            "free-floating",
+            "--problem",
+            "clik-weights",
+            "--generations",
+            "1",
+            "--population",
+            "4",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--no-video",
+        ]
+    )
     assert rc == 0
     best = json.loads((out / "best.json").read_text())
     assert best["meta"]["settings"]["base"] == "free-floating"
@@ -323,8 +511,7 @@ def test_lambda_names_work_on_the_command_line_and_unknown_ones_list_the_shipped
     out = tmp_path / "fis.png"
     assert main(["fis-plot", "paper_protocol", "--out", str(out)]) == 0 and out.stat().st_size > 10_000
     capsys.readouterr()
-    rc = main(["bench", "--scenario", "training", "--controller", "fis-clik", "--lambda", "nosuch",
-               "--no-progress"])
+    rc = main(["bench", "--scenario", "training", "--controller", "fis-clik", "--lambda", "nosuch", "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "'nosuch'" in err[0] and "paper_protocol" in err[0]
 

@@ -71,8 +71,7 @@ def test_lambda_dot_matches_the_change_of_lambda_along_the_motion():
 
 
 def test_clik_converges_on_a_static_target():
-    s = load_scenario("training").with_(name="static", target_omega0=(0.0, 0.0, 0.0),
-                                        target_euler0=(0.0, -0.4, 0.0))
+    s = load_scenario("training").with_(name="static", target_omega0=(0.0, 0.0, 0.0), target_euler0=(0.0, -0.4, 0.0))
     env = gym.make("SpaceCapture-v0", scenario=s)
     r = rollout(env, CLIK())
     assert r.error[0] > 1.0
@@ -125,11 +124,18 @@ def test_stretched_arm_is_reported_not_nan(rng):
     assert r.diverged and r.failure is not None and "singular" in r.failure
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"kp": -1.0}, "kp"), ({"kd": [1.0, np.nan, 1.0]}, "kd"), ({"kn": [1.0, 2.0]}, "kn"),
-    ({"p": 0.0}, "p"), ({"w": -0.1}, "w"), ({"damping": -1.0}, "damping"),
-    ({"fd_step": 1.0}, "fd_step"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"kp": -1.0}, "kp"),
+        ({"kd": [1.0, np.nan, 1.0]}, "kd"),
+        ({"kn": [1.0, 2.0]}, "kn"),
+        ({"p": 0.0}, "p"),
+        ({"w": -0.1}, "w"),
+        ({"damping": -1.0}, "damping"),
+        ({"fd_step": 1.0}, "fd_step"),
+    ],
+)
 def test_bad_gains_are_rejected_at_construction(kwargs, name):
     with pytest.raises(ControllerError, match=name):
         CLIK(**kwargs)

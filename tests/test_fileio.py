@@ -17,6 +17,7 @@ as_root = os.geteuid() == 0 if hasattr(os, "geteuid") else False
 def _raise(err: int):
     def fail(*args, **kwargs):
         raise OSError(err, os.strerror(err))
+
     return fail
 
 

@@ -14,8 +14,15 @@ from space_capture.errors import ControllerError
 
 def _prox(distance, rate):
     z = np.zeros((3, 2))
-    return Proximity(np.zeros((3, 3)), np.zeros((3, 3, 5)), np.zeros((3, 2, 3)), np.zeros((3, 2, 3)),
-                     z.astype(int), np.full((3, 2), distance), np.full((3, 2), rate))
+    return Proximity(
+        np.zeros((3, 3)),
+        np.zeros((3, 3, 5)),
+        np.zeros((3, 2, 3)),
+        np.zeros((3, 2, 3)),
+        z.astype(int),
+        np.full((3, 2), distance),
+        np.full((3, 2), rate),
+    )
 
 
 def _obs(q, qdot):
@@ -29,8 +36,7 @@ def test_joint_limit_weight_rises_from_mid_range_towards_a_limit():
     ctrl = FISCLIK(hand_designed_lambda())
     half = ctrl.objectives.q_span / 2
     mids = ctrl.objectives.q_mid
-    ps = [ctrl.weights(_obs(mids + f * half * 0.999, np.zeros(5)), _prox(1.0, 0.0))[0][3]
-          for f in (0.5, 0.75, 0.95)]
+    ps = [ctrl.weights(_obs(mids + f * half * 0.999, np.zeros(5)), _prox(1.0, 0.0))[0][3] for f in (0.5, 0.75, 0.95)]
     assert ps[0] < ps[1] < ps[2]
 
 
@@ -62,8 +68,12 @@ def test_shipped_paper_protocol_lambda_is_the_papers_ga_run_and_reproduces_its_j
     lam, meta = G.load_lambda("paper_protocol")
     s = meta["settings"]
     assert (s["population"], s["generations"], s["scenario"], s["seed"]) == (20, 100, "training", 0)
-    assert (s["crossover_probability"], s["mutation_probability"], s["elitism"], s["tournament_size"]) \
-        == (0.8, 0.1, 2, 4)
+    assert (s["crossover_probability"], s["mutation_probability"], s["elitism"], s["tournament_size"]) == (
+        0.8,
+        0.1,
+        2,
+        4,
+    )
     e = evaluate(lam, "fis-clik", "training")
     assert not e.penalised
     assert e.J == pytest.approx(meta["best_J"], rel=1e-9)

@@ -86,8 +86,10 @@ def test_a_rows_fitness_does_not_depend_on_its_batch():
     together = evaluate_batch(genes, "clik-weights", "training")
     alone = [evaluate_batch([g], "clik-weights", "training")[0] for g in genes]
     assert together == alone
-    split = [*evaluate_batch(genes[:2], "clik-weights", "training"),
-             *evaluate_batch(genes[2:], "clik-weights", "training")]
+    split = [
+        *evaluate_batch(genes[:2], "clik-weights", "training"),
+        *evaluate_batch(genes[2:], "clik-weights", "training"),
+    ]
     assert split == together
 
 

@@ -167,5 +167,4 @@ def test_the_free_floating_env_pickles_with_its_base_and_state():
 def test_gymnasiums_env_checker_accepts_the_free_floating_env():
     from gymnasium.utils.env_checker import check_env
 
-    check_env(SpaceCaptureEnv("training", base="free-floating", normalize_actions=True),
-              skip_render_check=True)
+    check_env(SpaceCaptureEnv("training", base="free-floating", normalize_actions=True), skip_render_check=True)

@@ -25,10 +25,19 @@ from space_capture.errors import CheckpointError, LambdaError, ScenarioError, Sp
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 #: JSON values of every kind: huge integers, NaN and infinities, deep and wide nesting
-json_scalars = (st.none() | st.booleans() | st.integers() | st.integers(min_value=2**63, max_value=2**2000)
-                | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=8))
-json_values = st.recursive(json_scalars, lambda kids: st.lists(kids, max_size=6)
-                           | st.dictionaries(st.text(max_size=6), kids, max_size=4), max_leaves=30)
+json_scalars = (
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.integers(min_value=2**63, max_value=2**2000)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=8)
+)
+json_values = st.recursive(
+    json_scalars,
+    lambda kids: st.lists(kids, max_size=6) | st.dictionaries(st.text(max_size=6), kids, max_size=4),
+    max_leaves=30,
+)
 
 
 _TMP = tempfile.TemporaryDirectory(prefix="space-capture-fuzz-")  # removed at exit
@@ -55,16 +64,49 @@ def _loads_or_project_error(load, *args, error: type[SpaceCaptureError] = SpaceC
 TRAINING_TOML = (SCENARIO_DIR / "training.toml").read_text()
 TRAINING = tomllib.loads(TRAINING_TOML)
 #: TOML literals of every type and edge, to splice into a valid file
-toml_literals = (st.sampled_from(["nan", "inf", "-inf", "+nan", "0", "-0.0", "1e400", "-1e400", "1e-400",
-                                  "9223372036854775807", "-9223372036854775808", "true", '"x"', "''",
-                                  "[]", "[[]]", "[1, 2]", "[1, [2]]", "[1.0, 2.0, 3.0]", "[nan, 0.0, 0.0]",
-                                  "[inf, 1, 1]", "{}", "{ a = 1 }", "1979-05-27", "07:32:00",
-                                  "1979-05-27T07:32:00Z", "[true, false, true]", '["a", "b", "c"]',
-                                  "[0.0, 0.0, 0.0, 0.0, 0.0]", "[1e308, 1e308, 1e308]", "0x10", "1_000"])
-                 | st.floats(allow_nan=False, allow_infinity=False).map(repr)
-                 | st.integers().map(str)
-                 | st.lists(st.floats(allow_nan=False, allow_infinity=False).map(repr)
-                            | st.integers().map(str), max_size=7).map(lambda v: "[" + ", ".join(v) + "]"))
+toml_literals = (
+    st.sampled_from(
+        [
+            "nan",
+            "inf",
+            "-inf",
+            "+nan",
+            "0",
+            "-0.0",
+            "1e400",
+            "-1e400",
+            "1e-400",
+            "9223372036854775807",
+            "-9223372036854775808",
+            "true",
+            '"x"',
+            "''",
+            "[]",
+            "[[]]",
+            "[1, 2]",
+            "[1, [2]]",
+            "[1.0, 2.0, 3.0]",
+            "[nan, 0.0, 0.0]",
+            "[inf, 1, 1]",
+            "{}",
+            "{ a = 1 }",
+            "1979-05-27",
+            "07:32:00",
+            "1979-05-27T07:32:00Z",
+            "[true, false, true]",
+            '["a", "b", "c"]',
+            "[0.0, 0.0, 0.0, 0.0, 0.0]",
+            "[1e308, 1e308, 1e308]",
+            "0x10",
+            "1_000",
+        ]
+    )
+    | st.floats(allow_nan=False, allow_infinity=False).map(repr)
+    | st.integers().map(str)
+    | st.lists(st.floats(allow_nan=False, allow_infinity=False).map(repr) | st.integers().map(str), max_size=7).map(
+        lambda v: "[" + ", ".join(v) + "]"
+    )
+)
 
 
 def _assert_valid_scenario(s: Scenario) -> None:
@@ -91,8 +133,7 @@ def test_a_valid_scenario_file_with_any_values_spliced_in_loads_or_raises_a_scen
     for where, literal in edits:
         i = keyed[where % len(keyed)]
         lines[i] = lines[i].split("=")[0] + "= " + literal
-    s = _loads_or_project_error(load_scenario, _in_tmp("\n".join(lines).encode(), ".toml"),
-                                error=ScenarioError)
+    s = _loads_or_project_error(load_scenario, _in_tmp("\n".join(lines).encode(), ".toml"), error=ScenarioError)
     if s is not None:
         _assert_valid_scenario(s)
 
@@ -108,10 +149,14 @@ SCENARIO_PATHS = list(_paths(TRAINING))
 
 
 @FUZZ
-@given(st.lists(st.tuples(st.sampled_from(SCENARIO_PATHS), json_values | st.lists(json_scalars, min_size=3,
-                                                                                   max_size=5)),
-                min_size=1, max_size=3),
-       st.dictionaries(st.text(max_size=5), json_values, max_size=2))
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(SCENARIO_PATHS), json_values | st.lists(json_scalars, min_size=3, max_size=5)),
+        min_size=1,
+        max_size=3,
+    ),
+    st.dictionaries(st.text(max_size=5), json_values, max_size=2),
+)
 def test_a_scenario_dict_with_any_field_values_or_extra_keys_builds_or_raises(edits, extra):
     data = json.loads(json.dumps(TRAINING))
     for path, value in edits:
@@ -137,8 +182,11 @@ def test_any_json_value_as_a_scenario_dict_builds_or_raises(value):
 
 # -- Lambda files ------------------------------------------------------------------------
 
-VALID_LAMBDA = {"lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, default_lambda(), strict=True)],
-                "gene_names": [g.name for g in GENES], "meta": {}}
+VALID_LAMBDA = {
+    "lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, default_lambda(), strict=True)],
+    "gene_names": [g.name for g in GENES],
+    "meta": {},
+}
 
 
 def _assert_valid_lambda(loaded) -> None:
@@ -156,16 +204,13 @@ def test_any_bytes_or_json_as_a_lambda_file_load_or_raise_a_lambda_error(data):
 
 
 @FUZZ
-@given(st.sampled_from(["lambda", "gene_names", "meta"]), json_values, st.booleans(),
-       st.integers(0, 29), json_values)
-def test_a_valid_lambda_file_with_any_key_or_gene_changed_loads_or_raises(key, value, change_key, gene,
-                                                                          gene_value):
+@given(st.sampled_from(["lambda", "gene_names", "meta"]), json_values, st.booleans(), st.integers(0, 29), json_values)
+def test_a_valid_lambda_file_with_any_key_or_gene_changed_loads_or_raises(key, value, change_key, gene, gene_value):
     payload = json.loads(json.dumps(VALID_LAMBDA))
     payload["lambda"][gene] = gene_value
     if change_key:
         payload[key] = value
-    loaded = _loads_or_project_error(load_lambda, _in_tmp(json.dumps(payload).encode(), ".json"),
-                                     error=LambdaError)
+    loaded = _loads_or_project_error(load_lambda, _in_tmp(json.dumps(payload).encode(), ".json"), error=LambdaError)
     if loaded is not None:
         _assert_valid_lambda(loaded)
 
@@ -179,6 +224,7 @@ def test_deeply_nested_lambda_json_raises_a_lambda_error(depth):
 
 
 # -- checkpoints -------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def checkpoint_state(tmp_path_factory):
@@ -206,8 +252,9 @@ def _resume(state_or_bytes) -> object:
         if isinstance(state, dict) and "digest" in state:
             state["digest"] = _digest(state)  # re-signed: the structure checks must catch it
         (d / "checkpoint.json").write_text(json.dumps(state))
-    return _loads_or_project_error(lambda: Trainer.resume(d, workers=1, progress=False, video=False),
-                                   error=CheckpointError)
+    return _loads_or_project_error(
+        lambda: Trainer.resume(d, workers=1, progress=False, video=False), error=CheckpointError
+    )
 
 
 def _assert_valid_trainer(t, settings_cls) -> None:
@@ -272,6 +319,7 @@ def test_a_checkpoint_with_any_field_changed_resumes_or_raises_a_checkpoint_erro
 
 # -- actions -----------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def action_env():
     env = gym.make("SpaceCapture-v0", scenario="training")
@@ -280,14 +328,25 @@ def action_env():
     env.close()
 
 
-dtypes = (hnp.floating_dtypes() | hnp.integer_dtypes() | hnp.unsigned_integer_dtypes()
-          | hnp.boolean_dtypes() | hnp.complex_number_dtypes() | hnp.byte_string_dtypes(max_len=4)
-          | hnp.unicode_string_dtypes(max_len=4) | hnp.datetime64_dtypes() | hnp.timedelta64_dtypes())
-arrays = dtypes.flatmap(lambda dt: hnp.arrays(dt, st.sampled_from([(5,), (5,), (), (4,), (6,), (5, 1), (1, 5),
-                                                                   (0,), (2, 5)])))
-odd_actions = (arrays | json_values
-               | st.lists(st.floats() | st.integers(-2**70, 2**70) | st.none() | st.text(max_size=3),
-                          min_size=5, max_size=5))
+dtypes = (
+    hnp.floating_dtypes()
+    | hnp.integer_dtypes()
+    | hnp.unsigned_integer_dtypes()
+    | hnp.boolean_dtypes()
+    | hnp.complex_number_dtypes()
+    | hnp.byte_string_dtypes(max_len=4)
+    | hnp.unicode_string_dtypes(max_len=4)
+    | hnp.datetime64_dtypes()
+    | hnp.timedelta64_dtypes()
+)
+arrays = dtypes.flatmap(
+    lambda dt: hnp.arrays(dt, st.sampled_from([(5,), (5,), (), (4,), (6,), (5, 1), (1, 5), (0,), (2, 5)]))
+)
+odd_actions = (
+    arrays
+    | json_values
+    | st.lists(st.floats() | st.integers(-(2**70), 2**70) | st.none() | st.text(max_size=3), min_size=5, max_size=5)
+)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -49,9 +49,26 @@ def test_pool_and_dask_backends_agree_with_serial(serial, tmp_path):
 
 def test_outputs_are_written_and_best_json_loads_into_fisclik(tmp_path, capsys):
     out = tmp_path / "run"
-    rc = main(["train", "--generations", "2", "--population", "6", "--elitism", "1",
-               "--tournament-size", "2", "--workers", "1", "--out", str(out), "--no-progress",
-               "--json", "-"])
+    rc = main(
+        [
+            "train",
+            "--generations",
+            "2",
+            "--population",
+            "6",
+            "--elitism",
+            "1",
+            "--tournament-size",
+            "2",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--json",
+            "-",
+        ]
+    )
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["status"] == "done" and summary["generations"] == 2 and len(summary["genes"]) == 30
@@ -65,13 +82,30 @@ def test_outputs_are_written_and_best_json_loads_into_fisclik(tmp_path, capsys):
 
 
 def test_killed_run_resumes_to_the_same_result(tmp_path):
-    args = ["--generations", "4", "--population", "6", "--elitism", "1", "--tournament-size", "2",
-            "--seed", "5", "--workers", "1", "--no-video", "--no-progress"]
+    args = [
+        "--generations",
+        "4",
+        "--population",
+        "6",
+        "--elitism",
+        "1",
+        "--tournament-size",
+        "2",
+        "--seed",
+        "5",
+        "--workers",
+        "1",
+        "--no-video",
+        "--no-progress",
+    ]
     full = tmp_path / "full"
     assert main(["train", *args, "--out", str(full)]) == 0
     part = tmp_path / "part"
-    proc = subprocess.Popen([sys.executable, "-m", "space_capture.cli", "train", *args, "--out", str(part)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "space_capture.cli", "train", *args, "--out", str(part)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     ckpt = part / "checkpoint.json"
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -126,10 +160,31 @@ def test_bad_settings_are_rejected():
 def test_ctrl_c_writes_the_checkpoint_and_exits_cleanly(tmp_path):
     out = tmp_path / "int"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "space_capture.cli", "train", "--generations", "100000", "--population", "6",
-         "--elitism", "1", "--tournament-size", "2", "--workers", "2", "--out", str(out),
-         "--no-video", "--no-progress"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "space_capture.cli",
+            "train",
+            "--generations",
+            "100000",
+            "--population",
+            "6",
+            "--elitism",
+            "1",
+            "--tournament-size",
+            "2",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+            "--no-video",
+            "--no-progress",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     ckpt = out / "checkpoint.json"
     deadline = time.time() + 120
     while time.time() < deadline and not (ckpt.exists() and json.loads(ckpt.read_text())["generation"] >= 1):
@@ -145,8 +200,7 @@ def test_ctrl_c_writes_the_checkpoint_and_exits_cleanly(tmp_path):
 
 
 def test_multi_scenario_run_checkpoints_and_resumes_its_scenarios(tmp_path):
-    settings = GASettings(population=4, generations=1, elitism=1, tournament_size=2,
-                          extra_scenarios=("testing",))
+    settings = GASettings(population=4, generations=1, elitism=1, tournament_size=2, extra_scenarios=("testing",))
     assert settings.scenarios == ("training", "testing")
     out = tmp_path / "multi"
     r = Trainer(settings, out, workers=1, progress=False, video=False).run()

@@ -30,8 +30,9 @@ def plant():
 def _state(plant, rng):
     """A random state with zero linear momentum; returns q_a, qdot_a, the base position."""
     m, d, idx, b = plant
-    q = np.array([rng.uniform(-2, 2), rng.uniform(-1.2, 1.2), rng.uniform(-2, 2),
-                  rng.uniform(-1.3, 1.3), rng.uniform(-2.5, 2.5)])
+    q = np.array(
+        [rng.uniform(-2, 2), rng.uniform(-1.2, 1.2), rng.uniform(-2, 2), rng.uniform(-1.3, 1.3), rng.uniform(-2.5, 2.5)]
+    )
     qd = rng.normal(scale=0.4, size=5)
     rb = rng.uniform(-0.5, 0.5, 3)
     mujoco.mj_resetData(m, d)
@@ -45,9 +46,20 @@ def _state(plant, rng):
 def _own(q, qd, rb, **kw) -> FloatingOwnModel:
     own = FloatingOwnModel(**kw)
     z = np.zeros(3)
-    fields = dict(q=q, qdot=qd, target_quat=np.array([1.0, 0, 0, 0]), target_omega=z,
-                  target_position=z, capture_pos=z, capture_vel=z, capture_acc=z, ee_pos=z,
-                  ee_vel=z, base_pos=rb, base_vel=z)
+    fields = dict(
+        q=q,
+        qdot=qd,
+        target_quat=np.array([1.0, 0, 0, 0]),
+        target_omega=z,
+        target_position=z,
+        capture_pos=z,
+        capture_vel=z,
+        capture_acc=z,
+        ee_pos=z,
+        ee_vel=z,
+        base_pos=rb,
+        base_vel=z,
+    )
     own.observe(Observation(**fields))
     own.set_state(q, qd)
     return own
@@ -84,8 +96,9 @@ def test_generalized_jacobian_equals_the_independent_8dof_derivation(plant, rng)
     ffd = FreeFloatingDynamics(PhysicalParameters.from_model(m))
     for _ in range(20):
         q, qd, rb = _state(plant, rng)
-        np.testing.assert_allclose(_own(q, qd, rb).ee_jacobian(),
-                                   ffd.generalized_jacobian(np.concatenate([q, rb])), atol=1e-10)
+        np.testing.assert_allclose(
+            _own(q, qd, rb).ee_jacobian(), ffd.generalized_jacobian(np.concatenate([q, rb])), atol=1e-10
+        )
 
 
 def test_generalized_jacobian_rate_equals_its_finite_difference_along_the_motion(plant, rng):

@@ -52,14 +52,17 @@ def test_lambda_round_trips_through_json(tmp_path):
     assert meta == {"source": "test"}
 
 
-@pytest.mark.parametrize("mutate, fragment", [
-    (lambda p: p.update({"lambda": p["lambda"][:29]}), "30 genes"),
-    (lambda p: p["lambda"].__setitem__(3, 5.0), "gene 4 (fis1.rate.spread) = 5.0 is outside"),
-    (lambda p: p["lambda"].__setitem__(8, 1.5), "gene 9 (fis1.rule.angle_S.rate_L) = 1.5 must be an integer"),
-    (lambda p: p["lambda"].__setitem__(0, None), "gene 1"),
-    (lambda p: p.pop("lambda"), "'lambda' is missing"),
-    (lambda p: p["gene_names"].__setitem__(2, "bogus"), "gene 3"),
-])
+@pytest.mark.parametrize(
+    "mutate, fragment",
+    [
+        (lambda p: p.update({"lambda": p["lambda"][:29]}), "30 genes"),
+        (lambda p: p["lambda"].__setitem__(3, 5.0), "gene 4 (fis1.rate.spread) = 5.0 is outside"),
+        (lambda p: p["lambda"].__setitem__(8, 1.5), "gene 9 (fis1.rule.angle_S.rate_L) = 1.5 must be an integer"),
+        (lambda p: p["lambda"].__setitem__(0, None), "gene 1"),
+        (lambda p: p.pop("lambda"), "'lambda' is missing"),
+        (lambda p: p["gene_names"].__setitem__(2, "bogus"), "gene 3"),
+    ],
+)
 def test_bad_lambda_files_name_the_gene(tmp_path, mutate, fragment):
     path = G.save_lambda(tmp_path / "l.json", hand_designed_lambda())
     payload = json.loads(path.read_text())

@@ -9,8 +9,9 @@ from space_capture.errors import ControllerError
 
 
 def _state(rng):
-    q = np.array([rng.uniform(-3, 3), rng.uniform(-1.3, 1.3), rng.uniform(-3, 3),
-                  rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)])
+    q = np.array(
+        [rng.uniform(-3, 3), rng.uniform(-1.3, 1.3), rng.uniform(-3, 3), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)]
+    )
     return q, rng.normal(scale=0.5, size=5)
 
 

@@ -18,9 +18,15 @@ def sim():
 
 def _random_state(rng):
     # Pitch away from the 3-2-1 gimbal lock at +-pi/2, where H_s is singular.
-    q = np.concatenate([rng.uniform(-np.pi, np.pi, 1), rng.uniform(-1.4, 1.4, 1),
-                        rng.uniform(-np.pi, np.pi, 1), rng.uniform(-1.5, 1.5, 1),
-                        rng.uniform(-3.0, 3.0, 1)])
+    q = np.concatenate(
+        [
+            rng.uniform(-np.pi, np.pi, 1),
+            rng.uniform(-1.4, 1.4, 1),
+            rng.uniform(-np.pi, np.pi, 1),
+            rng.uniform(-1.5, 1.5, 1),
+            rng.uniform(-3.0, 3.0, 1),
+        ]
+    )
     return q, rng.normal(scale=0.5, size=5)
 
 
@@ -102,8 +108,13 @@ from space_capture.envs.paper_dynamics import FreeFloatingDynamics  # noqa: E402
 @pytest.fixture(scope="module")
 def ff_sim():
     m = load_model(scene=False, base="free-floating")
-    return (m, mujoco.MjData(m), Indices.from_model(m), BaseIndices.from_model(m),
-            FreeFloatingDynamics(PhysicalParameters.from_model(m)))
+    return (
+        m,
+        mujoco.MjData(m),
+        Indices.from_model(m),
+        BaseIndices.from_model(m),
+        FreeFloatingDynamics(PhysicalParameters.from_model(m)),
+    )
 
 
 def _ff_state(ff_sim, rng):

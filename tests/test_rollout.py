@@ -72,8 +72,9 @@ def test_rollout_batch_equals_rollout_row_by_row_failures_included():
     batch = rollout_batch(venv, [make_controller("clik") for _ in scen], scen)
     assert batch.failed.any() and not batch.failed.all()
     for i, s in enumerate(scen):
-        r = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller("clik"),
-                    stop_on_failure=True, catch_errors=True)
+        r = rollout(
+            gym.make("SpaceCapture-v0", scenario=s), make_controller("clik"), stop_on_failure=True, catch_errors=True
+        )
         assert batch.J[i] == r.J and batch.failed[i] == r.failed and batch.failure[i] == r.failure
         assert batch.steps[i] == len(r.tau)
 
@@ -90,7 +91,8 @@ def test_rollout_batch_reports_a_raising_controller_in_its_row_only():
         def __call__(self, obs):
             raise RuntimeError("boom")
 
-    batch = rollout_batch(SpaceCaptureVectorEnv(2, nthread=0), [Broken(), make_controller("clik")],
-                          ["training", "training"])
+    batch = rollout_batch(
+        SpaceCaptureVectorEnv(2, nthread=0), [Broken(), make_controller("clik")], ["training", "training"]
+    )
     assert batch.diverged[0] and batch.failure[0] == "RuntimeError: boom" and batch.steps[0] == 0
     assert not batch.failed[1] and batch.steps[1] == 50

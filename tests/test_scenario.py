@@ -25,8 +25,13 @@ def test_testing_scenario_is_table5_with_cosines_as_shifted_sines():
     assert s.target_omega0 == (0.1, -0.3, 0.25)
     for t in (0.0, 1.3, 4.9):
         d = s.disturbance(t)
-        expected = [0.002 * math.sin(0.025 * t), 0.002 * math.cos(0.02 * t),
-                    0.002 * math.cos(0.03 * t + math.pi / 3), 0.0, 0.0]
+        expected = [
+            0.002 * math.sin(0.025 * t),
+            0.002 * math.cos(0.02 * t),
+            0.002 * math.cos(0.03 * t + math.pi / 3),
+            0.0,
+            0.0,
+        ]
         assert d == pytest.approx(expected, abs=1e-15)
 
 
@@ -84,13 +89,16 @@ def test_scenario_is_frozen():
         s.duration = 1.0  # type: ignore[misc]  # frozen: the assignment is the test
 
 
-@pytest.mark.parametrize("changes, key", [
-    (dict(target_omega0=(0.0, 1e300, 0.0)), "target.omega0"),
-    (dict(duration=1e9), "duration"),
-    (dict(target_position=(0.5, 0.0, 0.0)), "target.position"),
-    (dict(target_inertia=(1e6, 1e6, 1e6)), "target.inertia"),
-    (dict(qdot0=(0.0, 0.0, 0.0, 50.0, 0.0)), "servicer.qdot0"),
-])
+@pytest.mark.parametrize(
+    "changes, key",
+    [
+        (dict(target_omega0=(0.0, 1e300, 0.0)), "target.omega0"),
+        (dict(duration=1e9), "duration"),
+        (dict(target_position=(0.5, 0.0, 0.0)), "target.position"),
+        (dict(target_inertia=(1e6, 1e6, 1e6)), "target.inertia"),
+        (dict(qdot0=(0.0, 0.0, 0.0, 50.0, 0.0)), "servicer.qdot0"),
+    ],
+)
 def test_fields_outside_their_physical_range_are_refused_by_name(changes, key):
     with pytest.raises(ScenarioError, match=f"'{key}'.*admissible range"):
         load_scenario("training").with_(**changes)

@@ -28,8 +28,12 @@ def test_on_normal_at_zero_height_is_the_capture_point_and_blends_are_c2(env):
     from space_capture.controllers.tumble import euler_acceleration
     from space_capture.rotations import quat_to_matrix
 
-    s = TargetState(o.target_position, quat_to_matrix(o.target_quat), o.target_omega,
-                    euler_acceleration(o.target_omega, own.target_inertia(env.scenario)))
+    s = TargetState(
+        o.target_position,
+        quat_to_matrix(o.target_quat),
+        o.target_omega,
+        euler_acceleration(o.target_omega, own.target_inertia(env.scenario)),
+    )
     x, v, a = OnNormal(own.params.rho[3], 0.0).at(0.0, s)
     np.testing.assert_allclose(x, o.capture_pos, atol=1e-12)
     np.testing.assert_allclose(v, o.capture_vel, atol=1e-12)
@@ -76,10 +80,10 @@ def test_planner_never_leads_the_arm_into_tumbles_that_tempt_a_direct_approach()
 
     tumbles = envelope_suite(5, 42, duration=10.0)  # seed 42: direct collides in all five
     for s in tumbles:
-        direct = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller("clik"),
-                         catch_errors=True)
-        planned = rollout(gym.make("SpaceCapture-v0", scenario=s),
-                          make_controller("clik", trajectory="predictive"), catch_errors=True)
+        direct = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller("clik"), catch_errors=True)
+        planned = rollout(
+            gym.make("SpaceCapture-v0", scenario=s), make_controller("clik", trajectory="predictive"), catch_errors=True
+        )
         assert direct.collided, s.name
         assert not planned.failed and planned.min_clearance_m > 0.0, s.name
         if oracle(s).label == "none":

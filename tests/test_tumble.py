@@ -13,8 +13,9 @@ def test_prediction_matches_the_env_target_over_a_whole_episode():
     s = envelope_suite(1, 11, duration=20.0)[0]
     env = unwrapped(gym.make("SpaceCapture-v0", scenario=s))
     obs, _ = env.reset()
-    pred = predict_tumble(obs[SLICES["target_quat"]], obs[SLICES["target_omega"]], s.target_inertia,
-                          s.control_dt, s.n_steps)
+    pred = predict_tumble(
+        obs[SLICES["target_quat"]], obs[SLICES["target_omega"]], s.target_inertia, s.control_dt, s.n_steps
+    )
     worst = 0.0
     for k in range(1, s.n_steps + 1):
         obs, *_ = env.step(np.zeros(5))
@@ -32,6 +33,7 @@ def test_prediction_conserves_energy_and_angular_momentum():
     h_body = p.omega * inertia
     # the inertial angular momentum C_NT (I omega) stays fixed
     from space_capture.rotations import quat_to_matrix
+
     h = np.array([quat_to_matrix(q) @ hb for q, hb in zip(p.quat, h_body, strict=True)])
     assert np.abs(h - h[0]).max() < 1e-6
 

@@ -13,8 +13,19 @@ from space_capture.envs.generator import random_suite
 from space_capture.envs.vector_env import SpaceCaptureVectorEnv
 from space_capture.errors import EnvError
 
-KEYS = ("J", "effort", "min_clearance", "collided", "joint_limit_violated", "diverged", "captured",
-        "tracking_error", "reward_tracking", "reward_effort", "reward_penalty")
+KEYS = (
+    "J",
+    "effort",
+    "min_clearance",
+    "collided",
+    "joint_limit_violated",
+    "diverged",
+    "captured",
+    "tracking_error",
+    "reward_tracking",
+    "reward_effort",
+    "reward_penalty",
+)
 
 
 def _scenarios():

@@ -40,8 +40,9 @@ def _brute_force_start(t, dist, facing, reach, spec):
     n2 = math.ceil((spec.dock_time + spec.track_time) / dt - 1e-9)
     for i in range(len(t) - n1 - n2):
         if all(facing[j] <= spec.transfer_facing for j in range(i, i + n1 + 1)) and all(
-                facing[j] <= spec.max_facing and dist[j] <= spec.reach_fraction * reach
-                for j in range(i + n1, i + n1 + n2 + 1)):
+            facing[j] <= spec.max_facing and dist[j] <= spec.reach_fraction * reach
+            for j in range(i + n1, i + n1 + n2 + 1)
+        ):
             return t[i]
     return None
 
@@ -54,8 +55,8 @@ def _mujoco_track(scenario):
     m.body_inertia[idx.target_body] = scenario.target_inertia
     d = mujoco.MjData(m)
     mujoco.mj_setConst(m, d)
-    d.qpos[idx.target_qpos:idx.target_qpos + 4] = euler321_to_quat(scenario.target_euler0)
-    d.qvel[idx.target_dof:idx.target_dof + 3] = scenario.target_omega0
+    d.qpos[idx.target_qpos : idx.target_qpos + 4] = euler321_to_quat(scenario.target_euler0)
+    d.qvel[idx.target_dof : idx.target_dof + 3] = scenario.target_omega0
     times = np.round(np.arange(scenario.n_steps + 1) * scenario.control_dt, 10)
     r_c, normals = [], []
     for k in range(len(times)):
@@ -109,8 +110,16 @@ def test_bad_arguments_are_rejected_with_their_name():
         WindowSpec(max_facing=-1.0)
 
 
-@pytest.mark.parametrize("bad", [dict(max_facing=None), dict(dock_time=0.0), dict(track_time=True),
-                                 dict(reach_fraction=1.5), dict(transfer_facing="1")])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(max_facing=None),
+        dict(dock_time=0.0),
+        dict(track_time=True),
+        dict(reach_fraction=1.5),
+        dict(transfer_facing="1"),
+    ],
+)
 def test_window_spec_rejects_each_bad_field_by_name(bad):
     (key,) = bad
     with pytest.raises(SpaceCaptureError, match=key):

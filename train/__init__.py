@@ -6,6 +6,17 @@ from space_capture.train.ga import GASettings, Trainer, TrainResult
 from space_capture.train.problems import PROBLEMS, Problem, get_problem
 
 __all__ = [
-    "PENALTY", "PROBLEMS", "DaskBackend", "Evaluation", "GASettings", "PoolBackend", "Problem",
-    "SerialBackend", "TrainResult", "Trainer", "evaluate", "get_problem", "make_backend",
+    "PENALTY",
+    "PROBLEMS",
+    "DaskBackend",
+    "Evaluation",
+    "GASettings",
+    "PoolBackend",
+    "Problem",
+    "SerialBackend",
+    "TrainResult",
+    "Trainer",
+    "evaluate",
+    "get_problem",
+    "make_backend",
 ]

@@ -107,14 +107,17 @@ class PoolBackend(Backend):
         import os
 
         ctx = mp.get_context("spawn")
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                                         initargs=(os.getpid(),))
+        self._pool = ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+        )
 
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
         chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
-        futures = [self._pool.submit(evaluate_batch, c, self.problem, self.scenario, self.penalty,
-                                     self.trajectory) for c in chunks]
+        futures = [
+            self._pool.submit(evaluate_batch, c, self.problem, self.scenario, self.penalty, self.trajectory)
+            for c in chunks
+        ]
         return [e for f in futures for e in f.result()]
 
     def close(self):
@@ -137,8 +140,16 @@ class DaskBackend(Backend):
 
     name = "dask"
 
-    def __init__(self, problem, scenario, penalty, address: str, workers: int = 2,
-                 trajectory: str = "direct", timeout: float = DASK_TIMEOUT_S):
+    def __init__(
+        self,
+        problem,
+        scenario,
+        penalty,
+        address: str,
+        workers: int = 2,
+        trajectory: str = "direct",
+        timeout: float = DASK_TIMEOUT_S,
+    ):
         super().__init__(problem, scenario, penalty, trajectory)
         if not (is_real(timeout) and timeout > 0):
             raise SpaceCaptureError(f"--dask-timeout {timeout!r} must be a positive number of seconds")
@@ -148,8 +159,9 @@ class DaskBackend(Backend):
             raise SpaceCaptureError("--dask needs the [dask] extra: pip install 'space-capture[dask]'") from exc
         self._cluster = None
         if address == "local":
-            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None)
+            self._cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            )
             self.client = Client(self._cluster)
         else:
             self.client = _connect(Client, address, timeout)
@@ -158,8 +170,15 @@ class DaskBackend(Backend):
         # one contiguous chunk per worker, each evaluated in lockstep, as the pool does
         workers = max(1, len(self.client.scheduler_info().get("workers", {})) or 1)
         chunks = _chunks([np.asarray(g, float) for g in genes], workers)
-        futures = self.client.map(evaluate_batch, chunks, problem_name=self.problem, scenario=self.scenario,
-                                  penalty=self.penalty, trajectory=self.trajectory, pure=False)
+        futures = self.client.map(
+            evaluate_batch,
+            chunks,
+            problem_name=self.problem,
+            scenario=self.scenario,
+            penalty=self.penalty,
+            trajectory=self.trajectory,
+            pure=False,
+        )
         return [e for part in self.client.gather(futures) for e in part]
 
     def close(self):
@@ -173,18 +192,26 @@ def _connect(client_cls, address: str, timeout: float):
     try:
         return client_cls(address, timeout=timeout)
     except (OSError, TimeoutError) as exc:  # refused, unreachable, no answer in time
-        raise SpaceCaptureError(f"--dask {address!r}: no Dask scheduler answered within "
-                                f"{timeout:g} s ({type(exc).__name__})") from None
+        raise SpaceCaptureError(
+            f"--dask {address!r}: no Dask scheduler answered within {timeout:g} s ({type(exc).__name__})"
+        ) from None
     except (ValueError, TypeError) as exc:  # a malformed address
         raise SpaceCaptureError(f"--dask {address!r}: not a scheduler address ({exc})") from None
 
 
-def make_backend(problem: str, scenario, penalty: float, workers: int = 1,
-                 dask: str | None = None, trajectory: str = "direct",
-                 dask_timeout: float = DASK_TIMEOUT_S) -> Backend:
+def make_backend(
+    problem: str,
+    scenario,
+    penalty: float,
+    workers: int = 1,
+    dask: str | None = None,
+    trajectory: str = "direct",
+    dask_timeout: float = DASK_TIMEOUT_S,
+) -> Backend:
     if dask:
-        return DaskBackend(problem, scenario, penalty, dask, workers=max(workers, 1), trajectory=trajectory,
-                           timeout=dask_timeout)
+        return DaskBackend(
+            problem, scenario, penalty, dask, workers=max(workers, 1), trajectory=trajectory, timeout=dask_timeout
+        )
     if workers <= 1:
         return SerialBackend(problem, scenario, penalty, trajectory)
     return PoolBackend(problem, scenario, penalty, workers, trajectory)

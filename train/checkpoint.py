@@ -18,8 +18,19 @@ from space_capture.fileio import read_json, write_atomic
 
 FORMAT = "space-capture-ga-checkpoint"
 VERSION = 1
-REQUIRED = ("format", "version", "settings", "generation", "population", "fitness",
-            "numpy_rng", "python_rng", "best", "history", "cache")
+REQUIRED = (
+    "format",
+    "version",
+    "settings",
+    "generation",
+    "population",
+    "fitness",
+    "numpy_rng",
+    "python_rng",
+    "best",
+    "history",
+    "cache",
+)
 
 
 def _digest(payload: dict[str, Any]) -> str:
@@ -48,16 +59,28 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     if missing:
         raise CheckpointError(f"{path}: corrupt checkpoint, missing keys {missing}")
     if "digest" in state and state["digest"] != _digest(state):
-        raise CheckpointError(f"{path}: the checkpoint was edited: its contents no longer match "
-                              "its digest; resume only from the checkpoint the trainer wrote")
-    for key, kind in (("settings", dict), ("population", list), ("fitness", list), ("best", dict),
-                      ("history", list), ("cache", dict), ("numpy_rng", list), ("python_rng", list)):
+        raise CheckpointError(
+            f"{path}: the checkpoint was edited: its contents no longer match "
+            "its digest; resume only from the checkpoint the trainer wrote"
+        )
+    for key, kind in (
+        ("settings", dict),
+        ("population", list),
+        ("fitness", list),
+        ("best", dict),
+        ("history", list),
+        ("cache", dict),
+        ("numpy_rng", list),
+        ("python_rng", list),
+    ):
         if not isinstance(state[key], kind):
-            raise CheckpointError(f"{path}: corrupt checkpoint, key {key!r} must be a JSON "
-                                  f"{'object' if kind is dict else 'array'}")
+            raise CheckpointError(
+                f"{path}: corrupt checkpoint, key {key!r} must be a JSON {'object' if kind is dict else 'array'}"
+            )
     pop, fit = state["population"], state["fitness"]
     n = state["settings"].get("population")
     if not (isinstance(pop, list) and len(pop) == n and len(fit) == n):
-        raise CheckpointError(f"{path}: corrupt checkpoint, population of {len(pop)} and "
-                              f"{len(fit)} fitness values for population={n!r}")
+        raise CheckpointError(
+            f"{path}: corrupt checkpoint, population of {len(pop)} and {len(fit)} fitness values for population={n!r}"
+        )
     return state

@@ -67,14 +67,14 @@ def _workspace(problem_name: str, scenario, trajectory: str, n: int):
     return _CACHE[key]
 
 
-def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY,
-             trajectory: str = "direct") -> Evaluation:
+def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY, trajectory: str = "direct") -> Evaluation:
     """Score one gene vector (:func:`evaluate_batch` of one)."""
     return evaluate_batch([genes], problem_name, scenario, penalty, trajectory)[0]
 
 
-def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PENALTY,
-                   trajectory: str = "direct") -> list[Evaluation]:
+def evaluate_batch(
+    batch: list, problem_name: str, scenario, penalty: float = PENALTY, trajectory: str = "direct"
+) -> list[Evaluation]:
     """Score gene vectors on one scenario, or on a tuple of scenarios (the sum of their J;
     penalised if any episode fails), all episodes of a scenario in lockstep
     (:func:`~space_capture.rollout.rollout_batch`). Deterministic, and each row's result is
@@ -85,8 +85,9 @@ def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PE
         for parts in zip(*per, strict=True):
             bad = [p for p in parts if p.penalised]
             effort = float(sum(p.effort for p in parts if np.isfinite(p.effort)))
-            out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad),
-                                  bad[0].failure if bad else None))
+            out.append(
+                Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0].failure if bad else None)
+            )
         return out
     from space_capture.rollout import rollout_batch
 
@@ -108,8 +109,9 @@ def evaluate_batch(batch: list, problem_name: str, scenario, penalty: float = PE
     return out
 
 
-def evaluate_episodes(batch: list, problem_name: str, scenario, penalty: float = PENALTY,
-                      trajectory: str = "direct") -> list[Evaluation]:
+def evaluate_episodes(
+    batch: list, problem_name: str, scenario, penalty: float = PENALTY, trajectory: str = "direct"
+) -> list[Evaluation]:
     """The reference path: the same scores as :func:`evaluate_batch`, one single-env
     :func:`~space_capture.rollout.rollout` per gene vector and scenario (how the GA ran
     before the lockstep core; kept for the tests and ``benchmarks/train_speed.py``)."""
@@ -128,6 +130,5 @@ def evaluate_episodes(batch: list, problem_name: str, scenario, penalty: float =
         runs = [rollout(env, ctrl, stop_on_failure=True, catch_errors=True) for env in envs]
         bad = [r for r in runs if r.failed or not np.isfinite(r.J)]
         effort = float(sum(r.J for r in runs if np.isfinite(r.J)))
-        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad),
-                              bad[0].failure if bad else None))
+        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0].failure if bad else None))
     return out

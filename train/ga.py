@@ -96,7 +96,8 @@ class GASettings:
         get_problem(self.problem)
         object.__setattr__(self, "extra_scenarios", tuple(str(x) for x in self.extra_scenarios))
         checks = {
-            "population": self.population >= 4, "generations": self.generations >= 1,
+            "population": self.population >= 4,
+            "generations": self.generations >= 1,
             "crossover_probability": 0 <= self.crossover_probability <= 1,
             "mutation_probability": 0 <= self.mutation_probability <= 1,
             "elitism": 0 <= self.elitism < self.population,
@@ -114,21 +115,28 @@ class GASettings:
     def _check_types(self) -> None:
         """Each field of its declared kind (a checkpoint is untrusted JSON): integers, real
         numbers, strings, a flag and a list of scenario names."""
+
         def integer(v):
             return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
-        kinds = {"a string": (lambda v: isinstance(v, str), ("problem", "scenario", "crossover", "trajectory")),
-                 "an integer": (integer, ("population", "generations", "elitism", "tournament_size", "seed")),
-                 "a real number": (is_real, ("crossover_probability", "mutation_probability", "penalty")),
-                 "true or false": (lambda v: isinstance(v, bool), ("seed_default",))}
+        kinds = {
+            "a string": (lambda v: isinstance(v, str), ("problem", "scenario", "crossover", "trajectory")),
+            "an integer": (integer, ("population", "generations", "elitism", "tournament_size", "seed")),
+            "a real number": (is_real, ("crossover_probability", "mutation_probability", "penalty")),
+            "true or false": (lambda v: isinstance(v, bool), ("seed_default",)),
+        }
         for what, (ok, keys) in kinds.items():
             for key in keys:
                 if not ok(getattr(self, key)):
                     raise SpaceCaptureError(f"GA setting {key}={getattr(self, key)!r} is invalid: must be {what}")
-        if not (isinstance(self.extra_scenarios, (list, tuple))
-                and all(isinstance(x, (str, Path)) for x in self.extra_scenarios)):
-            raise SpaceCaptureError(f"GA setting extra_scenarios={self.extra_scenarios!r} is invalid: "
-                                    "must be a list of scenario names or paths")
+        if not (
+            isinstance(self.extra_scenarios, (list, tuple))
+            and all(isinstance(x, (str, Path)) for x in self.extra_scenarios)
+        ):
+            raise SpaceCaptureError(
+                f"GA setting extra_scenarios={self.extra_scenarios!r} is invalid: "
+                "must be a list of scenario names or paths"
+            )
 
     @property
     def scenarios(self):
@@ -165,8 +173,7 @@ def _rng_from_json(ga, numpy_state, python_state) -> None:
         version, internal, gauss = python_state
         ga.python_random_generator.setstate((version, tuple(internal), gauss))
     except (TypeError, ValueError, OverflowError, IndexError, KeyError) as exc:
-        raise CheckpointError(f"corrupt checkpoint: the random generators' state cannot be "
-                              f"restored ({exc})") from None
+        raise CheckpointError(f"corrupt checkpoint: the random generators' state cannot be restored ({exc})") from None
 
 
 HISTORY_FIELDS = ("generation", "best_J", "mean_J", "worst_J", "evaluations", "evals_per_s")
@@ -175,6 +182,7 @@ HISTORY_FIELDS = ("generation", "best_J", "mean_J", "worst_J", "evaluations", "e
 def _check_state(state: dict, settings: GASettings, problem, where: str) -> None:
     """Every field of a checkpoint of its kind and consistent with the settings, so that
     a resumed run never fails half-way on what it restored."""
+
     def bad(key, why):
         raise CheckpointError(f"{where}: {key} {why}")
 
@@ -197,8 +205,10 @@ def _check_state(state: dict, settings: GASettings, problem, where: str) -> None
         bad("fitness", "must hold real numbers")
     if not all(isinstance(k, str) and is_real(v) for k, v in state["cache"].items()):
         bad("cache", "must map gene keys to real numbers")
-    if not all(isinstance(h, dict) and tuple(h) == HISTORY_FIELDS and all(is_real(v) for v in h.values())
-               for h in state["history"]):
+    if not all(
+        isinstance(h, dict) and tuple(h) == HISTORY_FIELDS and all(is_real(v) for v in h.values())
+        for h in state["history"]
+    ):
         bad("history", f"must be a list of {{{', '.join(HISTORY_FIELDS)}}} records")
     # restoring the generators' states onto fresh ones proves them whole
     probe = SimpleNamespace(numpy_random_generator=np.random.RandomState(), python_random_generator=random.Random())
@@ -214,8 +224,10 @@ def _locked(out: Path):
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise SpaceCaptureError(f"{out}: another trainer is running in this folder "
-                                    "(its .lock is held); wait for it or use another --out") from None
+            raise SpaceCaptureError(
+                f"{out}: another trainer is running in this folder "
+                "(its .lock is held); wait for it or use another --out"
+            ) from None
         try:
             yield
         finally:
@@ -235,9 +247,17 @@ class TrainResult:
 class Trainer:
     """Runs (or resumes) a GA, writing checkpoints and outputs into ``out_dir``."""
 
-    def __init__(self, settings: GASettings, out_dir: str | Path, workers: int = 2,
-                 dask: str | None = None, progress: bool = True, video: bool = True, stream=None,
-                 dask_timeout: float = DASK_TIMEOUT_S):
+    def __init__(
+        self,
+        settings: GASettings,
+        out_dir: str | Path,
+        workers: int = 2,
+        dask: str | None = None,
+        progress: bool = True,
+        video: bool = True,
+        stream=None,
+        dask_timeout: float = DASK_TIMEOUT_S,
+    ):
         self.settings = settings
         self.problem = get_problem(settings.problem)
         self.out = Path(out_dir)
@@ -260,10 +280,11 @@ class Trainer:
         except (TypeError, SpaceCaptureError) as exc:
             raise CheckpointError(f"{out_dir}: checkpoint settings are invalid: {exc}") from None
         if expect is not None and expect != settings:
-            diff = {k: (v, getattr(settings, k)) for k, v in asdict(expect).items()
-                    if getattr(settings, k) != v}
-            raise CheckpointError(f"{out_dir}: checkpoint does not match the requested run: "
-                                  + ", ".join(f"{k}={a!r} (checkpoint has {b!r})" for k, (a, b) in diff.items()))
+            diff = {k: (v, getattr(settings, k)) for k, v in asdict(expect).items() if getattr(settings, k) != v}
+            raise CheckpointError(
+                f"{out_dir}: checkpoint does not match the requested run: "
+                + ", ".join(f"{k}={a!r} (checkpoint has {b!r})" for k, (a, b) in diff.items())
+            )
         t = cls(settings, out_dir, **kwargs)
         _check_state(state, settings, t.problem, f"{out_dir}: corrupt checkpoint")
         t.cache = {k: float(v) for k, v in state["cache"].items()}
@@ -280,8 +301,9 @@ class Trainer:
         rng = np.random.default_rng(s.seed)
         pop = p.lower + rng.random((s.population, len(p.genes))) * (p.upper - p.lower)
         ints = p.integer
-        pop[:, ints] = rng.integers(p.lower[ints].astype(int), p.upper[ints].astype(int) + 1,
-                                    size=(s.population, int(ints.sum())))
+        pop[:, ints] = rng.integers(
+            p.lower[ints].astype(int), p.upper[ints].astype(int) + 1, size=(s.population, int(ints.sum()))
+        )
         if s.seed_default:
             pop[0] = self._default_genes()
         return pop
@@ -289,8 +311,10 @@ class Trainer:
     def _default_genes(self) -> np.ndarray:
         if self.problem.name == "fis-clik":  # the hand design, fixed in code: the run stays
             from space_capture.controllers import hand_designed_lambda  # reproducible after
+
             return hand_designed_lambda()  # its result ships as paper_protocol.json
         from space_capture.controllers import CLIK
+
         c = CLIK()
         return np.concatenate([c.p, c.w.reshape(-1)])
 
@@ -311,14 +335,24 @@ class Trainer:
             return self._finish(start, interrupted=False)
         pop = np.array(self._state["population"]) if self._state else self.initial_population()
         ga = pygad.GA(
-            num_generations=remaining, num_parents_mating=s.population - s.elitism,
-            fitness_func=self._fitness, fitness_batch_size=s.population, initial_population=pop,
-            gene_type=[int if g.integer else float for g in p.genes], gene_space=p.gene_space(),
-            parent_selection_type="tournament", K_tournament=s.tournament_size,
-            keep_elitism=s.elitism, crossover_type=s.crossover,
-            crossover_probability=s.crossover_probability, mutation_type="random",
-            mutation_probability=s.mutation_probability, mutation_by_replacement=True,
-            random_seed=s.seed, on_generation=self._on_generation, suppress_warnings=True,
+            num_generations=remaining,
+            num_parents_mating=s.population - s.elitism,
+            fitness_func=self._fitness,
+            fitness_batch_size=s.population,
+            initial_population=pop,
+            gene_type=[int if g.integer else float for g in p.genes],
+            gene_space=p.gene_space(),
+            parent_selection_type="tournament",
+            K_tournament=s.tournament_size,
+            keep_elitism=s.elitism,
+            crossover_type=s.crossover,
+            crossover_probability=s.crossover_probability,
+            mutation_type="random",
+            mutation_probability=s.mutation_probability,
+            mutation_by_replacement=True,
+            random_seed=s.seed,
+            on_generation=self._on_generation,
+            suppress_warnings=True,
             logger=_pygad_log,
         )
         if self._state:
@@ -326,11 +360,18 @@ class Trainer:
             ga.generations_completed = self.generation
         self._last_ga_state: dict | None = None
         interrupted = False
-        with make_backend(p.name, s.scenarios, s.penalty, self.workers, self.dask, s.trajectory,
-                          self.dask_timeout) as backend:
+        with make_backend(
+            p.name, s.scenarios, s.penalty, self.workers, self.dask, s.trajectory, self.dask_timeout
+        ) as backend:
             self._backend = backend  # connected (or refused) before the progress bar appears
-            self._bar = tqdm(total=s.generations, initial=self.generation, desc="GA", unit="gen",
-                             disable=not self.progress, file=self.stream)
+            self._bar = tqdm(
+                total=s.generations,
+                initial=self.generation,
+                desc="GA",
+                unit="gen",
+                disable=not self.progress,
+                file=self.stream,
+            )
             self._gen_start = time.perf_counter()
             self._gen_evals = 0
             try:
@@ -339,8 +380,7 @@ class Trainer:
                 interrupted = True
                 self._checkpoint(self._last_ga_state)  # keep the evaluations already done
                 if (self.out / CHECKPOINT).exists():
-                    log.warning("interrupted after generation %d; resume with --resume %s",
-                                self.generation, self.out)
+                    log.warning("interrupted after generation %d; resume with --resume %s", self.generation, self.out)
                 else:
                     log.warning("interrupted before the first generation ended: nothing to resume")
         self._bar.close()
@@ -363,15 +403,24 @@ class Trainer:
         self.generation = int(ga.generations_completed)
         J = -np.asarray(ga.last_generation_fitness, dtype=float)
         elapsed = time.perf_counter() - self._gen_start
-        self.history.append({"generation": self.generation, "best_J": float(J.min()),
-                             "mean_J": float(J.mean()), "worst_J": float(J.max()),
-                             "evaluations": self._gen_evals,
-                             "evals_per_s": self._gen_evals / elapsed if elapsed > 0 else 0.0})
+        self.history.append(
+            {
+                "generation": self.generation,
+                "best_J": float(J.min()),
+                "mean_J": float(J.mean()),
+                "worst_J": float(J.max()),
+                "evaluations": self._gen_evals,
+                "evals_per_s": self._gen_evals / elapsed if elapsed > 0 else 0.0,
+            }
+        )
         numpy_rng, python_rng = _rng_to_json(ga)
-        self._last_ga_state = {"population": np.asarray(ga.population, float).tolist(),
-                               "fitness": [float(f) for f in ga.last_generation_fitness],
-                               "numpy_rng": numpy_rng, "python_rng": python_rng,
-                               "generation": self.generation}
+        self._last_ga_state = {
+            "population": np.asarray(ga.population, float).tolist(),
+            "fitness": [float(f) for f in ga.last_generation_fitness],
+            "numpy_rng": numpy_rng,
+            "python_rng": python_rng,
+            "generation": self.generation,
+        }
         self._checkpoint(self._last_ga_state)
         self._bar.set_postfix_str(f"best J={self.best['J']:.1f}")
         self._bar.update()
@@ -382,20 +431,27 @@ class Trainer:
             ga_state = self._state
         if ga_state is None:  # interrupted before the first generation: nothing to resume
             return
-        save_checkpoint(self.out / CHECKPOINT, {
-            "settings": asdict(self.settings), "generation": ga_state["generation"],
-            "population": ga_state["population"], "fitness": ga_state["fitness"],
-            "numpy_rng": ga_state["numpy_rng"], "python_rng": ga_state["python_rng"],
-            "best": self.best, "history": self.history, "cache": self.cache,
-            "evaluations": self.evaluations,
-        })
+        save_checkpoint(
+            self.out / CHECKPOINT,
+            {
+                "settings": asdict(self.settings),
+                "generation": ga_state["generation"],
+                "population": ga_state["population"],
+                "fitness": ga_state["fitness"],
+                "numpy_rng": ga_state["numpy_rng"],
+                "python_rng": ga_state["python_rng"],
+                "best": self.best,
+                "history": self.history,
+                "cache": self.cache,
+                "evaluations": self.evaluations,
+            },
+        )
 
     # -- outputs ------------------------------------------------------------------------
     def _finish(self, start: float, interrupted: bool) -> TrainResult:
         wall = time.perf_counter() - start
         best = np.array(self.best["genes"], dtype=float) if self.best["genes"] is not None else None
-        result = TrainResult(best, float(self.best["J"]), self.generation, self.evaluations, wall,
-                             interrupted)
+        result = TrainResult(best, float(self.best["J"]), self.generation, self.evaluations, wall, interrupted)
         if best is not None:
             self._write_outputs(result)
         return result
@@ -414,5 +470,4 @@ class Trainer:
         if self.video and not result.interrupted and result.best_genes is not None:
             scenario = self.settings.scenarios
             scenario = scenario[0] if isinstance(scenario, tuple) else scenario
-            write_video(self.out / "best.mp4", self.problem, result.best_genes, scenario,
-                        self.settings.trajectory)
+            write_video(self.out / "best.mp4", self.problem, result.best_genes, scenario, self.settings.trajectory)

@@ -32,15 +32,20 @@ def write_best(path: Path, problem, result, settings) -> Path:
     from space_capture.controllers.genes import save_lambda
     from space_capture.fileio import write_atomic
 
-    meta = {"problem": problem.name, "scenario": settings.scenario,
-            "extra_scenarios": list(settings.extra_scenarios), "seed": settings.seed,
-            "settings": asdict(settings), "best_J": result.best_J,
-            "generations": result.generations, "evaluations": result.evaluations,
-            "versions": package_versions()}
+    meta = {
+        "problem": problem.name,
+        "scenario": settings.scenario,
+        "extra_scenarios": list(settings.extra_scenarios),
+        "seed": settings.seed,
+        "settings": asdict(settings),
+        "best_J": result.best_J,
+        "generations": result.generations,
+        "evaluations": result.evaluations,
+        "versions": package_versions(),
+    }
     if problem.name == "fis-clik":
         return save_lambda(path, result.best_genes, meta=meta)
-    payload = {"genes": [float(v) for v in result.best_genes], "gene_names": problem.gene_names,
-               "meta": meta}
+    payload = {"genes": [float(v) for v in result.best_genes], "gene_names": problem.gene_names, "meta": meta}
     write_atomic(Path(path), json.dumps(payload, indent=2) + "\n")
     return Path(path)
 
@@ -52,8 +57,11 @@ def write_fitness_plot(path: Path, history: list[dict], settings) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.semilogy(gen, [h["best_J"] for h in history], label="best")
     ax.semilogy(gen, [h["mean_J"] for h in history], label="mean", alpha=0.7)
-    ax.set(xlabel="generation", ylabel="J (eq. 34, with penalty)",
-           title=f"GA on {settings.scenario}: {settings.problem}, population {settings.population}")
+    ax.set(
+        xlabel="generation",
+        ylabel="J (eq. 34, with penalty)",
+        title=f"GA on {settings.scenario}: {settings.problem}, population {settings.population}",
+    )
     ax.legend()
     return _save(fig, path)
 

@@ -56,17 +56,15 @@ class Problem:
         one gene vector (k,) for every row, or one per row (n, k) for a batched controller
         (each row validated with the same messages)."""
         arr = np.asarray(values, dtype=float) if np.ndim(values) == 2 else None
-        x = np.stack([self.validate(row) for row in arr]) if arr is not None and len(arr) \
-            else self.validate(values)
+        x = np.stack([self.validate(row) for row in arr]) if arr is not None and len(arr) else self.validate(values)
         if self.name == "fis-clik":
             controller.set_lambda(x)
         else:
             controller.p = x[..., :5].copy()
-            controller.w = x[..., 5:].reshape(x.shape[:-1] + (3, 2)).copy()
+            controller.w = x[..., 5:].reshape((*x.shape[:-1], 3, 2)).copy()
 
 
-PROBLEMS = {"fis-clik": Problem("fis-clik", G.GENES),
-            "clik-weights": Problem("clik-weights", G.CLIK_WEIGHT_GENES)}
+PROBLEMS = {"fis-clik": Problem("fis-clik", G.GENES), "clik-weights": Problem("clik-weights", G.CLIK_WEIGHT_GENES)}
 
 
 def get_problem(name: str) -> Problem:
