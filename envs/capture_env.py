@@ -429,34 +429,37 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return self._episode.capture
 
     def step(self, action):
+        tau = self._torques(action)
+        (clearance,), (violated,), (diverged,) = self._lockstep.advance([0], tau[None], [self._disturbance()])
+        out = self._outcome(tau, clearance, violated, diverged, truncate=False)  # TimeLimit truncates
+        if self.render_mode == "human":
+            self.render()
+        return out
+
+    # -- the pieces of a step, shared with the vector env (envs/vector_env.py) --------------
+    def _torques(self, action) -> np.ndarray:
+        """The checked action's torques [N m]; refuses a step after the episode terminated."""
         if self._episode.terminated:
             raise EnvError(
                 "step() after the episode terminated (divergence, a violation with "
                 "terminate_on_violation, or a capture with terminate_on_capture): call reset()"
             )
-        tau = self.torque_from_action(self._check_action(action))
-        disturbance = self.scenario.disturbance if self.scenario.disturbance.active else None
-        (clearance,), (violated,), (diverged,) = self._lockstep.advance([0], tau[None], [disturbance])
+        return self.torque_from_action(self._check_action(action))
+
+    def _disturbance(self):
+        """The scenario's d(t) of eq. 10, or None when it is off."""
+        return self.scenario.disturbance if self.scenario.disturbance.active else None
+
+    def _outcome(self, tau, clearance, violated, diverged, truncate: bool) -> tuple:
+        """``(obs, reward, terminated, truncated, info)`` once the physics of the step is done
+        (:func:`~space_capture.envs.core.outcome`)."""
         obs = self._get_obs()
         lo, hi = self.torque_bounds
         reward, terminated, truncated, info = core.outcome(
-            self.semantics,
-            self._episode,
-            self.data,
-            self.idx,
-            obs,
-            tau,
-            lo,
-            hi,
-            self.dt,
-            float(clearance),
-            bool(violated),
-            bool(diverged),
-            horizon=self.horizon,
-        )
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, truncated, info  # TimeLimit truncates (truncated is False)
+            self.semantics, self._episode, self.data, self.idx, obs, tau, lo, hi, self.dt,
+            float(clearance), bool(violated), bool(diverged), horizon=self.horizon, truncate=truncate,
+        )  # fmt: skip
+        return obs, reward, terminated, truncated, info
 
     @property
     def episode_steps(self) -> int:

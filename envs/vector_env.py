@@ -150,37 +150,13 @@ class SpaceCaptureVectorEnv(VectorEnv):
         rows = [int(i) for i in rows]
         if not rows:
             return []
-        for i in rows:
-            if self.envs[i]._episode.terminated:
-                raise EnvError(f"sub-env {i}: step after its episode terminated; reset it first")
-        taus = np.array(
-            [self.envs[i].torque_from_action(self.envs[i]._check_action(a)) for i, a in zip(rows, actions, strict=True)]
-        )
-        dists = [self.envs[i].scenario.disturbance if self.envs[i].scenario.disturbance.active else None for i in rows]
-        clearance, violated, diverged = self.lockstep.advance(rows, taus, dists)
-        out = []
-        for j, i in enumerate(rows):
-            env = self.envs[i]
-            obs = env._get_obs()
-            lo, hi = env.torque_bounds
-            r, term, trunc, info = core.outcome(
-                env.semantics,
-                env._episode,
-                env.data,
-                env.idx,
-                obs,
-                taus[j],
-                lo,
-                hi,
-                env.dt,
-                float(clearance[j]),
-                bool(violated[j]),
-                bool(diverged[j]),
-                horizon=env.horizon,
-                truncate=True,
-            )
-            out.append((obs, r, term, trunc, info))
-        return out
+        envs = [self.envs[i] for i in rows]
+        try:
+            taus = np.array([e._torques(a) for e, a in zip(envs, actions, strict=True)])
+        except EnvError as exc:
+            raise EnvError(f"sub-envs {rows}: {exc}") from None
+        clearance, violated, diverged = self.lockstep.advance(rows, taus, [e._disturbance() for e in envs])
+        return [e._outcome(taus[j], clearance[j], violated[j], diverged[j], truncate=True) for j, e in enumerate(envs)]
 
     def render(self):
         if self.render_mode != "rgb_array":

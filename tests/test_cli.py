@@ -19,6 +19,10 @@ def short_scenario(tmp_path):
     return path
 
 
+#: the shortest training run: one generation of four, in process, no video or progress bar
+QUICK_TRAIN = ["--generations", "1", "--population", "4", "--workers", "1", "--no-video", "--no-progress"]
+
+
 def test_render_writes_an_mp4_whose_frames_show_the_tumbling_target(tmp_path, short_scenario):
     out = tmp_path / "capture.mp4"
     rc = main(
@@ -184,14 +188,7 @@ def test_train_refuses_bad_scenarios_and_settings_before_any_evaluation(tmp_path
                 "train",
                 "--out",
                 str(out),
-                "--generations",
-                "1",
-                "--population",
-                "4",
-                "--workers",
-                "1",
-                "--no-video",
-                "--no-progress",
+                *QUICK_TRAIN,
                 *extra,
             ]
         )
@@ -217,14 +214,7 @@ def test_resume_refuses_flags_that_contradict_the_checkpoint(tmp_path, capsys):
         "train",
         "--out",
         str(out),
-        "--generations",
-        "1",
-        "--population",
-        "4",
-        "--workers",
-        "1",
-        "--no-video",
-        "--no-progress",
+        *QUICK_TRAIN,
     ]
     assert main(base) == 0
     rc = main(
@@ -258,14 +248,7 @@ def test_a_second_trainer_on_the_same_folder_is_refused(tmp_path, capsys):
                 "train",
                 "--out",
                 str(out),
-                "--generations",
-                "1",
-                "--population",
-                "4",
-                "--workers",
-                "1",
-                "--no-video",
-                "--no-progress",
+                *QUICK_TRAIN,
             ]
         )
     assert rc == 2 and "another trainer" in capsys.readouterr().err
@@ -410,14 +393,7 @@ def test_a_checkpoint_that_cannot_be_written_stops_training_with_one_line(
             str(tmp_path / "run"),
             "--scenario",
             str(short_scenario),
-            "--generations",
-            "1",
-            "--population",
-            "4",
-            "--workers",
-            "1",
-            "--no-video",
-            "--no-progress",
+            *QUICK_TRAIN,
         ]
     )
     err = capsys.readouterr().err
