@@ -31,20 +31,13 @@ import space_capture  # noqa: F401
 from space_capture.controllers import genes as G
 from space_capture.train import GASettings, PoolBackend, Trainer
 from space_capture.train import ga as ga_module
-from space_capture.train.backends import _chunks
 from space_capture.train.fitness import evaluate_batch, evaluate_episodes
 
 
 class EpisodePool(PoolBackend):
     """The pool as it was: each worker runs its share one episode at a time."""
 
-    def map(self, genes):
-        chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
-        futures = [
-            self._pool.submit(evaluate_episodes, c, self.problem, self.scenario, self.penalty, self.trajectory)
-            for c in chunks
-        ]
-        return [e for f in futures for e in f.result()]
+    evaluator = staticmethod(evaluate_episodes)
 
 
 def random_lambdas(n: int, seed: int = 0) -> list[np.ndarray]:

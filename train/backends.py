@@ -97,6 +97,9 @@ class PoolBackend(Backend):
     """A persistent local process pool (``--workers N``), started once per run."""
 
     name = "pool"
+    #: what each worker runs on its chunk: ``(genes, problem, scenario, penalty, trajectory)``
+    #: -> evaluations (a module-level function, so that it pickles to the workers)
+    evaluator = staticmethod(evaluate_batch)
 
     def __init__(self, problem, scenario, penalty, workers: int, trajectory: str = "direct"):
         super().__init__(problem, scenario, penalty, trajectory)
@@ -115,7 +118,7 @@ class PoolBackend(Backend):
         # one contiguous chunk per worker: few messages, deterministic order
         chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
         futures = [
-            self._pool.submit(evaluate_batch, c, self.problem, self.scenario, self.penalty, self.trajectory)
+            self._pool.submit(self.evaluator, c, self.problem, self.scenario, self.penalty, self.trajectory)
             for c in chunks
         ]
         return [e for f in futures for e in f.result()]
