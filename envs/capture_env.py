@@ -538,7 +538,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     def _clearance(self) -> float:
         """The arm's clearance from the target [m] at the current (forwarded) state."""
-        return float(self.data.sensordata[self._lockstep.sensors].min())
+        return self._lockstep.clearance(0)
 
     def q(self) -> np.ndarray:
         """Generalised coordinates in paper order [rad]."""

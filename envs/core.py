@@ -310,7 +310,11 @@ class Lockstep:
             self._good[r] = self._states[j, -1]
         mujoco.mj_forward(m, d)
         # sensors read the state at the start of each step: the end state is read here
-        return float(d.sensordata[self.sensors].min())
+        return self.clearance(r)
+
+    def clearance(self, row: int) -> float:
+        """Row ``row``'s clearance [m] at its current, forwarded state (the sensors)."""
+        return float(self.datas[row].sensordata[self.sensors].min())
 
 
 # -- the outcome of a step --------------------------------------------------------------------

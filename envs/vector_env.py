@@ -101,14 +101,10 @@ class SpaceCaptureVectorEnv(VectorEnv):
         scenarios = self._scenarios(options)
         sub_options = dict(options or {})
         rows = []
-        for i, env in enumerate(self.envs):
+        for i in range(self.num_envs):
             if scenarios is not None:
                 sub_options["scenario"] = scenarios[i]
-            obs, info = env.reset(seed=seeds[i], options=sub_options or None)
-            self.lockstep.mark_good(i)
-            self._obs[i] = obs
-            rows.append((i, info))
-        self._needs_reset[:] = False
+            rows.append((i, self._reset_sub(i, seeds[i], sub_options or None)))
         return self._obs.copy(), self._batch_infos(rows)
 
     def step(self, actions):
@@ -121,10 +117,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         rows = []
         stepping = [i for i in range(self.num_envs) if not self._needs_reset[i]]
         for i in np.flatnonzero(self._needs_reset).tolist():  # NEXT_STEP autoreset
-            obs, info = self.envs[i].reset()
-            self.lockstep.mark_good(i)
-            self._obs[i] = obs
-            rows.append((i, info))
+            rows.append((i, self._reset_sub(i)))
         for i, (obs, r, term, trunc, info) in zip(stepping, self.step_rows(stepping, actions[stepping]), strict=True):
             self._obs[i], rewards[i], terminated[i], truncated[i] = obs, r, term, trunc
             rows.append((i, info))
@@ -134,14 +127,9 @@ class SpaceCaptureVectorEnv(VectorEnv):
     def reset_rows(self, rows, scenarios, seeds=None) -> np.ndarray:
         """Reset sub-envs ``rows`` to ``scenarios`` (one each) without the vector API's
         bookkeeping; returns their observations (len(rows), obs_dim)."""
-        out = []
         for j, i in enumerate(rows):
-            obs, _ = self.envs[i].reset(seed=None if seeds is None else seeds[j], options={"scenario": scenarios[j]})
-            self.lockstep.mark_good(int(i))
-            self._obs[i] = obs
-            out.append(obs)
-        self._needs_reset[list(rows)] = False
-        return np.array(out)
+            self._reset_sub(int(i), None if seeds is None else seeds[j], {"scenario": scenarios[j]})
+        return self._obs[list(rows)].copy()
 
     def step_rows(self, rows, actions) -> list[tuple]:
         """Step sub-envs ``rows`` with ``actions`` (len(rows), 5) in lockstep, without
@@ -169,6 +157,15 @@ class SpaceCaptureVectorEnv(VectorEnv):
             env.close()
 
     # -- helpers ----------------------------------------------------------------------------
+    def _reset_sub(self, i: int, seed=None, options=None) -> dict:
+        """Reset sub-env ``i`` (its observation into the batch, its state the lockstep's last
+        finite one); returns its ``info``."""
+        obs, info = self.envs[i].reset(seed=seed, options=options)
+        self.lockstep.mark_good(i)
+        self._obs[i] = obs
+        self._needs_reset[i] = False
+        return info
+
     def _batch_infos(self, rows: list) -> dict:
         """Gymnasium's vector ``info``: each key an array over the sub-envs (bool, float or
         object), with its ``_key`` mask of the sub-envs that reported it."""
