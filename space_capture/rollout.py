@@ -103,6 +103,12 @@ class RolloutResult:
         return self.collided or self.joint_limit_violated or self.diverged or self.failure is not None
 
 
+def effort(tau: np.ndarray, dt: float) -> float:
+    """Eq. 34 without the penalty, ``sum tau^T tau dt`` over the applied torques (steps, 5)
+    [N^2 m^2 s]."""
+    return float(np.sum(tau * tau) * dt)
+
+
 def rollout(
     env,
     controller,
@@ -170,7 +176,7 @@ def rollout(
     cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     t = cols["t"]
     tau = np.array(taus).reshape(-1, 5)
-    J = float(np.sum(tau * tau) * dt)
+    J = effort(tau, dt)
     last = t >= t[-1] - settle_time - 1e-9
     max_last = float(np.max(cols["error"][last]))
     complete = len(t) - 1 >= base.scenario.n_steps
@@ -308,5 +314,5 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     J = np.empty(n)
     for i in rows:
         tau_i = np.array(taus[i]).reshape(-1, 5)
-        J[i] = float(np.sum(tau_i * tau_i) * envs[i].dt)
+        J[i] = effort(tau_i, envs[i].dt)
     return BatchResult(J, collided, violated, diverged, tuple(failure), np.array([len(t) for t in taus]))
