@@ -261,6 +261,7 @@ _RUN_FLAGS = (
     "seed",
     "trajectory",
     "base",
+    "until_capture",
 )
 
 
@@ -325,6 +326,7 @@ def cmd_train(args) -> int:
             tournament_size=args.tournament_size,
             trajectory=args.trajectory,
             base=args.base or "fixed",
+            until_capture=args.until_capture,
         )
         if (Path(args.out) / "checkpoint.json").exists():
             raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} or another --out")
@@ -492,6 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("fixed", "free-floating"),
         help="the servicer's base: fixed (the paper, the default) or free-floating",
     )
+    t.add_argument("--until-capture", action="store_true", help="end each episode at capture: J is the effort up to it")
     t.add_argument("--generations", type=int, default=100)
     t.add_argument("--population", type=int, default=20)
     t.add_argument("--elitism", type=int, default=2)

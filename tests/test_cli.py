@@ -483,6 +483,19 @@ def test_train_base_free_floating_is_checkpointed_and_resume_refuses_another_bas
     assert rc == 2 and "--base 'fixed' (checkpoint: 'free-floating')" in capsys.readouterr().err
 
 
+def test_train_until_capture_is_checkpointed_and_resume_refuses_to_drop_it(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["--problem", "clik-weights", "--generations", "1", "--population", "4", "--workers", "1"]
+    rc = main(["train", "--until-capture", *argv, "--out", str(out), "--no-progress", "--no-video"])
+    assert rc == 0
+    assert json.loads((out / "best.json").read_text())["meta"]["settings"]["until_capture"] is True
+    other = tmp_path / "other"
+    assert main(["train", *argv, "--out", str(other), "--no-progress", "--no-video"]) == 0
+    capsys.readouterr()
+    rc = main(["train", "--resume", str(other), "--until-capture", "--no-progress", "--no-video"])
+    assert rc == 2 and "--until-capture True (checkpoint: False)" in capsys.readouterr().err
+
+
 def test_lambda_names_work_on_the_command_line_and_unknown_ones_list_the_shipped(tmp_path, capsys):
     out = tmp_path / "fis.png"
     assert main(["fis-plot", "paper_protocol", "--out", str(out)]) == 0 and out.stat().st_size > 10_000

@@ -104,3 +104,23 @@ def test_lockstep_fitness_equals_the_episode_by_episode_reference():
     lams.append(hand_designed_lambda())
     scen = ("training", "testing")
     assert evaluate_batch(lams, "fis-clik", scen) == evaluate_episodes(lams, "fis-clik", scen)
+
+
+def test_until_capture_scores_the_effort_up_to_the_capture_on_both_paths():
+    """With ``until_capture`` an episode ends at capture: J is the effort until then, the same
+    on the lockstep and the episode-by-episode paths, and less than the whole episode's."""
+    import gymnasium as gym
+
+    from space_capture.controllers import make_controller
+    from space_capture.rollout import rollout
+    from space_capture.train.fitness import evaluate_batch, evaluate_episodes
+
+    lam = hand_designed_lambda()
+    args = ("fis-clik", "training", PENALTY, "predictive")
+    until = evaluate_batch([lam], *args, until_capture=True)
+    assert until == evaluate_episodes([lam], *args, until_capture=True)
+    whole = evaluate_batch([lam], *args)[0]
+    env = gym.make("SpaceCapture-v0", scenario="training", terminate_on_capture=True)
+    ref = rollout(env, make_controller("fis-clik", lam=lam, trajectory="predictive"))
+    assert ref.captured and ref.t[-1] < 4.9  # the episode ended at the capture, before 5 s
+    assert not until[0].penalised and until[0].J == ref.J < whole.J

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -217,3 +218,11 @@ def test_settings_base_is_checked_and_gives_the_scenarios_that_base():
     ff = GASettings(base="free-floating", extra_scenarios=("testing",))
     assert [s.base for s in ff.scenarios] == ["free-floating", "free-floating"]
     assert [s.name for s in ff.scenarios] == ["training", "testing"]
+
+
+def test_settings_until_capture_is_checked_and_checkpointed(tmp_path):
+    with pytest.raises(SpaceCaptureError, match="until_capture='yes'"):
+        GASettings(until_capture="yes")  # type: ignore[arg-type]
+    s = GASettings(problem="clik-weights", population=4, generations=1, until_capture=True)
+    assert GASettings.from_dict(asdict(s)) == s
+    assert GASettings.from_dict({k: v for k, v in asdict(s).items() if k != "until_capture"}).until_capture is False

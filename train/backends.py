@@ -23,9 +23,15 @@ from space_capture.train.fitness import Evaluation, evaluate_batch
 class Backend(abc.ABC):
     name = "backend"
 
-    def __init__(self, problem: str, scenario, penalty: float, trajectory: str = "direct"):
+    def __init__(self, problem: str, scenario, penalty: float, trajectory: str = "direct", until_capture: bool = False):
         self.problem, self.scenario, self.penalty = problem, scenario, penalty
-        self.trajectory = trajectory
+        self.trajectory, self.until_capture = trajectory, bool(until_capture)
+
+    @property
+    def args(self) -> tuple:
+        """What follows the genes in each evaluator call: ``(problem, scenario, penalty,
+        trajectory, until_capture)``."""
+        return (self.problem, self.scenario, self.penalty, self.trajectory, self.until_capture)
 
     @abc.abstractmethod
     def map(self, genes: list[np.ndarray]) -> list[Evaluation]:
@@ -47,7 +53,7 @@ class SerialBackend(Backend):
     name = "serial"
 
     def map(self, genes):
-        return evaluate_batch(list(genes), self.problem, self.scenario, self.penalty, self.trajectory)
+        return evaluate_batch(list(genes), *self.args)
 
 
 def _chunks(items: list, n: int) -> list[list]:
@@ -97,12 +103,14 @@ class PoolBackend(Backend):
     """A persistent local process pool (``--workers N``), started once per run."""
 
     name = "pool"
-    #: what each worker runs on its chunk: ``(genes, problem, scenario, penalty, trajectory)``
+    #: what each worker runs on its chunk: ``(genes, *Backend.args)``
     #: -> evaluations (a module-level function, so that it pickles to the workers)
     evaluator = staticmethod(evaluate_batch)
 
-    def __init__(self, problem, scenario, penalty, workers: int, trajectory: str = "direct"):
-        super().__init__(problem, scenario, penalty, trajectory)
+    def __init__(
+        self, problem, scenario, penalty, workers: int, trajectory: str = "direct", until_capture: bool = False
+    ):
+        super().__init__(problem, scenario, penalty, trajectory, until_capture)
         if workers < 2:
             raise SpaceCaptureError(f"workers={workers!r}: a pool needs at least 2 workers")
         self.workers = workers
@@ -117,10 +125,7 @@ class PoolBackend(Backend):
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
         chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
-        futures = [
-            self._pool.submit(self.evaluator, c, self.problem, self.scenario, self.penalty, self.trajectory)
-            for c in chunks
-        ]
+        futures = [self._pool.submit(self.evaluator, c, *self.args) for c in chunks]
         return [e for f in futures for e in f.result()]
 
     def close(self):
@@ -152,8 +157,9 @@ class DaskBackend(Backend):
         workers: int = 2,
         trajectory: str = "direct",
         timeout: float = DASK_TIMEOUT_S,
+        until_capture: bool = False,
     ):
-        super().__init__(problem, scenario, penalty, trajectory)
+        super().__init__(problem, scenario, penalty, trajectory, until_capture)
         if not (is_real(timeout) and timeout > 0):
             raise SpaceCaptureError(f"--dask-timeout {timeout!r} must be a positive number of seconds")
         try:
@@ -180,6 +186,7 @@ class DaskBackend(Backend):
             scenario=self.scenario,
             penalty=self.penalty,
             trajectory=self.trajectory,
+            until_capture=self.until_capture,
             pure=False,
         )
         return [e for part in self.client.gather(futures) for e in part]
@@ -210,11 +217,19 @@ def make_backend(
     dask: str | None = None,
     trajectory: str = "direct",
     dask_timeout: float = DASK_TIMEOUT_S,
+    until_capture: bool = False,
 ) -> Backend:
     if dask:
         return DaskBackend(
-            problem, scenario, penalty, dask, workers=max(workers, 1), trajectory=trajectory, timeout=dask_timeout
+            problem,
+            scenario,
+            penalty,
+            dask,
+            workers=max(workers, 1),
+            trajectory=trajectory,
+            timeout=dask_timeout,
+            until_capture=until_capture,
         )
     if workers <= 1:
-        return SerialBackend(problem, scenario, penalty, trajectory)
-    return PoolBackend(problem, scenario, penalty, workers, trajectory)
+        return SerialBackend(problem, scenario, penalty, trajectory, until_capture)
+    return PoolBackend(problem, scenario, penalty, workers, trajectory, until_capture)

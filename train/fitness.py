@@ -46,7 +46,7 @@ class Evaluation:
 _CACHE: dict = {}
 
 
-def _workspace(problem_name: str, scenario, trajectory: str, n: int):
+def _workspace(problem_name: str, scenario, trajectory: str, n: int, until_capture: bool = False):
     """The problem, a vector env of at least ``n`` rows and one controller batched over
     them for ``scenario``, kept per process so that nothing heavy is rebuilt per generation
     (a larger batch than any before grows the vector env once)."""
@@ -55,32 +55,46 @@ def _workspace(problem_name: str, scenario, trajectory: str, n: int):
     from space_capture.envs.vector_env import SpaceCaptureVectorEnv
     from space_capture.train.problems import get_problem
 
-    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario), trajectory)
+    key = (problem_name, scenario if isinstance(scenario, str) else repr(scenario), trajectory, until_capture)
     cached = _CACHE.get(key)
     if cached is None or cached[1].num_envs < n:
         sc = load_scenario(scenario)
         problem = get_problem(problem_name)
         if cached is not None:
             cached[1].close()
-        venv = SpaceCaptureVectorEnv(n, nthread=0, scenario=sc)
+        venv = SpaceCaptureVectorEnv(n, nthread=0, scenario=sc, terminate_on_capture=until_capture)
         _CACHE[key] = (problem, venv, problem.make_controller(trajectory, base=venv.envs[0].base), sc)
     return _CACHE[key]
 
 
-def evaluate(genes, problem_name: str, scenario, penalty: float = PENALTY, trajectory: str = "direct") -> Evaluation:
+def evaluate(
+    genes,
+    problem_name: str,
+    scenario,
+    penalty: float = PENALTY,
+    trajectory: str = "direct",
+    until_capture: bool = False,
+) -> Evaluation:
     """Score one gene vector (:func:`evaluate_batch` of one)."""
-    return evaluate_batch([genes], problem_name, scenario, penalty, trajectory)[0]
+    return evaluate_batch([genes], problem_name, scenario, penalty, trajectory, until_capture)[0]
 
 
 def evaluate_batch(
-    batch: list, problem_name: str, scenario, penalty: float = PENALTY, trajectory: str = "direct"
+    batch: list,
+    problem_name: str,
+    scenario,
+    penalty: float = PENALTY,
+    trajectory: str = "direct",
+    until_capture: bool = False,
 ) -> list[Evaluation]:
     """Score gene vectors on one scenario, or on a tuple of scenarios (the sum of their J;
     penalised if any episode fails), all episodes of a scenario in lockstep
     (:func:`~space_capture.rollout.rollout_batch`). Deterministic, and each row's result is
-    independent of the others in its batch; never raises for an episode outcome."""
+    independent of the others in its batch; never raises for an episode outcome. With
+    ``until_capture`` (beyond the paper) each episode ends at capture (the env's
+    ``terminate_on_capture``), so J is the effort up to the capture."""
     if isinstance(scenario, (tuple, list)):
-        per = [evaluate_batch(batch, problem_name, s, penalty, trajectory) for s in scenario]
+        per = [evaluate_batch(batch, problem_name, s, penalty, trajectory, until_capture) for s in scenario]
         out = []
         for parts in zip(*per, strict=True):
             bad = [p for p in parts if p.penalised]
@@ -95,7 +109,7 @@ def evaluate_batch(
         return []
     # Loading the scenario and applying the genes are not episode outcomes: a failure there
     # (an unloadable file, a gene vector the problem rejects) stops the run with its message.
-    problem, venv, ctrl, sc = _workspace(problem_name, scenario, trajectory, len(batch))
+    problem, venv, ctrl, sc = _workspace(problem_name, scenario, trajectory, len(batch), until_capture)
     problem.apply(ctrl, np.array([np.asarray(g, dtype=float) for g in batch]))  # one row per gene vector
     # The episodes themselves never raise: a controller or env failure is a penalised outcome.
     r = rollout_batch(venv, ctrl, [sc] * len(batch), stop_on_failure=True)
@@ -110,7 +124,12 @@ def evaluate_batch(
 
 
 def evaluate_episodes(
-    batch: list, problem_name: str, scenario, penalty: float = PENALTY, trajectory: str = "direct"
+    batch: list,
+    problem_name: str,
+    scenario,
+    penalty: float = PENALTY,
+    trajectory: str = "direct",
+    until_capture: bool = False,
 ) -> list[Evaluation]:
     """The reference path: the same scores as :func:`evaluate_batch`, one single-env
     :func:`~space_capture.rollout.rollout` per gene vector and scenario (how the GA ran
@@ -123,7 +142,9 @@ def evaluate_episodes(
 
     scenarios = scenario if isinstance(scenario, (tuple, list)) else (scenario,)
     problem, out = get_problem(problem_name), []
-    envs = [gym.make("SpaceCapture-v0", scenario=load_scenario(s)) for s in scenarios]
+    envs = [
+        gym.make("SpaceCapture-v0", scenario=load_scenario(s), terminate_on_capture=until_capture) for s in scenarios
+    ]
     ctrl = problem.make_controller(trajectory, base=cast("SpaceCaptureEnv", envs[0].unwrapped).base)
     for genes in batch:
         problem.apply(ctrl, genes)

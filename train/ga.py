@@ -90,6 +90,9 @@ class GASettings:
     trajectory: str = "direct"
     #: beyond the paper: the servicer's base (envs.floating); "fixed" is the paper's
     base: str = "fixed"
+    #: beyond the paper: each episode ends at capture (the env's terminate_on_capture), so J
+    #: is the effort up to the capture; the envelope's protocol (bench --until-capture)
+    until_capture: bool = False
 
     def __post_init__(self):
         self._check_types()
@@ -123,7 +126,7 @@ class GASettings:
             "a string": (lambda v: isinstance(v, str), ("problem", "scenario", "crossover", "trajectory")),
             "an integer": (integer, ("population", "generations", "elitism", "tournament_size", "seed")),
             "a real number": (is_real, ("crossover_probability", "mutation_probability", "penalty")),
-            "true or false": (lambda v: isinstance(v, bool), ("seed_default",)),
+            "true or false": (lambda v: isinstance(v, bool), ("seed_default", "until_capture")),
         }
         for what, (ok, keys) in kinds.items():
             for key in keys:
@@ -361,7 +364,14 @@ class Trainer:
         self._last_ga_state: dict | None = None
         interrupted = False
         with make_backend(
-            p.name, s.scenarios, s.penalty, self.workers, self.dask, s.trajectory, self.dask_timeout
+            p.name,
+            s.scenarios,
+            s.penalty,
+            self.workers,
+            self.dask,
+            s.trajectory,
+            self.dask_timeout,
+            until_capture=s.until_capture,
         ) as backend:
             self._backend = backend  # connected (or refused) before the progress bar appears
             self._bar = tqdm(
@@ -470,4 +480,11 @@ class Trainer:
         if self.video and not result.interrupted and result.best_genes is not None:
             scenario = self.settings.scenarios
             scenario = scenario[0] if isinstance(scenario, tuple) else scenario
-            write_video(self.out / "best.mp4", self.problem, result.best_genes, scenario, self.settings.trajectory)
+            write_video(
+                self.out / "best.mp4",
+                self.problem,
+                result.best_genes,
+                scenario,
+                self.settings.trajectory,
+                self.settings.until_capture,
+            )

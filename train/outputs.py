@@ -66,13 +66,21 @@ def write_fitness_plot(path: Path, history: list[dict], settings) -> Path:
     return _save(fig, path)
 
 
-def write_video(path: Path, problem, genes: np.ndarray, scenario: str, trajectory: str = "direct") -> Path:
+def write_video(
+    path: Path, problem, genes: np.ndarray, scenario: str, trajectory: str = "direct", until_capture: bool = False
+) -> Path:
     import gymnasium as gym
 
     from space_capture.rollout import rollout
     from space_capture.video import write_mp4
 
-    env = gym.make("SpaceCapture-v0", scenario=scenario, render_mode="rgb_array", render_quality="high")
+    env = gym.make(
+        "SpaceCapture-v0",
+        scenario=scenario,
+        render_mode="rgb_array",
+        render_quality="high",
+        terminate_on_capture=until_capture,
+    )
     ctrl = problem.make_controller(trajectory, base=cast("SpaceCaptureEnv", env.unwrapped).base)
     problem.apply(ctrl, genes)
     r = rollout(env, ctrl, render=True, catch_errors=True)
