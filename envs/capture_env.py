@@ -456,7 +456,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         obs = self._get_obs()
         lo, hi = self.torque_bounds
         reward, terminated, truncated, info = core.outcome(
-            self.semantics, self._episode, self.data, self.idx, obs, tau, lo, hi, self.dt,
+            self.semantics, self._episode, self.data, obs, tau, lo, hi, self.dt,
             float(clearance), bool(violated), bool(diverged), horizon=self.horizon, truncate=truncate,
         )  # fmt: skip
         return obs, reward, terminated, truncated, info

@@ -35,7 +35,7 @@ from space_capture.envs.model import CONSTRAINED_JOINTS, Indices
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES
 from space_capture.envs.scenario import Scenario
 from space_capture.errors import EnvError
-from space_capture.rotations import cross3, euler321_to_quat
+from space_capture.rotations import euler321_to_quat
 
 #: the MJCF's clearance sensors (arm collision geom, target collision geom)
 CLEARANCE_SENSORS = ("clearance_link1_target", "clearance_link2_target")
@@ -128,6 +128,31 @@ def reset_row(
     return Episode(scenario)
 
 
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (k, 3) arrays, with the arithmetic of
+    :func:`~space_capture.rotations.cross3` (so a row's result is that of ``cross3``)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Row-wise ``A_i @ x_i``; numpy's stacked matmul gives each row the bits of its own
+    ``A_i @ x_i``, which a single env computes."""
+    return np.matmul(A, x[..., None])[..., 0]
+
+
+def _norms(x: np.ndarray) -> np.ndarray:
+    """Row-wise ``sqrt(x_i @ x_i)``, bit for bit ``np.linalg.norm`` of each row."""
+    return np.sqrt(np.matmul(x[:, None, :], x[:, :, None])[:, 0, 0])
+
+
+def _capture_rows(R, w, wdot, p) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity and acceleration of the capture point (:func:`capture_kinematics`), per row."""
+    wxp = cross_rows(w, p)
+    return _mv(R, wxp), _mv(R, cross_rows(wdot, p) + cross_rows(w, wxp))
+
+
 def capture_kinematics(model, data, idx: Indices) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Capture point position, velocity and acceleration in N.
 
@@ -137,40 +162,62 @@ def capture_kinematics(model, data, idx: Indices) -> tuple[np.ndarray, np.ndarra
     the target's Euler equations as integrated by MuJoCo (``qacc``).
     """
     d = data
-    R = d.xmat[idx.target_body].reshape(3, 3)
-    w = d.qvel[idx.target_dof : idx.target_dof + 3]
-    wdot = d.qacc[idx.target_dof : idx.target_dof + 3]
-    p = model.site_pos[idx.capture_site]
-    wxp = cross3(w, p)
-    return (d.site_xpos[idx.capture_site].copy(), R @ wxp, R @ (cross3(wdot, p) + cross3(w, wxp)))
+    R = d.xmat[idx.target_body].reshape(1, 3, 3)
+    w = d.qvel[idx.target_dof : idx.target_dof + 3][None]
+    wdot = d.qacc[idx.target_dof : idx.target_dof + 3][None]
+    vel, acc = _capture_rows(R, w, wdot, model.site_pos[idx.capture_site][None])
+    return d.site_xpos[idx.capture_site].copy(), vel[0], acc[0]
+
+
+def observe_rows(models, datas, idx: Indices, jacs: np.ndarray, base_idx=None) -> np.ndarray:
+    """The observations (k, dim) (:mod:`~space_capture.envs.observation`) of k forwarded
+    ``datas``, computed together; ``jacs`` (k, 3, nv) is scratch for the end-effector
+    Jacobians. On the free-floating base (``base_idx``) the base's position and velocity are
+    appended. :func:`observe` is its k = 1 case."""
+    k = len(datas)
+    for m, d, jac in zip(models, datas, jacs, strict=True):
+        mujoco.mj_jacSite(m, d, jac, None, idx.ee_site)
+    qpos = np.array([d.qpos for d in datas])
+    qvel = np.array([d.qvel for d in datas])
+    tb, tq, td = idx.target_body, idx.target_qpos, idx.target_dof
+    wdot = np.array([d.qacc[td : td + 3] for d in datas])
+    R = np.array([d.xmat[tb] for d in datas]).reshape(k, 3, 3)
+    centre = np.array([d.xpos[tb] for d in datas])
+    sites = np.array([d.site_xpos for d in datas])
+    p = np.array([m.site_pos[idx.capture_site] for m in models])
+    obs = np.empty((k, OBS_DIM if base_idx is None else OBS_DIM_FLOATING))
+    w = qvel[:, td : td + 3]
+    obs[:, SLICES["q"]] = qpos[:, idx.qpos]
+    obs[:, SLICES["qdot"]] = qvel[:, idx.dof]
+    obs[:, SLICES["target_quat"]] = qpos[:, tq : tq + 4]
+    obs[:, SLICES["target_omega"]] = w
+    obs[:, SLICES["target_position"]] = centre
+    obs[:, SLICES["capture_pos"]] = sites[:, idx.capture_site]
+    obs[:, SLICES["capture_vel"]], obs[:, SLICES["capture_acc"]] = _capture_rows(R, w, wdot, p)
+    obs[:, SLICES["ee_pos"]] = sites[:, idx.ee_site]
+    obs[:, SLICES["ee_vel"]] = _mv(jacs, qvel)
+    if base_idx is not None:
+        obs[:, SLICES["base_pos"]] = qpos[:, base_idx.qpos]
+        obs[:, SLICES["base_vel"]] = qvel[:, base_idx.dof]
+    return obs
 
 
 def observe(model, data, idx: Indices, jac: np.ndarray, base_idx=None) -> np.ndarray:
-    """The observation (:mod:`~space_capture.envs.observation`) of a forwarded ``data``; on
-    the free-floating base (``base_idx``) with the base's position and velocity appended."""
-    d = data
-    obs = np.empty(OBS_DIM if base_idx is None else OBS_DIM_FLOATING)
-    obs[SLICES["q"]] = d.qpos[idx.qpos]
-    obs[SLICES["qdot"]] = d.qvel[idx.dof]
-    obs[SLICES["target_quat"]] = d.qpos[idx.target_qpos : idx.target_qpos + 4]
-    obs[SLICES["target_omega"]] = d.qvel[idx.target_dof : idx.target_dof + 3]
-    obs[SLICES["target_position"]] = d.xpos[idx.target_body]
-    pos, vel, acc = capture_kinematics(model, d, idx)
-    obs[SLICES["capture_pos"]], obs[SLICES["capture_vel"]], obs[SLICES["capture_acc"]] = pos, vel, acc
-    mujoco.mj_jacSite(model, d, jac, None, idx.ee_site)
-    obs[SLICES["ee_pos"]] = d.site_xpos[idx.ee_site]
-    obs[SLICES["ee_vel"]] = jac @ d.qvel
-    if base_idx is not None:
-        obs[SLICES["base_pos"]] = d.qpos[base_idx.qpos]
-        obs[SLICES["base_vel"]] = d.qvel[base_idx.dof]
-    return obs
+    """The observation of one forwarded ``data`` (:func:`observe_rows` of one row)."""
+    return observe_rows([model], [data], idx, jac.reshape(1, *jac.shape), base_idx)[0]
 
 
 def capture_errors(obs: np.ndarray) -> tuple[float, float]:
     """``|x_C - x_e|`` [m] and ``|v_C - v_e|`` [m/s] of an observation (the capture test)."""
-    dx = obs[SLICES["capture_pos"]] - obs[SLICES["ee_pos"]]
-    dv = obs[SLICES["capture_vel"]] - obs[SLICES["ee_vel"]]
-    return float(np.sqrt(dx @ dx)), float(np.sqrt(dv @ dv))
+    dist, speed = capture_errors_rows(obs[None])
+    return float(dist[0]), float(speed[0])
+
+
+def capture_errors_rows(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`capture_errors` of observations (k, dim): two arrays (k,)."""
+    dx = obs[:, SLICES["capture_pos"]] - obs[:, SLICES["ee_pos"]]
+    dv = obs[:, SLICES["capture_vel"]] - obs[:, SLICES["ee_vel"]]
+    return _norms(dx), _norms(dv)
 
 
 def tracking_error(data, idx: Indices) -> float:
@@ -238,7 +285,7 @@ class Lockstep:
 
     def advance(self, rows, tau: np.ndarray, disturbances: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Step ``rows`` (indices) one control interval with torques ``tau`` (len(rows), 5)
-        [N m, paper order] and, per row, a disturbance callable of time or None.
+        [N m, paper order] and, per row, a :class:`~space_capture.envs.scenario.Disturbance` or None.
 
         Returns, per row, ``(clearance [m], violated, diverged)``: the least clearance and
         whether an eq. 35 range was left, over the interval's physics states; a diverged row
@@ -254,8 +301,7 @@ class Lockstep:
             ctrl[j][:, self.idx.actuator] = tau[j]
             dist = disturbances[j]
             if dist is not None:
-                ts = self.times(r)
-                ctrl[j][:, self.nu + dofs] = np.array([dist(t) for t in ts])
+                ctrl[j][:, self.nu + dofs] = dist.at(self.times(r))
         models = [self.models[r] for r in rows]
         states, sensors = self._states[:k], self._sensor[:k]
         if self._pool is None:
@@ -326,11 +372,83 @@ def worst_step_cost(sem: Semantics, lo: np.ndarray, hi: np.ndarray, dt: float) -
     return sem.violation_penalty + sem.tracking_weight * 6.0 + sem.effort_weight * full
 
 
+def outcome_rows(
+    sem: Semantics,
+    episodes: list,
+    obs: np.ndarray,
+    times: np.ndarray,
+    tau: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    dt: np.ndarray,
+    clearance: np.ndarray,
+    violated: np.ndarray,
+    diverged: np.ndarray,
+    horizons: np.ndarray,
+    truncate: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """``(reward, terminated, truncated, info)`` of k rows whose physics is done (module
+    docstring), each an array over the rows (``info``: one array per key); updates each
+    row's :class:`Episode`. ``obs`` (k, dim) are the rows' new observations at clock
+    ``times`` [s]; ``tau``, ``lo`` and ``hi`` (k, 5) the commanded torques and the motors'
+    range [N m]; ``dt`` the control steps [s]. ``horizons`` are the time limits [steps]: a
+    failure that ends the episode pays for every step up to it. With ``truncate`` an episode
+    is truncated at it (the vector env); else a ``TimeLimit`` wrapper does that (the single
+    env). :func:`outcome` is its k = 1 case."""
+    k = len(episodes)
+    applied = np.clip(tau, lo, hi)
+    diverged, violated = np.asarray(diverged, dtype=bool), np.asarray(violated, dtype=bool)
+    effort = np.where(diverged, 0.0, np.matmul(applied[:, None, :], applied[:, :, None])[:, 0, 0] * dt)
+    collided = (np.asarray(clearance) < sem.collision_margin) & ~diverged
+    error, speed = capture_errors_rows(obs)
+    bad = collided | violated | diverged
+    J, steps = np.empty(k), np.empty(k, dtype=int)
+    captured = np.empty(k, dtype=bool)
+    capture_time = np.empty(k, dtype=object)
+    for j, ep in enumerate(episodes):
+        ep.step += 1
+        ep.J += float(effort[j])
+        J[j], steps[j] = ep.J, ep.step
+        captured[j] = ep.capture.update(float(times[j]), float(error[j]), float(speed[j]), failed=bool(bad[j]))
+        capture_time[j] = ep.capture.capture_time
+    failed_out = diverged | (sem.terminate_on_violation & (collided | violated))
+    penalty = np.where(bad, -sem.violation_penalty, 0.0)
+    for i in np.flatnonzero(failed_out).tolist():  # a failure that ends the episode pays for every step it skips
+        penalty[i] = -worst_step_cost(sem, lo[i], hi[i], float(dt[i])) * (max(int(horizons[i]) - int(steps[i]), 0) + 1)
+    info: dict[str, Any] = {
+        "effort": effort,
+        "J": J,
+        "tracking_error": error,
+        "min_clearance": np.asarray(clearance, dtype=float),
+        "collided": collided,
+        "joint_limit_violated": violated.copy(),
+        "diverged": diverged.copy(),
+        "saturated": np.any(applied != tau, axis=1),
+        "time": np.asarray(times, dtype=float),
+        "captured": captured,
+        "capture_time_s": capture_time,
+        "reward_tracking": -sem.tracking_weight * error,
+        "reward_effort": -sem.effort_weight * effort,
+        "reward_penalty": penalty,
+    }
+    reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
+    terminated = failed_out | (sem.terminate_on_capture & captured)
+    for j, ep in enumerate(episodes):
+        ep.terminated = bool(terminated[j])
+    truncated = truncate & (steps >= horizons) & ~terminated
+    return reward, terminated, truncated, info
+
+
+def row_info(info: dict, j: int) -> dict:
+    """Row ``j`` of :func:`outcome_rows`' ``info`` as the single env's ``info``: Python
+    floats, bools and None."""
+    return {key: v[j] if v.dtype == object else v[j].item() for key, v in info.items()}
+
+
 def outcome(
     sem: Semantics,
     ep: Episode,
     data,
-    idx: Indices,
     obs: np.ndarray,
     tau: np.ndarray,
     lo: np.ndarray,
@@ -342,39 +460,11 @@ def outcome(
     horizon: int,
     truncate: bool = False,
 ) -> tuple[float, bool, bool, dict]:
-    """``(reward, terminated, truncated, info)`` of a step whose physics is done (module
-    docstring); updates ``ep``. ``horizon`` is the time limit [steps]: a failure that ends
-    the episode pays for every step up to it. With ``truncate`` the episode is truncated at
-    it (the vector env); else a ``TimeLimit`` wrapper does that (the single env)."""
-    applied = np.clip(tau, lo, hi)
-    ep.step += 1
-    effort = float(applied @ applied) * dt if not diverged else 0.0
-    ep.J += effort
-    collided = bool(clearance < sem.collision_margin) and not diverged
-    error = tracking_error(data, idx)
-    bad = collided or violated or diverged
-    captured = ep.capture.update(float(data.time), *capture_errors(obs), failed=bad)
-    info: dict[str, Any] = {
-        "effort": effort,
-        "J": ep.J,
-        "tracking_error": error,
-        "min_clearance": float(clearance),
-        "collided": collided,
-        "joint_limit_violated": bool(violated),
-        "diverged": bool(diverged),
-        "saturated": bool(np.any(applied != tau)),
-        "time": float(data.time),
-        "captured": captured,
-        "capture_time_s": ep.capture.capture_time,
-        "reward_tracking": -sem.tracking_weight * error,
-        "reward_effort": -sem.effort_weight * effort,
-        "reward_penalty": -sem.violation_penalty if bad else 0.0,
-    }
-    failed_out = bool(diverged) or (sem.terminate_on_violation and (collided or violated))
-    if failed_out:  # a failure that ends the episode pays for every step it skips
-        info["reward_penalty"] = -worst_step_cost(sem, lo, hi, dt) * (max(horizon - ep.step, 0) + 1)
-    reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
-    terminated = failed_out or (sem.terminate_on_capture and captured)
-    ep.terminated = bool(terminated)
-    truncated = truncate and ep.step >= horizon and not terminated
-    return float(reward), bool(terminated), bool(truncated), info
+    """``(reward, terminated, truncated, info)`` of one step (:func:`outcome_rows` of one
+    row); ``data`` gives the clock."""
+    reward, terminated, truncated, info = outcome_rows(
+        sem, [ep], obs[None], np.array([data.time]), np.asarray(tau, dtype=float)[None], lo[None], hi[None],
+        np.array([dt]), np.array([clearance]), np.array([violated]), np.array([diverged]), np.array([horizon]),
+        truncate,
+    )  # fmt: skip
+    return float(reward[0]), bool(terminated[0]), bool(truncated[0]), row_info(info, 0)

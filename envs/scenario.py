@@ -89,6 +89,11 @@ class Disturbance:
     def __call__(self, t: float) -> np.ndarray:
         return np.asarray(self.amplitude) * np.sin(np.asarray(self.frequency) * t + np.asarray(self.phase))
 
+    def at(self, times) -> np.ndarray:
+        """``d(t)`` at each of ``times`` [s]: shape (len(times), 5), row i equal to ``self(times[i])``."""
+        t = np.asarray(times, dtype=float)[:, None]
+        return np.asarray(self.amplitude) * np.sin(np.asarray(self.frequency) * t + np.asarray(self.phase))
+
     @property
     def active(self) -> bool:
         return any(a != 0.0 for a in self.amplitude)

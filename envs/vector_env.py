@@ -31,17 +31,30 @@ from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
 
-_MISSING = object()
-_TYPES = {bool: (bool, np.bool_), float: (int, float, np.number)}
+_TYPES: dict[type, tuple] = {bool: (bool, np.bool_), float: (int, float, np.number)}
 
 
-def _kind(values) -> type:
-    """The array type of an ``info`` key: bool, float or object."""
-    present = [v for v in values if v is not _MISSING]
-    if all(isinstance(v, (bool, np.bool_)) for v in present):
-        return bool
-    if all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in present):
-        return float
+def _column(value, n: int) -> np.ndarray:
+    """An info value as an array over ``n`` sub-envs: a sub-env's one value, or an array."""
+    if n == 1 and not (isinstance(value, np.ndarray) and value.shape == (1,)):
+        out = np.empty(1, dtype=object)
+        out[0] = value
+        return out
+    return value
+
+
+def _fits(values: np.ndarray, kind: type) -> bool:
+    """Whether an info column holds values of ``kind`` (bool or float) only."""
+    if values.dtype != object:
+        return values.dtype == np.bool_ if kind is bool else values.dtype.kind in "fiu"
+    return all(isinstance(v, _TYPES[kind]) and not (kind is float and isinstance(v, bool)) for v in values)
+
+
+def _kind_of(columns: list) -> type:
+    """The array type of an ``info`` key, from its first columns: bool, float or object."""
+    for kind in (bool, float):
+        if all(_fits(c, kind) for c in columns):
+            return kind
     return object
 
 
@@ -94,18 +107,19 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
         self._kinds: dict = {}  # info key -> array type, learned from the first values
         self._obs = np.zeros((self.num_envs, obs_dim(first.base)))
+        self._jacs = np.zeros((self.num_envs, 3, first.model.nv))  # end-effector Jacobians (scratch)
 
     # -- Gymnasium vector API -------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
         seeds = self._seeds(seed)
         scenarios = self._scenarios(options)
         sub_options = dict(options or {})
-        rows = []
+        parts = []
         for i in range(self.num_envs):
             if scenarios is not None:
                 sub_options["scenario"] = scenarios[i]
-            rows.append((i, self._reset_sub(i, seeds[i], sub_options or None)))
-        return self._obs.copy(), self._batch_infos(rows)
+            parts.append((np.array([i]), self._reset_sub(i, seeds[i], sub_options or None)))
+        return self._obs.copy(), self._batch_infos(parts)
 
     def step(self, actions):
         actions = np.asarray(actions)
@@ -114,15 +128,16 @@ class SpaceCaptureVectorEnv(VectorEnv):
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
-        rows = []
-        stepping = [i for i in range(self.num_envs) if not self._needs_reset[i]]
+        parts = []
+        stepping = np.flatnonzero(~self._needs_reset)
         for i in np.flatnonzero(self._needs_reset).tolist():  # NEXT_STEP autoreset
-            rows.append((i, self._reset_sub(i)))
-        for i, (obs, r, term, trunc, info) in zip(stepping, self.step_rows(stepping, actions[stepping]), strict=True):
-            self._obs[i], rewards[i], terminated[i], truncated[i] = obs, r, term, trunc
-            rows.append((i, info))
+            parts.append((np.array([i]), self._reset_sub(i)))
+        if len(stepping):
+            obs, r, term, trunc, info = self.step_batch(stepping, actions[stepping])
+            self._obs[stepping], rewards[stepping], terminated[stepping], truncated[stepping] = obs, r, term, trunc
+            parts.append((stepping, info))
         self._needs_reset = terminated | truncated
-        return self._obs.copy(), rewards, terminated, truncated, self._batch_infos(rows)
+        return self._obs.copy(), rewards, terminated, truncated, self._batch_infos(parts)
 
     def reset_rows(self, rows, scenarios, seeds=None) -> np.ndarray:
         """Reset sub-envs ``rows`` to ``scenarios`` (one each) without the vector API's
@@ -131,20 +146,57 @@ class SpaceCaptureVectorEnv(VectorEnv):
             self._reset_sub(int(i), None if seeds is None else seeds[j], {"scenario": scenarios[j]})
         return self._obs[list(rows)].copy()
 
-    def step_rows(self, rows, actions) -> list[tuple]:
+    def step_batch(self, rows, actions) -> tuple:
         """Step sub-envs ``rows`` with ``actions`` (len(rows), 5) in lockstep, without
-        autoreset; ``(obs, reward, terminated, truncated, info)`` per row, as the single
-        env's ``step`` gives them."""
+        autoreset: ``(obs, reward, terminated, truncated, info)``, each an array over the
+        rows (``info`` one array per key), with the single env's values
+        (:func:`~space_capture.envs.core.outcome_rows`)."""
         rows = [int(i) for i in rows]
-        if not rows:
-            return []
+        k = len(rows)
         envs = [self.envs[i] for i in rows]
-        try:
-            taus = np.array([e._torques(a) for e, a in zip(envs, actions, strict=True)])
-        except EnvError as exc:
-            raise EnvError(f"sub-envs {rows}: {exc}") from None
+        bounds = np.array([e.model.actuator_ctrlrange[e.idx.actuator] for e in envs]).reshape(k, 5, 2)
+        lo, hi = bounds[:, :, 0], bounds[:, :, 1]
+        taus = self._torques(envs, rows, actions, lo, hi)
         clearance, violated, diverged = self.lockstep.advance(rows, taus, [e._disturbance() for e in envs])
-        return [e._outcome(taus[j], clearance[j], violated[j], diverged[j], truncate=True) for j, e in enumerate(envs)]
+        first = self.envs[0]
+        models, datas = [e.model for e in envs], [e.data for e in envs]
+        obs = core.observe_rows(models, datas, first.idx, self._jacs[:k], first.base_idx)
+        reward, terminated, truncated, info = core.outcome_rows(
+            first.semantics, [e._episode for e in envs], obs, np.array([d.time for d in datas]), taus, lo, hi,
+            np.array([e.dt for e in envs]), clearance, violated, diverged, np.array([e.horizon for e in envs]),
+            truncate=True,
+        )  # fmt: skip
+        return obs, reward, terminated, truncated, info
+
+    def step_rows(self, rows, actions) -> list[tuple]:
+        """:meth:`step_batch` as one ``(obs, reward, terminated, truncated, info)`` per row,
+        as the single env's ``step`` gives them."""
+        if len(rows) == 0:
+            return []
+        obs, reward, terminated, truncated, info = self.step_batch(rows, actions)
+        return [
+            (obs[j], float(reward[j]), bool(terminated[j]), bool(truncated[j]), core.row_info(info, j))
+            for j in range(len(obs))
+        ]
+
+    def _torques(self, envs, rows, actions, lo, hi) -> np.ndarray:
+        """The rows' checked torques [N m] (k, 5): at once for a finite float array of the
+        right shape, else row by row with the single env's checks and messages."""
+        a = actions if isinstance(actions, np.ndarray) else None
+        fast = (
+            a is not None
+            and a.dtype.kind == "f"
+            and a.shape == (len(envs), 5)
+            and not any(e._episode.terminated for e in envs)
+            and bool(np.isfinite(a).all())
+        )
+        if not fast:
+            try:
+                return np.array([e._torques(x) for e, x in zip(envs, actions, strict=True)]).reshape(-1, 5)
+            except (EnvError, ValueError) as exc:
+                raise EnvError(f"sub-envs {rows}: {exc}") from None
+        a = np.asarray(a, dtype=np.float64)
+        return lo + (a + 1.0) * 0.5 * (hi - lo) if self.envs[0].normalize_actions else a.copy()
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -166,33 +218,23 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self._needs_reset[i] = False
         return info
 
-    def _batch_infos(self, rows: list) -> dict:
+    def _batch_infos(self, parts: list) -> dict:
         """Gymnasium's vector ``info``: each key an array over the sub-envs (bool, float or
-        object), with its ``_key`` mask of the sub-envs that reported it."""
+        object), with its ``_key`` mask of the sub-envs that reported it. ``parts`` are
+        ``(sub-env indices, info)`` pairs: an info of one sub-env (a dict of values) or of
+        several (a dict of arrays over them, :meth:`step_batch`'s)."""
         out: dict = {}
-        if not rows:
-            return out
-        keys = dict.fromkeys(k for _, info in rows for k in info)
-        index = np.array([i for i, _ in rows])
+        keys = dict.fromkeys(k for _, info in parts for k in info)
         for key in keys:
-            values = [info.get(key, _MISSING) for _, info in rows]
-            have = np.array([v is not _MISSING for v in values])
-            kind = self._kinds.get(key) or self._kinds.setdefault(key, _kind(values))
-            arr = (
-                np.zeros(self.num_envs, dtype=kind)
-                if kind is not object
-                else np.full(self.num_envs, None, dtype=object)
-            )
+            got = [(index, _column(info[key], len(index))) for index, info in parts if key in info]
+            kind = self._kinds.get(key) or self._kinds.setdefault(key, _kind_of([v for _, v in got]))
+            if kind is not object and not all(_fits(v, kind) for _, v in got):
+                kind = object
+            arr = np.full(self.num_envs, None, dtype=object) if kind is object else np.zeros(self.num_envs, dtype=kind)
             mask = np.zeros(self.num_envs, dtype=bool)
-            if kind is not object and not all(isinstance(v, _TYPES[kind]) for v in values if v is not _MISSING):
-                kind, arr = object, np.full(self.num_envs, None, dtype=object)
-            sel = index[have]
-            arr[sel] = (
-                [v for v in values if v is not _MISSING]
-                if kind is object
-                else np.array([v for v in values if v is not _MISSING], dtype=kind)
-            )
-            mask[sel] = True
+            for index, v in got:
+                arr[index] = v if kind is not object or v.dtype == object else v.tolist()
+                mask[index] = True
             out[key], out["_" + key] = arr, mask
         return out
 

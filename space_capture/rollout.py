@@ -291,7 +291,8 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     collided, violated, diverged = (np.zeros(n, dtype=bool) for _ in range(3))
     failure: list = [None] * n
     active = np.ones(n, dtype=bool)
-    bounds = [e.torque_bounds for e in envs]
+    lo, hi = (np.array(b) for b in zip(*(e.torque_bounds for e in envs), strict=True))
+    normalized = venv.envs[0].normalize_actions
     while active.any():
         tau, errors = _batched_call(controller, obs)
         live = []
@@ -301,16 +302,21 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
                 diverged[i], active[i] = True, False
             else:
                 live.append(i)
-        actions = np.array([venv.envs[i].action_from_torque(tau[i]) for i in live]).reshape(-1, 5)
-        for i, (o, _, term, trunc, info) in zip(live, venv.step_rows(live, actions), strict=True):
-            lo, hi = bounds[i]
-            taus[i].append(np.clip(tau[i], lo, hi))
-            obs[i] = o
-            collided[i] |= info["collided"]
-            violated[i] |= info["joint_limit_violated"]
-            diverged[i] |= info["diverged"]
-            if term or trunc or (stop_on_failure and (collided[i] or violated[i])):
-                active[i] = False
+        if not live:
+            break
+        t = np.asarray(tau, dtype=np.float64)[live].reshape(-1, 5)
+        actions = 2.0 * (t - lo[live]) / (hi[live] - lo[live]) - 1.0 if normalized else t  # action_from_torque
+        o, _, term, trunc, info = venv.step_batch(live, actions)
+        for j, tj in enumerate(np.clip(t, lo[live], hi[live])):
+            taus[live[j]].append(tj)
+        obs[live] = o
+        collided[live] |= info["collided"]
+        violated[live] |= info["joint_limit_violated"]
+        diverged[live] |= info["diverged"]
+        ended = term | trunc
+        if stop_on_failure:
+            ended |= collided[live] | violated[live]
+        active[np.asarray(live)[ended]] = False
     J = np.empty(n)
     for i in rows:
         tau_i = np.array(taus[i]).reshape(-1, 5)

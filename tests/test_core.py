@@ -82,3 +82,74 @@ def test_lockstep_refuses_mismatched_rows():
     m = load_model()
     with pytest.raises(EnvError, match="models"):
         core.Lockstep([m, m], [mujoco.MjData(m)], None, core.Semantics(frame_skip=10))  # type: ignore[arg-type]  # the wrong type is the test
+
+
+def _reference_observation(m, d, idx):
+    """The observation as the env computed it row by row before the batched core."""
+    from space_capture.envs.observation import OBS_DIM, SLICES
+    from space_capture.rotations import cross3
+
+    obs = np.empty(OBS_DIM)
+    obs[SLICES["q"]], obs[SLICES["qdot"]] = d.qpos[idx.qpos], d.qvel[idx.dof]
+    obs[SLICES["target_quat"]] = d.qpos[idx.target_qpos : idx.target_qpos + 4]
+    w = d.qvel[idx.target_dof : idx.target_dof + 3]
+    wdot = d.qacc[idx.target_dof : idx.target_dof + 3]
+    obs[SLICES["target_omega"]], obs[SLICES["target_position"]] = w, d.xpos[idx.target_body]
+    R, p = d.xmat[idx.target_body].reshape(3, 3), m.site_pos[idx.capture_site]
+    wxp = cross3(w, p)
+    obs[SLICES["capture_pos"]] = d.site_xpos[idx.capture_site]
+    obs[SLICES["capture_vel"]], obs[SLICES["capture_acc"]] = R @ wxp, R @ (cross3(wdot, p) + cross3(w, wxp))
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jac, None, idx.ee_site)
+    obs[SLICES["ee_pos"]], obs[SLICES["ee_vel"]] = d.site_xpos[idx.ee_site], jac @ d.qvel
+    return obs
+
+
+def test_batched_observations_equal_the_row_by_row_reference_bit_for_bit(rng):
+    from space_capture.envs.model import Indices
+
+    m = load_model()
+    idx = Indices.from_model(m)
+    datas = []
+    for _ in range(7):
+        d = mujoco.MjData(m)
+        d.qpos[:5], d.qvel[:] = rng.uniform(-1.5, 1.5, 5), rng.normal(size=m.nv)
+        quat = rng.normal(size=4)
+        d.qpos[5:] = quat / np.linalg.norm(quat)
+        mujoco.mj_forward(m, d)
+        datas.append(d)
+    obs = core.observe_rows([m] * 7, datas, idx, np.zeros((7, 3, m.nv)))
+    for j, d in enumerate(datas):
+        np.testing.assert_array_equal(obs[j], _reference_observation(m, d, idx))
+        np.testing.assert_array_equal(obs[j], core.observe(m, d, idx, np.zeros((3, m.nv))))
+
+
+def test_outcome_of_k_rows_equals_k_single_outcomes():
+    """Each row's reward, flags and info are those it gets alone, failures included."""
+    import copy
+
+    from space_capture.envs.scenario import load_scenario
+
+    sem = core.Semantics(frame_skip=10, terminate_on_violation=True)
+    rng = np.random.default_rng(2)
+    k = 6
+    eps = [core.Episode(load_scenario("training"), step=3, J=float(j)) for j in range(k)]
+    alone = copy.deepcopy(eps)
+    obs, tau = rng.normal(size=(k, 35)), rng.normal(scale=900, size=(k, 5))
+    lo, hi = np.full((k, 5), -1000.0), np.full((k, 5), 1000.0)
+    tau[1, 2] = 5000.0  # saturated
+    clearance = np.array([0.3, 0.2, -0.01, 0.1, 0.5, 0.4])  # row 2 collides
+    violated = np.array([False, False, False, True, False, False])
+    diverged = np.array([False, False, False, False, True, False])
+    times, dt, horizons = np.full(k, 0.4), np.full(k, 0.1), np.full(k, 50)
+    reward, term, trunc, info = core.outcome_rows(
+        sem, eps, obs, times, tau, lo, hi, dt, clearance, violated, diverged, horizons, truncate=True
+    )
+    assert list(term) == [False, False, True, True, True, False] and info["saturated"][1]
+    for j in range(k):
+        m = type("D", (), {"time": 0.4})()
+        r, t, tr, inf = core.outcome(
+            sem, alone[j], m, obs[j], tau[j], lo[j], hi[j], 0.1, clearance[j], violated[j], diverged[j], 50, True
+        )
+        assert (r, t, tr) == (reward[j], term[j], trunc[j]) and inf == core.row_info(info, j)
+        assert alone[j].J == eps[j].J and alone[j].step == eps[j].step == 4

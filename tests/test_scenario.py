@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from space_capture.envs import load_scenario, shipped_scenarios
@@ -140,3 +141,9 @@ def test_unknown_servicer_base_is_a_one_line_error_naming_key_and_value():
     d["servicer"]["base"] = 1
     with pytest.raises(ScenarioError, match=r"'servicer.base' = 1"):
         scenario_from_dict(d)
+
+
+def test_disturbance_at_many_times_equals_one_call_per_time_bit_for_bit():
+    d = load_scenario("testing").disturbance
+    times = np.cumsum(np.full(10, 0.01)) + 3.7
+    np.testing.assert_array_equal(d.at(times), np.array([d(t) for t in times]))
