@@ -9,7 +9,9 @@
   is safe whatever the target's attitude until then, and approaches along the face
   normal: first to a standoff point above the capture face, synchronised with the tumble,
   then down the normal to the capture point, arriving with its position and velocity.
-  When the window closes it retreats the same way. It re-plans when the observed attitude
+  When the window closes it retreats the same way, and at once when link 2 tilts so far
+  from the face normal that its collision capsule nears the face (the face turns faster
+  than the arm follows). It re-plans when the observed attitude
   drifts from the prediction (disturbance, model error), and holds when no window exists.
 
 Every path is a :class:`Segment`, evaluated on the observed target state; phase changes
@@ -225,6 +227,9 @@ class Predictive(Trajectory):
     align_weight = 2.0
     #: the docking waits at the standoff point until link 2 is this close to the normal [rad]
     align_gate = math.radians(60.0)
+    #: docked or tracking, the arm retreats at once when link 2 tilts so far from the normal
+    #: that its collision capsule would come within this of the capture face [m]
+    tilt_margin = 0.02
 
     def __init__(
         self,
@@ -259,6 +264,7 @@ class Predictive(Trajectory):
         self.inertia = own.target_inertia(scenario)
         self.rho3 = own.params.rho[3]
         self.reach = own.params.reach
+        self.max_tilt = self._max_tilt(own.model)
         self.dt = scenario.control_dt if scenario is not None else 0.1
         self.end = scenario.duration if scenario is not None else math.inf
         self.t = 0.0
@@ -372,12 +378,27 @@ class Predictive(Trajectory):
         self._schedule_retreat(w)
 
     # -- events ---------------------------------------------------------------------------
-    def _aligned(self, o: Observation, target: TargetState) -> bool:
-        """Whether link 2 points down the docking axis within ``align_gate``."""
+    def _max_tilt(self, model) -> float:
+        """The largest angle [rad] between link 2 and the docking axis at which, with the
+        end-effector on the capture point, link 2's collision capsule keeps ``tilt_margin``
+        from the capture face's plane: ``cos = (radius + margin) / gap``, ``gap`` the length of
+        link 2 from the capsule's end to the end-effector (the MJCF's ``link2_collision``
+        and ``end_effector``)."""
+        g = model.geom("link2_collision")
+        end = float(g.pos[0] + g.size[1])  # the capsule lies along link 2's x axis
+        gap = float(model.site("end_effector").pos[0]) - end
+        c = (float(g.size[0]) + self.tilt_margin) / gap
+        return math.acos(min(1.0, c))
+
+    def _tilt(self, o: Observation, target: TargetState) -> float:
+        """The angle [rad] between link 2 and the docking axis (down the face normal)."""
         self._model.set_positions(o.q)
         axis, _ = self._model.link2_axis()
-        n = target.R[:, 2]
-        return math.acos(max(-1.0, min(1.0, -float(axis @ n)))) <= self.align_gate
+        return math.acos(max(-1.0, min(1.0, -float(axis @ target.R[:, 2]))))
+
+    def _aligned(self, o: Observation, target: TargetState) -> bool:
+        """Whether link 2 points down the docking axis within ``align_gate``."""
+        return self._tilt(o, target) <= self.align_gate
 
     def _hold_at_standoff(self, t0: float) -> None:
         """Postpone the docking by one step while link 2 aligns, if the capture still fits in
@@ -438,6 +459,11 @@ class Predictive(Trajectory):
             self._apply(name, t0, target, o)
             if name == "hold":
                 self._plan(o)
+        if self.phase in ("dock", "track") and self._tilt(o, target) > self.max_tilt:
+            # the face turns faster than link 2 follows: leave before the capsule reaches it
+            self.events = [(t, "retreat"), (t + self.spec.dock_time, "withdraw")]
+            self._apply("retreat", t, target, o)
+            self.events.pop(0)
         if (
             self.phase == "hold"
             and self.window is None

@@ -90,3 +90,32 @@ def test_planner_never_leads_the_arm_into_tumbles_that_tempt_a_direct_approach()
             assert set(planned.phase) == {"hold"} and all(w is None for w in planned.window)
         if oracle(s).label == "clear":
             assert planned.captured, s.name
+
+
+def test_max_tilt_is_read_from_the_mjcf_capsule_of_link_2():
+    """cos(max_tilt) = (capsule radius + tilt_margin) / (end-effector - capsule end)."""
+    import math
+
+    from space_capture.envs.model import load_model
+
+    m = load_model()
+    g = m.geom("link2_collision")
+    gap = m.site("end_effector").pos[0] - (g.pos[0] + g.size[1])
+    planner = Predictive()
+    assert planner._max_tilt(m) == pytest.approx(math.acos((g.size[0] + planner.tilt_margin) / gap))
+    thicker = load_model()
+    thicker.geom_size[thicker.geom("link2_collision").id, 0] = 2 * g.size[0]
+    assert planner._max_tilt(thicker) < planner._max_tilt(m)
+
+
+def test_a_link_tilting_past_max_tilt_while_docked_retreats_at_once(monkeypatch):
+    """When the face turns faster than link 2 follows, the planner leaves before the capsule
+    reaches the face: a tilt past max_tilt on entering the track turns it into a retreat."""
+    ctrl = make_controller("clik", trajectory="predictive")
+    tilt = Predictive._tilt
+    monkeypatch.setattr(Predictive, "_tilt", lambda self, o, s: 3.0 if self.phase == "track" else tilt(self, o, s))
+    r = rollout(gym.make("SpaceCapture-v0", scenario="training"), ctrl)
+    phases = list(r.phase)
+    assert "dock" in phases and "track" not in phases and not r.captured and not r.failed
+    k = len(phases) - phases[::-1].index("dock")  # the step after the last docking step
+    assert phases[k] == "retreat"
