@@ -25,14 +25,9 @@ Usage: python benchmarks/controller_speed.py [--repeat N] [--baseline REV]
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
-import subprocess
 import sys
-import tarfile
 import tempfile
 import time
-from io import BytesIO
 from pathlib import Path
 
 import gymnasium as gym
@@ -42,6 +37,9 @@ import numpy as np
 import space_capture  # noqa: F401
 from space_capture.controllers import CLIK, FISCLIK, default_lambda, make_controller, systems_from_lambda, to_skfuzzy
 from space_capture.rollout import rollout
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from revision import baseline_tree, run_script  # benchmarks/revision.py
 
 
 def best_of(fn, repeat: int) -> float:
@@ -53,7 +51,6 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
-ROOT = Path(__file__).resolve().parents[1]
 #: main just before the batched controllers were merged (the single path, the same env)
 BASELINE = "8bcdb5f"
 BATCH = 20
@@ -240,52 +237,9 @@ def batched(env, t_bare: float, repeat: int) -> None:
         )
 
 
-def baseline_tree(rev: str, where: Path) -> Path:
-    """A copy of revision ``rev`` laid out as the installed package (pyproject's package-dir);
-    returns the folder to put on PYTHONPATH."""
-    blob = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", rev, "space_capture", "envs", "controllers", "train", "assets"],
-        check=True,
-        capture_output=True,
-    ).stdout
-    src = where / "src"
-    with tarfile.open(fileobj=BytesIO(blob)) as tar:
-        tar.extractall(src, filter="data")
-    pkg = where / "pkg" / "space_capture"
-    shutil.copytree(src / "space_capture", pkg)
-    for sub in ("envs", "controllers", "train", "assets"):
-        shutil.copytree(src / sub, pkg / sub)
-    return pkg.parent
-
-
 def _child(script: Path, pythonpath: str | None, repeat: int, numba: bool = True) -> list[float]:
-    env = dict(os.environ)
-    if not numba:
-        env["SPACE_CAPTURE_NUMBA"] = "0"
-    if pythonpath:
-        env["PYTHONPATH"] = pythonpath
-    # a copy of another revision is found through PYTHONPATH only without the editable install's finder
-    code = (
-        "import sys, runpy; root = sys.argv[3]; sys.argv = [sys.argv[1], '--single-episode', '--repeat', sys.argv[2]]; "
-        + (
-            "sys.meta_path[:] = [f for f in sys.meta_path "
-            "if not getattr(f, '__module__', '').startswith('__editable__')]; "
-            if pythonpath
-            else ""
-        )
-        + "import space_capture; assert space_capture.__file__.startswith(root), space_capture.__file__; "
-        "runpy.run_path(sys.argv[0], run_name='__main__')"
-    )
-    root = pythonpath or str(ROOT)
-    # run from outside this tree: "python -c" puts the working directory first on sys.path
-    out = subprocess.run(
-        [sys.executable, "-c", code, str(script), str(repeat), root],
-        cwd=tempfile.gettempdir(),
-        check=True,
-        capture_output=True,
-        text=True,
-        env=env,
-    ).stdout
+    env = None if numba else {"SPACE_CAPTURE_NUMBA": "0"}
+    out = run_script(script, ["--single-episode", "--repeat", str(repeat)], pythonpath, env)
     return [float(x) for x in out.split()]
 
 

@@ -1,25 +1,37 @@
-"""Env steps per second: the native vector env against ``make_vec(..., "sync")`` and bare
-``mj_step`` physics, measured side by side in one run.
+"""Env steps per second: the native vector env against ``make_vec(..., "sync")``, bare
+physics and the native env of an earlier revision, measured side by side in one run.
 
-    python benchmarks/vector_env_speed.py [--num-envs 16] [--steps 200] [--repeat 3]
+    python benchmarks/vector_env_speed.py [--num-envs 16] [--steps 200] [--repeat 3] [--baseline REV]
 
 Every env steps the training scenario with zero torques (the physics costs the same
-whatever the torques) and auto-resets at the end of an episode. "physics" is the bound:
-``frame_skip`` bare ``mj_step`` calls per env step, on one core. The best of ``--repeat``
-runs is reported for each.
+whatever the torques) and auto-resets at the end of an episode. The bounds are the physics
+alone: ``frame_skip`` bare ``mj_step`` calls per env step on one core, and the same steps of
+all N envs through one ``mujoco.rollout`` call on as many threads as the native env uses.
+``--baseline`` (default: the commit before the batched episode semantics) runs that
+revision's native env in a fresh process, alternated with this tree's. The best of
+``--repeat`` runs is reported for each.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
 import space_capture  # noqa: F401  (registers the env)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from revision import baseline_tree, run_script  # benchmarks/revision.py
+
+#: the native vector env before the batched observation and outcome (per-row Python)
+BASELINE = "2671c28"
 
 
 def _rate(make, n: int, steps: int) -> float:
@@ -45,13 +57,59 @@ def _physics_rate(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def _rollout_rate(n: int, steps: int, nthread: int) -> float:
+    """Env steps/s of the physics alone: n envs' ``frame_skip`` steps per call of one
+    persistent ``mujoco.rollout.Rollout`` on ``nthread`` threads."""
+    import mujoco.rollout
+
+    env = gym.make("SpaceCapture-v0").unwrapped
+    env.reset()
+    m, d, k = env.model, env.data, env.frame_skip
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    initial = np.tile(state, (n, 1))
+    control = np.zeros((n, k, m.nu))
+    datas = [mujoco.MjData(m) for _ in range(max(1, nthread))]
+    with mujoco.rollout.Rollout(nthread=nthread) as pool:
+        start = time.perf_counter()
+        for _ in range(steps):
+            pool.rollout([m] * n, datas, initial, control)
+        elapsed = time.perf_counter() - start
+    return n * steps / elapsed
+
+
+def _native_rates(n: int, steps: int, repeat: int) -> str:
+    """The native env's best rate, for a child process (``--native-only``)."""
+    make = lambda: gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point")  # noqa: E731
+    return f"{max(_rate(make, n, steps) for _ in range(repeat))}"
+
+
+def _against_baseline(rev: str, n: int, steps: int, repeat: int) -> tuple[float, float]:
+    """``(this tree, rev)`` native rates, each the best of alternated fresh processes."""
+    argv = ["--native-only", "--num-envs", str(n), "--steps", str(steps), "--repeat", "1"]
+    script = Path(__file__).resolve()
+    new = old = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        old_path = str(baseline_tree(rev, Path(tmp)))
+        for _ in range(repeat):
+            old = max(old, float(run_script(script, argv, old_path)))
+            new = max(new, float(run_script(script, argv)))
+    return new, old
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--num-envs", type=int, default=16)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", default=BASELINE, help="git revision whose native env to compare with")
+    ap.add_argument("--native-only", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     n = a.num_envs
+    if a.native_only:
+        print(_native_rates(n, a.steps, a.repeat))
+        return
     runs = {
         "sync": lambda: gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="sync"),
         "native": lambda: gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point"),
@@ -59,17 +117,23 @@ def main() -> None:
             "SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point", nthread=0
         ),
     }
+    threads = min(n, os.cpu_count() or 1)  # the native env's default
     best = {k: 0.0 for k in runs}
-    phys = 0.0
+    phys = pool = 0.0
     for _ in range(a.repeat):
         for k, make in runs.items():
             best[k] = max(best[k], _rate(make, n, a.steps))
         phys = max(phys, _physics_rate(a.steps * 4))
+        pool = max(pool, _rollout_rate(n, a.steps, threads))
+    new, old = _against_baseline(a.baseline, n, a.steps, a.repeat)
     print(f"{n} envs, {a.steps} steps each, {os.cpu_count()} cores, mujoco {mujoco.__version__}")
-    print(f"{'path':<20} {'env steps/s':>12} {'vs sync':>8}")
+    print(f"{'path':<28} {'env steps/s':>12} {'vs sync':>8}")
     for k, v in best.items():
-        print(f"{k:<20} {v:>12.0f} {v / best['sync']:>7.2f}x")
-    print(f"{'physics, 1 core':<20} {phys:>12.0f} {phys / best['sync']:>7.2f}x   (bare mj_step bound)")
+        print(f"{k:<28} {v:>12.0f} {v / best['sync']:>7.2f}x")
+    print(f"{'physics, 1 core':<28} {phys:>12.0f} {phys / best['sync']:>7.2f}x   (bare mj_step bound)")
+    label = f"physics, rollout {threads} threads"
+    print(f"{label:<28} {pool:>12.0f} {pool / best['sync']:>7.2f}x   (the native bound)")
+    print(f"native, fresh processes: this tree {new:.0f} / {a.baseline} {old:.0f} env steps/s = {new / old:.2f}x")
 
 
 if __name__ == "__main__":
