@@ -128,12 +128,14 @@ def reset_row(
     return Episode(scenario)
 
 
+_NEXT, _LAST = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (k, 3) arrays, with the arithmetic of
-    :func:`~space_capture.rotations.cross3` (so a row's result is that of ``cross3``)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+    :func:`~space_capture.rotations.cross3` (component i is ``a_{i+1} b_{i+2} - a_{i+2}
+    b_{i+1}``), so a row's result is that of ``cross3``."""
+    return a[:, _NEXT] * b[:, _LAST] - a[:, _LAST] * b[:, _NEXT]
 
 
 def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -177,14 +179,20 @@ def observe_rows(models, datas, idx: Indices, jacs: np.ndarray, base_idx=None) -
     k = len(datas)
     for m, d, jac in zip(models, datas, jacs, strict=True):
         mujoco.mj_jacSite(m, d, jac, None, idx.ee_site)
-    qpos = np.array([d.qpos for d in datas])
-    qvel = np.array([d.qvel for d in datas])
     tb, tq, td = idx.target_body, idx.target_qpos, idx.target_dof
-    wdot = np.array([d.qacc[td : td + 3] for d in datas])
-    R = np.array([d.xmat[tb] for d in datas]).reshape(k, 3, 3)
-    centre = np.array([d.xpos[tb] for d in datas])
-    sites = np.array([d.site_xpos for d in datas])
-    p = np.array([m.site_pos[idx.capture_site] for m in models])
+    if k == 1:  # one row (the single env): views, no copies
+        d = datas[0]
+        qpos, qvel, wdot = d.qpos[None], d.qvel[None], d.qacc[None, td : td + 3]
+        R, centre, sites = d.xmat[tb].reshape(1, 3, 3), d.xpos[None, tb], d.site_xpos[None]
+        p = models[0].site_pos[None, idx.capture_site]
+    else:
+        qpos = np.array([d.qpos for d in datas])
+        qvel = np.array([d.qvel for d in datas])
+        wdot = np.array([d.qacc[td : td + 3] for d in datas])
+        R = np.array([d.xmat[tb] for d in datas]).reshape(k, 3, 3)
+        centre = np.array([d.xpos[tb] for d in datas])
+        sites = np.array([d.site_xpos for d in datas])
+        p = np.array([m.site_pos[idx.capture_site] for m in models])
     obs = np.empty((k, OBS_DIM if base_idx is None else OBS_DIM_FLOATING))
     w = qvel[:, td : td + 3]
     obs[:, SLICES["q"]] = qpos[:, idx.qpos]
