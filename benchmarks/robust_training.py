@@ -5,8 +5,8 @@ budget (population 20, 100 generations), on the paper's training scenario plus t
 ``--n-train`` envelope tumbles of seed ``--train-seed`` that the capture-window oracle
 labels *clear*, each episode ending at capture (``--until-capture``: J is the effort up to
 the capture, the envelope benchmark's protocol). Then benchmarks CLIK, FIS+CLIK with the
-shipped Lambdas and FIS+CLIK with the new one on the held-out envelope suite (seed
-``--heldout-seed``, never trained on).
+shipped Lambdas and FIS+CLIK with the new one on held-out envelope suites (seeds
+``--heldout-seed``, 0 and 5 by default, never trained on).
 
 Every step is a ``space-capture`` command, printed before it runs, so each figure can be
 reproduced by hand. Steps whose outputs exist are skipped, and an interrupted training
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n-train", type=int, default=16)
     ap.add_argument("--train-seed", type=int, default=100)
     ap.add_argument("--heldout-n", type=int, default=100)
-    ap.add_argument("--heldout-seed", type=int, default=0)
+    ap.add_argument("--heldout-seed", type=int, nargs="+", default=[0, 5])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--markdown", type=Path, default=None, help="write the report as Markdown to FILE")
     a = ap.parse_args(argv)
@@ -78,35 +78,36 @@ def main(argv=None) -> int:
             cmd += ["--workers", str(a.workers), "--out", str(ga), "--no-video"]
         times["train"] = run([*cmd, "--json", str(a.out / "train.json")])
     train = json.loads((a.out / "train.json").read_text())
-    bench = [*exe, "bench", "--suite", "envelope", "--n", str(a.heldout_n), "--seed", str(a.heldout_seed)]
-    bench += ["--trajectory", "predictive", "--until-capture", "--no-progress"]
     runs = {"trained": ["--controller", "clik", "--controller", "fis-clik", "--lambda", str(ga / "best.json")]}
     runs.update({lam: ["--controller", "fis-clik", "--lambda", lam] for lam in LAMBDAS})
-    tables = {}
-    for name, extra in runs.items():
-        md, js = a.out / f"heldout_{name}.md", a.out / f"heldout_{name}.json"
-        if not md.exists():
-            times[f"bench {name}"] = run([*bench, *extra, "--markdown", str(md), "--json", str(js)])
-        tables[name] = md.read_text().strip().splitlines()
     lines = [
         "# A Lambda trained on the tumbling envelope",
         "",
-        f"Made by `python benchmarks/robust_training.py --out {a.out}` (training seed {a.train_seed}, "
-        f"{a.n_train} clear tumbles + training; held-out envelope seed {a.heldout_seed}, n = {a.heldout_n}).",
+        f"Made by `python benchmarks/robust_training.py --out {a.out}`: FIS+CLIK's Lambda trained with "
+        f"the predictive trajectory on the training scenario and the first {a.n_train} clear tumbles of "
+        f"envelope seed {a.train_seed}, each episode ending at capture (`train --until-capture`), at the "
+        "full Table 4 budget (population 20, 100 generations).",
         "",
         f"Training: {train['evaluations']} evaluations, {train['generations']} generations, "
-        f"best J = {train['best_J']:.1f}, wall time {train['wall_time_s']:.0f} s.",
+        f"best J = {train['best_J']:.1f}, wall time {train['wall_time_s']:.0f} s on {a.workers} workers.",
         "",
-        f"Held out, `--trajectory predictive --until-capture`; `trained` is `{ga / 'best.json'}`:",
-        "",
-        *tables["trained"][:2],
-        *tables["trained"][2:],
-        *[row for lam in LAMBDAS for row in tables[lam][2:]],
-        "",
-        "The rows after the first two are FIS+CLIK with the shipped Lambdas, in the order "
-        + ", ".join(f"`{lam}`" for lam in LAMBDAS)
-        + ".",
+        f"Held out (envelope seeds {', '.join(map(str, a.heldout_seed))}, never trained on; "
+        "`--trajectory predictive --until-capture`). `trained` is the new Lambda; CLIK has none:",
     ]
+    for seed in a.heldout_seed:
+        bench = [*exe, "bench", "--suite", "envelope", "--n", str(a.heldout_n), "--seed", str(seed)]
+        bench += ["--trajectory", "predictive", "--until-capture", "--no-progress"]
+        rows = []
+        for name, extra in runs.items():
+            md, js = a.out / f"heldout{seed}_{name}.md", a.out / f"heldout{seed}_{name}.json"
+            if not md.exists():
+                times[f"bench {seed} {name}"] = run([*bench, *extra, "--markdown", str(md), "--json", str(js)])
+            table = md.read_text().strip().splitlines()
+            header = table[:2]
+            for row in table[2:]:
+                lam = "—" if row.startswith("| clik ") else f"`{name}`"
+                rows.append(f"| {lam} {row}")
+        lines += ["", f"Seed {seed}:", "", "| Λ " + header[0], "|---" + header[1], *rows]
     text = "\n".join(lines) + "\n"
     print(text)
     if a.markdown:

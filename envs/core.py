@@ -35,7 +35,7 @@ from space_capture.envs.model import CONSTRAINED_JOINTS, Indices
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES
 from space_capture.envs.scenario import Scenario
 from space_capture.errors import EnvError
-from space_capture.rotations import euler321_to_quat
+from space_capture.rotations import cross3, euler321_to_quat
 
 #: the MJCF's clearance sensors (arm collision geom, target collision geom)
 CLEARANCE_SENSORS = ("clearance_link1_target", "clearance_link2_target")
@@ -144,13 +144,24 @@ def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.matmul(A, x[..., None])[..., 0]
 
 
+def _dots(x: np.ndarray) -> np.ndarray:
+    """Row-wise ``x_i @ x_i``, bit for bit each row's own dot product."""
+    if len(x) == 1:  # one row: the same arithmetic without the batch's overhead
+        return np.array([x[0] @ x[0]])
+    return np.matmul(x[:, None, :], x[:, :, None])[:, 0, 0]
+
+
 def _norms(x: np.ndarray) -> np.ndarray:
     """Row-wise ``sqrt(x_i @ x_i)``, bit for bit ``np.linalg.norm`` of each row."""
-    return np.sqrt(np.matmul(x[:, None, :], x[:, :, None])[:, 0, 0])
+    return np.sqrt(_dots(x))
 
 
 def _capture_rows(R, w, wdot, p) -> tuple[np.ndarray, np.ndarray]:
     """Velocity and acceleration of the capture point (:func:`capture_kinematics`), per row."""
+    if len(R) == 1:  # one row (the single env): the same arithmetic without the batch's overhead
+        r, w0, wdot0, p0 = R[0], w[0], wdot[0], p[0]
+        wxp0 = cross3(w0, p0)
+        return (r @ wxp0)[None], (r @ (cross3(wdot0, p0) + cross3(w0, wxp0)))[None]
     wxp = cross_rows(w, p)
     return _mv(R, wxp), _mv(R, cross_rows(wdot, p) + cross_rows(w, wxp))
 
@@ -203,7 +214,7 @@ def observe_rows(models, datas, idx: Indices, jacs: np.ndarray, base_idx=None) -
     obs[:, SLICES["capture_pos"]] = sites[:, idx.capture_site]
     obs[:, SLICES["capture_vel"]], obs[:, SLICES["capture_acc"]] = _capture_rows(R, w, wdot, p)
     obs[:, SLICES["ee_pos"]] = sites[:, idx.ee_site]
-    obs[:, SLICES["ee_vel"]] = _mv(jacs, qvel)
+    obs[:, SLICES["ee_vel"]] = (jacs[0] @ qvel[0])[None] if k == 1 else _mv(jacs, qvel)
     if base_idx is not None:
         obs[:, SLICES["base_pos"]] = qpos[:, base_idx.qpos]
         obs[:, SLICES["base_vel"]] = qvel[:, base_idx.dof]
@@ -223,9 +234,8 @@ def capture_errors(obs: np.ndarray) -> tuple[float, float]:
 
 def capture_errors_rows(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`capture_errors` of observations (k, dim): two arrays (k,)."""
-    dx = obs[:, SLICES["capture_pos"]] - obs[:, SLICES["ee_pos"]]
-    dv = obs[:, SLICES["capture_vel"]] - obs[:, SLICES["ee_vel"]]
-    return _norms(dx), _norms(dv)
+    pos, ee, vel, ee_vel = (SLICES[k] for k in ("capture_pos", "ee_pos", "capture_vel", "ee_vel"))
+    return _norms(obs[:, pos] - obs[:, ee]), _norms(obs[:, vel] - obs[:, ee_vel])
 
 
 def tracking_error(data, idx: Indices) -> float:
@@ -404,10 +414,13 @@ def outcome_rows(
     is truncated at it (the vector env); else a ``TimeLimit`` wrapper does that (the single
     env). :func:`outcome` is its k = 1 case."""
     k = len(episodes)
-    applied = np.clip(tau, lo, hi)
+    applied = np.minimum(np.maximum(tau, lo), hi)  # np.clip's values, at a fraction of its overhead
     diverged, violated = np.asarray(diverged, dtype=bool), np.asarray(violated, dtype=bool)
-    effort = np.where(diverged, 0.0, np.matmul(applied[:, None, :], applied[:, :, None])[:, 0, 0] * dt)
-    collided = (np.asarray(clearance) < sem.collision_margin) & ~diverged
+    effort = _dots(applied) * dt
+    if diverged.any():
+        effort = np.where(diverged, 0.0, effort)
+    clearance = np.asarray(clearance, dtype=float)
+    collided = (clearance < sem.collision_margin) & ~diverged
     error, speed = capture_errors_rows(obs)
     bad = collided | violated | diverged
     J, steps = np.empty(k), np.empty(k, dtype=int)
@@ -419,19 +432,21 @@ def outcome_rows(
         J[j], steps[j] = ep.J, ep.step
         captured[j] = ep.capture.update(float(times[j]), float(error[j]), float(speed[j]), failed=bool(bad[j]))
         capture_time[j] = ep.capture.capture_time
-    failed_out = diverged | (sem.terminate_on_violation & (collided | violated))
+    failed_out = (diverged | collided | violated) if sem.terminate_on_violation else diverged
     penalty = np.where(bad, -sem.violation_penalty, 0.0)
-    for i in np.flatnonzero(failed_out).tolist():  # a failure that ends the episode pays for every step it skips
-        penalty[i] = -worst_step_cost(sem, lo[i], hi[i], float(dt[i])) * (max(int(horizons[i]) - int(steps[i]), 0) + 1)
+    if failed_out.any():  # a failure that ends the episode pays for every step it skips
+        for i in np.flatnonzero(failed_out).tolist():
+            skipped = max(int(horizons[i]) - int(steps[i]), 0) + 1
+            penalty[i] = -worst_step_cost(sem, lo[i], hi[i], float(dt[i])) * skipped
     info: dict[str, Any] = {
         "effort": effort,
         "J": J,
         "tracking_error": error,
-        "min_clearance": np.asarray(clearance, dtype=float),
+        "min_clearance": clearance,
         "collided": collided,
         "joint_limit_violated": violated.copy(),
         "diverged": diverged.copy(),
-        "saturated": np.any(applied != tau, axis=1),
+        "saturated": (applied != tau).any(axis=1),
         "time": np.asarray(times, dtype=float),
         "captured": captured,
         "capture_time_s": capture_time,
@@ -439,18 +454,18 @@ def outcome_rows(
         "reward_effort": -sem.effort_weight * effort,
         "reward_penalty": penalty,
     }
-    reward = info["reward_tracking"] + info["reward_effort"] + info["reward_penalty"]
-    terminated = failed_out | (sem.terminate_on_capture & captured)
+    reward = info["reward_tracking"] + info["reward_effort"] + penalty
+    terminated = (failed_out | captured) if sem.terminate_on_capture else failed_out.copy()
     for j, ep in enumerate(episodes):
         ep.terminated = bool(terminated[j])
-    truncated = truncate & (steps >= horizons) & ~terminated
+    truncated = (steps >= horizons) & ~terminated if truncate else np.zeros(k, dtype=bool)
     return reward, terminated, truncated, info
 
 
 def row_info(info: dict, j: int) -> dict:
     """Row ``j`` of :func:`outcome_rows`' ``info`` as the single env's ``info``: Python
     floats, bools and None."""
-    return {key: v[j] if v.dtype == object else v[j].item() for key, v in info.items()}
+    return {key: v.tolist()[j] for key, v in info.items()}
 
 
 def outcome(
