@@ -71,7 +71,9 @@ def _timed(fn) -> tuple[float, object]:
 
 def _full_ga(workers: int, episode_path: bool) -> tuple[float, object]:
     patch = (
-        mock.patch.object(ga_module, "make_backend", lambda p, s, pen, w, d, tr, to: EpisodePool(p, s, pen, w, tr))
+        mock.patch.object(
+            ga_module, "make_backend", lambda p, s, pen, w, d, tr, to, **kw: EpisodePool(p, s, pen, w, tr)
+        )
         if episode_path
         else contextlib.nullcontext()
     )
