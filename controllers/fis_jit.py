@@ -12,9 +12,11 @@ reports it).
 from __future__ import annotations
 
 import os
+from types import ModuleType
 
 import numpy as np
 
+numba: ModuleType | None
 try:
     import numba
 except ImportError:  # the optional extra is not installed
@@ -85,7 +87,7 @@ def _infer(x1, x2, params, rules, out):
             out[i, j] = moment / (3.0 * area)
 
 
-if ENABLED:
+if ENABLED and numba is not None:
     _tri3 = numba.njit(cache=False, fastmath=False)(_tri3)
     _infer = numba.njit(cache=False, fastmath=False)(_infer)
 
