@@ -11,16 +11,21 @@ reports it).
 
 from __future__ import annotations
 
+import importlib
 import os
 from types import ModuleType
 
 import numpy as np
 
-numba: ModuleType | None
-try:
-    import numba
-except ImportError:  # the optional extra is not installed
-    numba = None
+
+def _load_numba() -> ModuleType | None:
+    try:
+        return importlib.import_module("numba")
+    except ImportError:  # the optional extra is not installed
+        return None
+
+
+numba = _load_numba()
 
 LO, HI = -0.5, 1.5
 
