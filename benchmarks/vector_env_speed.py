@@ -8,8 +8,8 @@ whatever the torques) and auto-resets at the end of an episode. The bounds are t
 alone: ``frame_skip`` bare ``mj_step`` calls per env step on one core, and the same steps of
 all N envs through one ``mujoco.rollout`` call on as many threads as the native env uses.
 ``--baseline`` (default: the commit before the batched episode semantics) runs that
-revision's native env in a fresh process, alternated with this tree's. The best of
-``--repeat`` runs is reported for each.
+revision's native env and single env in a fresh process, alternated with this tree's. The
+best of ``--repeat`` runs is reported for each.
 """
 
 from __future__ import annotations
@@ -80,21 +80,37 @@ def _rollout_rate(n: int, steps: int, nthread: int) -> float:
 
 
 def _native_rates(n: int, steps: int, repeat: int) -> str:
-    """The native env's best rate, for a child process (``--native-only``)."""
+    """The native env's best rate and the single env's best time per step [us], for a
+    child process (``--native-only``)."""
     make = lambda: gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point")  # noqa: E731
-    return f"{max(_rate(make, n, steps) for _ in range(repeat))}"
+    return f"{max(_rate(make, n, steps) for _ in range(repeat))} {_single_step_us(steps, repeat)}"
 
 
-def _against_baseline(rev: str, n: int, steps: int, repeat: int) -> tuple[float, float]:
-    """``(this tree, rev)`` native rates, each the best of alternated fresh processes."""
+def _single_step_us(steps: int, repeat: int) -> float:
+    """The single env's best time per step [us] (zero torques, from reset)."""
+    env = gym.make("SpaceCapture-v0").unwrapped
+    action, best = np.zeros(5), float("inf")
+    for _ in range(repeat):
+        env.reset(seed=0)
+        start = time.perf_counter()
+        for _ in range(min(steps, env.episode_steps)):
+            env.step(action)
+        best = min(best, (time.perf_counter() - start) / min(steps, env.episode_steps))
+    return best * 1e6
+
+
+def _against_baseline(rev: str, n: int, steps: int, repeat: int) -> tuple[list[float], list[float]]:
+    """``(this tree, rev)``: the native rate and the single env's time per step, each the best
+    of alternated fresh processes."""
     argv = ["--native-only", "--num-envs", str(n), "--steps", str(steps), "--repeat", "1"]
     script = Path(__file__).resolve()
-    new = old = 0.0
+    new, old = [0.0, float("inf")], [0.0, float("inf")]
     with tempfile.TemporaryDirectory() as tmp:
         old_path = str(baseline_tree(rev, Path(tmp)))
         for _ in range(repeat):
-            old = max(old, float(run_script(script, argv, old_path)))
-            new = max(new, float(run_script(script, argv)))
+            for best, path in ((old, old_path), (new, None)):
+                rate, step = (float(x) for x in run_script(script, argv, path).split())
+                best[0], best[1] = max(best[0], rate), min(best[1], step)
     return new, old
 
 
@@ -133,7 +149,14 @@ def main() -> None:
     print(f"{'physics, 1 core':<28} {phys:>12.0f} {phys / best['sync']:>7.2f}x   (bare mj_step bound)")
     label = f"physics, rollout {threads} threads"
     print(f"{label:<28} {pool:>12.0f} {pool / best['sync']:>7.2f}x   (the native bound)")
-    print(f"native, fresh processes: this tree {new:.0f} / {a.baseline} {old:.0f} env steps/s = {new / old:.2f}x")
+    print(
+        f"native, fresh processes: this tree {new[0]:.0f} / {a.baseline} {old[0]:.0f} env steps/s "
+        f"= {new[0] / old[0]:.2f}x"
+    )
+    print(
+        f"single env, fresh processes: this tree {new[1]:.1f} / {a.baseline} {old[1]:.1f} us per step "
+        f"= {new[1] / old[1]:.2f}x the time"
+    )
 
 
 if __name__ == "__main__":
