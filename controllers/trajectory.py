@@ -461,9 +461,8 @@ class Predictive(Trajectory):
                 self._plan(o)
         if self.phase in ("dock", "track") and self._tilt(o, target) > self.max_tilt:
             # the face turns faster than link 2 follows: leave before the capsule reaches it
-            self.events = [(t, "retreat"), (t + self.spec.dock_time, "withdraw")]
             self._apply("retreat", t, target, o)
-            self.events.pop(0)
+            self.events = [(t + self.spec.dock_time, "withdraw")]
         if (
             self.phase == "hold"
             and self.window is None

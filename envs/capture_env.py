@@ -35,6 +35,17 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def torque_of_action(action: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Torques [N m] of normalised actions: the linear map from [-1, 1] onto ``[lo, hi]``
+    (any leading axes)."""
+    return lo + (action + 1.0) * 0.5 * (hi - lo)
+
+
+def action_of_torque(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The normalised actions of torques ``tau`` [N m]: the inverse of :func:`torque_of_action`."""
+    return 2.0 * (tau - lo) / (hi - lo) - 1.0
+
+
 def _short(value, limit: int = 120) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[:limit] + "..."
@@ -504,16 +515,14 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         linear map from [-1, 1] onto the motors' range."""
         if not self.normalize_actions:
             return action
-        lo, hi = self.torque_bounds
-        return lo + (action + 1.0) * 0.5 * (hi - lo)
+        return torque_of_action(action, *self.torque_bounds)
 
     def action_from_torque(self, tau) -> np.ndarray:
         """The action that applies torques ``tau`` [N m] (a controller's output)."""
         tau = np.asarray(tau, dtype=np.float64)
         if not self.normalize_actions:
             return tau
-        lo, hi = self.torque_bounds
-        return 2.0 * (tau - lo) / (hi - lo) - 1.0
+        return action_of_torque(tau, *self.torque_bounds)
 
     # -- helpers --------------------------------------------------------------------------
     def _check_action(self, action) -> np.ndarray:

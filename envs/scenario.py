@@ -86,13 +86,13 @@ class Disturbance:
     frequency: tuple[float, ...] = (0.0,) * N_Q  # [rad/s]
     phase: tuple[float, ...] = (0.0,) * N_Q  # [rad]
 
-    def __call__(self, t: float) -> np.ndarray:
+    def __call__(self, t) -> np.ndarray:
+        """``d(t)`` [N m] at a time ``t`` [s] (shape (5,)), or at a column of times (n, 1)."""
         return np.asarray(self.amplitude) * np.sin(np.asarray(self.frequency) * t + np.asarray(self.phase))
 
     def at(self, times) -> np.ndarray:
         """``d(t)`` at each of ``times`` [s]: shape (len(times), 5), row i equal to ``self(times[i])``."""
-        t = np.asarray(times, dtype=float)[:, None]
-        return np.asarray(self.amplitude) * np.sin(np.asarray(self.frequency) * t + np.asarray(self.phase))
+        return self(np.asarray(times, dtype=float)[:, None])
 
     @property
     def active(self) -> bool:

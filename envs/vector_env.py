@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from space_capture.envs import core
-from space_capture.envs.capture_env import SpaceCaptureEnv
+from space_capture.envs.capture_env import SpaceCaptureEnv, torque_of_action
 from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
@@ -154,8 +154,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         rows = [int(i) for i in rows]
         k = len(rows)
         envs = [self.envs[i] for i in rows]
-        bounds = np.array([e.model.actuator_ctrlrange[e.idx.actuator] for e in envs]).reshape(k, 5, 2)
-        lo, hi = bounds[:, :, 0], bounds[:, :, 1]
+        lo, hi = (np.array(b).reshape(k, 5) for b in zip(*(e.torque_bounds for e in envs), strict=True))
         taus = self._torques(envs, rows, actions, lo, hi)
         clearance, violated, diverged = self.lockstep.advance(rows, taus, [e._disturbance() for e in envs])
         first = self.envs[0]
@@ -196,7 +195,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
             except (EnvError, ValueError) as exc:
                 raise EnvError(f"sub-envs {rows}: {exc}") from None
         a = np.asarray(a, dtype=np.float64)
-        return lo + (a + 1.0) * 0.5 * (hi - lo) if self.envs[0].normalize_actions else a.copy()
+        return torque_of_action(a, lo, hi) if self.envs[0].normalize_actions else a.copy()
 
     def render(self):
         if self.render_mode != "rgb_array":

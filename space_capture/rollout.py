@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from space_capture.envs.capture_env import action_of_torque
 from space_capture.envs.observation import OBS_DIM, SLICES
 from space_capture.errors import SpaceCaptureError
 
@@ -305,7 +306,7 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
         if not live:
             break
         t = np.asarray(tau, dtype=np.float64)[live].reshape(-1, 5)
-        actions = 2.0 * (t - lo[live]) / (hi[live] - lo[live]) - 1.0 if normalized else t  # action_from_torque
+        actions = action_of_torque(t, lo[live], hi[live]) if normalized else t
         o, _, term, trunc, info = venv.step_batch(live, actions)
         for j, tj in enumerate(np.clip(t, lo[live], hi[live])):
             taus[live[j]].append(tj)
