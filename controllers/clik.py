@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from space_capture.controllers.base import Controller
-from space_capture.controllers.kinematics import OwnModel, RowModels
+from space_capture.controllers.kinematics import Link2Frames, OwnModel, RowModels
 from space_capture.controllers.objectives import Objectives, Proximity
 from space_capture.controllers.trajectory import Direct, make_trajectory
 from space_capture.envs.observation import OBS_DIM, OBS_DIM_FLOATING, SLICES, Observation
@@ -272,12 +272,19 @@ class CLIK(Controller):
         cur = [None if a is None else (a[0], a[2]) for a in aligns]
         fwd = [None if a is None else (a[0] + h * a[1], a[2]) for a in aligns]
         back = [None if a is None else (a[0] - h * a[1], a[2]) for a in aligns]
-        lam = -obj.gradient_rows(q, p, prox.op, w, kin.link2, cur)
+        # eq. 30's lambda at q, and at q +- h qdot for its rate by central differences: the
+        # three gradients as one batch of 3n rows (each row's arithmetic is its own)
         qf, qb = q + h * qdot, q - h * qdot
-        lam_dot = -(
-            obj.gradient_rows(qf, p, prox.op + h * prox.op_vel, w, rows.link2_frames(qf), fwd)
-            - obj.gradient_rows(qb, p, prox.op - h * prox.op_vel, w, rows.link2_frames(qb), back)
-        ) / (2 * h)
+        g = obj.gradient_rows(
+            np.concatenate([q, qf, qb]),
+            np.concatenate([p, p, p]),
+            np.concatenate([prox.op, prox.op + h * prox.op_vel, prox.op - h * prox.op_vel]),
+            np.concatenate([w, w, w]),
+            Link2Frames.concatenate([kin.link2, rows.link2_frames(np.concatenate([qf, qb]))]),
+            cur + fwd + back,
+        )
+        lam = -g[:n]
+        lam_dot = -(g[n : 2 * n] - g[2 * n :]) / (2 * h)
         N = np.eye(5) - pinv @ J
         err_n = _mv(N, lam - qdot)
         qdd_s = _mv(N, lam_dot + self.kn * err_n) - _mv((pinv @ Jdot @ pinv + pinv_dot) @ J, lam - qdot)

@@ -134,17 +134,41 @@ class FISBank:
 
     def infer_numpy(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
         """The numpy path of :meth:`__call__` (checked inputs (n, k)); without numba the only one."""
-        lo, hi = UNIVERSE
-        par = self.params[:, None, :]  # (R, 1, 6): broadcasts over the k inputs
-        u = np.minimum(np.maximum(x1, lo), hi)
-        v = np.minimum(np.maximum(x2, lo), hi)
-        fire = np.minimum(
-            _memberships(u, par[:, :, 0], par[:, :, 1])[..., :, None],
-            _memberships(v, par[:, :, 2], par[:, :, 3])[..., None, :],
-        )
-        # max over the rules of each consequent (0 where none concludes it; fire >= 0)
-        strength = (fire.reshape((*fire.shape[:2], 9, 1)) * self._consequent).max(axis=2)
-        return _defuzzify(strength, par[:, :, 4], par[:, :, 5])
+        # (R, 1, 6) and (R, 1, 9, 3): broadcast over the k inputs
+        return _infer_numpy(x1, x2, self.params[:, None, :], self._consequent)
+
+
+def infer_together(calls: list) -> list[np.ndarray]:
+    """The outputs of several banks on their inputs, ``calls`` a list of ``(bank, x1, x2)``:
+    :meth:`FISBank.__call__` of each; without numba, for banks of one size on inputs of
+    one row count, a single numpy pass over all the inputs side by side (each output's
+    arithmetic is the same, the fixed cost of a pass is paid once)."""
+    checked = [(bank, *_checked_inputs(bank.name, x1, x2)) for bank, x1, x2 in calls]
+    sizes = {(len(bank), x1.ndim, x1.shape[0]) for bank, x1, _ in checked}
+    R, ndim, n = next(iter(sizes))
+    if fis_jit.ENABLED or len(sizes) != 1 or ndim != 2 or R not in (1, n):
+        return [bank(x1, x2) for bank, x1, x2 in checked]  # one at a time (and its errors)
+    ks = [x1.shape[1] for _, x1, _ in checked]
+    par = np.concatenate([np.broadcast_to(b.params[:, None, :], (R, x.shape[1], 6)) for b, x, _ in checked], axis=1)
+    cons = np.concatenate([np.broadcast_to(b._consequent, (R, x.shape[1], 9, 3)) for b, x, _ in checked], axis=1)
+    x1 = np.concatenate([x for _, x, _ in checked], axis=1)
+    x2 = np.concatenate([x for _, _, x in checked], axis=1)
+    return np.split(_infer_numpy(x1, x2, par, cons), np.cumsum(ks)[:-1], axis=1)
+
+
+def _infer_numpy(x1: np.ndarray, x2: np.ndarray, par: np.ndarray, consequent: np.ndarray) -> np.ndarray:
+    """Outputs (n, k) for inputs (n, k), MF parameters ``par`` (R, k or 1, 6) and rule
+    consequents (R, k or 1, 9, 3) (:attr:`FISBank._consequent`)."""
+    lo, hi = UNIVERSE
+    u = np.minimum(np.maximum(x1, lo), hi)
+    v = np.minimum(np.maximum(x2, lo), hi)
+    fire = np.minimum(
+        _memberships(u, par[:, :, 0], par[:, :, 1])[..., :, None],
+        _memberships(v, par[:, :, 2], par[:, :, 3])[..., None, :],
+    )
+    # max over the rules of each consequent (0 where none concludes it; fire >= 0)
+    strength = (fire.reshape((*fire.shape[:2], 9, 1)) * consequent).max(axis=2)
+    return _defuzzify(strength, par[:, :, 4], par[:, :, 5])
 
 
 def _checked_inputs(name, x1, x2) -> tuple[np.ndarray, np.ndarray]:

@@ -26,7 +26,7 @@ import numpy as np
 from space_capture.assets import LAMBDA_DIR
 from space_capture.controllers import genes as G
 from space_capture.controllers.clik import CLIK
-from space_capture.controllers.fis import FISBank, systems_from_lambda
+from space_capture.controllers.fis import FISBank, infer_together, systems_from_lambda
 from space_capture.controllers.objectives import Proximity
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
@@ -151,8 +151,9 @@ class FISCLIK(CLIK):
                 angle, rate, distance, velocity = (
                     np.where(bad[:, None], 0.5, x) for x in (angle, rate, distance, velocity)
                 )
-        p = self.p * (self.fis1(angle, rate) + 0.5)
-        w = self.w * (self.fis2(distance, velocity).reshape(n, 3, 2) + 0.5)
+        y1, y2 = infer_together([(self.fis1, angle, rate), (self.fis2, distance, velocity)])
+        p = self.p * (y1 + 0.5)
+        w = self.w * (y2.reshape(n, 3, 2) + 0.5)
         if bad is not None and bad.any():
             p, w = np.where(bad[:, None], np.nan, p), np.where(bad[:, None, None], np.nan, w)
         return (p[0], w[0]) if single else (p, w)

@@ -169,6 +169,11 @@ class Link2Frames:
         pos = self.origin[:, None, :] + local_x[None, :, None] * self.axis[:, None, :]
         return pos, self.jp[:, None] + local_x[None, :, None, None] * self.axis_jac[:, None]
 
+    @staticmethod
+    def concatenate(frames: list) -> Link2Frames:
+        """The rows of several :class:`Link2Frames`, in order."""
+        return Link2Frames(*(np.concatenate([getattr(f, k) for f in frames]) for k in ("origin", "axis", "jp", "jr")))
+
     @cached_property
     def axis_jac(self) -> np.ndarray:
         """:meth:`axis_jacobian`, computed once."""
@@ -223,24 +228,30 @@ class RowModels:
         own, m = self.own, self.own.model
         n = len(q)
         dof, site, body = own.idx.dof, own.idx.ee_site, own.link2
-        ee, J, Jdot = np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
-        origin, axis, jp, jr = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
-        jacp, jacr = own._jacp, own._jacr
-        for i, d in enumerate(self._rows(n)):
-            d.qpos[own.idx.qpos] = q[i]
-            d.qvel[dof] = qdot[i]
+        datas = self._rows(n)
+        qpos, qvel = self._full(datas, "qpos", own.idx.qpos, q), self._full(datas, "qvel", dof, qdot)
+        ee, origin, axis = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        jac = [np.empty((n, 3, m.nv)) for _ in range(4)]  # J_e, dJ_e/dt, link 2's jp, jr; MuJoCo's dofs
+        for i, d in enumerate(datas):
+            d.qpos[:], d.qvel[:] = qpos[i], qvel[i]
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
             ee[i] = d.site_xpos[site]
-            mujoco.mj_jacSite(m, d, jacp, None, site)
-            J[i] = jacp[:, dof]
-            mujoco.mj_jacDot(m, d, jacp, None, d.site_xpos[site], body)
-            Jdot[i] = jacp[:, dof]
-            mujoco.mj_jacBody(m, d, jacp, jacr, body)
-            jp[i], jr[i] = jacp[:, dof], jacr[:, dof]
+            mujoco.mj_jacSite(m, d, jac[0][i], None, site)
+            mujoco.mj_jacDot(m, d, jac[1][i], None, d.site_xpos[site], body)
+            mujoco.mj_jacBody(m, d, jac[2][i], jac[3][i], body)
             origin[i], axis[i] = d.xpos[body], d.xmat[body][0::3]
+        J, Jdot, jp, jr = (np.take(a, dof, axis=2) for a in jac)  # C-contiguous, as the products below expect
         return RowKinematics(ee, J, Jdot, Link2Frames(origin, axis, jp, jr))
+
+    @staticmethod
+    def _full(datas: list, field: str, index: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """Whole ``qpos`` or ``qvel`` vectors (n, nq or nv) for the rows: each row's own, with
+        the paper coordinates ``values`` (n, 5) written at ``index``."""
+        out = np.array([getattr(d, field) for d in datas])
+        out[:, index] = values
+        return out
 
     def _states_generic(self, q, qdot, observe) -> RowKinematics:
         own, n = self.own, len(q)
@@ -261,24 +272,29 @@ class RowModels:
         return pos[0], axis, jac[0], jr
 
     def link2_frames(self, q: np.ndarray) -> Link2Frames:
-        """Link 2's frames at n configurations (n, 5), through the own model's ``MjData``
-        (rows' observations as last given to :meth:`states`)."""
+        """Link 2's frames at m configurations (m, 5), through the own model's ``MjData``;
+        configuration i belongs to row ``i mod n`` of the n rows last given to :meth:`states`
+        (their observations)."""
         own = self.own
         n = len(q)
         if own.base != "fixed":
             frames = []
             for i in range(n):
-                own.observe(self._observe(i))
+                own.observe(self._observe(i % len(self._q)))
                 own.set_positions(q[i])
                 frames.append(self._frame())
             return _stack_frames(frames)
-        origin, axis, jp, jr = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 5)), np.empty((n, 3, 5))
-        d, body, dof = own.data, own.link2, own.idx.dof
+        m, d, body = own.model, own.data, own.link2
+        qpos = np.repeat(d.qpos[None], n, axis=0)
+        qpos[:, own.idx.qpos] = q
+        origin, axis, jacp, jacr = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, m.nv)), np.empty((n, 3, m.nv))
         for i in range(n):
-            own.set_positions(q[i])
-            mujoco.mj_jacBody(own.model, d, own._jacp, own._jacr, body)
-            jp[i], jr[i] = own._jacp[:, dof], own._jacr[:, dof]
+            d.qpos[:] = qpos[i]  # set_positions
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_jacBody(m, d, jacp[i], jacr[i], body)
             origin[i], axis[i] = d.xpos[body], d.xmat[body][0::3]
+        jp, jr = np.take(jacp, own.idx.dof, axis=2), np.take(jacr, own.idx.dof, axis=2)
         return Link2Frames(origin, axis, jp, jr)
 
     def inverse_dynamics(self, qddot: np.ndarray) -> np.ndarray:
@@ -292,14 +308,14 @@ class RowModels:
                 own.set_state(self._q[i], self._qdot[i])
                 tau[i] = own.inverse_dynamics(qddot[i])
             return tau
-        acc, out, dof = own._acc, own._tau, own.idx.dof
+        dof = own.idx.dof
+        acc = np.zeros((len(qddot), m.nv))
+        acc[:, dof] = qddot
+        out = np.empty((len(qddot), m.nv))
         for i, d in enumerate(self._rows(len(qddot))):
-            acc[:] = 0.0
-            acc[dof] = qddot[i]
-            d.qacc[:] = acc
-            mujoco.mj_rne(m, d, 1, out)
-            tau[i] = out[dof]
-        return tau
+            d.qacc[:] = acc[i]
+            mujoco.mj_rne(m, d, 1, out[i])
+        return np.take(out, dof, axis=1)
 
 
 def _stack_frames(frames: list) -> Link2Frames:

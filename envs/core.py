@@ -275,10 +275,14 @@ class Lockstep:
         self._control = np.zeros((self.n, self.frame_skip, self.nu + self.nv))
         self._states = np.empty((self.n, self.frame_skip, self.nstate))
         self._sensor = np.empty((self.n, self.frame_skip, m0.nsensordata))
-        # positions of qpos and time inside a FULLPHYSICS state vector
+        # positions of time, qpos and qvel inside a FULLPHYSICS state vector
         self._time_col = 0
-        self._qpos_cols = 1 + np.arange(m0.nq)
-        self._qvel_cols = 1 + m0.nq + np.arange(m0.nv)
+        self._qpos = slice(1, 1 + m0.nq)
+        self._qvel = slice(1 + m0.nq, 1 + m0.nq + m0.nv)
+        self._step_index = np.arange(1, self.frame_skip + 1)
+        # every buffer is allocated here with the shapes the rollout needs, so its argument
+        # checks (tens of microseconds a call) are skipped
+        self._rollout_args = {"control_spec": _CONTROL, "skip_checks": True, "nstep": self.frame_skip}
 
     def close(self) -> None:
         if self._pool is not None:
@@ -311,39 +315,29 @@ class Lockstep:
         """
         rows = list(rows)
         k = len(rows)
-        dofs = self.idx.dof
         ctrl = self._control[:k]
         ctrl[:] = 0.0
+        ctrl[:, :, self.idx.actuator] = np.asarray(tau, dtype=np.float64)[:, None, :]
         for j, r in enumerate(rows):
             mujoco.mj_getState(self.models[r], self.datas[r], self._state0[j], _STATE)
-            ctrl[j][:, self.idx.actuator] = tau[j]
             dist = disturbances[j]
             if dist is not None:
-                ctrl[j][:, self.nu + dofs] = dist.at(self.times(r))
+                ctrl[j][:, self.nu + self.idx.dof] = dist.at(self.times(r))
         models = [self.models[r] for r in rows]
         states, sensors = self._states[:k], self._sensor[:k]
         if self._pool is None:
-            mujoco.rollout.rollout(
-                models,
-                self._scratch[0],
-                self._state0[:k],
-                ctrl,
-                control_spec=_CONTROL,
-                state=states,
-                sensordata=sensors,
-            )
+            run, scratch = mujoco.rollout.rollout, self._scratch[:1]
         else:
-            self._pool.rollout(
-                models, self._scratch, self._state0[:k], ctrl, control_spec=_CONTROL, state=states, sensordata=sensors
-            )
+            run, scratch = self._pool.rollout, self._scratch
+        run(models, scratch, self._state0[:k], ctrl, state=states, sensordata=sensors, **self._rollout_args)
         # every check at once, on the recorded states (N, frame_skip, nstate)
         h = np.array([m.opt.timestep for m in models])
         t0 = self._state0[:k, self._time_col]
-        expected = t0[:, None] + h[:, None] * np.arange(1, self.frame_skip + 1)
+        expected = t0[:, None] + h[:, None] * self._step_index
         # MuJoCo resets a bad state (to qpos0, clock 0) and warns; the clock shows it
         reset = np.any(np.abs(states[:, :, self._time_col] - expected) > 1e-6 * h[:, None] + 1e-12, axis=1)
-        qpos, qvel = states[:, :, self._qpos_cols], states[:, :, self._qvel_cols]
-        finite = np.isfinite(qpos).all(axis=(1, 2)) & np.isfinite(qvel).all(axis=(1, 2))
+        qpos, qvel = states[:, :, self._qpos], states[:, :, self._qvel]
+        finite = np.isfinite(states[:, :, self._qpos.start : self._qvel.stop]).all(axis=(1, 2))
         with np.errstate(invalid="ignore"):
             runaway = (np.abs(qvel[:, -1]).max(axis=1) > self.divergence_speed) | (
                 np.abs(qpos[:, -1]).max(axis=1) > OBS_BOUND

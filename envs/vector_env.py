@@ -154,7 +154,8 @@ class SpaceCaptureVectorEnv(VectorEnv):
         rows = [int(i) for i in rows]
         k = len(rows)
         envs = [self.envs[i] for i in rows]
-        lo, hi = (np.array(b).reshape(k, 5) for b in zip(*(e.torque_bounds for e in envs), strict=True))
+        ranges = np.array([e.model.actuator_ctrlrange for e in envs])  # each sub-env's torque_bounds
+        lo, hi = (np.take(ranges[:, :, j], self.envs[0].idx.actuator, axis=1) for j in (0, 1))
         taus = self._torques(envs, rows, actions, lo, hi)
         clearance, violated, diverged = self.lockstep.advance(rows, taus, [e._disturbance() for e in envs])
         first = self.envs[0]
@@ -224,11 +225,17 @@ class SpaceCaptureVectorEnv(VectorEnv):
         several (a dict of arrays over them, :meth:`step_batch`'s)."""
         out: dict = {}
         keys = dict.fromkeys(k for _, info in parts for k in info)
+        # one part of every sub-env (a step without resets): its bool and float columns as they are
+        every = len(parts) == 1 and len(parts[0][0]) == self.num_envs
+        everyone = np.ones(self.num_envs, dtype=bool)
         for key in keys:
             got = [(index, _column(info[key], len(index))) for index, info in parts if key in info]
             kind = self._kinds.get(key) or self._kinds.setdefault(key, _kind_of([v for _, v in got]))
             if kind is not object and not all(_fits(v, kind) for _, v in got):
                 kind = object
+            if every and kind is not object:
+                out[key], out["_" + key] = got[0][1].astype(kind), everyone.copy()
+                continue
             arr = np.full(self.num_envs, None, dtype=object) if kind is object else np.zeros(self.num_envs, dtype=kind)
             mask = np.zeros(self.num_envs, dtype=bool)
             for index, v in got:

@@ -174,6 +174,27 @@ def test_a_bank_of_systems_equals_each_system_alone():
         bank(x1[:3], x2[:3])
 
 
+@pytest.mark.parametrize("per_row", [True, False])
+def test_banks_inferred_together_equal_each_bank_alone_bit_for_bit(per_row, monkeypatch):
+    from space_capture.controllers import fis_jit
+    from space_capture.controllers.fis import infer_together
+
+    monkeypatch.setattr(fis_jit, "ENABLED", False)  # the one-pass numpy path
+    rng = np.random.default_rng(9)
+    lams = [_random_lambda(rng) for _ in range(4 if per_row else 1)]
+    fis1, fis2 = (FISBank.stack(systems_from_lambda(lam)[k] for lam in lams) for k in range(2))
+    a1, a2 = rng.uniform(-1, 2, (4, 5)), rng.uniform(-1, 2, (4, 5))
+    b1, b2 = rng.uniform(-1, 2, (4, 6)), rng.uniform(-1, 2, (4, 6))
+    y1, y2 = infer_together([(fis1, a1, a2), (fis2, b1, b2)])
+    np.testing.assert_array_equal(y1, fis1.infer_numpy(a1, a2))
+    np.testing.assert_array_equal(y2, fis2.infer_numpy(b1, b2))
+    with pytest.raises(FISError, match="NaN input"):
+        infer_together([(fis1, a1, a2), (fis2, np.full((4, 6), np.nan), b2)])
+    if per_row:  # banks of n systems need n input rows
+        with pytest.raises(FISError, match="need"):
+            infer_together([(fis1, a1[:3], a2[:3]), (fis2, b1[:3], b2[:3])])
+
+
 def test_numba_kernel_equals_the_numpy_path_to_1e_12():
     pytest.importorskip("numba")
     from space_capture.controllers import fis_jit

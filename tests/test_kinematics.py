@@ -115,3 +115,17 @@ def test_row_models_equal_the_single_model_row_by_row(rng):
         axis, jr = own.link2_axis()
         np.testing.assert_array_equal(frames.axis[i], axis)
         np.testing.assert_array_equal(frames.jr[i], jr)
+
+
+def test_link2_frames_of_several_configurations_per_row_follow_row_i_mod_n(rng):
+    from space_capture.controllers.kinematics import Link2Frames, RowModels
+
+    own = OwnModel()
+    rows = RowModels(own)
+    q = np.array([0.1, -0.2, 0.3, -0.5, -0.4]) + rng.normal(scale=0.3, size=(3, 5))
+    rows.states(q, rng.normal(size=(3, 5)))
+    both = rows.link2_frames(np.concatenate([q + 0.01, q - 0.01]))
+    joined = Link2Frames.concatenate([rows.link2_frames(q + 0.01), rows.link2_frames(q - 0.01)])
+    for name in ("origin", "axis", "jp", "jr", "axis_jac"):
+        np.testing.assert_array_equal(getattr(both, name), getattr(joined, name))
+    assert both.jp.flags["C_CONTIGUOUS"] and both.jp.shape == (6, 3, 5)
