@@ -6,7 +6,9 @@ Prints:
     the per-episode path it replaced (one single-env rollout per gene vector,
     :func:`space_capture.train.fitness.evaluate_episodes`), in process and on a 2-worker
     pool, and their ratio;
-  * the physics floor: bare ``mj_step`` of the same episodes, shared by the cores;
+  * the physics floor: bare ``mj_step`` of the same episodes from the reset pose, shared
+    by the cores, and the physics of a real training episode replayed (the states an
+    evaluation visits cost more per ``mj_step``);
   * with ``--full``, the wall time of the paper's full GA (100 x 20, Table 4) on both
     paths, each against the physics floor of its evaluations, and that both find the
     same best Lambda.
@@ -63,6 +65,38 @@ def bare_episode_seconds(scenario: str = "training") -> tuple[float, int]:
     return best, n
 
 
+def replayed_episode_seconds(scenario: str = "training") -> float:
+    """The least time of the physics of a real episode: the paper-protocol FIS+CLIK's
+    torques and the scenario's disturbance on the training scenario, recorded once and
+    replayed from the initial state in one ``mujoco.rollout`` call. The arm moving near the
+    target makes each ``mj_step`` dearer (the clearance sensors' distance queries) than
+    from the reset pose, which :func:`bare_episode_seconds` times."""
+    import mujoco.rollout
+
+    from space_capture.controllers import make_controller
+    from space_capture.envs.core import _CONTROL, _STATE
+
+    env = gym.make("SpaceCapture-v0", scenario=scenario).unwrapped
+    ctrl = make_controller("fis-clik", lambda_path="paper_protocol")
+    obs, _ = env.reset()
+    ctrl.reset(env.scenario)
+    initial = np.empty(mujoco.mj_stateSize(env.model, _STATE))
+    mujoco.mj_getState(env.model, env.data, initial, _STATE)
+    controls, done = [], False
+    while not done:
+        tau = ctrl(obs)
+        controls.append(env._lockstep.controls([0], tau[None], [env._disturbance()])[0].copy())
+        obs, _, terminated, truncated, _ = env.step(tau)
+        done = terminated or truncated or len(controls) >= env.episode_steps
+    control = np.concatenate(controls)[None]
+    data, best = mujoco.MjData(env.model), np.inf
+    for _ in range(7):
+        t = time.perf_counter()
+        mujoco.rollout.rollout(env.model, data, initial[None], control, control_spec=_CONTROL)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
 def _timed(fn) -> tuple[float, object]:
     t = time.perf_counter()
     out = fn()
@@ -90,9 +124,10 @@ def main() -> None:
     lams = random_lambdas(args.episodes)
     cores = min(args.workers, os.cpu_count() or 1)
     t_bare, n_phys = bare_episode_seconds()
+    t_replay = replayed_episode_seconds()
     print(
         f"{os.cpu_count()} cores, mujoco {mujoco.__version__}; one bare episode: {t_bare * 1e3:.2f} ms "
-        f"for {n_phys} mj_step"
+        f"for {n_phys} mj_step from the reset pose, {t_replay * 1e3:.2f} ms replaying a training episode"
     )
 
     evaluate_batch(lams[:2], "fis-clik", "training")  # warm: build the envs once
@@ -122,11 +157,14 @@ def main() -> None:
     if args.full:
         wall_new, new = _full_ga(args.workers, episode_path=False)
         wall_old, old_r = _full_ga(args.workers, episode_path=True)
-        floor = new.evaluations * t_bare / cores
+        floor, replay = (new.evaluations * t / cores for t in (t_bare, t_replay))
         print(f"full paper GA (100 x 20, {args.workers} workers), {new.evaluations} evaluations:")
-        print(f"  physics floor ({cores} cores): {floor:.1f} s")
-        print(f"  lockstep:     {wall_new:.1f} s = {wall_new / floor:.2f}x the floor, best J = {new.best_J:.4f}")
-        print(f"  per episode:  {wall_old:.1f} s = {wall_old / floor:.2f}x the floor, best J = {old_r.best_J:.4f}")
+        print(f"  physics floor ({cores} cores): {floor:.1f} s bare mj_step, {replay:.1f} s replayed episodes")
+        for label, wall, r in (("lockstep:   ", wall_new, new), ("per episode:", wall_old, old_r)):
+            print(
+                f"  {label}  {wall:.1f} s = {wall / floor:.2f}x the floor ({wall / replay:.2f}x the replayed), "
+                f"best J = {r.best_J:.4f}"
+            )
         print(
             f"  lockstep is {wall_old / wall_new:.2f}x faster; same best Lambda: "
             f"{np.array_equal(new.best_genes, old_r.best_genes)}"

@@ -83,11 +83,16 @@ def _native_rates(n: int, steps: int, repeat: int) -> str:
     """The native env's best rate and the single env's best time per step [us], for a
     child process (``--native-only``)."""
     make = lambda: gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point")  # noqa: E731
-    return f"{max(_rate(make, n, steps) for _ in range(repeat))} {_single_step_us(steps, repeat)}"
+    return f"{max(_rate(make, n, steps) for _ in range(repeat))} {_single_step_us(steps, SINGLE_EPISODES)}"
+
+
+#: episodes each process times the single env over (an episode is 50 steps, ~20 ms)
+SINGLE_EPISODES = 10
 
 
 def _single_step_us(steps: int, repeat: int) -> float:
-    """The single env's best time per step [us] (zero torques, from reset)."""
+    """The single env's best time per step [us] over ``repeat`` episodes (zero torques,
+    from reset)."""
     env = gym.make("SpaceCapture-v0").unwrapped
     action, best = np.zeros(5), float("inf")
     for _ in range(repeat):

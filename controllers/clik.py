@@ -26,6 +26,7 @@ switches to damped least squares, ``J+ = J^T (J J^T + damping^2 I)^-1`` (then
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -118,8 +119,21 @@ class CLIK(Controller):
         self._models = RowModels(self.own)
         self.trajectory = make_trajectory(trajectory)
         self.objectives = Objectives(self.own, barrier_onset=self.trajectory.barrier_onset)
-        self.diagnostics: dict = {}
+        self._diagnostics: dict | Callable[[], dict] = {}
         self.row_errors: list = []
+
+    @property
+    def diagnostics(self) -> dict:
+        """The last step's intermediate quantities (``cp_op_distances``, ``p``, ``w``,
+        ``lambda``, the trajectory's ``info`` entries, ...), per row for n rows; gathered
+        when first read after the step (a training rollout never reads them)."""
+        if callable(self._diagnostics):
+            self._diagnostics = self._diagnostics()
+        return self._diagnostics
+
+    @diagnostics.setter
+    def diagnostics(self, value: dict | Callable[[], dict]) -> None:
+        self._diagnostics = value
 
     def reset(self, scenario=None) -> None:
         """Start an episode: the trajectory re-plans from the first observation.
@@ -346,7 +360,7 @@ class CLIK(Controller):
                     msg = f"ControllerError: {self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
                 errors[i] = msg
                 tau[i] = np.nan if msg else t
-            self.diagnostics = _scatter(diag, good)
+            self.diagnostics = lambda: _scatter(diag, good)
         else:
             self.diagnostics = {}
         self.row_errors = errors

@@ -305,6 +305,19 @@ class Lockstep:
             t = t + h
         return out
 
+    def controls(self, rows, tau: np.ndarray, disturbances: list) -> np.ndarray:
+        """The controls of the coming interval of ``rows`` (len(rows), frame_skip, nu + nv),
+        as :meth:`advance` hands them to ``mujoco.rollout`` (``ctrl`` then
+        ``qfrc_applied``): the torques held, the disturbance at each physics step's clock.
+        A view of the lockstep's buffer, valid until the next call."""
+        ctrl = self._control[: len(rows)]
+        ctrl[:] = 0.0
+        ctrl[:, :, self.idx.actuator] = np.asarray(tau, dtype=np.float64)[:, None, :]
+        for j, r in enumerate(rows):
+            if disturbances[j] is not None:
+                ctrl[j][:, self.nu + self.idx.dof] = disturbances[j].at(self.times(r))
+        return ctrl
+
     def advance(self, rows, tau: np.ndarray, disturbances: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Step ``rows`` (indices) one control interval with torques ``tau`` (len(rows), 5)
         [N m, paper order] and, per row, a :class:`~space_capture.envs.scenario.Disturbance` or None.
@@ -315,14 +328,9 @@ class Lockstep:
         """
         rows = list(rows)
         k = len(rows)
-        ctrl = self._control[:k]
-        ctrl[:] = 0.0
-        ctrl[:, :, self.idx.actuator] = np.asarray(tau, dtype=np.float64)[:, None, :]
+        ctrl = self.controls(rows, tau, disturbances)
         for j, r in enumerate(rows):
             mujoco.mj_getState(self.models[r], self.datas[r], self._state0[j], _STATE)
-            dist = disturbances[j]
-            if dist is not None:
-                ctrl[j][:, self.nu + self.idx.dof] = dist.at(self.times(r))
         models = [self.models[r] for r in rows]
         states, sensors = self._states[:k], self._sensor[:k]
         if self._pool is None:

@@ -69,6 +69,23 @@ def test_lockstep_interval_equals_a_loop_of_mj_step(scenario):
             break
 
 
+def test_interval_controls_hold_the_torques_and_sample_the_disturbance_at_each_physics_clock():
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="testing"))
+    env.reset()
+    for _ in range(3):
+        env.step(np.zeros(5))
+    tau, dist = np.arange(1.0, 6.0), env.scenario.disturbance
+    ctrl = env._lockstep.controls([0], tau[None], [dist])[0]
+    nu, idx = env.model.nu, env.idx
+    t, h = env.data.time, env.model.opt.timestep
+    for k in range(env.frame_skip):
+        np.testing.assert_array_equal(ctrl[k, idx.actuator], tau)
+        np.testing.assert_array_equal(ctrl[k, nu + idx.dof], dist(t))
+        t += h
+    assert not np.any(np.delete(ctrl, np.concatenate([idx.actuator, nu + idx.dof]), axis=1))
+    assert not np.any(env._lockstep.controls([0], tau[None], [None])[0, :, nu:])  # no disturbance
+
+
 def test_a_diverging_row_goes_back_to_its_last_finite_state():
     env = unwrapped(gym.make("SpaceCapture-v0", divergence_speed=1.0))
     env.reset()
