@@ -282,7 +282,8 @@ class CLIK(Controller):
         aligns = (
             [None] * n if singles is None else [tr.alignment(oi) for tr, oi in zip(trajectories, singles, strict=True)]
         )
-        # the face normal moves with the target: n(t +- h) = n +- h ndot
+        aims = [None] * n if singles is None else [tr.aim(oi) for tr, oi in zip(trajectories, singles, strict=True)]
+        # the face normal moves with the target: n(t +- h) = n +- h ndot; an aim pose is fixed
         cur = [None if a is None else (a[0], a[2]) for a in aligns]
         fwd = [None if a is None else (a[0] + h * a[1], a[2]) for a in aligns]
         back = [None if a is None else (a[0] - h * a[1], a[2]) for a in aligns]
@@ -296,6 +297,7 @@ class CLIK(Controller):
             np.concatenate([w, w, w]),
             Link2Frames.concatenate([kin.link2, rows.link2_frames(np.concatenate([qf, qb]))]),
             cur + fwd + back,
+            aims * 3,
         )
         lam = -g[:n]
         lam_dot = -(g[n : 2 * n] - g[2 * n :]) / (2 * h)

@@ -8,6 +8,7 @@ errors the paper mentions.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -149,6 +150,48 @@ class OwnModel:
         self.data.qacc[:] = self._acc
         mujoco.mj_rne(self.model, self.data, 1, self._tau)
         return self._tau[self.idx.dof].copy()
+
+
+def aligned_poses(params: PhysicalParameters, point, direction) -> list[np.ndarray]:
+    """The configurations (paper order, up to 4) that put the end-effector at ``point``
+    [m] with link 2 along the unit ``direction`` (in N), in closed form (beyond the paper:
+    the docking poses of the predictive trajectory).
+
+    Both arm joints turn about the servicer's z axis and joint 1 sits at ``rho_0`` on its
+    x axis (eqs. 1-2), so the arm lies in a plane through the servicer centre: the plane of
+    ``point`` and ``direction``. In it joint 2 is at ``W = point - 2 rho_2 direction``, and
+    joint 1 where the circle of radius ``rho_0`` about the centre meets the circle of
+    radius ``2 rho_1`` about W (two points, or none out of reach); each plane normal sign
+    gives one attitude ``C_NS = [e_x e_y e_z]`` (its 3-2-1 Euler angles, eq. 8). Returns
+    ``[]`` when the pose is out of reach or ``point`` lies along ``direction`` from the centre.
+    """
+    rho0, rho1, rho2, _ = params.rho
+    point, a = np.asarray(point, dtype=float), np.asarray(direction, dtype=float)
+    wrist = point - 2 * rho2 * a
+    normal = np.cross(point, a)
+    size, d = float(np.linalg.norm(normal)), float(np.linalg.norm(wrist))
+    if size < 1e-9 or d < 1e-9:
+        return []
+    normal /= size
+    b1 = wrist / d
+    b2 = np.cross(normal, b1)
+    x = (d * d + rho0 * rho0 - 4 * rho1 * rho1) / (2 * d)
+    if x * x > rho0 * rho0:
+        return []
+    out = []
+    for side in (1.0, -1.0):
+        mount = x * b1 + side * math.sqrt(rho0 * rho0 - x * x) * b2  # joint 1 [m]
+        ex = mount / rho0
+        for sign in (1.0, -1.0):
+            ez = sign * normal
+            ey = np.cross(ez, ex)
+            v = wrist - mount
+            q1 = math.atan2(float(v @ ey), float(v @ ex))
+            q12 = math.atan2(float(a @ ey), float(a @ ex))
+            q2 = math.remainder(q12 - q1, 2 * math.pi)
+            roll, pitch = math.atan2(ey[2], ez[2]), -math.asin(max(-1.0, min(1.0, float(ex[2]))))
+            out.append(np.array([roll, pitch, math.atan2(ex[1], ex[0]), q1, q2]))
+    return out
 
 
 @dataclass(frozen=True)

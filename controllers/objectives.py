@@ -84,6 +84,7 @@ class Objectives:
         self.q_mid = p.q_range.mean(axis=1)
         self.q_span = p.q_range[:, 1] - p.q_range[:, 0]
         self._g1 = 2.0 / (self.q_span**2) / 5.0
+        self._full_turn = self.q_span >= 2 * math.pi - 1e-9  # q and q + 2 pi are one pose
         self.cp_local = np.array(CP_FRACTIONS) * 2 * p.rho[2]
         self.op_local = obstacle_points(p.rho[3])
 
@@ -205,6 +206,26 @@ class Objectives:
         c[:, 2] = a[:, 0] * normal[:, 1] - a[:, 1] * normal[:, 0]
         return weight[:, None] * (np.swapaxes(frames.jr, 1, 2) @ c[:, :, None])[..., 0]
 
+    # -- gamma_5 (beyond the paper) ------------------------------------------------------------
+    def grad_aim_rows(self, q, aims) -> np.ndarray:
+        """``d gamma_5 / dq`` (n, 5) of the attraction to an aim pose,
+        ``gamma_5 = k/2 |q - q_aim|^2``: ``k (q - q_aim)``, the difference of each coordinate
+        whose range is a full turn (roll, yaw, joint 2) wrapped to ``(-pi, pi]``, the whole
+        vector capped at the norm ``speed`` [rad/s] (as a null-space velocity, eq. 28, an
+        aim far away must not demand unbounded rates). ``aims`` is a list of n
+        ``(q_aim, k [1/s], speed)`` or ``None``: 0 for those rows."""
+        out = np.zeros((len(q), 5))
+        for i, aim in enumerate(aims):
+            if aim is None:
+                continue
+            target, k, speed = aim
+            dq = np.asarray(q[i], dtype=float) - target
+            dq[self._full_turn] = np.remainder(dq[self._full_turn] + math.pi, 2 * math.pi) - math.pi
+            v = k * dq
+            size = float(np.linalg.norm(v))
+            out[i] = v if size <= speed else v * (speed / size)
+        return out
+
     def gradient(self, q, p, op_positions, w, align=None) -> np.ndarray:
         """``d gamma / dq`` (eq. 30's ``-lambda``) with the weights held fixed; ``align``
         ``(normal, weight)`` adds gamma_4 (the one-row case of :meth:`gradient_rows`)."""
@@ -227,14 +248,17 @@ class Objectives:
         axis, jr = self.own.link2_axis()
         return Link2Frames(origin[None], axis[None], self.own._jacp[:, self.own.idx.dof][None], jr[None])
 
-    def gradient_rows(self, q, p, op_positions, w, frames, aligns=None) -> np.ndarray:
+    def gradient_rows(self, q, p, op_positions, w, frames, aligns=None, aims=None) -> np.ndarray:
         """``d gamma / dq`` (n, 5) at configurations ``q`` (n, 5) with link 2's ``frames``
         there, weights ``p`` (n, 5), ``w`` (n, 3, 2) and OP positions (n, 3, 2, 3) held
-        fixed; ``aligns``, a list of n ``(normal, weight)`` or ``None``, adds gamma_4."""
+        fixed; ``aligns``, a list of n ``(normal, weight)`` or ``None``, adds gamma_4, and
+        ``aims``, a list of n ``(q_aim, k, speed)`` or ``None``, gamma_5."""
         g = self.grad_gamma1(q, p) + self.grad_gamma2_rows(frames, op_positions, w)
         g3 = self.grad_gamma3(q)
         if aligns is not None and any(a is not None for a in aligns):
             normal = np.array([np.zeros(3) if a is None else a[0] for a in aligns], dtype=float)
             weight = np.array([0.0 if a is None else a[1] for a in aligns], dtype=float)
             g = g + self.grad_gamma4_rows(frames, normal, weight)
+        if aims is not None and any(a is not None for a in aims):
+            g = g + self.grad_aim_rows(q, aims)
         return g if g3 is None else g + g3

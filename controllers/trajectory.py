@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from space_capture.checks import is_real
+from space_capture.controllers.kinematics import aligned_poses
 from space_capture.controllers.tumble import TumblePrediction, euler_acceleration, predict_tumble
 from space_capture.envs.capture import CaptureCriterion
 from space_capture.envs.observation import Observation
@@ -67,6 +68,12 @@ class Trajectory(abc.ABC):
     def alignment(self, o: Observation):
         """``(n, ndot, k_a)`` when CLIK's secondary task should align link 2 with the capture
         face's normal ``n`` (gamma_4 of :mod:`~space_capture.controllers.objectives`), else
+        ``None`` (the paper)."""
+        return None
+
+    def aim(self, o: Observation):
+        """``(q_aim, k, speed)`` when CLIK's secondary task should draw the arm towards the
+        pose ``q_aim`` (gamma_5 of :mod:`~space_capture.controllers.objectives`), else
         ``None`` (the paper)."""
         return None
 
@@ -230,6 +237,13 @@ class Predictive(Trajectory):
     #: docked or tracking, the arm retreats at once when link 2 tilts so far from the normal
     #: that its collision capsule would come within this of the capture face [m]
     tilt_margin = 0.02
+    #: during the transfer and the alignment the arm is drawn (gamma_5) towards an exact
+    #: docking pose at the standoff point, at this rate [1/s] up to this speed [rad/s]
+    aim_weight = 1.5
+    aim_speed = 0.6
+    #: a docking moved later, to a time with a docking pose, must leave this much of the
+    #: window after the tracking [s]
+    aim_margin = 1.0
 
     def __init__(
         self,
@@ -265,6 +279,11 @@ class Predictive(Trajectory):
         self.rho3 = own.params.rho[3]
         self.reach = own.params.reach
         self.max_tilt = self._max_tilt(own.model)
+        rng = own.params.q_range
+        half = (rng[:, 1] - rng[:, 0]) / 2
+        self._pose_mid = rng.mean(axis=1)
+        self._pose_limit = np.array([h if o is None else o * h for o, h in zip(self.barrier_onset, half, strict=True)])
+        self.aim_pose: np.ndarray | None = None
         self.dt = scenario.control_dt if scenario is not None else 0.1
         self.end = scenario.duration if scenario is not None else math.inf
         self.t = 0.0
@@ -305,21 +324,25 @@ class Predictive(Trajectory):
         self._dist, self._facing = geometry(o.target_position + self.rho3 * normals, normals)
 
     def _plan(self, o: Observation) -> None:
-        """Find the earliest window from now and schedule the approach."""
+        """Find the earliest window from now and schedule the approach. When no docking
+        pose exists at its docking time (:meth:`_docking_pose`), the docking moves to the
+        earliest time with one, if that leaves ``aim_margin`` of the window."""
         self._predict(o)
         p = self._pred
-        self.window = find_window(
-            p.times,
-            self._dist,
-            self._facing,
-            self.reach,
-            self.spec,
-            t_from=self.t,
-            transfer_time=self._transfer_times(o),
-        )
-        self.events = []
+        normals = p.normals()
+        args = (p.times, self._dist, self._facing, self.reach, self.spec)
+        transfer = self._transfer_times(o)
+        self.window = find_window(*args, t_from=self.t, transfer_time=transfer)
+        self.events, self.aim_pose = [], None
         if self.window is None:
             return
+        if self._docking_pose(o, normals[self._grid_index(self.window.dock)]) is None:
+            mask = np.array([self._docking_pose(o, n) is not None for n in normals])
+            w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=mask)
+            sp = self.spec
+            if w is not None and w.dock + sp.dock_time + sp.track_time + self.aim_margin <= w.close + 1e-9:
+                self.window = w
+        self.aim_pose = self._docking_pose(o, normals[self._grid_index(self.window.dock)])
         sp, ts = self.spec, self.window.start
         t_dock = self.window.dock
         self._transfer = t_dock - ts
@@ -338,6 +361,31 @@ class Predictive(Trajectory):
         ref = np.array([self._seg.at(t, None)[0] for t in p.times])  # type: ignore[arg-type]
         way = np.linalg.norm(standoff - ref, axis=1)
         return np.maximum(self.spec.transfer_time, way / self.transfer_speed)
+
+    def _grid_index(self, t: float) -> int:
+        times = self._pred.times
+        return min(int(np.searchsorted(times, t - 1e-9)), len(times) - 1)
+
+    def _docking_pose(self, o: Observation, normal: np.ndarray) -> np.ndarray | None:
+        """The exact docking pose at the standoff point for a face normal ``normal``: link 2
+        down the normal, every coordinate within the onset of its range barrier, the elbow
+        bent the way it is now (unless nearly straight), and of those the nearest to the
+        present configuration (roll and yaw taken the short way); ``None`` if none
+        (:func:`~space_capture.controllers.kinematics.aligned_poses`)."""
+        standoff = np.asarray(o.target_position) + (self.rho3 + self.standoff) * normal
+        q = np.asarray(o.q, dtype=float)
+        best, best_d = None, math.inf
+        for pose in aligned_poses(self._model.params, standoff, -normal):
+            if np.any(np.abs(pose - self._pose_mid) > self._pose_limit):
+                continue
+            if q[4] * pose[4] < 0 and abs(q[4]) > 0.05:
+                continue  # the elbow would pass through the stretched arm
+            dq = pose - q
+            dq[[0, 2]] = np.remainder(dq[[0, 2]] + math.pi, 2 * math.pi) - math.pi
+            d = float(dq @ dq)
+            if d < best_d:
+                best, best_d = pose, d
+        return best
 
     def _schedule_retreat(self, w: Window) -> None:
         self.events = [e for e in self.events if e[1] not in ("retreat", "withdraw", "hold")]
@@ -503,6 +551,14 @@ class Predictive(Trajectory):
         s = self._target  # this step's, from __call__ on the same observation
         n = s.R[:, 2]
         return n, cross3(s.R @ s.omega, n), weight
+
+    def aim(self, o: Observation):
+        """The docking pose of the scheduled window while transferring and aligning, at
+        ``aim_weight`` up to ``aim_speed``: it brings link 2 into the arm configuration from
+        which it can align, which gamma_4's local gradient alone often misses."""
+        if self.aim_pose is None or self.window is None or self.phase not in ("transfer", "align"):
+            return None
+        return self.aim_pose, self.aim_weight, self.aim_speed
 
     @property
     def info(self) -> dict:

@@ -83,14 +83,22 @@ def geometry(r_c: np.ndarray, normals: np.ndarray, servicer=(0.0, 0.0, 0.0)) -> 
 
 
 def find_window(
-    times, distance, facing, reach: float, spec: WindowSpec, t_from: float | None = None, transfer_time=None
+    times,
+    distance,
+    facing,
+    reach: float,
+    spec: WindowSpec,
+    t_from: float | None = None,
+    transfer_time=None,
+    dock_mask=None,
 ) -> Window | None:
     """The earliest feasible approach starting at or after ``t_from`` (module docstring).
 
     ``times`` is a uniform grid [s]; ``distance`` and ``facing`` are sampled on it.
     ``transfer_time`` [s], one value per grid time, replaces ``spec.transfer_time`` for an
-    approach starting then (a planner that knows how far its arm must travel). Returns
-    ``None`` when no approach fits on the track.
+    approach starting then (a planner that knows how far its arm must travel);
+    ``dock_mask``, one bool per grid time, admits only those docking times (a planner that
+    knows where its arm can dock). Returns ``None`` when no approach fits on the track.
     """
     if not isinstance(spec, WindowSpec):
         raise SpaceCaptureError(f"find_window: spec={spec!r} must be a WindowSpec")
@@ -127,6 +135,11 @@ def find_window(
     ends = starts + n1[starts]
     # samples [i, i + n1] for the transfer and [i + n1, i + n1 + n2] for docking + tracking
     fine = ((bad_t[ends + 1] - bad_t[starts]) == 0) & ((bad_d[ends + n2 + 1] - bad_d[ends]) == 0)
+    if dock_mask is not None:
+        mask = np.asarray(dock_mask, dtype=bool)
+        if mask.shape != t.shape:
+            raise SpaceCaptureError(f"find_window: dock_mask must have the shape of times {t.shape}, got {mask.shape}")
+        fine &= mask[ends]
     hits = np.flatnonzero(fine)
     if len(hits) == 0:
         return None

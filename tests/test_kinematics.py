@@ -129,3 +129,27 @@ def test_link2_frames_of_several_configurations_per_row_follow_row_i_mod_n(rng):
     for name in ("origin", "axis", "jp", "jr", "axis_jac"):
         np.testing.assert_array_equal(getattr(both, name), getattr(joined, name))
     assert both.jp.flags["C_CONTIGUOUS"] and both.jp.shape == (6, 3, 5)
+
+
+def test_aligned_poses_put_the_end_effector_on_the_point_with_link_2_along_the_direction(rng):
+    from space_capture.controllers.kinematics import aligned_poses
+
+    own = OwnModel()
+    for _ in range(50):
+        q = rng.uniform(-1.4, 1.4, 5)
+        own.set_positions(q)
+        point, direction = own.ee_position(), own.link2_axis()[0]
+        poses = aligned_poses(own.params, point, direction)
+        assert 2 <= len(poses) <= 4 and any(np.allclose(p, q, atol=1e-9) for p in poses)
+        for p in poses:  # every one is exact on the MuJoCo model
+            own.set_positions(p)
+            np.testing.assert_allclose(own.ee_position(), point, atol=1e-12)
+            np.testing.assert_allclose(own.link2_axis()[0], direction, atol=1e-12)
+
+
+def test_aligned_poses_out_of_reach_or_along_the_centre_line_are_none():
+    from space_capture.controllers.kinematics import aligned_poses
+
+    params = OwnModel().params
+    assert aligned_poses(params, np.array([4.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0])) == []  # too far
+    assert aligned_poses(params, np.array([2.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])) == []  # no plane

@@ -1,6 +1,7 @@
 """gamma_1 and gamma_2 (eqs. 31-33): obstacle points, nearest pairs, gradients."""
 
 import numpy as np
+import pytest
 
 from space_capture.controllers.kinematics import OwnModel
 from space_capture.controllers.objectives import Objectives, obstacle_points
@@ -76,3 +77,23 @@ def test_gamma1_is_zero_at_range_centres_and_grows_towards_limits():
         q[3] = obj.q_mid[3] + frac * obj.q_span[3]
         values.append(obj.gamma1(q, p))
     assert values == sorted(values) and values[0] > 0
+
+
+def test_aim_gradient_is_k_times_the_wrapped_difference_capped_at_its_speed(rng):
+    obj = Objectives(OwnModel())
+    q = np.array([[3.0, 0.2, -3.0, 0.1, -0.2], [0.0, 0.0, 0.0, 0.0, 0.0]])
+    aim = np.array([-3.0, 0.1, 3.0, 0.3, -0.1])  # roll and yaw 0.28 rad away the short way
+    g = obj.grad_aim_rows(q, [(aim, 2.0, 10.0), None])
+    wrapped = np.array([6.0 - 2 * np.pi, 0.1, 2 * np.pi - 6.0, -0.2, -0.1])
+    np.testing.assert_allclose(g[0], 2.0 * wrapped, atol=1e-12)
+    assert not g[1].any()
+    capped = obj.grad_aim_rows(q[:1], [(aim, 2.0, 0.1)])[0]
+    assert np.linalg.norm(capped) == pytest.approx(0.1) and np.allclose(capped / 0.1, g[0] / np.linalg.norm(g[0]))
+    # uncapped, it is the gradient of k/2 |q - q_aim|^2 (away from the wrap)
+    q0, near = rng.normal(scale=0.3, size=5), rng.normal(scale=0.3, size=5)
+
+    def gamma5(qq):
+        return 0.5 * 2.0 * float((qq - near) @ (qq - near))
+
+    fd = np.array([(gamma5(q0 + e) - gamma5(q0 - e)) / 2e-6 for e in np.eye(5) * 1e-6])
+    np.testing.assert_allclose(obj.grad_aim_rows(q0[None], [(near, 2.0, 100.0)])[0], fd, rtol=1e-6)

@@ -119,3 +119,36 @@ def test_a_link_tilting_past_max_tilt_while_docked_retreats_at_once(monkeypatch)
     assert "dock" in phases and "track" not in phases and not r.captured and not r.failed
     k = len(phases) - phases[::-1].index("dock")  # the step after the last docking step
     assert phases[k] == "retreat"
+
+
+def test_the_planner_moves_a_docking_without_a_docking_pose_and_aims_at_one():
+    """envelope-5-002: at the earliest docking time (4.5 s) no docking pose keeps joint 1
+    inside its barrier; the planner docks at the first time with one instead and draws the
+    arm towards it (gamma_5) only while transferring and aligning."""
+    from space_capture.envs.envelope import envelope_suite
+
+    scenario = envelope_suite(3, 5)[2]
+    env = gym.make("SpaceCapture-v0", scenario=scenario)
+    ctrl = make_controller("clik", trajectory="predictive")
+    obs, _ = env.reset()
+    ctrl.reset(scenario)
+    plan = ctrl.trajectory  # type: ignore[attr-defined]
+    assert isinstance(plan, Predictive)
+    ctrl(obs)
+    o = Observation.parse(obs)
+    normals = plan._pred.normals()
+    assert plan._docking_pose(o, normals[plan._grid_index(4.5)]) is None
+    w = plan.window
+    assert w is not None and w.dock > 4.5 and plan.aim_pose is not None
+    assert w.dock + 2.2 + plan.aim_margin <= w.close + 1e-9
+    own = OwnModel()
+    own.set_positions(plan.aim_pose)  # the aim is an exact docking pose at the standoff point
+    n = normals[plan._grid_index(w.dock)]
+    np.testing.assert_allclose(own.ee_position(), o.target_position + (plan.rho3 + plan.standoff) * n, atol=1e-12)
+    np.testing.assert_allclose(own.link2_axis()[0], -n, atol=1e-12)
+    seen = set()
+    for _ in range(120):
+        obs, *_ = env.step(ctrl(obs))
+        seen.add((plan.phase, plan.aim(Observation.parse(obs)) is not None))
+    assert ("transfer", True) in seen and ("dock", True) not in seen and ("hold", True) not in seen
+    assert Direct().aim(o) is None

@@ -33,6 +33,21 @@ def test_window_needs_the_whole_approach_and_tracking_time():
     assert find_window(t, np.full_like(t, 2.4), facing, 2.5, spec) is None  # out of reach
 
 
+def test_a_dock_mask_moves_the_docking_to_the_first_admitted_time():
+    spec = WindowSpec(transfer_time=1.0, dock_time=0.5, track_time=1.0)
+    t = np.round(np.arange(0, 10.01, 0.1), 10)
+    facing = np.where((t >= 3.0) & (t <= 8.0), 0.1, 2.0)
+    args = (t, np.full_like(t, 2.0), facing, 2.5, spec)
+    first = find_window(*args)
+    assert first is not None and first.dock == pytest.approx(4.0)
+    w = find_window(*args, dock_mask=t >= 5.0)
+    assert w is not None
+    assert (w.start, w.dock, w.open, w.close) == pytest.approx((4.0, 5.0, 3.0, 8.0))
+    assert find_window(*args, dock_mask=t >= 7.0) is None  # 7.0 + 1.5 of docking and tracking > 8
+    with pytest.raises(SpaceCaptureError, match="dock_mask"):
+        find_window(*args, dock_mask=np.ones(3, dtype=bool))
+
+
 def _brute_force_start(t, dist, facing, reach, spec):
     """Earliest feasible start by explicit loops over every candidate."""
     dt = t[1] - t[0]
