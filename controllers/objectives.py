@@ -22,6 +22,10 @@ of coordinate i's range, ``a_i = |q_i - c_i|``, onset ``o_i h_i``:
 paper's, and on for the predictive one
 (:attr:`~space_capture.controllers.trajectory.Trajectory.barrier_onset`), whose long holds
 and approaches otherwise drift into the lock or a joint limit.
+
+The predictive trajectory adds two more while it drives: gamma_4, link 2 onto the docking
+axis (:meth:`Objectives.grad_gamma4`), and gamma_5, the arm towards a docking pose
+(:meth:`Objectives.grad_aim_rows`); the direct trajectory asks for neither.
 """
 
 from __future__ import annotations
