@@ -371,8 +371,11 @@ class Predictive(Trajectory):
         down the normal, every coordinate within the onset of its range barrier, the elbow
         bent the way it is now (unless nearly straight), and of those the nearest to the
         present configuration (roll and yaw taken the short way); ``None`` if none
-        (:func:`~space_capture.controllers.kinematics.aligned_poses`)."""
+        (:func:`~space_capture.controllers.kinematics.aligned_poses`). On the free-floating
+        base the pose is for the servicer centre where it is now."""
         standoff = np.asarray(o.target_position) + (self.rho3 + self.standoff) * normal
+        if o.base_pos is not None:  # the free-floating base: the arm's plane is through r_S
+            standoff = standoff - np.asarray(o.base_pos)
         q = np.asarray(o.q, dtype=float)
         best, best_d = None, math.inf
         for pose in aligned_poses(self._model.params, standoff, -normal):

@@ -146,6 +146,15 @@ def test_the_planner_moves_a_docking_without_a_docking_pose_and_aims_at_one():
     n = normals[plan._grid_index(w.dock)]
     np.testing.assert_allclose(own.ee_position(), o.target_position + (plan.rho3 + plan.standoff) * n, atol=1e-12)
     np.testing.assert_allclose(own.link2_axis()[0], -n, atol=1e-12)
+    import dataclasses
+
+    shifted = dataclasses.replace(o, base_pos=np.array([0.1, -0.2, 0.05]))  # a free-floating base
+    pose = plan._docking_pose(shifted, n)
+    assert pose is not None
+    own.set_positions(pose)  # relative to the servicer centre where it is
+    np.testing.assert_allclose(
+        own.ee_position() + shifted.base_pos, o.target_position + (plan.rho3 + plan.standoff) * n, atol=1e-12
+    )
     seen = set()
     for _ in range(120):
         obs, *_ = env.step(ctrl(obs))
