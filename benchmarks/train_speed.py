@@ -11,9 +11,10 @@ Prints:
     evaluation visits cost more per ``mj_step``);
   * with ``--full``, the wall time of the paper's full GA (100 x 20, Table 4) on both
     paths, each against the physics floor of its evaluations, and that both find the
-    same best Lambda.
+    same best Lambda; ``--repeat K`` runs each path K times, alternated, and keeps the
+    fastest of each.
 
-Usage: python benchmarks/train_speed.py [--episodes N] [--full] [--workers 2]
+Usage: python benchmarks/train_speed.py [--episodes N] [--full [--repeat K]] [--workers 2]
 """
 
 from __future__ import annotations
@@ -120,6 +121,9 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--full", action="store_true", help="also time the full 100 x 20 GA on both paths")
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="full GA runs of each path, alternated; the fastest of each is kept"
+    )
     args = ap.parse_args()
     lams = random_lambdas(args.episodes)
     cores = min(args.workers, os.cpu_count() or 1)
@@ -155,8 +159,16 @@ def main() -> None:
     )
 
     if args.full:
-        wall_new, new = _full_ga(args.workers, episode_path=False)
-        wall_old, old_r = _full_ga(args.workers, episode_path=True)
+        # alternated, so that a change in the host's speed meets both paths alike
+        runs = [(_full_ga(args.workers, False), _full_ga(args.workers, True)) for _ in range(max(1, args.repeat))]
+        (wall_new, new), (wall_old, old_r) = (min((r[k] for r in runs), key=lambda x: x[0]) for k in (0, 1))
+        if args.repeat > 1:
+            print(
+                "full GA wall times [s], alternated: lockstep "
+                + ", ".join(f"{r[0][0]:.1f}" for r in runs)
+                + "; per episode "
+                + ", ".join(f"{r[1][0]:.1f}" for r in runs)
+            )
         floor, replay = (new.evaluations * t / cores for t in (t_bare, t_replay))
         print(f"full paper GA (100 x 20, {args.workers} workers), {new.evaluations} evaluations:")
         print(f"  physics floor ({cores} cores): {floor:.1f} s bare mj_step, {replay:.1f} s replayed episodes")
