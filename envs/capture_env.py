@@ -46,6 +46,13 @@ def action_of_torque(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
     return 2.0 * (tau - lo) / (hi - lo) - 1.0
 
 
+def torque_ranges(models, actuator: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The motors' ranges ``(low, high)`` [N m], (k, 5) each, of k models (their
+    ``actuator_ctrlrange`` at the actuators ``actuator``, paper order)."""
+    ranges = np.array([m.actuator_ctrlrange for m in models])
+    return np.take(ranges[:, :, 0], actuator, axis=1), np.take(ranges[:, :, 1], actuator, axis=1)
+
+
 def _short(value, limit: int = 120) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[:limit] + "..."
@@ -507,8 +514,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     @property
     def torque_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The motors' range ``(low, high)`` [N m], paper order."""
-        lo, hi = self.model.actuator_ctrlrange[self.idx.actuator].T
-        return lo.copy(), hi.copy()
+        lo, hi = torque_ranges([self.model], self.idx.actuator)
+        return lo[0], hi[0]
 
     def torque_from_action(self, action: np.ndarray) -> np.ndarray:
         """Torques [N m] of an action: the action itself, or with ``normalize_actions`` its

@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from space_capture.envs import core
-from space_capture.envs.capture_env import SpaceCaptureEnv, torque_of_action
+from space_capture.envs.capture_env import SpaceCaptureEnv, torque_of_action, torque_ranges
 from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
@@ -154,8 +154,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         rows = [int(i) for i in rows]
         k = len(rows)
         envs = [self.envs[i] for i in rows]
-        ranges = np.array([e.model.actuator_ctrlrange for e in envs])  # each sub-env's torque_bounds
-        lo, hi = (np.take(ranges[:, :, j], self.envs[0].idx.actuator, axis=1) for j in (0, 1))
+        lo, hi = torque_ranges([e.model for e in envs], self.envs[0].idx.actuator)
         taus = self._torques(envs, rows, actions, lo, hi)
         clearance, violated, diverged = self.lockstep.advance(rows, taus, [e._disturbance() for e in envs])
         first = self.envs[0]

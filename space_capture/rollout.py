@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from space_capture.envs.capture_env import action_of_torque
+from space_capture.envs.capture_env import action_of_torque, torque_ranges
 from space_capture.envs.observation import OBS_DIM, SLICES
 from space_capture.errors import SpaceCaptureError
 
@@ -292,7 +292,7 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     collided, violated, diverged = (np.zeros(n, dtype=bool) for _ in range(3))
     failure: list = [None] * n
     active = np.ones(n, dtype=bool)
-    lo, hi = (np.array(b) for b in zip(*(e.torque_bounds for e in envs), strict=True))
+    lo, hi = torque_ranges([e.model for e in envs], envs[0].idx.actuator)
     normalized = venv.envs[0].normalize_actions
     while active.any():
         tau, errors = _batched_call(controller, obs)
