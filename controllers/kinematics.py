@@ -152,6 +152,19 @@ class OwnModel:
         return self._tau[self.idx.dof].copy()
 
 
+def pose_difference(q, target, full_turn: np.ndarray) -> np.ndarray:
+    """``q - target`` (paper order), each coordinate whose range is a full turn
+    (``full_turn``, a mask: roll, yaw, joint 2) taken the short way, in ``[-pi, pi)``."""
+    dq = np.asarray(q, dtype=float) - target
+    dq[full_turn] = np.remainder(dq[full_turn] + math.pi, 2 * math.pi) - math.pi
+    return dq
+
+
+def full_turns(params: PhysicalParameters) -> np.ndarray:
+    """The mask of the coordinates whose range is a full turn (``q`` and ``q + 2 pi`` are one pose)."""
+    return params.q_range[:, 1] - params.q_range[:, 0] >= 2 * math.pi - 1e-9
+
+
 def aligned_poses(params: PhysicalParameters, point, direction) -> list[np.ndarray]:
     """The configurations (paper order, up to 4) that put the end-effector at ``point``
     [m] with link 2 along the unit ``direction`` (in N), in closed form (beyond the paper:

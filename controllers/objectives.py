@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from space_capture.controllers.kinematics import OwnModel
+from space_capture.controllers.kinematics import OwnModel, full_turns, pose_difference
 from space_capture.rotations import cross3
 
 CP_FRACTIONS = (0.25, 0.5, 0.75)
@@ -88,7 +88,7 @@ class Objectives:
         self.q_mid = p.q_range.mean(axis=1)
         self.q_span = p.q_range[:, 1] - p.q_range[:, 0]
         self._g1 = 2.0 / (self.q_span**2) / 5.0
-        self._full_turn = self.q_span >= 2 * math.pi - 1e-9  # q and q + 2 pi are one pose
+        self._full_turn = full_turns(p)
         self.cp_local = np.array(CP_FRACTIONS) * 2 * p.rho[2]
         self.op_local = obstacle_points(p.rho[3])
 
@@ -223,9 +223,7 @@ class Objectives:
             if aim is None:
                 continue
             target, k, speed = aim
-            dq = np.asarray(q[i], dtype=float) - target
-            dq[self._full_turn] = np.remainder(dq[self._full_turn] + math.pi, 2 * math.pi) - math.pi
-            v = k * dq
+            v = k * pose_difference(q[i], target, self._full_turn)
             size = float(np.linalg.norm(v))
             out[i] = v if size <= speed else v * (speed / size)
         return out

@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from space_capture.checks import is_real
-from space_capture.controllers.kinematics import aligned_poses
+from space_capture.controllers.kinematics import aligned_poses, full_turns, pose_difference
 from space_capture.controllers.tumble import TumblePrediction, euler_acceleration, predict_tumble
 from space_capture.envs.capture import CaptureCriterion
 from space_capture.envs.observation import Observation
@@ -283,6 +283,7 @@ class Predictive(Trajectory):
         half = (rng[:, 1] - rng[:, 0]) / 2
         self._pose_mid = rng.mean(axis=1)
         self._pose_limit = np.array([h if o is None else o * h for o, h in zip(self.barrier_onset, half, strict=True)])
+        self._full_turn = full_turns(own.params)
         self.aim_pose: np.ndarray | None = None
         self.dt = scenario.control_dt if scenario is not None else 0.1
         self.end = scenario.duration if scenario is not None else math.inf
@@ -336,13 +337,14 @@ class Predictive(Trajectory):
         self.events, self.aim_pose = [], None
         if self.window is None:
             return
-        if self._docking_pose(o, normals[self._grid_index(self.window.dock)]) is None:
-            mask = np.array([self._docking_pose(o, n) is not None for n in normals])
+        self.aim_pose = self._docking_pose(o, normals[self._grid_index(self.window.dock)])
+        if self.aim_pose is None:
+            poses = [self._docking_pose(o, n) for n in normals]
+            mask = [pose is not None for pose in poses]
             w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=mask)
             sp = self.spec
             if w is not None and w.dock + sp.dock_time + sp.track_time + self.aim_margin <= w.close + 1e-9:
-                self.window = w
-        self.aim_pose = self._docking_pose(o, normals[self._grid_index(self.window.dock)])
+                self.window, self.aim_pose = w, poses[self._grid_index(w.dock)]
         sp, ts = self.spec, self.window.start
         t_dock = self.window.dock
         self._transfer = t_dock - ts
@@ -370,7 +372,7 @@ class Predictive(Trajectory):
         """The exact docking pose at the standoff point for a face normal ``normal``: link 2
         down the normal, every coordinate within the onset of its range barrier, the elbow
         bent the way it is now (unless nearly straight), and of those the nearest to the
-        present configuration (roll and yaw taken the short way); ``None`` if none
+        present configuration (roll, yaw and joint 2 taken the short way); ``None`` if none
         (:func:`~space_capture.controllers.kinematics.aligned_poses`). On the free-floating
         base the pose is for the servicer centre where it is now."""
         standoff = np.asarray(o.target_position) + (self.rho3 + self.standoff) * normal
@@ -383,8 +385,7 @@ class Predictive(Trajectory):
                 continue
             if q[4] * pose[4] < 0 and abs(q[4]) > 0.05:
                 continue  # the elbow would pass through the stretched arm
-            dq = pose - q
-            dq[[0, 2]] = np.remainder(dq[[0, 2]] + math.pi, 2 * math.pi) - math.pi
+            dq = pose_difference(pose, q, self._full_turn)
             d = float(dq @ dq)
             if d < best_d:
                 best, best_d = pose, d
