@@ -385,13 +385,12 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return round(ratio)
 
     def _initialize_simulation(self):
-        if self.base == "fixed":
-            model, data = super()._initialize_simulation()
-        else:  # the same MJCF with the free-floating base's slides (envs.floating)
-            model = floating.compile_model(self.fullpath, self.base)
-            model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
-            model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
-            data = mujoco.MjData(model)
+        # MujocoEnv's own, but through the per-process cache of compiled models; with
+        # base="free-floating" the same MJCF with the base's slides (envs.floating)
+        model = floating.compile_model(self.fullpath, self.base)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        data = mujoco.MjData(model)
         model.opt.timestep = self._physics_dt
         model.opt.integrator = _INTEGRATORS[self._integrator]
         return model, data

@@ -168,3 +168,29 @@ def test_gymnasiums_env_checker_accepts_the_free_floating_env():
     from gymnasium.utils.env_checker import check_env
 
     check_env(SpaceCaptureEnv("training", base="free-floating", normalize_actions=True), skip_render_check=True)
+
+
+@pytest.mark.parametrize("base", ["fixed", "free-floating"])
+def test_compile_model_copies_one_cached_compile_and_a_change_to_a_copy_stays_in_it(base):
+    first, second = F.compile_model(SCENE_XML, base), F.compile_model(SCENE_XML, base)
+    assert first is not second
+    reference = (
+        F.free_floating_spec(SCENE_XML).compile() if base != "fixed" else mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    )
+    for name in ("body_mass", "body_inertia", "jnt_range", "actuator_ctrlrange", "qpos0"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(reference, name))
+    first.body_mass[:] = 0.0
+    first.opt.timestep = 0.5
+    assert np.all(second.body_mass == reference.body_mass) and second.opt.timestep == reference.opt.timestep
+    assert np.all(F.compile_model(SCENE_XML, base).body_mass == reference.body_mass)
+
+
+def test_compile_model_recompiles_when_the_mjcf_changes(tmp_path):
+    xml = tmp_path / "scene.xml"
+    xml.write_text(
+        '<mujoco><worldbody><body name="b"><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>'
+        "<freejoint/></body></worldbody></mujoco>"
+    )
+    assert F.compile_model(xml).body_mass[1] == 1.0
+    xml.write_text(xml.read_text().replace('mass="1"', 'mass="2.5"'))
+    assert F.compile_model(xml).body_mass[1] == 2.5
