@@ -1,5 +1,6 @@
 """Checkpoints are atomic JSON and reject anything that is not one of ours."""
 
+import hashlib
 import json
 
 import pytest
@@ -26,6 +27,29 @@ def test_round_trip_and_no_temporary_file_left(tmp_path):
     save_checkpoint(path, STATE)
     assert load_checkpoint(path)["population"] == STATE["population"]
     assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.json"]
+
+
+def test_the_digest_is_the_sha256_of_the_rest_as_written_and_every_value_round_trips(tmp_path):
+    path = tmp_path / "checkpoint.json"
+    state = dict(STATE, cache={"0.1|1e-300": 1.5e300, "x": 0.30000000000000004}, best={"J": 14695.799678382768})
+    save_checkpoint(path, state)
+    written = json.loads(path.read_text())
+    rest = {k: v for k, v in written.items() if k != "digest"}
+    assert written["digest"] == hashlib.sha256(json.dumps(rest).encode()).hexdigest()
+    loaded = load_checkpoint(path)
+    assert all(loaded[k] == v for k, v in state.items())
+    assert list(loaded)[2:-1] == list(state)  # the key order survives (the history's columns)
+
+
+def test_a_checkpoint_digested_with_sorted_keys_still_loads_and_an_edit_to_it_is_refused(tmp_path):
+    path = tmp_path / "checkpoint.json"
+    old = {"format": "space-capture-ga-checkpoint", "version": 1, **STATE}
+    old["digest"] = hashlib.sha256(json.dumps(old, sort_keys=True).encode()).hexdigest()
+    write_atomic(path, json.dumps(old))
+    assert load_checkpoint(path)["fitness"] == STATE["fitness"]
+    write_atomic(path, json.dumps(dict(old, generation=0)))
+    with pytest.raises(CheckpointError, match="edited"):
+        load_checkpoint(path)
 
 
 def test_failed_write_keeps_the_old_file(tmp_path):

@@ -33,17 +33,21 @@ REQUIRED = (
 )
 
 
-def _digest(payload: dict[str, Any]) -> str:
+def _digest(payload: dict[str, Any], sort_keys: bool = False) -> str:
+    """SHA-256 of the payload's JSON without its digest: as written (the key order of the
+    file), or with sorted keys (how earlier versions digested them, still accepted)."""
     body = {k: v for k, v in payload.items() if k != "digest"}
-    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+    return hashlib.sha256(json.dumps(body, sort_keys=sort_keys).encode()).hexdigest()
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
     """Write the state with a SHA-256 digest of its contents, so that an edited checkpoint
     (a changed seed or scenario, say) is refused instead of misreported."""
-    payload = {"format": FORMAT, "version": VERSION, **state}
-    payload["digest"] = _digest(payload)
-    write_atomic(path, json.dumps(payload), "checkpoint")
+    # the digest is taken of the file's own text, so the state (which holds every
+    # evaluation so far, growing each generation) is encoded once
+    body = json.dumps({"format": FORMAT, "version": VERSION, **state})
+    digest = hashlib.sha256(body.encode()).hexdigest()
+    write_atomic(path, f'{body[:-1]}, "digest": "{digest}"}}', "checkpoint")
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -58,7 +62,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     missing = [k for k in REQUIRED if k not in state]
     if missing:
         raise CheckpointError(f"{path}: corrupt checkpoint, missing keys {missing}")
-    if "digest" in state and state["digest"] != _digest(state):
+    if "digest" in state and state["digest"] not in (_digest(state), _digest(state, sort_keys=True)):
         raise CheckpointError(
             f"{path}: the checkpoint was edited: its contents no longer match "
             "its digest; resume only from the checkpoint the trainer wrote"
