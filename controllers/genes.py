@@ -132,12 +132,15 @@ def _short(value, limit: int = 120) -> str:
 #: The shipped Lambda files (``assets/lambdas``, package data) by name. ``default`` is
 #: FIS+CLIK's default: the best-generalising shipped Lambda trained without the testing
 #: scenario (training + 3 random scenarios); ``paper_protocol`` is the paper's GA run on the
-#: training scenario alone (the README's paper table).
+#: training scenario alone (the README's paper table); ``envelope`` (beyond the paper) is
+#: trained with the predictive trajectory on the training scenario and 16 envelope
+#: tumbles, episodes ending at capture (``benchmarks/robust_training.py``).
 SHIPPED_LAMBDAS = {
     "default": "multi_scenario.json",
     "multi_scenario": "multi_scenario.json",
     "paper_protocol": "paper_protocol.json",
     "hand_designed": "hand_designed.json",
+    "envelope": "envelope.json",
 }
 #: The shipped tuned-CLIK weights files by name (``clik-tuned``'s default is ``clik_tuned``).
 SHIPPED_WEIGHTS = {"clik_tuned": "clik_tuned.json"}

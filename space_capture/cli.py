@@ -246,7 +246,8 @@ def _add_quality(parser) -> None:
 
 _LAMBDA_HELP = (
     "Lambda JSON or shipped name for fis-clik: default (= multi_scenario), paper_protocol "
-    "(the paper's GA run, the README's paper table), multi_scenario, hand_designed"
+    "(the paper's GA run, the README's paper table), multi_scenario, hand_designed, envelope "
+    "(trained on envelope tumbles with the predictive trajectory)"
 )
 
 #: train flags that a checkpoint fixes (each names its GASettings field)

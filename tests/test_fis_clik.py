@@ -94,6 +94,16 @@ def test_shipped_multi_scenario_lambda_records_its_training_set():
     assert meta["settings"]["generations"] == 100 and meta["settings"]["population"] == 20
 
 
+def test_shipped_envelope_lambda_records_its_predictive_until_capture_training_on_16_envelope_tumbles():
+    _lam, meta = G.load_lambda("envelope")
+    settings = meta["settings"]
+    assert settings["trajectory"] == "predictive" and settings["until_capture"] is True
+    assert meta["scenario"] == "training" and len(meta["extra_scenarios"]) == 16
+    assert all("envelope-100-" in p for p in meta["extra_scenarios"])
+    assert settings["generations"] == 100 and settings["population"] == 20
+    assert FISCLIK.from_lambda("envelope").lam.tolist() == _lam.tolist()
+
+
 def test_the_default_fis_clik_uses_the_shipped_default_lambda():
     from space_capture.controllers import make_controller
 
