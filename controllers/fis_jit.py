@@ -19,6 +19,10 @@ import numpy as np
 
 
 def _load_numba() -> ModuleType | None:
+    """numba, unless ``SPACE_CAPTURE_NUMBA=0`` turns it off (then it is not even imported,
+    which costs a fifth of a second) or the optional extra is not installed."""
+    if os.environ.get("SPACE_CAPTURE_NUMBA", "1") == "0":
+        return None
     try:
         return importlib.import_module("numba")
     except ImportError:  # the optional extra is not installed
@@ -30,7 +34,7 @@ numba = _load_numba()
 LO, HI = -0.5, 1.5
 
 #: whether :data:`kernel` is the compiled one
-ENABLED = numba is not None and os.environ.get("SPACE_CAPTURE_NUMBA", "1") != "0"
+ENABLED = numba is not None
 
 
 def _tri3(x, c, s, out):

@@ -210,6 +210,20 @@ def test_numba_kernel_equals_the_numpy_path_to_1e_12():
             )
 
 
+def test_space_capture_numba_0_leaves_numba_unimported_and_the_kernel_off():
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from space_capture.controllers import fis_jit, FISCLIK; FISCLIK(); "
+        "print('numba' in sys.modules, fis_jit.ENABLED)"
+    )
+    env = dict(os.environ, SPACE_CAPTURE_NUMBA="0")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
 def test_row_dcms_equal_the_single_quaternion_conversion(rng):
     from space_capture.controllers.clik import quat_to_matrix_rows
     from space_capture.rotations import quat_to_matrix
