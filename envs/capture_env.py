@@ -317,6 +317,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.terminate_on_capture = bool(terminate_on_capture)
         self.reset_noise_scale = float(reset_noise_scale)
         path = str(Path(model_path).resolve()) if model_path else str(SCENE_XML)
+        if not Path(path).is_file():
+            raise EnvError(f"model_path={str(model_path)!r}: no such MJCF file ({path})")
         if camera_name is not None and camera_id is not None:
             raise EnvError(f"camera_name={camera_name!r} and camera_id={camera_id!r}: give one")
         if camera_id is not None:

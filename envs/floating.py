@@ -146,8 +146,14 @@ def compile_model(path: str | Path, base: str = "fixed") -> mujoco.MjModel:
     key = (str(path), base, _stamp(path))
     model = _COMPILED.get(key)
     if model is None:
-        fixed = base == "fixed"
-        model = mujoco.MjModel.from_xml_path(str(path)) if fixed else free_floating_spec(path).compile()
+        if not path.is_file():
+            raise ModelError(f"MJCF {str(path)!r}: no such file")
+        try:
+            fixed = base == "fixed"
+            model = mujoco.MjModel.from_xml_path(str(path)) if fixed else free_floating_spec(path).compile()
+        except ValueError as exc:  # MuJoCo's parse and compile errors, several lines
+            reason = " ".join(str(exc).split())
+            raise ModelError(f"MJCF {str(path)!r}: MuJoCo cannot load it: {reason}") from None
         _COMPILED[key] = model
     return copy.copy(model)
 

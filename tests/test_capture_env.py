@@ -286,6 +286,21 @@ def test_v5_keywords_are_accepted_and_contradictions_rejected():
         gym.make("SpaceCapture-v0", divergence_speed=0)
 
 
+def test_a_model_path_that_is_no_mjcf_is_a_one_line_error_naming_it(tmp_path):
+    from space_capture.errors import ModelError
+
+    for missing in (tmp_path / "nope.xml", tmp_path):
+        with pytest.raises(EnvError, match="model_path=") as err:
+            gym.make("SpaceCapture-v0", model_path=str(missing))
+        assert "\n" not in str(err.value) and str(missing) in str(err.value)
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body name='x'>")
+    for key in ("model_path", "xml_file"):
+        with pytest.raises(ModelError, match="MuJoCo cannot load it") as err:
+            gym.make("SpaceCapture-v0", **{key: str(bad)})
+        assert "\n" not in str(err.value) and str(bad) in str(err.value)
+
+
 @pytest.mark.parametrize(
     "key, value",
     [

@@ -194,3 +194,13 @@ def test_compile_model_recompiles_when_the_mjcf_changes(tmp_path):
     assert F.compile_model(xml).body_mass[1] == 1.0
     xml.write_text(xml.read_text().replace('mass="1"', 'mass="2.5"'))
     assert F.compile_model(xml).body_mass[1] == 2.5
+
+
+@pytest.mark.parametrize("base", ["fixed", "free-floating"])
+def test_compile_model_turns_a_missing_or_broken_mjcf_into_a_one_line_model_error(tmp_path, base):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body name='x'>")
+    for path, why in ((tmp_path / "nope.xml", "no such file"), (tmp_path, "no such file"), (bad, "cannot load it")):
+        with pytest.raises(ModelError, match=why) as err:
+            F.compile_model(path, base)
+        assert "\n" not in str(err.value) and str(path) in str(err.value)
