@@ -295,10 +295,10 @@ def test_a_model_path_that_is_no_mjcf_is_a_one_line_error_naming_it(tmp_path):
         assert "\n" not in str(err.value) and str(missing) in str(err.value)
     bad = tmp_path / "bad.xml"
     bad.write_text("<mujoco><worldbody><body name='x'>")
-    for key in ("model_path", "xml_file"):
-        with pytest.raises(ModelError, match="MuJoCo cannot load it") as err:
-            gym.make("SpaceCapture-v0", **{key: str(bad)})
-        assert "\n" not in str(err.value) and str(bad) in str(err.value)
+    for kwargs in ({"model_path": str(bad)}, {"xml_file": str(bad)}):
+        with pytest.raises(ModelError, match="MuJoCo cannot load it") as bad_err:
+            gym.make("SpaceCapture-v0", **kwargs)  # type: ignore[arg-type]
+        assert "\n" not in str(bad_err.value) and str(bad) in str(bad_err.value)
 
 
 @pytest.mark.parametrize(
