@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,7 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
-from space_capture.checks import is_real
+from space_capture.checks import is_count, is_real
 from space_capture.envs import core, floating
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, obs_dim
@@ -56,6 +57,44 @@ def torque_ranges(models, actuator: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 def _short(value, limit: int = 120) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[:limit] + "..."
+
+
+#: The camera the env renders through unless ``camera_name`` or ``camera_id`` says otherwise.
+DEFAULT_CAMERA = "overview"
+
+
+def check_options(options) -> None:
+    """``reset``'s ``options``: a dict or None (every env's reset checks it first)."""
+    if options is not None and not isinstance(options, dict):
+        raise EnvError(f"options={options!r} must be a dict (e.g. {{'scenario': 'testing'}}) or None")
+
+
+def _check_kinds(args: dict) -> None:
+    """The constructor's flags, sizes, names and option dicts of their kind, or an
+    :class:`EnvError` naming the keyword and the value (before MuJoCo or Gymnasium sees
+    them and fails less clearly)."""
+    flags = ("enforce_joint_limits", "terminate_on_violation", "terminate_on_capture", "normalize_actions")
+    for key in flags:
+        if not isinstance(args[key], (bool, np.bool_)):
+            raise EnvError(f"{key}={args[key]!r} must be True or False")
+    for key in ("width", "height", "max_geom"):
+        if not (is_count(args[key]) and args[key] > 0):
+            raise EnvError(f"{key}={args[key]!r} must be a whole number > 0")
+    modes = SpaceCaptureEnv.metadata["render_modes"]
+    if args["render_mode"] is not None and args["render_mode"] not in modes:
+        raise EnvError(f"render_mode={args['render_mode']!r} must be None or one of {modes}")
+    if args["camera_name"] is not None and not isinstance(args["camera_name"], str):
+        raise EnvError(f"camera_name={args['camera_name']!r} must be a camera's name (a string) or None")
+    if args["camera_id"] is not None and not (is_count(args["camera_id"]) or args["camera_id"] == -1):
+        raise EnvError(f"camera_id={args['camera_id']!r} must be a camera's index, -1 (the free camera) or None")
+    for key in ("default_camera_config", "visual_options"):
+        if args[key] is not None and not isinstance(args[key], dict):
+            raise EnvError(f"{key}={args[key]!r} must be a dict or None")
+    for key in ("model_path", "xml_file"):
+        if args[key] is not None and not isinstance(args[key], (str, os.PathLike)):
+            raise EnvError(f"{key}={args[key]!r} must be a path to an MJCF file or None")
+    if args["frame_skip"] is not None and not (is_count(args["frame_skip"]) and args["frame_skip"] > 0):
+        raise EnvError(f"frame_skip={args['frame_skip']!r} must be a whole number > 0 (or None)")
 
 
 class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
@@ -183,7 +222,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     the servicer's and the arm's initial coordinates [rad] and rates [rad/s] at each reset,
     drawn from ``np_random``; 0 keeps the scenario exact), and Gymnasium v5's ``xml_file``
     (same as ``model_path``), ``frame_skip`` (must equal ``control_dt / physics_dt``, which
-    sets it), ``default_camera_config``, ``camera_id``, ``max_geom`` and ``visual_options``;
+    sets it), ``default_camera_config``, ``camera_id`` (given, it replaces the default
+    ``camera_name``), ``max_geom`` and ``visual_options``;
     ``base`` (``"fixed"``, ``"free-floating"``, or ``None`` for the scenario's; see Base).
 
     ``reset(options={"scenario": ...})`` switches the scenario for that episode and after.
@@ -220,7 +260,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
-        camera_name: str | None = "overview",
+        camera_name: str | None = DEFAULT_CAMERA,
         model_path: str | Path | None = None,
         torque_limit=None,
         normalize_actions: bool = False,
@@ -264,6 +304,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             base=base,
             render_quality=render_quality,
         )
+        _check_kinds(locals())
         if render_quality not in RENDER_QUALITIES:
             raise EnvError(f"render_quality={render_quality!r} must be one of {list(RENDER_QUALITIES)}")
         if xml_file is not None and model_path is not None and Path(xml_file) != Path(model_path):
@@ -283,9 +324,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.scenario = load_scenario(scenario)
         self._base_explicit = base is not None
         self.base = floating.check_base(base) if base is not None else self.scenario.base
-        if not (np.isfinite(physics_dt) and physics_dt > 0):
+        if not (is_real(physics_dt) and physics_dt > 0):
             raise ScenarioError(f"physics_dt={physics_dt!r} must be a finite positive number")
-        if integrator not in _INTEGRATORS:
+        if not isinstance(integrator, str) or integrator not in _INTEGRATORS:
             raise ScenarioError(f"integrator={integrator!r} must be one of {sorted(_INTEGRATORS)}")
         for name, v in (
             ("tracking_weight", tracking_weight),
@@ -293,7 +334,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             ("violation_penalty", violation_penalty),
             ("divergence_speed", divergence_speed),
         ):
-            if not (np.isfinite(v) and v >= 0):
+            if not (is_real(v) and v >= 0):
                 raise ScenarioError(f"{name}={v!r} must be finite and >= 0")
         self._physics_dt = float(physics_dt)
         self._integrator = integrator
@@ -319,7 +360,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         path = str(Path(model_path).resolve()) if model_path else str(SCENE_XML)
         if not Path(path).is_file():
             raise EnvError(f"model_path={str(model_path)!r}: no such MJCF file ({path})")
-        if camera_name is not None and camera_id is not None:
+        if camera_name not in (None, DEFAULT_CAMERA) and camera_id is not None:
             raise EnvError(f"camera_name={camera_name!r} and camera_id={camera_id!r}: give one")
         if camera_id is not None:
             camera_name = None
@@ -399,6 +440,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     # -- Gymnasium API ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_options(options)
         if options and "scenario" in options:
             scenario = load_scenario(options["scenario"])
             if not self._base_explicit and scenario.base != self.base:
@@ -503,13 +545,12 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         ``ctrlrange``; ``None`` keeps the MJCF's (the paper's +-1000 N m)."""
         if torque_limit is None:
             return
-        lim = (
-            np.broadcast_to(np.asarray(torque_limit, dtype=float), (5,))
-            if np.ndim(torque_limit) == 0
-            else np.asarray(torque_limit, dtype=float)
+        values = (
+            [torque_limit] * 5 if np.ndim(torque_limit) == 0 else list(np.ravel(np.asarray(torque_limit, dtype=object)))
         )
-        if lim.shape != (5,) or not (np.all(np.isfinite(lim)) and np.all(lim > 0)):
+        if len(values) != 5 or np.ndim(torque_limit) > 1 or not all(is_real(v) and v > 0 for v in values):
             raise EnvError(f"torque_limit={torque_limit!r} must be a number or 5 numbers > 0 [N m]")
+        lim = np.array(values, dtype=float)
         self.model.actuator_ctrlrange[self.idx.actuator] = np.stack([-lim, lim], axis=1)
 
     @property

@@ -6,7 +6,7 @@ from typing import Any
 
 from gymnasium.utils import EzPickle, seeding
 
-from space_capture.envs.capture_env import SpaceCaptureEnv
+from space_capture.envs.capture_env import SpaceCaptureEnv, check_options
 from space_capture.errors import EnvError
 
 SUITES = ("envelope", "random")
@@ -54,6 +54,7 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
         return random_scenario(self.np_random, name="random-task", base=self._base)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_options(options)
         self._reset_done = True
         if options and "scenario" in options:
             return super().reset(seed=seed, options=options)

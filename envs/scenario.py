@@ -8,6 +8,7 @@ See the README section "Scenario format" for the file layout.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -308,6 +309,8 @@ def load_scenario(spec: str | Path | Scenario) -> Scenario:
     """Load a scenario from a shipped name (``"training"``, ``"testing"``) or a TOML path."""
     if isinstance(spec, Scenario):
         return spec
+    if not isinstance(spec, (str, os.PathLike)):
+        raise ScenarioError(f"scenario={spec!r}: must be a shipped scenario's name, a TOML path or a Scenario")
     path = Path(spec)
     if not path.suffix and not path.exists():
         path = SCENARIO_DIR / f"{spec}.toml"

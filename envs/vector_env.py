@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from space_capture.envs import core
-from space_capture.envs.capture_env import SpaceCaptureEnv, torque_of_action, torque_ranges
+from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, torque_of_action, torque_ranges
 from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import EnvError
@@ -111,6 +111,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
 
     # -- Gymnasium vector API -------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
+        check_options(options)
         seeds = self._seeds(seed)
         scenarios = self._scenarios(options)
         sub_options = dict(options or {})

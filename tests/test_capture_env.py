@@ -4,6 +4,7 @@ import pickle
 import subprocess
 import sys
 import warnings
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -284,6 +285,75 @@ def test_v5_keywords_are_accepted_and_contradictions_rejected():
         gym.make("SpaceCapture-v0", collision_margin=float("nan"))
     with pytest.raises(EnvError, match="divergence_speed=0"):
         gym.make("SpaceCapture-v0", divergence_speed=0)
+
+
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("normalize_actions", "yes"),
+        ("terminate_on_violation", 2),
+        ("terminate_on_capture", None),
+        ("enforce_joint_limits", "no"),
+        ("width", "640"),
+        ("width", 0),
+        ("height", 1.5),
+        ("max_geom", -1),
+        ("render_mode", "human2"),
+        ("render_mode", 3),
+        ("camera_name", 3),
+        ("camera_id", "0"),
+        ("camera_id", -5),
+        ("default_camera_config", "far"),
+        ("visual_options", 3),
+        ("frame_skip", "10"),
+        ("model_path", 3),
+        ("xml_file", 3.0),
+        ("torque_limit", "x"),
+        ("torque_limit", True),
+        ("torque_limit", [1, 2]),
+        ("torque_limit", [[50, 300, 75, 150, 75]]),
+        ("torque_limit", [50, 300, 75, 150, "75"]),
+        ("physics_dt", "0.01"),
+        ("physics_dt", None),
+        ("integrator", ["RK4"]),
+        ("tracking_weight", "1"),
+        ("tracking_weight", True),
+        ("effort_weight", None),
+        ("violation_penalty", "1e6"),
+        ("scenario", 3),
+        ("scenario", {"name": "training"}),
+    ],
+)
+def test_a_keyword_of_the_wrong_kind_is_a_one_line_error_naming_it_and_its_value(key, value):
+    from space_capture.errors import SpaceCaptureError
+
+    with pytest.raises(SpaceCaptureError) as err:
+        gym.make("SpaceCapture-v0", **{key: value})
+    msg = str(err.value)
+    assert "\n" not in msg and f"{key}={value!r}" in msg
+
+
+@pytest.mark.parametrize("make", ["single", "random", "vector"])
+def test_reset_options_that_are_no_dict_are_a_one_line_error_naming_them(make):
+    env: Any
+    if make == "vector":
+        env = gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    else:
+        env = gym.make("SpaceCapture-v0" if make == "single" else "SpaceCaptureRandom-v0")
+    options: Any
+    for options in (3, "testing", ["scenario"]):
+        with pytest.raises(EnvError, match=r"options=.* must be a dict") as err:
+            env.reset(options=options)
+        assert "\n" not in str(err.value)
+    env.reset(options={"scenario": "testing"})
+
+
+def test_camera_id_alone_replaces_the_default_camera_name_and_numpy_scalars_are_accepted():
+    env = unwrapped(gym.make("SpaceCapture-v0", camera_id=0, width=np.int64(320), torque_limit=np.float32(50)))
+    assert env.camera_id == 0 and env.camera_name is None and env.width == 320
+    np.testing.assert_array_equal(env.torque_bounds[1], np.full(5, 50.0))
+    with pytest.raises(EnvError, match="give one"):
+        gym.make("SpaceCapture-v0", camera_name="oblique", camera_id=0)
 
 
 def test_a_model_path_that_is_no_mjcf_is_a_one_line_error_naming_it(tmp_path):
