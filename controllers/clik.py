@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from space_capture.checks import is_real, short_repr
 from space_capture.controllers.base import Controller
 from space_capture.controllers.kinematics import Link2Frames, OwnModel, RowModels
 from space_capture.controllers.objectives import Objectives, Proximity
@@ -44,13 +45,16 @@ class SingularJacobianError(ControllerError):
 
 
 def _gain(name: str, value, size: int, allow_zero: bool = False) -> np.ndarray:
-    arr = (
-        np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
-        if np.ndim(value) == 0
-        else np.asarray(value, dtype=float)
-    )
+    sign = ">= 0" if allow_zero else "> 0"
+    try:
+        arr = (
+            np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
+            if np.ndim(value) == 0
+            else np.asarray(value, dtype=float)
+        )
+    except (TypeError, ValueError):  # not numbers at all
+        arr = np.full(size, np.nan)
     if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr < 0 if allow_zero else arr <= 0):
-        sign = ">= 0" if allow_zero else "> 0"
         raise ControllerError(f"{name}={value!r} must be a finite scalar or {size} values {sign}")
     return arr
 
@@ -106,9 +110,9 @@ class CLIK(Controller):
         self.p = _gain("p", p, 5)
         self.w = _gain("w", np.asarray(w, dtype=float).reshape(-1) if np.ndim(w) else w, 6).reshape(3, 2)
         for name, v in (("damping", damping), ("singular_threshold", singular_threshold)):
-            if not (np.isfinite(v) and v >= 0):
+            if not (is_real(v) and v >= 0):
                 raise ControllerError(f"{name}={v!r} must be finite and >= 0")
-        if not (np.isfinite(fd_step) and 0 < fd_step <= 0.01):
+        if not (is_real(fd_step) and 0 < fd_step <= 0.01):
             raise ControllerError(f"fd_step={fd_step!r} must be in (0, 0.01] s")
         self.damping = float(damping)
         self.singular_threshold = float(singular_threshold)
@@ -330,7 +334,12 @@ class CLIK(Controller):
         list of single controllers; ``diagnostics`` then holds every entry with a leading n axis (the
         trajectory's ``info`` entries as lists of n).
         """
-        arr = np.asarray(observation, dtype=np.float64)
+        try:
+            arr = np.asarray(observation, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ControllerError(
+                f"observation={short_repr(observation, 80)}: must be numbers, shape ({OBS_DIM},) or (n, {OBS_DIM})"
+            ) from None
         if arr.ndim == 1:  # the one-row case, raising instead of reporting
             o, errors = parse_rows(arr[None], arr.shape)
             if errors[0]:

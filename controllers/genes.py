@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import json
 import numbers
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from space_capture.checks import short_repr
 from space_capture.errors import LambdaError
 from space_capture.fileio import read_json, write_atomic
 
@@ -101,12 +103,12 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
         if values.dtype.kind not in "iuf":
             raise LambdaError(f"{source}: must be {len(table)} numbers, got an array of {values.dtype}")
     elif not isinstance(values, (list, tuple)):
-        raise LambdaError(f"{source}: must be a list of {len(table)} numbers, got {_short(values)}")
+        raise LambdaError(f"{source}: must be a list of {len(table)} numbers, got {short_repr(values)}")
     else:
         for i, v in enumerate(values):
             if not (isinstance(v, numbers.Real) and not isinstance(v, bool)):
                 name = f" ({table[i].name})" if i < len(table) else ""
-                raise LambdaError(f"{source}: gene {i + 1}{name} = {_short(v)} is not a number")
+                raise LambdaError(f"{source}: gene {i + 1}{name} = {short_repr(v)} is not a number")
     try:
         x = np.asarray(values, dtype=float)
     except OverflowError:
@@ -122,11 +124,6 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
         if g.integer and v != round(v):
             raise LambdaError(f"{where} must be an integer (a rule consequent 0=S, 1=M, 2=L)")
     return x
-
-
-def _short(value, limit: int = 120) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit] + "..."
 
 
 #: The shipped Lambda files (``assets/lambdas``, package data) by name. ``default`` is
@@ -151,6 +148,8 @@ def _resolve(name_or_path: str | Path, shipped: dict[str, str], what: str) -> Pa
     naming the shipped ones."""
     from space_capture.assets import LAMBDA_DIR
 
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise LambdaError(f"{what} {name_or_path!r}: must be a shipped name ({', '.join(sorted(shipped))}) or a path")
     text = str(name_or_path)
     if text in shipped:
         return LAMBDA_DIR / shipped[text]

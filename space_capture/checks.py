@@ -20,3 +20,9 @@ def is_real(value) -> bool:
 def is_count(value) -> bool:
     """A non-negative integer (numpy integers included), not a bool."""
     return isinstance(value, numbers.Integral) and not isinstance(value, bool) and int(value) >= 0
+
+
+def short_repr(value, limit: int = 120) -> str:
+    """``repr(value)`` on one line, cut to ``limit`` characters, for an error message."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[:limit] + "..."

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from space_capture.checks import is_real, short_repr
 from space_capture.envs.capture_env import action_of_torque, torque_ranges
 from space_capture.envs.observation import OBS_DIM, SLICES
 from space_capture.errors import SpaceCaptureError
@@ -123,21 +124,29 @@ def rollout(
 ) -> RolloutResult:
     """Run one episode of ``controller`` on ``env`` and measure it.
 
-    ``success`` means the end-effector stayed within ``success_tolerance`` [m] of the
-    capture point at every sample of the last ``settle_time`` [s], with no joint-limit
-    violation, no collision and no divergence. With ``stop_on_failure`` the episode stops
-    at the first violation (the GA does this: the penalty is already certain). With
-    ``catch_errors`` an exception from the controller ends the episode as ``diverged``
-    with its text in ``failure`` instead of propagating. The episode lasts the scenario's
-    ``duration`` (or less, when ``env`` terminates or its ``TimeLimit`` truncates sooner).
+    ``controller`` maps an observation to torques [N m] (a
+    :class:`~space_capture.controllers.base.Controller`, or any callable; its ``reset``, if
+    it has one, is called with the scenario first). ``success`` means the end-effector
+    stayed within ``success_tolerance`` [m] of the capture point at every sample of the
+    last ``settle_time`` [s], with no joint-limit violation, no collision and no
+    divergence. With ``stop_on_failure`` the episode stops at the first violation (the GA
+    does this: the penalty is already certain). With ``catch_errors`` an exception from the
+    controller ends the episode as ``diverged`` with its text in ``failure`` instead of
+    propagating. The episode lasts the scenario's ``duration`` (or less, when ``env``
+    terminates or its ``TimeLimit`` truncates sooner).
     """
-    if not (np.isfinite(success_tolerance) and success_tolerance > 0):
-        raise SpaceCaptureError(f"success_tolerance={success_tolerance!r} must be > 0")
+    if not (is_real(success_tolerance) and success_tolerance > 0):
+        raise SpaceCaptureError(f"success_tolerance={success_tolerance!r} must be a finite number > 0 [m]")
+    if not (is_real(settle_time) and settle_time >= 0):
+        raise SpaceCaptureError(f"settle_time={settle_time!r} must be a finite number >= 0 [s]")
+    if not callable(controller):
+        raise SpaceCaptureError(f"controller={short_repr(controller, 80)} must be callable (observation -> torques)")
     base = env.unwrapped
     options = {"scenario": scenario} if scenario is not None else None
     start = time.perf_counter()
     obs, info = env.reset(options=options)
-    controller.reset(base.scenario)
+    if callable(getattr(controller, "reset", None)):  # a plain callable policy has no state
+        controller.reset(base.scenario)
     dt = base.dt
     rows = [_sample(base, obs, info)]
     taus, dists, frames, refs, phases, windows = [], [], [], [], [], []

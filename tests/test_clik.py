@@ -134,13 +134,25 @@ def test_stretched_arm_is_reported_not_nan(rng):
         ({"w": -0.1}, "w"),
         ({"damping": -1.0}, "damping"),
         ({"fd_step": 1.0}, "fd_step"),
+        ({"kp": "x"}, "kp"),
+        ({"kd": [1.0, "fast", 1.0]}, "kd"),
+        ({"damping": "x"}, "damping"),
+        ({"singular_threshold": None}, "singular_threshold"),
+        ({"fd_step": None}, "fd_step"),
     ],
 )
 def test_bad_gains_are_rejected_at_construction(kwargs, name):
-    with pytest.raises(ControllerError, match=name):
+    with pytest.raises(ControllerError, match=name) as err:
         CLIK(**kwargs)
+    assert "\n" not in str(err.value)
 
 
 def test_controller_rejects_a_bad_observation():
     with pytest.raises(ControllerError, match="shape"):
         CLIK()(np.zeros(7))
+    for bad in ("x", [[1.0, 2.0], [3.0]]):
+        with pytest.raises(ControllerError, match=r"observation=.*must be numbers") as err:
+            CLIK()(bad)
+        assert "\n" not in str(err.value)
+    with pytest.raises(ControllerError, match="shape"):
+        CLIK()(None)

@@ -156,6 +156,10 @@ def test_unknown_names_are_one_line_errors_listing_the_shipped_ones():
     assert all(name in msg for name in G.SHIPPED_LAMBDAS)
     with pytest.raises(LambdaError, match="clik_tuned"):
         G.load_clik_weights("tuned")
+    for bad in (3, None, ["paper_protocol"]):
+        with pytest.raises(LambdaError, match="must be a shipped name") as err:
+            G.load_lambda(bad)  # type: ignore[arg-type]
+        assert "\n" not in str(err.value) and repr(bad) in str(err.value)
 
 
 def test_a_path_still_loads_and_a_missing_json_path_is_not_taken_for_a_name(tmp_path):

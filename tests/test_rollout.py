@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from space_capture.controllers import CLIK, Controller, Zero
+from space_capture.errors import SpaceCaptureError
 from space_capture.rollout import SUMMARY_KEYS, rollout
 
 
@@ -42,6 +43,32 @@ def test_success_tolerance_is_a_parameter():
     env = gym.make("SpaceCapture-v0", scenario="training")
     r = rollout(env, CLIK(), success_tolerance=1e-4)
     assert not r.success and not r.failed
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"success_tolerance": "x"}, "success_tolerance"),
+        ({"success_tolerance": 0}, "success_tolerance"),
+        ({"settle_time": -1.0}, "settle_time"),
+        ({"settle_time": "1"}, "settle_time"),
+    ],
+)
+def test_bad_rollout_arguments_are_one_line_errors_naming_them(kwargs, name):
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    with pytest.raises(SpaceCaptureError, match=name) as err:
+        rollout(env, CLIK(), **kwargs)
+    assert "\n" not in str(err.value)
+    with pytest.raises(SpaceCaptureError, match="controller=None must be callable"):
+        rollout(env, None)
+
+
+def test_a_plain_callable_is_a_policy_and_settle_time_0_judges_the_last_sample():
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    idle = rollout(env, lambda obs: np.zeros(5))
+    assert idle.J == 0.0 and not idle.success and len(idle.t) == 51
+    r = rollout(env, CLIK(), settle_time=0.0)
+    assert r.success and r.max_error_last_1s_m == pytest.approx(r.final_error_m)
 
 
 def test_controller_exception_is_caught_as_a_failed_episode_when_asked():
