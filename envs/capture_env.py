@@ -12,7 +12,7 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
-from space_capture.checks import is_count, is_real
+from space_capture.checks import is_count, is_real, require_non_negative
 from space_capture.envs import core, floating
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, obs_dim
@@ -328,14 +328,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             raise ScenarioError(f"physics_dt={physics_dt!r} must be a finite positive number")
         if not isinstance(integrator, str) or integrator not in _INTEGRATORS:
             raise ScenarioError(f"integrator={integrator!r} must be one of {sorted(_INTEGRATORS)}")
-        for name, v in (
-            ("tracking_weight", tracking_weight),
-            ("effort_weight", effort_weight),
-            ("violation_penalty", violation_penalty),
-            ("divergence_speed", divergence_speed),
-        ):
-            if not (is_real(v) and v >= 0):
-                raise ScenarioError(f"{name}={v!r} must be finite and >= 0")
+        weights = (("tracking_weight", tracking_weight), ("effort_weight", effort_weight))
+        require_non_negative((*weights, ("violation_penalty", violation_penalty)), ScenarioError)
         self._physics_dt = float(physics_dt)
         self._integrator = integrator
         steps = self._frame_skip_for(self.scenario)

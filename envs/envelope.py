@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from space_capture.checks import is_count, is_real
+from space_capture.checks import is_count, require_non_negative
 from space_capture.envs.generator import _params, capture_point_track, random_disturbance, random_inertia
 from space_capture.envs.scenario import Scenario, load_scenario
 from space_capture.envs.window import Window, WindowSpec, find_window, geometry
@@ -60,15 +60,17 @@ def envelope_scenario(
     max_disturbance: float = 0.004,
 ) -> Scenario:
     """Draw one tumble of the envelope (module docstring)."""
-    for key, v in (
-        ("min_rate", min_rate),
-        ("max_rate", max_rate),
-        ("duration", duration),
-        ("inertia_spread", inertia_spread),
-        ("max_disturbance", max_disturbance),
-    ):
-        if not (is_real(v) and v >= 0):
-            raise ScenarioError(f"envelope_scenario: {key}={v!r} must be a finite number >= 0")
+    require_non_negative(
+        (
+            ("min_rate", min_rate),
+            ("max_rate", max_rate),
+            ("duration", duration),
+            ("inertia_spread", inertia_spread),
+            ("max_disturbance", max_disturbance),
+        ),
+        ScenarioError,
+        "envelope_scenario: ",
+    )
     if min_rate > max_rate:
         raise ScenarioError(f"envelope_scenario: min_rate={min_rate!r} exceeds max_rate={max_rate!r}")
     if inertia_spread >= 1:

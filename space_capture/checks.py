@@ -26,3 +26,11 @@ def short_repr(value, limit: int = 120) -> str:
     """``repr(value)`` on one line, cut to ``limit`` characters, for an error message."""
     text = " ".join(repr(value).split())
     return text if len(text) <= limit else text[:limit] + "..."
+
+
+def require_non_negative(values, error: type[Exception], where: str = "") -> None:
+    """Raise ``error`` naming the first ``(name, value)`` of ``values`` that is not a finite
+    number >= 0 (``where`` prefixes the message)."""
+    for name, value in values:
+        if not (is_real(value) and value >= 0):
+            raise error(f"{where}{name}={value!r} must be a finite number >= 0")
