@@ -12,7 +12,7 @@ from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from space_capture.assets import SCENE_XML
-from space_capture.checks import is_count, is_real, require_non_negative
+from space_capture.checks import is_count, is_real, require_non_negative, short_repr
 from space_capture.envs import core, floating
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, obs_dim
@@ -52,11 +52,6 @@ def torque_ranges(models, actuator: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     ``actuator_ctrlrange`` at the actuators ``actuator``, paper order)."""
     ranges = np.array([m.actuator_ctrlrange for m in models])
     return np.take(ranges[:, :, 0], actuator, axis=1), np.take(ranges[:, :, 1], actuator, axis=1)
-
-
-def _short(value, limit: int = 120) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit] + "..."
 
 
 #: The camera the env renders through unless ``camera_name`` or ``camera_id`` says otherwise.
@@ -576,11 +571,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             except (TypeError, ValueError, OverflowError):
                 raw = np.asarray(None)
         if raw.dtype.kind not in "iuf":  # complex, bool, str, bytes, dates, objects
-            raise ActionError(f"action must be 5 numbers [N m] (real, not {raw.dtype}), got {_short(action)}")
+            raise ActionError(f"action must be 5 numbers [N m] (real, not {raw.dtype}), got {short_repr(action)}")
         try:
             tau = np.asarray(raw, dtype=np.float64)
         except (TypeError, ValueError, OverflowError):
-            raise ActionError(f"action must be 5 numbers [N m], got {_short(action)}") from None
+            raise ActionError(f"action must be 5 numbers [N m], got {short_repr(action)}") from None
         if tau.shape != (5,):
             raise ActionError(f"action must have shape (5,) [N m, paper order], got shape {tau.shape}")
         if not np.all(np.isfinite(tau)):
