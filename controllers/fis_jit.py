@@ -96,7 +96,7 @@ def _infer(x1, x2, params, rules, out):
             out[i, j] = moment / (3.0 * area)
 
 
-if ENABLED and numba is not None:
+if numba is not None:  # ENABLED
     _tri3 = numba.njit(cache=False, fastmath=False)(_tri3)
     _infer = numba.njit(cache=False, fastmath=False)(_infer)
 

@@ -214,7 +214,7 @@ class Objectives:
     def grad_aim_rows(self, q, aims) -> np.ndarray:
         """``d gamma_5 / dq`` (n, 5) of the attraction to an aim pose,
         ``gamma_5 = k/2 |q - q_aim|^2``: ``k (q - q_aim)``, the difference of each coordinate
-        whose range is a full turn (roll, yaw, joint 2) wrapped to ``(-pi, pi]``, the whole
+        whose range is a full turn (roll, yaw, joint 2) wrapped to ``[-pi, pi)``, the whole
         vector capped at the norm ``speed`` [rad/s] (as a null-space velocity, eq. 28, an
         aim far away must not demand unbounded rates). ``aims`` is a list of n
         ``(q_aim, k [1/s], speed)`` or ``None``: 0 for those rows."""

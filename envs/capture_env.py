@@ -534,10 +534,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         ``ctrlrange``; ``None`` keeps the MJCF's (the paper's +-1000 N m)."""
         if torque_limit is None:
             return
-        values = (
-            [torque_limit] * 5 if np.ndim(torque_limit) == 0 else list(np.ravel(np.asarray(torque_limit, dtype=object)))
-        )
-        if len(values) != 5 or np.ndim(torque_limit) > 1 or not all(is_real(v) and v > 0 for v in values):
+        given = np.asarray(torque_limit, dtype=object)  # any nesting, ragged too
+        values = [torque_limit] * 5 if given.ndim == 0 else list(given) if given.ndim == 1 else []
+        if len(values) != 5 or not all(is_real(v) and v > 0 for v in values):
             raise EnvError(f"torque_limit={torque_limit!r} must be a number or 5 numbers > 0 [N m]")
         lim = np.array(values, dtype=float)
         self.model.actuator_ctrlrange[self.idx.actuator] = np.stack([-lim, lim], axis=1)

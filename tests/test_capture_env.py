@@ -312,6 +312,7 @@ def test_v5_keywords_are_accepted_and_contradictions_rejected():
         ("torque_limit", True),
         ("torque_limit", [1, 2]),
         ("torque_limit", [[50, 300, 75, 150, 75]]),
+        ("torque_limit", [[1, 2], [3]]),
         ("torque_limit", [50, 300, 75, 150, "75"]),
         ("physics_dt", "0.01"),
         ("physics_dt", None),

@@ -62,7 +62,8 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     missing = [k for k in REQUIRED if k not in state]
     if missing:
         raise CheckpointError(f"{path}: corrupt checkpoint, missing keys {missing}")
-    if "digest" in state and state["digest"] not in (_digest(state), _digest(state, sort_keys=True)):
+    # the sorted form is only computed for a checkpoint whose digest the written form misses
+    if "digest" in state and state["digest"] != _digest(state) and state["digest"] != _digest(state, sort_keys=True):
         raise CheckpointError(
             f"{path}: the checkpoint was edited: its contents no longer match "
             "its digest; resume only from the checkpoint the trainer wrote"
