@@ -297,7 +297,9 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
             c.reset(e.scenario)
     else:
         controller.reset([e.scenario for e in envs])
-    taus: list[list] = [[] for _ in rows]
+    # the applied torques of each row's steps, (n, capacity, 5), grown as the episodes run
+    applied = np.empty((n, min(max(int(e.horizon) for e in envs), 1024), 5))
+    steps = np.zeros(n, dtype=int)
     collided, violated, diverged = (np.zeros(n, dtype=bool) for _ in range(3))
     failure: list = [None] * n
     active = np.ones(n, dtype=bool)
@@ -305,20 +307,23 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     normalized = venv.envs[0].normalize_actions
     while active.any():
         tau, errors = _batched_call(controller, obs)
-        live = []
-        for i in np.flatnonzero(active).tolist():
-            if errors[i] is not None or not np.all(np.isfinite(tau[i])):
-                failure[i] = errors[i] or f"ControllerError: non-finite torques {tau[i]!r}"
-                diverged[i], active[i] = True, False
-            else:
-                live.append(i)
-        if not live:
+        act = np.flatnonzero(active)
+        bad = ~np.isfinite(tau[act]).all(axis=1)
+        if any(e is not None for e in errors):
+            bad |= np.array([errors[i] is not None for i in act.tolist()])
+        for i in act[bad].tolist():
+            failure[i] = errors[i] or f"ControllerError: non-finite torques {tau[i]!r}"
+            diverged[i], active[i] = True, False
+        live = act[~bad]
+        if not len(live):
             break
         t = np.asarray(tau, dtype=np.float64)[live].reshape(-1, 5)
         actions = action_of_torque(t, lo[live], hi[live]) if normalized else t
         o, _, term, trunc, info = venv.step_batch(live, actions)
-        for j, tj in enumerate(np.clip(t, lo[live], hi[live])):
-            taus[live[j]].append(tj)
+        if steps[live].max() >= applied.shape[1]:
+            applied = np.concatenate([applied, np.empty_like(applied)], axis=1)
+        applied[live, steps[live]] = np.clip(t, lo[live], hi[live])
+        steps[live] += 1
         obs[live] = o
         collided[live] |= info["collided"]
         violated[live] |= info["joint_limit_violated"]
@@ -326,9 +331,6 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
         ended = term | trunc
         if stop_on_failure:
             ended |= collided[live] | violated[live]
-        active[np.asarray(live)[ended]] = False
-    J = np.empty(n)
-    for i in rows:
-        tau_i = np.array(taus[i]).reshape(-1, 5)
-        J[i] = effort(tau_i, envs[i].dt)
-    return BatchResult(J, collided, violated, diverged, tuple(failure), np.array([len(t) for t in taus]))
+        active[live[ended]] = False
+    J = np.array([effort(applied[i, : steps[i]], envs[i].dt) for i in rows])
+    return BatchResult(J, collided, violated, diverged, tuple(failure), steps)
