@@ -357,26 +357,29 @@ class Lockstep:
         inner = sensors[:, 1:, :][:, :, self.sensors].reshape(k, -1)
         clearance = inner.min(axis=1) if inner.shape[1] else np.full(k, np.inf)
         for j, r in enumerate(rows):
-            end = self._finish_row(r, j, ctrl[j, -1], bool(diverged[j]))
-            clearance[j] = end if diverged[j] else min(clearance[j], end)
-        return clearance, violated, diverged
+            self._finish_row(r, j, ctrl[j, -1], bool(diverged[j]))
+        # sensors read the state at the start of each step: the end state is read here
+        if k == 1:  # one row (the single env): the same values without the batch's overhead
+            end1 = self.clearance(rows[0])
+            clearance[0] = end1 if diverged[0] else min(clearance[0], end1)
+            return clearance, violated, diverged
+        end = np.array([self.datas[r].sensordata for r in rows])[:, self.sensors].min(axis=1)
+        return np.where(diverged, end, np.minimum(clearance, end)), violated, diverged
 
-    def _finish_row(self, r: int, j: int, last_control: np.ndarray, diverged: bool) -> float:
+    def _finish_row(self, r: int, j: int, last_control: np.ndarray, diverged: bool) -> None:
         """Write the interval's end state (or, diverged, the last finite one) into row
-        ``r``'s data, forward it, and return its clearance [m]."""
+        ``r``'s data and forward it."""
         m, d = self.models[r], self.datas[r]
-        d.ctrl[:] = last_control[: self.nu]
-        d.qfrc_applied[:] = last_control[self.nu :]
         if diverged:  # back to the last finite state, so that obs and info never hold NaN
             mujoco.mj_setState(m, d, self._good[r], _STATE)
             d.qfrc_applied[:] = 0.0
             d.ctrl[:] = 0.0
         else:
+            d.ctrl[:] = last_control[: self.nu]
+            d.qfrc_applied[:] = last_control[self.nu :]
             mujoco.mj_setState(m, d, self._states[j, -1], _STATE)
             self._good[r] = self._states[j, -1]
         mujoco.mj_forward(m, d)
-        # sensors read the state at the start of each step: the end state is read here
-        return self.clearance(r)
 
     def clearance(self, row: int) -> float:
         """Row ``row``'s clearance [m] at its current, forwarded state (the sensors)."""
@@ -428,11 +431,20 @@ def outcome_rows(
     J, steps = np.empty(k), np.empty(k, dtype=int)
     captured = np.empty(k, dtype=bool)
     capture_time = np.empty(k, dtype=object)
-    for j, ep in enumerate(episodes):
+    rows = zip(
+        episodes,
+        effort.tolist(),
+        np.asarray(times, dtype=float).tolist(),
+        error.tolist(),
+        speed.tolist(),
+        bad.tolist(),
+        strict=True,
+    )
+    for j, (ep, effort_j, t_j, error_j, speed_j, bad_j) in enumerate(rows):
         ep.step += 1
-        ep.J += float(effort[j])
+        ep.J += effort_j
         J[j], steps[j] = ep.J, ep.step
-        captured[j] = ep.capture.update(float(times[j]), float(error[j]), float(speed[j]), failed=bool(bad[j]))
+        captured[j] = ep.capture.update(t_j, error_j, speed_j, failed=bad_j)
         capture_time[j] = ep.capture.capture_time
     failed_out = (diverged | collided | violated) if sem.terminate_on_violation else diverged
     penalty = np.where(bad, -sem.violation_penalty, 0.0)
