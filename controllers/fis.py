@@ -106,9 +106,13 @@ class FISBank:
     name: str = "fis"
     _consequent: np.ndarray = field(init=False, repr=False, compare=False)
 
+    _output: tuple = field(init=False, repr=False, compare=False)
+
     def __post_init__(self):
         # _consequent[r, 0, rule, k]: whether rule (a, b) of system r concludes k
         object.__setattr__(self, "_consequent", (self.rules.reshape(-1, 1, 9, 1) == np.arange(3)).astype(float))
+        # the output MFs' kink constants (R, 1, ...), which depend on Lambda only
+        object.__setattr__(self, "_output", _output_knots(self.params[:, None, 4], self.params[:, None, 5]))
 
     @classmethod
     def stack(cls, systems) -> FISBank:
@@ -135,7 +139,7 @@ class FISBank:
     def infer_numpy(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
         """The numpy path of :meth:`__call__` (checked inputs (n, k)); without numba the only one."""
         # (R, 1, 6) and (R, 1, 9, 3): broadcast over the k inputs
-        return _infer_numpy(x1, x2, self.params[:, None, :], self._consequent)
+        return _infer_numpy(x1, x2, self.params[:, None, :], self._consequent, self._output)
 
 
 def infer_together(calls: list) -> list[np.ndarray]:
@@ -149,16 +153,45 @@ def infer_together(calls: list) -> list[np.ndarray]:
     if fis_jit.ENABLED or len(sizes) != 1 or ndim != 2 or R not in (1, n):
         return [bank(x1, x2) for bank, x1, x2 in checked]  # one at a time (and its errors)
     ks = [x1.shape[1] for _, x1, _ in checked]
-    par = np.concatenate([np.broadcast_to(b.params[:, None, :], (R, x.shape[1], 6)) for b, x, _ in checked], axis=1)
-    cons = np.concatenate([np.broadcast_to(b._consequent, (R, x.shape[1], 9, 3)) for b, x, _ in checked], axis=1)
+    par, cons, output = _side_by_side([bank for bank, _, _ in checked], ks)
     x1 = np.concatenate([x for _, x, _ in checked], axis=1)
     x2 = np.concatenate([x for _, _, x in checked], axis=1)
-    return np.split(_infer_numpy(x1, x2, par, cons), np.cumsum(ks)[:-1], axis=1)
+    return np.split(_infer_numpy(x1, x2, par, cons, output), np.cumsum(ks)[:-1], axis=1)
 
 
-def _infer_numpy(x1: np.ndarray, x2: np.ndarray, par: np.ndarray, consequent: np.ndarray) -> np.ndarray:
-    """Outputs (n, k) for inputs (n, k), MF parameters ``par`` (R, k or 1, 6) and rule
-    consequents (R, k or 1, 9, 3) (:attr:`FISBank._consequent`)."""
+#: :func:`_side_by_side`'s arrays per (banks, input counts); a controller asks for the same
+#: ones every step until its Lambda changes
+_SIDE_BY_SIDE: dict[tuple, tuple] = {}
+
+
+def _side_by_side(banks: list, ks: list) -> tuple:
+    """The banks' MF parameters (R, K, 6), rule consequents (R, K, 9, 3) and output kink
+    constants repeated for their ``ks`` inputs each and put side by side (K = sum ks), as
+    :func:`_infer_numpy` takes them; computed once per banks and counts."""
+    key = (*map(id, banks), *ks)
+    hit = _SIDE_BY_SIDE.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], banks, strict=True)):
+        return hit[1]
+    R = len(banks[0])
+    par = np.concatenate(
+        [np.broadcast_to(b.params[:, None, :], (R, k, 6)) for b, k in zip(banks, ks, strict=True)], axis=1
+    )
+    cons = np.concatenate(
+        [np.broadcast_to(b._consequent, (R, k, 9, 3)) for b, k in zip(banks, ks, strict=True)], axis=1
+    )
+    arrays = (par, cons, _output_knots(par[:, :, 4], par[:, :, 5]))
+    if len(_SIDE_BY_SIDE) >= 64:  # a GA swaps its banks every generation: keep the recent ones
+        _SIDE_BY_SIDE.clear()
+    _SIDE_BY_SIDE[key] = (tuple(banks), arrays)  # the banks kept alive, so their ids stay theirs
+    return arrays
+
+
+def _infer_numpy(
+    x1: np.ndarray, x2: np.ndarray, par: np.ndarray, consequent: np.ndarray, output: tuple | None = None
+) -> np.ndarray:
+    """Outputs (n, k) for inputs (n, k), MF parameters ``par`` (R, k or 1, 6), rule
+    consequents (R, k or 1, 9, 3) (:attr:`FISBank._consequent`) and, if given, the output
+    kink constants of ``par`` (:func:`_output_knots`)."""
     lo, hi = UNIVERSE
     u = np.minimum(np.maximum(x1, lo), hi)
     v = np.minimum(np.maximum(x2, lo), hi)
@@ -168,7 +201,7 @@ def _infer_numpy(x1: np.ndarray, x2: np.ndarray, par: np.ndarray, consequent: np
     )
     # max over the rules of each consequent (0 where none concludes it; fire >= 0)
     strength = (fire.reshape((*fire.shape[:2], 9, 1)) * consequent).max(axis=2)
-    return _defuzzify(strength, par[:, :, 4], par[:, :, 5])
+    return _defuzzify(strength, par[:, :, 4], par[:, :, 5], output)
 
 
 def _checked_inputs(name, x1, x2) -> tuple[np.ndarray, np.ndarray]:
@@ -193,9 +226,32 @@ def _memberships(x: np.ndarray, c: np.ndarray | float, s: np.ndarray | float) ->
     return np.minimum(out, 1.0, out=out)
 
 
-def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarray:
+def _output_knots(c: np.ndarray, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kink points of :func:`_defuzzify`'s aggregate that depend on the output MFs
+    ``c``, ``sp`` (any shape S) only: ``(knots, offset, slope)``, (S, 2, 4), (S, 1, 4) and
+    (S, 1, 4). ``knots`` are the MF corners and the crossings of two MFs; edge k of the 4
+    (S falling, M rising, M falling, L rising) reaches the level s at ``offset_k + slope_k s``.
+    """
+    lo, hi = UNIVERSE
+    shape = np.shape(c)
+    c, sp = np.asarray(c)[..., None], np.asarray(sp)[..., None]
+    knots = np.empty((*shape, 2, 4))
+    # MF corners; S meets M's rising edge, L meets M's falling edge; S and L meet (at 0) in c
+    knots[..., 0, 0:1], knots[..., 0, 1:2], knots[..., 0, 2:3], knots[..., 0, 3:4] = lo, c - sp, c, c + sp
+    knots[..., 1, 0:1] = hi
+    knots[..., 1, 1:2] = c - sp * (c - lo) / (c - lo + sp) * 1.0
+    knots[..., 1, 2:3] = c + sp * (hi - c) / (hi - c + sp)
+    knots[..., 1, 3:4] = c
+    offset, slope = np.empty((*shape, 1, 4)), np.empty((*shape, 1, 4))
+    offset[..., 0, 0:1], offset[..., 0, 1:2], offset[..., 0, 2:3], offset[..., 0, 3:4] = c, c - sp, c + sp, c
+    slope[..., 0, 0:1], slope[..., 0, 1:2], slope[..., 0, 2:3], slope[..., 0, 3:4] = -(c - lo), sp, -sp, hi - c
+    return knots, offset, slope
+
+
+def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray, output: tuple | None = None) -> np.ndarray:
     """Centroid of ``max_k min(strength_k, MF_k(y))`` for strengths (..., 3) and output MF
-    parameters ``c``, ``sp`` that broadcast against ``strength[..., 0]``.
+    parameters ``c``, ``sp`` that broadcast against ``strength[..., 0]``; ``output``, if
+    given, is :func:`_output_knots` of them (computed once per Lambda).
 
     The aggregate is piecewise linear with kinks only at the MF corners, the crossings
     of two MFs (both input-independent) and the points where an MF edge crosses a cut
@@ -204,20 +260,11 @@ def _defuzzify(strength: np.ndarray, c: np.ndarray, sp: np.ndarray) -> np.ndarra
     """
     lo, hi = UNIVERSE
     shape = strength.shape[:-1]
+    knots, offset, slope = _output_knots(c, sp) if output is None else output
     c, sp = np.asarray(c)[..., None], np.asarray(sp)[..., None]
     y = np.empty((*shape, 5, 4))
-    # MF corners; S meets M's rising edge, L meets M's falling edge; S and L meet (at 0) in c
-    knots = y[..., :2, :]
-    knots[..., 0, 0:1], knots[..., 0, 1:2], knots[..., 0, 2:3], knots[..., 0, 3:4] = lo, c - sp, c, c + sp
-    knots[..., 1, 0:1] = hi
-    knots[..., 1, 1:2] = c - sp * (c - lo) / (c - lo + sp) * 1.0
-    knots[..., 1, 2:3] = c + sp * (hi - c) / (hi - c + sp)
-    knots[..., 1, 3:4] = c
-    # each of the 4 MF edges (S falling, M rising, M falling, L rising) at each level s:
-    # edge k reaches level s at y = offset_k + slope_k * s
-    offset, slope = np.empty((*shape, 1, 4)), np.empty((*shape, 1, 4))
-    offset[..., 0, 0:1], offset[..., 0, 1:2], offset[..., 0, 2:3], offset[..., 0, 3:4] = c, c - sp, c + sp, c
-    slope[..., 0, 0:1], slope[..., 0, 1:2], slope[..., 0, 2:3], slope[..., 0, 3:4] = -(c - lo), sp, -sp, hi - c
+    y[..., :2, :] = knots
+    # each of the 4 MF edges at each level s
     y[..., 2:, :] = offset + slope * strength[..., :, None]
     y = y.reshape((*shape, 20))
     np.maximum(y, lo, out=y)
