@@ -265,10 +265,13 @@ class RowModels:
     def __init__(self, own: OwnModel):
         self.own = own
         self.datas: list = []
+        self._views: list = []  # per data: its qpos, qvel, site_xpos, xpos and xmat arrays
 
     def _rows(self, n: int) -> list:
         while len(self.datas) < n:
-            self.datas.append(mujoco.MjData(self.own.model))
+            d = mujoco.MjData(self.own.model)
+            self.datas.append(d)
+            self._views.append((d.qpos, d.qvel, d.site_xpos, d.xpos, d.xmat))
         return self.datas[:n]
 
     def states(self, q: np.ndarray, qdot: np.ndarray, observe=None) -> RowKinematics:
@@ -288,16 +291,16 @@ class RowModels:
         qpos, qvel = self._full(datas, "qpos", own.idx.qpos, q), self._full(datas, "qvel", dof, qdot)
         ee, origin, axis = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
         jac = [np.empty((n, 3, m.nv)) for _ in range(4)]  # J_e, dJ_e/dt, link 2's jp, jr; MuJoCo's dofs
-        for i, d in enumerate(datas):
-            d.qpos[:], d.qvel[:] = qpos[i], qvel[i]
+        for i, (d, (d_qpos, d_qvel, d_site, d_xpos, d_xmat)) in enumerate(zip(datas, self._views, strict=False)):
+            d_qpos[:], d_qvel[:] = qpos[i], qvel[i]
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
-            ee[i] = d.site_xpos[site]
+            ee[i] = d_site[site]
             mujoco.mj_jacSite(m, d, jac[0][i], None, site)
-            mujoco.mj_jacDot(m, d, jac[1][i], None, d.site_xpos[site], body)
+            mujoco.mj_jacDot(m, d, jac[1][i], None, d_site[site], body)
             mujoco.mj_jacBody(m, d, jac[2][i], jac[3][i], body)
-            origin[i], axis[i] = d.xpos[body], d.xmat[body][0::3]
+            origin[i], axis[i] = d_xpos[body], d_xmat[body, 0::3]
         J, Jdot, jp, jr = (np.take(a, dof, axis=2) for a in jac)  # C-contiguous, as the products below expect
         return RowKinematics(ee, J, Jdot, Link2Frames(origin, axis, jp, jr))
 
@@ -341,15 +344,16 @@ class RowModels:
                 frames.append(self._frame())
             return _stack_frames(frames)
         m, d, body = own.model, own.data, own.link2
-        qpos = np.repeat(d.qpos[None], n, axis=0)
+        d_qpos, d_xpos, d_xmat = d.qpos, d.xpos, d.xmat  # views, fetched once
+        qpos = np.repeat(d_qpos[None], n, axis=0)
         qpos[:, own.idx.qpos] = q
         origin, axis, jacp, jacr = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, m.nv)), np.empty((n, 3, m.nv))
         for i in range(n):
-            d.qpos[:] = qpos[i]  # set_positions
+            d_qpos[:] = qpos[i]  # set_positions
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_jacBody(m, d, jacp[i], jacr[i], body)
-            origin[i], axis[i] = d.xpos[body], d.xmat[body][0::3]
+            origin[i], axis[i] = d_xpos[body], d_xmat[body, 0::3]
         jp, jr = np.take(jacp, own.idx.dof, axis=2), np.take(jacr, own.idx.dof, axis=2)
         return Link2Frames(origin, axis, jp, jr)
 
