@@ -43,10 +43,15 @@ def _column(value, n: int) -> np.ndarray:
     return value
 
 
+def _numeric(values: np.ndarray, kind: type) -> bool:
+    """Whether a column of a numeric dtype holds values of ``kind`` (bool or float)."""
+    return values.dtype == np.bool_ if kind is bool else values.dtype.kind in "fiu"
+
+
 def _fits(values: np.ndarray, kind: type) -> bool:
     """Whether an info column holds values of ``kind`` (bool or float) only."""
     if values.dtype != object:
-        return values.dtype == np.bool_ if kind is bool else values.dtype.kind in "fiu"
+        return _numeric(values, kind)
     return all(isinstance(v, _TYPES[kind]) and not (kind is float and isinstance(v, bool)) for v in values)
 
 
@@ -229,6 +234,11 @@ class SpaceCaptureVectorEnv(VectorEnv):
         every = len(parts) == 1 and len(parts[0][0]) == self.num_envs
         everyone = np.ones(self.num_envs, dtype=bool)
         for key in keys:
+            if every:  # the common case: a numeric column of the type this key had before
+                v, kind = parts[0][1][key], self._kinds.get(key)
+                if kind is not None and kind is not object and isinstance(v, np.ndarray) and _numeric(v, kind):
+                    out[key], out["_" + key] = v.astype(kind), everyone.copy()
+                    continue
             got = [(index, _column(info[key], len(index))) for index, info in parts if key in info]
             kind = self._kinds.get(key) or self._kinds.setdefault(key, _kind_of([v for _, v in got]))
             if kind is not object and not all(_fits(v, kind) for _, v in got):
