@@ -8,6 +8,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from gymnasium import logger as gym_logger
 from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
@@ -58,10 +59,37 @@ def torque_ranges(models, actuator: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 DEFAULT_CAMERA = "overview"
 
 
+#: the keys of ``reset(options=...)``
+RESET_OPTIONS = ("scenario",)
+
+#: the largest ``torque_limit`` [N m]: its square, summed over the motors and the steps,
+#: enters the reward and J, which must stay finite
+MAX_TORQUE_LIMIT = 1e9
+
+#: the most physics steps per control step (``control_dt / physics_dt``); the lockstep
+#: records every one of them
+MAX_FRAME_SKIP = 100_000
+
+
 def check_options(options) -> None:
-    """``reset``'s ``options``: a dict or None (every env's reset checks it first)."""
-    if options is not None and not isinstance(options, dict):
-        raise EnvError(f"options={options!r} must be a dict (e.g. {{'scenario': 'testing'}}) or None")
+    """``reset``'s ``options``: None or a dict of :data:`RESET_OPTIONS` (every env's reset
+    checks it first)."""
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise EnvError(f"options={short_repr(options)} must be a dict (e.g. {{'scenario': 'testing'}}) or None")
+    unknown = [k for k in options if k not in RESET_OPTIONS]
+    if unknown:
+        raise EnvError(f"options: unknown key(s) {short_repr(unknown)}; reset takes {list(RESET_OPTIONS)}")
+
+
+def check_seed(seed, name: str = "seed") -> int | None:
+    """A reset seed: None or a whole number >= 0 (numpy integers too, not a bool), as an int."""
+    if seed is None:
+        return None
+    if not is_count(seed):
+        raise EnvError(f"{name}={short_repr(seed)} must be None or a whole number >= 0")
+    return int(seed)
 
 
 def _check_kinds(args: dict) -> None:
@@ -404,11 +432,17 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         )
         self._lockstep = core.Lockstep([self.model], [self.data], self.idx, self.semantics)
         self._episode = core.Episode(self.scenario)
+        self._reset_needed = True  # until the first reset
         self.time_limit_steps: int | None = None  # set by gym.make's explicit max_episode_steps
 
     # -- simulation set-up -------------------------------------------------------------
     def _frame_skip_for(self, scenario: Scenario) -> int:
         ratio = scenario.control_dt / self._physics_dt
+        if ratio > MAX_FRAME_SKIP:
+            raise EnvError(
+                f"physics_dt={self._physics_dt!r}: control_dt / physics_dt = {scenario.control_dt!r} / "
+                f"{self._physics_dt!r} = {ratio:.3g} physics steps per control step, at most {MAX_FRAME_SKIP}"
+            )
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise ScenarioError(
                 f"{scenario.source}: key 'control_dt' = {scenario.control_dt!r}: must be a whole "
@@ -429,7 +463,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
 
     # -- Gymnasium API ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._check_open()
         check_options(options)
+        seed = check_seed(seed)
         if options and "scenario" in options:
             scenario = load_scenario(options["scenario"])
             if not self._base_explicit and scenario.base != self.base:
@@ -457,6 +493,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self.model, self.data, self.idx, self.scenario, self._default_target_inertia, noise, self.base_idx
         )
         self._lockstep.mark_good(0)
+        self._reset_needed = False
         obs = self._get_obs()
         self._episode.capture.update(0.0, *core.capture_errors(obs))
         return obs
@@ -479,12 +516,34 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return self._episode.capture
 
     def step(self, action):
+        self._check_open()
+        if self._reset_needed:
+            raise EnvError("step() before reset(): call reset() first")
         tau = self._torques(action)
         (clearance,), (violated,), (diverged,) = self._lockstep.advance([0], tau[None], [self._disturbance()])
         out = self._outcome(tau, clearance, violated, diverged, truncate=False)  # TimeLimit truncates
         if self.render_mode == "human":
             self.render()
         return out
+
+    def render(self):
+        """A frame as the render mode says (Gymnasium's convention: without a render mode,
+        a warning and None)."""
+        if self.render_mode is None:
+            gym_logger.warn(
+                "SpaceCapture: render() without a render_mode; make the env with render_mode='rgb_array' "
+                "(or 'depth_array', 'human')"
+            )
+            return None
+        return super().render()
+
+    def close(self):
+        super().close()
+        self._closed = True
+
+    def _check_open(self) -> None:
+        if getattr(self, "_closed", False):
+            raise EnvError("the env is closed: make a new one")
 
     # -- the pieces of a step, shared with the vector env (envs/vector_env.py) --------------
     def _torques(self, action) -> np.ndarray:
@@ -536,8 +595,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             return
         given = np.asarray(torque_limit, dtype=object)  # any nesting, ragged too
         values = [torque_limit] * 5 if given.ndim == 0 else list(given) if given.ndim == 1 else []
-        if len(values) != 5 or not all(is_real(v) and v > 0 for v in values):
-            raise EnvError(f"torque_limit={torque_limit!r} must be a number or 5 numbers > 0 [N m]")
+        if len(values) != 5 or not all(is_real(v) and 0 < v <= MAX_TORQUE_LIMIT for v in values):
+            raise EnvError(
+                f"torque_limit={short_repr(torque_limit)} must be a number or 5 numbers "
+                f"in (0, {MAX_TORQUE_LIMIT:g}] [N m]"
+            )
         lim = np.array(values, dtype=float)
         self.model.actuator_ctrlrange[self.idx.actuator] = np.stack([-lim, lim], axis=1)
 

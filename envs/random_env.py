@@ -6,7 +6,7 @@ from typing import Any
 
 from gymnasium.utils import EzPickle, seeding
 
-from space_capture.envs.capture_env import SpaceCaptureEnv, check_options
+from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed
 from space_capture.errors import EnvError
 
 SUITES = ("envelope", "random")
@@ -54,7 +54,9 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
         return random_scenario(self.np_random, name="random-task", base=self._base)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._check_open()
         check_options(options)
+        seed = check_seed(seed)
         self._reset_done = True
         if options and "scenario" in options:
             return super().reset(seed=seed, options=options)

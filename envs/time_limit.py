@@ -27,6 +27,9 @@ from typing import TYPE_CHECKING, Any, cast
 import gymnasium as gym
 from gymnasium.wrappers import TimeLimit
 
+from space_capture.checks import is_count, short_repr
+from space_capture.errors import EnvError
+
 if TYPE_CHECKING:
     from types import FrameType
 
@@ -68,7 +71,14 @@ def _explicit_max_episode_steps() -> int | None:
         code = frame.f_code
         if code.co_name == "make" and frame.f_globals.get("__name__") == "gymnasium.envs.registration":
             steps = frame.f_locals.get("max_episode_steps")
-            return int(steps) if isinstance(steps, int) and steps > 0 else None
+            if steps is None or (steps == -1 and not isinstance(steps, bool)):
+                return None
+            if not (is_count(steps) and isinstance(steps, int) and steps > 0):  # Gymnasium's TimeLimit takes an int
+                raise EnvError(
+                    f"max_episode_steps={short_repr(steps)} must be a Python int > 0 (or None, or -1 for "
+                    "the scenario's own limit)"
+                )
+            return int(steps)
         frame = frame.f_back
     return None
 

@@ -25,11 +25,12 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from space_capture.checks import is_count, short_repr
 from space_capture.envs import core
-from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, torque_of_action, torque_ranges
+from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed, torque_of_action, torque_ranges
 from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
-from space_capture.errors import EnvError
+from space_capture.errors import ActionError, EnvError
 
 _TYPES: dict[type, tuple] = {bool: (bool, np.bool_), float: (int, float, np.number)}
 
@@ -83,19 +84,17 @@ class SpaceCaptureVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
 
     def __init__(self, num_envs: int, nthread: int | None = None, max_episode_steps: int | None = None, **kwargs):
-        if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
-            raise EnvError(f"num_envs={num_envs!r} must be an integer >= 1")
+        if not (is_count(num_envs) and num_envs >= 1):
+            raise EnvError(f"num_envs={short_repr(num_envs)} must be an integer >= 1")
         if kwargs.get("render_mode") not in (None, "rgb_array"):
             raise EnvError(f"render_mode={kwargs['render_mode']!r}: the vector env renders 'rgb_array' only")
         if nthread is None:
             nthread = min(int(num_envs), os.cpu_count() or 1)
-        if not (isinstance(nthread, (int, np.integer)) and not isinstance(nthread, bool) and nthread >= 0):
-            raise EnvError(f"nthread={nthread!r} must be an integer >= 0")
+        if not is_count(nthread):
+            raise EnvError(f"nthread={short_repr(nthread)} must be an integer >= 0")
         self.num_envs = int(num_envs)
-        if max_episode_steps is not None and not (
-            isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1
-        ):
-            raise EnvError(f"max_episode_steps={max_episode_steps!r} must be an integer >= 1")
+        if max_episode_steps is not None and not (is_count(max_episode_steps) and max_episode_steps >= 1):
+            raise EnvError(f"max_episode_steps={short_repr(max_episode_steps)} must be an integer >= 1 (or None)")
         self.envs = [SpaceCaptureEnv(**kwargs) for _ in range(self.num_envs)]
         for env in self.envs:  # each sub-env truncates at its scenario's duration, or this
             env.time_limit_steps = None if max_episode_steps is None else int(max_episode_steps)
@@ -110,12 +109,14 @@ class SpaceCaptureVectorEnv(VectorEnv):
             [e.model for e in self.envs], [e.data for e in self.envs], first.idx, first.semantics, nthread=int(nthread)
         )
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
+        self._started = False  # until the first reset
         self._kinds: dict = {}  # info key -> array type, learned from the first values
         self._obs = np.zeros((self.num_envs, obs_dim(first.base)))
         self._jacs = np.zeros((self.num_envs, 3, first.model.nv))  # end-effector Jacobians (scratch)
 
     # -- Gymnasium vector API -------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
+        self._check_open()
         check_options(options)
         seeds = self._seeds(seed)
         scenarios = self._scenarios(options)
@@ -125,10 +126,17 @@ class SpaceCaptureVectorEnv(VectorEnv):
             if scenarios is not None:
                 sub_options["scenario"] = scenarios[i]
             parts.append((np.array([i]), self._reset_sub(i, seeds[i], sub_options or None)))
+        self._started = True
         return self._obs.copy(), self._batch_infos(parts)
 
     def step(self, actions):
-        actions = np.asarray(actions)
+        self._check_open()
+        if not self._started:
+            raise EnvError("step() before reset(): call reset() first")
+        try:
+            actions = np.asarray(actions)
+        except (TypeError, ValueError, OverflowError):
+            raise ActionError(f"actions must be an array ({self.num_envs}, 5), got {short_repr(actions)}") from None
         if actions.shape[:1] != (self.num_envs,):
             raise EnvError(f"actions must have shape ({self.num_envs}, 5), got {actions.shape}")
         rewards = np.zeros(self.num_envs)
@@ -254,12 +262,22 @@ class SpaceCaptureVectorEnv(VectorEnv):
             out[key], out["_" + key] = arr, mask
         return out
 
+    def _check_open(self) -> None:
+        if self.closed:
+            raise EnvError("the vector env is closed: make a new one")
+
     def _seeds(self, seed) -> list:
+        """One seed per sub-env: None, a whole number s >= 0 (sub-env i gets s + i), or a
+        list or tuple of N of them (Gymnasium's vector convention)."""
         if seed is None:
             return [None] * self.num_envs
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        if not isinstance(seed, (list, tuple, np.ndarray)):
+            if not is_count(seed):
+                raise EnvError(
+                    f"seed={short_repr(seed)} must be None, a whole number >= 0 or a list of {self.num_envs} of them"
+                )
             return [int(seed) + i for i in range(self.num_envs)]
-        seeds = list(seed)
+        seeds = [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
         if len(seeds) != self.num_envs:
             raise EnvError(f"seed: {len(seeds)} seeds for {self.num_envs} sub-envs")
         return seeds

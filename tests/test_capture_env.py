@@ -484,3 +484,67 @@ def test_stepping_after_termination_raises_instead_of_teleporting():
         env.step(np.zeros(5))
     env.reset()
     assert env.step(np.zeros(5))[4]["time"] == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("seed", [2.5, "x", [1, 2], -1, True, np.float64(1.0)])
+def test_reset_refuses_a_seed_that_is_not_a_whole_number_at_least_zero(seed):
+    env = gym.make("SpaceCapture-v0")
+    with pytest.raises(EnvError, match=r"^seed=.* must be None or a whole number >= 0$"):
+        env.reset(seed=seed)
+
+
+def test_reset_takes_a_numpy_integer_seed_as_the_same_int():
+    env = gym.make("SpaceCapture-v0", reset_noise_scale=0.01)
+    a, _ = env.reset(seed=np.int64(3))
+    b, _ = env.reset(seed=3)
+    assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("options", [{"foo": 1}, {"scenario": "testing", "noise": "x"}, {1: 2}])
+def test_reset_refuses_an_unknown_option_naming_it(options):
+    env = gym.make("SpaceCapture-v0")
+    with pytest.raises(EnvError, match=r"^options: unknown key\(s\) .* reset takes \['scenario'\]$"):
+        env.reset(options=options)
+
+
+def test_step_before_the_first_reset_is_an_error():
+    env = SpaceCaptureEnv()
+    with pytest.raises(EnvError, match=r"step\(\) before reset\(\)"):
+        env.step(np.zeros(5))
+    env.reset()
+    env.step(np.zeros(5))  # and fine after it
+
+
+def test_a_closed_env_refuses_reset_and_step():
+    env = gym.make("SpaceCapture-v0")
+    env.reset()
+    env.close()
+    for call in (env.reset, lambda: env.step(np.zeros(5))):
+        with pytest.raises(EnvError, match="closed"):
+            call()
+
+
+def test_render_without_a_render_mode_warns_and_returns_none():
+    env = SpaceCaptureEnv()
+    env.reset()
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+
+
+@pytest.mark.parametrize("limit", [1e200, [1.0, 1.0, 1.0, 1.0, 2e9]])
+def test_a_torque_limit_whose_square_would_overflow_the_reward_is_refused(limit):
+    with pytest.raises(EnvError, match=r"^torque_limit=.* in \(0, 1e\+09\] \[N m\]$"):
+        SpaceCaptureEnv(torque_limit=limit)
+
+
+def test_the_largest_torque_limit_keeps_reward_and_j_finite():
+    env = SpaceCaptureEnv(torque_limit=1e9, normalize_actions=True)
+    env.reset()
+    _, reward, _, _, info = env.step(np.ones(5))
+    assert np.isfinite(reward) and np.isfinite(info["J"]) and np.isfinite(env.worst_step_cost())
+
+
+@pytest.mark.parametrize("dt", [1e-9, 1e-300])
+def test_a_physics_dt_that_would_record_too_many_steps_per_control_step_is_refused(dt):
+    with pytest.raises(EnvError, match=r"^physics_dt=.* physics steps per control step, at most 100000$"):
+        SpaceCaptureEnv(physics_dt=dt)

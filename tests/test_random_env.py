@@ -50,3 +50,10 @@ def test_random_env_pickles_with_its_suite():
     env = unwrapped(gym.make("SpaceCaptureRandom-v0", suite="random"))
     clone = pickle.loads(pickle.dumps(env))
     assert clone.suite == "random"
+
+
+@pytest.mark.parametrize("seed", [2.5, "x", -1, True])
+def test_random_task_refuses_a_seed_that_is_not_a_whole_number_at_least_zero(seed):
+    env = gym.make("SpaceCaptureRandom-v0")
+    with pytest.raises(EnvError, match=r"^seed=.* must be None or a whole number >= 0$"):
+        env.reset(seed=seed)

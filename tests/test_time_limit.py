@@ -11,6 +11,7 @@ from gymnasium.wrappers import TimeAwareObservation
 
 from space_capture.envs import SpaceCaptureEnv, load_scenario
 from space_capture.envs.time_limit import ScenarioTimeLimit, find_time_limit
+from space_capture.errors import EnvError
 
 LONG = load_scenario("training").with_(name="long", duration=8.0)  # 80 steps
 
@@ -100,3 +101,13 @@ def test_vector_envs_and_pickles_keep_the_limit():
     assert trunc.all()
     clone = pickle.loads(pickle.dumps(gym.make("SpaceCapture-v0", max_episode_steps=70)))
     assert clone.unwrapped.horizon == 70 and _length(clone) == 70
+
+
+@pytest.mark.parametrize("steps", [0, -3, 2.5, "10", True, np.int64(9)])
+def test_make_refuses_a_time_limit_that_is_not_a_python_int_above_zero(steps):
+    with pytest.raises(EnvError, match=r"^max_episode_steps=.* must be a Python int > 0"):
+        gym.make("SpaceCapture-v0", max_episode_steps=steps)
+
+
+def test_make_with_minus_one_keeps_the_scenario_limit():
+    assert gym.make("SpaceCapture-v0", max_episode_steps=-1).spec.max_episode_steps == 50

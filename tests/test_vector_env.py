@@ -11,7 +11,7 @@ from space_capture.controllers import make_controller
 from space_capture.envs.envelope import envelope_suite
 from space_capture.envs.generator import random_suite
 from space_capture.envs.vector_env import SpaceCaptureVectorEnv
-from space_capture.errors import EnvError
+from space_capture.errors import ActionError, EnvError
 
 KEYS = (
     "J",
@@ -95,3 +95,44 @@ def test_seeds_and_scenarios_per_sub_env():
         SpaceCaptureVectorEnv(0)
     with pytest.raises(EnvError, match="actions must have shape"):
         venv.step(np.zeros((3, 5)))
+
+
+def _vec(n: int = 3, **kwargs):
+    return gym.make_vec("SpaceCapture-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def test_vector_step_before_reset_and_after_close_are_errors():
+    v = _vec()
+    with pytest.raises(EnvError, match=r"step\(\) before reset\(\)"):
+        v.step(np.zeros((3, 5)))
+    v.reset()
+    v.close()
+    for call in (v.reset, lambda: v.step(np.zeros((3, 5)))):
+        with pytest.raises(EnvError, match="closed"):
+            call()
+
+
+@pytest.mark.parametrize("seed", [2.5, True, -1, [1, 2, 3.5], [None, None, -5], {1, 2, 3}, [1, 2]])
+def test_vector_reset_refuses_seeds_that_are_not_whole_numbers_or_a_list_of_n(seed):
+    v = _vec()
+    with pytest.raises(EnvError, match=r"^seed"):
+        v.reset(seed=seed)
+
+
+def test_vector_reset_takes_numpy_seeds_as_ints():
+    a, _ = _vec(reset_noise_scale=0.01).reset(seed=np.array([4, 5, 6]))
+    b, _ = _vec(reset_noise_scale=0.01).reset(seed=4)
+    assert np.array_equal(a, b)
+
+
+def test_vector_step_refuses_a_ragged_action_list_in_one_line():
+    v = _vec()
+    v.reset()
+    with pytest.raises(ActionError, match=r"^actions must be an array \(3, 5\), got \[\[0, 0"):
+        v.step([[0] * 5, [0] * 5, [0] * 4])
+
+
+@pytest.mark.parametrize("steps", [0, True, 2.5, "10"])
+def test_vector_env_refuses_a_time_limit_that_is_not_a_whole_number_above_zero(steps):
+    with pytest.raises(EnvError, match=r"^max_episode_steps="):
+        _vec(max_episode_steps=steps)
