@@ -283,10 +283,15 @@ def suite_table(results: list[RolloutResult], markdown: bool = False) -> str:
     return _format(head, rows, markdown)
 
 
+def _cell(text: str) -> str:
+    """A Markdown table cell: ``|`` escaped and line breaks as spaces (scenario names are free text)."""
+    return " ".join(text.split()).replace("|", "\\|")
+
+
 def _format(head, rows, markdown: bool) -> str:
     if markdown:
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+        return "\n".join(lines + ["| " + " | ".join(map(_cell, r)) + " |" for r in rows])
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*r) for r in rows])

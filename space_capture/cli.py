@@ -16,15 +16,41 @@ from pathlib import Path
 from space_capture.errors import OutputError, SpaceCaptureError
 from space_capture.fileio import atomic_path, ensure_writable_dir, ensure_writable_file, write_atomic
 
+#: the most scenarios ``--n`` may draw (a suite is drawn before the first episode)
+MAX_SUITE = 100_000
 
-def _emit_json(payload, dest: str | None) -> None:
+
+def _emit_text(text: str, dest: str | None, what: str) -> None:
+    """``text`` to the file ``dest``, to stdout for ``-``, nowhere for None."""
     if dest is None:
         return
-    text = json.dumps(payload, indent=2)
     if dest == "-":
         sys.stdout.write(text + "\n")
     else:
-        write_atomic(dest, text + "\n", "JSON output")
+        write_atomic(dest, text + "\n", what)
+
+
+def _emit_json(payload, dest: str | None) -> None:
+    _emit_text(json.dumps(payload, indent=2), dest, "JSON output")
+
+
+def _check_suite_flags(args, needs: str) -> None:
+    """``--n`` in [1, :data:`MAX_SUITE`]; ``--n`` and ``--seed`` only where they choose
+    scenarios (``needs``: the flag that makes them count, absent if unset)."""
+    if not 1 <= args.n <= MAX_SUITE:
+        raise SpaceCaptureError(f"--n {args.n} must be between 1 and {MAX_SUITE}")
+    parser = args.parser
+    given = [f for f in ("n", "seed") if getattr(args, f) != parser.get_default(f)]
+    if given and getattr(args, needs.lstrip("-")) is None:
+        flags = " and ".join(f"--{f}" for f in given)
+        verb = "choose" if len(given) > 1 else "chooses"
+        raise SpaceCaptureError(f"{flags} {verb} the drawn scenarios: give {needs} too")
+
+
+def _check_stdout_outputs(args) -> None:
+    """At most one output may go to stdout (``-``)."""
+    if getattr(args, "json", None) == "-" and getattr(args, "markdown", None) == "-":
+        raise SpaceCaptureError("--json - and --markdown - both write to stdout: give one of them a file")
 
 
 def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
@@ -70,7 +96,8 @@ def _check_size(width: int, height: int) -> None:
 
 
 def _log(args) -> Callable[..., None]:
-    stream = sys.stderr if getattr(args, "json", None) == "-" else sys.stdout
+    to_stdout = "-" in (getattr(args, "json", None), getattr(args, "markdown", None))
+    stream = sys.stderr if to_stdout else sys.stdout
     return lambda *a: print(*a, file=stream)
 
 
@@ -140,6 +167,8 @@ def cmd_bench(args) -> int:
     from space_capture.envs.envelope import envelope_suite, oracle
     from space_capture.envs.generator import random_suite
 
+    _check_stdout_outputs(args)
+    _check_suite_flags(args, "--suite")
     log = _log(args)
     _check_size(args.width, args.height)
     _check_output(args.markdown, "--markdown")
@@ -191,12 +220,7 @@ def cmd_bench(args) -> int:
         _write_all(
             [
                 lambda: _emit_json([dict(r.summary(), window=labels.get(r.scenario)) for r in results], args.json),
-                lambda: (
-                    args.markdown
-                    and write_atomic(
-                        args.markdown, envelope_table(env_results, labels, markdown=True) + "\n", "Markdown table"
-                    )
-                ),
+                lambda: _emit_text(envelope_table(env_results, labels, markdown=True), args.markdown, "Markdown table"),
                 lambda: (
                     args.plots is not None and plot_envelope(env_results, verdicts, Path(args.plots) / "envelope.png")
                 ),
@@ -216,7 +240,7 @@ def cmd_bench(args) -> int:
     _write_all(
         [
             lambda: _emit_json([r.summary() for r in results], args.json),
-            lambda: args.markdown and write_atomic(args.markdown, md + "\n", "Markdown table"),
+            lambda: _emit_text(md, args.markdown, "Markdown table"),
         ],
         failed,
     )
@@ -301,6 +325,10 @@ def cmd_train(args) -> int:
         stream=sys.stderr,
     )
     if args.resume:
+        if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
+            raise SpaceCaptureError(
+                f"--resume {args.resume} --out {args.out}: a resumed run writes into its own folder; drop --out"
+            )
         trainer = Trainer.resume(args.resume, **common)
         _refuse_contradicting_flags(args, trainer.settings)
         ensure_writable_dir(args.resume, "--resume")
@@ -360,7 +388,10 @@ def cmd_scenarios(args) -> int:
     from space_capture.envs.scenario import shipped_scenarios
 
     log = _log(args)
+    _check_suite_flags(args, "--out")
     if args.out is None:
+        if args.suite != args.parser.get_default("suite"):
+            raise SpaceCaptureError("--suite chooses the scenarios to write: give --out DIR too")
         log("shipped scenarios: " + ", ".join(shipped_scenarios()))
         _emit_json({"shipped": shipped_scenarios()}, args.json)
         return 0
@@ -455,8 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="'random': feasible scenarios from the seeded generator; 'envelope': "
         "unfiltered 30 s tumbles labelled by the capture-window oracle",
     )
-    b.add_argument("--n", type=int, default=50, help="number of random scenarios")
-    b.add_argument("--seed", type=int, default=0, help="seed of the random suite")
+    b.add_argument("--n", type=int, default=50, help=f"number of scenarios --suite draws (1 to {MAX_SUITE})")
+    b.add_argument("--seed", type=int, default=0, help="seed of the --suite")
     _add_trajectory(b)
     _add_base(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
@@ -469,10 +500,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--width", type=int, default=640)
     b.add_argument("--height", type=int, default=480)
     _add_quality(b)
-    b.add_argument("--markdown", default=None, help="write the table as Markdown to FILE")
+    b.add_argument("--markdown", default=None, help="write the table as Markdown to FILE ('-' = stdout)")
     b.add_argument("--json", default=None, help="write the results to FILE ('-' = stdout)")
     b.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    b.set_defaults(func=cmd_bench)
+    b.set_defaults(func=cmd_bench, parser=b)
 
     f = sub.add_parser("fis-plot", help="plot the MFs and rules of a Lambda")
     f.add_argument("lambda_file", nargs="?", default=None, help=_LAMBDA_HELP)
@@ -519,7 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_train, parser=t)
 
     c = sub.add_parser("scenarios", help="list shipped scenarios or write random ones as TOML")
-    c.add_argument("--n", type=int, default=5, help="number of random scenarios")
+    c.add_argument("--n", type=int, default=5, help=f"number of scenarios to write with --out (1 to {MAX_SUITE})")
     c.add_argument("--seed", type=int, default=0, help="seed of the random suite")
     c.add_argument("--out", default=None, help="write <suite>-<seed>-<i>.toml files to DIR")
     c.add_argument(
@@ -529,7 +560,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the seeded generator: feasible random scenarios or envelope tumbles",
     )
     c.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
-    c.set_defaults(func=cmd_scenarios)
+    c.set_defaults(func=cmd_scenarios, parser=c)
     return p
 
 

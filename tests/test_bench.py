@@ -198,3 +198,12 @@ def test_fixed_base_tables_have_no_base_columns_and_free_floating_rows_no_paper_
     row = text.splitlines()[2].split(" | ")
     assert row[:2] == ["| training", "clik"] and row[2] == f"{fixed.J:.1f}" and row[6] == f"{ff.J:.1f}"
     assert float(row[9].rstrip(" |")) == pytest.approx(ff.base_drift_m, abs=1e-3)
+
+
+@pytest.mark.parametrize(("text", "cell"), [("a|b", "a\\|b"), ("a\nb", "a b"), ("59/60 (98.3 %)", "59/60 (98.3 %)")])
+def test_markdown_cells_escape_pipes_and_line_breaks(text, cell):
+    from space_capture.bench import _cell, _format
+
+    assert _cell(text) == cell
+    row = _format(["name"], [[text]], markdown=True).splitlines()[-1]
+    assert row == f"| {cell} |"

@@ -513,3 +513,28 @@ def test_render_and_bench_videos_keep_the_high_quality_by_default():
     assert parser.parse_args(["render"]).quality == "high"
     assert parser.parse_args(["bench"]).quality == "high" and BenchConfig().render_quality == "high"
     assert parser.parse_args(["render", "--quality", "fast"]).quality == "fast"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["bench", "--suite", "envelope", "--n", "100000000000"], "--n 100000000000 must be between 1 and 100000"),
+        (["bench", "--scenario", "training", "--n", "3"], "--n chooses the drawn scenarios: give --suite too"),
+        (["bench", "--seed", "3"], "--seed chooses the drawn scenarios: give --suite too"),
+        (["scenarios", "--n", "2"], "--n chooses the drawn scenarios: give --out too"),
+        (["scenarios", "--suite", "envelope"], "--suite chooses the scenarios to write: give --out DIR too"),
+        (["bench", "--json", "-", "--markdown", "-"], "--json - and --markdown - both write to stdout"),
+        (["train", "--resume", "/nonexistent/a", "--out", "/nonexistent/b"], "a resumed run writes into its own"),
+    ],
+)
+def test_flags_that_would_be_ignored_or_hang_are_one_line_errors(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+def test_markdown_dash_writes_the_table_to_stdout(capsys):
+    argv = ["bench", "--scenario", "training", "--controller", "zero", "--markdown", "-", "--no-progress"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("| scenario | controller | J |") and "| training | zero |" in out
