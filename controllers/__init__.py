@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+
+from space_capture.checks import short_repr
 from space_capture.controllers.base import Controller, Zero
 from space_capture.controllers.clik import CLIK, SingularJacobianError
 from space_capture.controllers.fis import MamdaniFIS, MFSet, systems_from_lambda, to_skfuzzy
@@ -40,7 +43,8 @@ def make_controller(
     ``lambda_path`` selects a Lambda file or shipped name for ``fis-clik`` (default: the
     shipped ``default``, :data:`~space_capture.controllers.genes.SHIPPED_LAMBDAS`);
     ``weights_path`` a weights file or shipped name for ``clik-tuned`` (default:
-    ``clik_tuned``);
+    ``clik_tuned``); each controller ignores the one that is not its own, so that one call
+    site builds them all (as ``bench`` does);
     ``trajectory`` the primary task's reference of the CLIK family (``"direct"``, the paper,
     or ``"predictive"``; :mod:`~space_capture.controllers.trajectory`); ``kwargs`` go to the
     constructor. The zero controller has no reference and ignores ``trajectory``.
@@ -50,6 +54,9 @@ def make_controller(
     from space_capture.controllers.trajectory import make_trajectory
 
     make_trajectory(trajectory)  # reject an unknown name before anything is built
+    for key, value in (("lambda_path", lambda_path), ("weights_path", weights_path)):
+        if value is not None and not isinstance(value, (str, os.PathLike)):
+            raise ControllerError(f"{key}={short_repr(value)} must be a file path or a shipped name")
     if name == "zero":
         return Zero()
     kwargs["trajectory"] = trajectory

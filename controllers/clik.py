@@ -37,6 +37,7 @@ from space_capture.controllers.kinematics import Link2Frames, OwnModel, RowModel
 from space_capture.controllers.objectives import Objectives, Proximity
 from space_capture.controllers.trajectory import Direct, make_trajectory
 from space_capture.envs.observation import OBS_DIM, OBS_DIM_FLOATING, SLICES, Observation
+from space_capture.envs.scenario import Scenario
 from space_capture.errors import ControllerError
 
 
@@ -146,6 +147,12 @@ class CLIK(Controller):
         scenarios, one per row of the (n, 35) observations to come; each row then has its
         own copy of the trajectory (the predictive planner is stateful per episode).
         """
+        rows = scenario if isinstance(scenario, (list, tuple)) else [scenario]
+        if not all(s is None or isinstance(s, Scenario) for s in rows):
+            raise ControllerError(
+                f"reset: scenario={short_repr(scenario)} must be None, a Scenario or a list of them "
+                "(load_scenario gives one from a name or a file)"
+            )
         if isinstance(scenario, (list, tuple)):
             if not scenario:
                 raise ControllerError("reset: scenarios=[] must hold at least one scenario")

@@ -15,6 +15,7 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
+from space_capture.checks import is_count, is_real, short_repr
 from space_capture.envs.model import ARM_BODIES, Indices, PhysicalParameters, load_model
 from space_capture.errors import ControllerError
 
@@ -42,8 +43,10 @@ class OwnModel:
     def __init__(
         self, model_error: float = 0.0, model_error_seed: int = 0, mass_scale: tuple[float, float, float] | None = None
     ):
-        if not (np.isfinite(model_error) and 0 <= model_error < 0.5):
-            raise ControllerError(f"model_error={model_error!r} must be in [0, 0.5)")
+        if not (is_real(model_error) and 0 <= model_error < 0.5):
+            raise ControllerError(f"model_error={short_repr(model_error)} must be a number in [0, 0.5)")
+        if not is_count(model_error_seed):
+            raise ControllerError(f"model_error_seed={short_repr(model_error_seed)} must be a whole number >= 0")
         self.model = load_model(scene=False, base=self.base)
         self.data = mujoco.MjData(self.model)
         self.idx = Indices.from_model(self.model)

@@ -156,3 +156,17 @@ def test_controller_rejects_a_bad_observation():
         assert "\n" not in str(err.value)
     with pytest.raises(ControllerError, match="shape"):
         CLIK()(None)
+
+
+@pytest.mark.parametrize("scenario", [3, "training", [load_scenario("training"), "testing"]])
+def test_reset_refuses_what_is_not_a_scenario(scenario):
+    with pytest.raises(ControllerError, match=r"^reset: scenario=.* must be None, a Scenario or a list of them"):
+        CLIK().reset(scenario)
+
+
+@pytest.mark.parametrize("key", ["lambda_path", "weights_path"])
+def test_make_controller_refuses_a_file_argument_that_is_no_path(key):
+    from space_capture.controllers import make_controller
+
+    with pytest.raises(ControllerError, match=rf"^{key}=3 must be a file path or a shipped name$"):
+        make_controller("clik", **{key: 3})

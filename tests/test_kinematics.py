@@ -153,3 +153,17 @@ def test_aligned_poses_out_of_reach_or_along_the_centre_line_are_none():
     params = OwnModel().params
     assert aligned_poses(params, np.array([4.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0])) == []  # too far
     assert aligned_poses(params, np.array([2.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])) == []  # no plane
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"model_error": "x"}, "model_error"),
+        ({"model_error": 0.7}, "model_error"),
+        ({"model_error_seed": -1}, "model_error_seed"),
+        ({"model_error_seed": 1.5}, "model_error_seed"),
+    ],
+)
+def test_own_model_refuses_a_model_error_or_seed_of_the_wrong_kind(kwargs, field):
+    with pytest.raises(ControllerError, match=rf"^{field}="):
+        OwnModel(**kwargs)
