@@ -26,9 +26,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from space_capture.checks import is_count, require_non_negative
-from space_capture.envs.generator import _params, capture_point_track, random_disturbance, random_inertia
-from space_capture.envs.scenario import Scenario, load_scenario
+from space_capture.envs.generator import (
+    _check_bounds,
+    _check_rng,
+    _check_suite,
+    _params,
+    capture_point_track,
+    random_disturbance,
+    random_inertia,
+)
+from space_capture.envs.scenario import RANGES, Scenario, _shown, load_scenario
 from space_capture.envs.window import Window, WindowSpec, find_window, geometry
 from space_capture.errors import ScenarioError
 from space_capture.rotations import quat_to_euler321
@@ -48,6 +55,26 @@ CLEAR_SPEC = WindowSpec(
 )
 
 
+def _check_envelope_arguments(rng, min_rate, max_rate, duration, inertia_spread, max_disturbance) -> None:
+    """The arguments of :func:`envelope_scenario`, each named in a one-line error."""
+    where = "envelope_scenario"
+    _check_rng(where, rng)
+    _check_bounds(
+        where,
+        (
+            ("min_rate", min_rate, RANGES["target.omega0"][1]),  # [rad/s]
+            ("max_rate", max_rate, RANGES["target.omega0"][1]),  # [rad/s]
+            ("duration", duration, RANGES["duration"][1]),  # [s]
+            ("inertia_spread", inertia_spread, 1.0),
+            ("max_disturbance", max_disturbance, RANGES["disturbance.amplitude"][1]),  # [N m]
+        ),
+    )
+    if min_rate > max_rate:
+        raise ScenarioError(f"{where}: min_rate={_shown(min_rate)} exceeds max_rate={_shown(max_rate)}")
+    if inertia_spread >= 1:
+        raise ScenarioError(f"{where}: inertia_spread={_shown(inertia_spread)} must be < 1")
+
+
 def envelope_scenario(
     rng: np.random.Generator,
     *,
@@ -59,22 +86,14 @@ def envelope_scenario(
     inertia_spread: float = 0.3,
     max_disturbance: float = 0.004,
 ) -> Scenario:
-    """Draw one tumble of the envelope (module docstring)."""
-    require_non_negative(
-        (
-            ("min_rate", min_rate),
-            ("max_rate", max_rate),
-            ("duration", duration),
-            ("inertia_spread", inertia_spread),
-            ("max_disturbance", max_disturbance),
-        ),
-        ScenarioError,
-        "envelope_scenario: ",
-    )
-    if min_rate > max_rate:
-        raise ScenarioError(f"envelope_scenario: min_rate={min_rate!r} exceeds max_rate={max_rate!r}")
-    if inertia_spread >= 1:
-        raise ScenarioError(f"envelope_scenario: inertia_spread={inertia_spread!r} must be < 1")
+    """Draw one tumble of the envelope (module docstring).
+
+    ``min_rate <= max_rate`` [rad/s] in ``[0, 2]``, ``duration`` [s] in ``(0, 600]`` (a whole
+    number of the base's ``control_dt``), ``inertia_spread`` in ``[0, 1)``,
+    ``max_disturbance`` [N m] in ``[0, 100]`` (the scenario's :data:`RANGES`); anything else
+    is a one-line ScenarioError.
+    """
+    _check_envelope_arguments(rng, min_rate, max_rate, duration, inertia_spread, max_disturbance)
     base = load_scenario(base)
     quat = rng.normal(size=4)
     quat /= np.linalg.norm(quat)
@@ -95,11 +114,12 @@ def envelope_scenario(
 
 
 def envelope_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
-    """``n`` tumbles from ``seed``, named ``envelope-<seed>-<i>``; deterministic per seed."""
-    if not is_count(n) or n < 1:
-        raise ScenarioError(f"envelope_suite: n={n!r} must be an integer >= 1")
-    if not is_count(seed):
-        raise ScenarioError(f"envelope_suite: seed={seed!r} must be an integer >= 0")
+    """``n`` tumbles from ``seed``, named ``envelope-<seed>-<i>``; deterministic per seed.
+
+    ``n`` an integer >= 1, ``seed`` an integer >= 0 (not bools), ``kwargs`` those of
+    :func:`envelope_scenario` but ``name``.
+    """
+    _check_suite("envelope_suite", n, seed, envelope_scenario, kwargs)
     rng = np.random.default_rng(seed)
     return [envelope_scenario(rng, name=f"envelope-{seed}-{i:03d}", **kwargs) for i in range(n)]
 

@@ -23,12 +23,13 @@ where no controller can succeed; those are redrawn.
 
 from __future__ import annotations
 
+import inspect
 from functools import lru_cache
 
 import numpy as np
 
-from space_capture.checks import is_count
-from space_capture.envs.scenario import Disturbance, Scenario, load_scenario
+from space_capture.checks import is_count, is_real, require_non_negative
+from space_capture.envs.scenario import RANGES, Disturbance, Scenario, _plain, _shown, load_scenario
 from space_capture.errors import ScenarioError
 from space_capture.rotations import euler321_to_quat, quat_to_matrix
 
@@ -103,6 +104,60 @@ def _reach() -> float:
     return _params().reach
 
 
+def _check_rng(where: str, rng) -> None:
+    """``rng`` must be a ``numpy.random.Generator`` (``np.random.default_rng(seed)``)."""
+    if not isinstance(rng, np.random.Generator):
+        raise ScenarioError(f"{where}: rng={_shown(rng)} must be a numpy.random.Generator (np.random.default_rng)")
+
+
+def _check_flags(where: str, flags) -> None:
+    """Each ``(name, value)`` of ``flags`` must be a bool."""
+    for key, value in flags:
+        if not isinstance(value, (bool, np.bool_)):
+            raise ScenarioError(f"{where}: {key}={_shown(value)} must be True or False")
+
+
+def _check_bounds(where: str, bounds) -> None:
+    """Each ``(name, value, high)`` of ``bounds`` must be a finite number in ``[0, high]``."""
+    require_non_negative(tuple((key, _plain(value)) for key, value, _ in bounds), ScenarioError, f"{where}: ")
+    for key, value, high in bounds:
+        if value > high:
+            raise ScenarioError(f"{where}: {key}={_shown(value)} must be <= {high} (the scenario's admissible range)")
+
+
+def _check_suite(where: str, n, seed, draw, kwargs) -> None:
+    """``n`` an integer >= 1, ``seed`` an integer >= 0, ``kwargs`` keywords of ``draw`` (not
+    ``rng`` nor ``name``, which the suite sets)."""
+    if not is_count(n) or n < 1:
+        raise ScenarioError(f"{where}: n={_shown(n)} must be an integer >= 1")
+    if not is_count(seed):
+        raise ScenarioError(f"{where}: seed={_shown(seed)} must be an integer >= 0")
+    allowed = [key for key in inspect.signature(draw).parameters if key not in ("rng", "name")]
+    for key in kwargs:
+        if key not in allowed:
+            raise ScenarioError(f"{where}: unknown keyword {_shown(key)} (allowed: {allowed})")
+
+
+def _check_random_arguments(rng, max_tilt, max_rate, inertia_spread, max_disturbance, flags, reach) -> None:
+    """The arguments of :func:`random_scenario`, each named in a one-line error."""
+    where = "random_scenario"
+    _check_rng(where, rng)
+    _check_bounds(
+        where,
+        (
+            ("max_tilt", max_tilt, RANGES["target.euler0"][1]),  # [rad]
+            ("max_rate", max_rate, RANGES["target.omega0"][1]),  # [rad/s]
+            ("inertia_spread", inertia_spread, 1.0),
+            ("max_disturbance", max_disturbance, RANGES["disturbance.amplitude"][1]),  # [N m]
+        ),
+    )
+    if inertia_spread >= 1:
+        raise ScenarioError(f"{where}: inertia_spread={_shown(inertia_spread)} must be < 1")
+    _check_flags(where, flags)
+    if reach is not None and not (is_real(reach) and reach > 0):
+        raise ScenarioError(f"{where}: reach={_shown(reach)} must be a finite number > 0 [m] (or None)")
+
+
 def random_scenario(
     rng: np.random.Generator,
     *,
@@ -116,30 +171,27 @@ def random_scenario(
     feasible: bool = True,
     reach: float | None = None,
 ) -> Scenario:
-    """Draw one random tumbling scenario (see the module docstring)."""
+    """Draw one random tumbling scenario (see the module docstring).
+
+    ``max_tilt`` [rad] in ``[0, 4 pi]``, ``max_rate`` [rad/s] in ``[0, 2]``, ``inertia_spread``
+    in ``[0, 1)``, ``max_disturbance`` [N m] in ``[0, 100]`` (the scenario's :data:`RANGES`),
+    ``reach`` [m] > 0 or ``None`` (the arm's); anything else is a one-line ScenarioError.
+    """
+    flags = (("anisotropic", anisotropic), ("feasible", feasible))
+    _check_random_arguments(rng, max_tilt, max_rate, inertia_spread, max_disturbance, flags, reach)
     if not feasible:
         return _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance)
     for _ in range(MAX_ATTEMPTS):
         s = _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance)
         if is_feasible(s, reach):
             return s
-    raise ScenarioError(
-        f"random_scenario: no feasible scenario in {MAX_ATTEMPTS} draws; "
-        f"relax max_tilt={max_tilt!r} or max_rate={max_rate!r}"
-    )
+    relax = f"max_tilt={_shown(max_tilt)} or max_rate={_shown(max_rate)}"
+    if reach is not None:
+        relax += f" or raise reach={_shown(reach)}"
+    raise ScenarioError(f"random_scenario: no feasible scenario in {MAX_ATTEMPTS} draws; relax {relax}")
 
 
 def _draw(rng, name, base, max_tilt, max_rate, anisotropic, inertia_spread, max_disturbance):
-    for key, v in (
-        ("max_tilt", max_tilt),
-        ("max_rate", max_rate),
-        ("inertia_spread", inertia_spread),
-        ("max_disturbance", max_disturbance),
-    ):
-        if not np.isfinite(v) or v < 0:
-            raise ScenarioError(f"random_scenario: {key}={v!r} must be finite and >= 0")
-    if inertia_spread >= 1:
-        raise ScenarioError(f"random_scenario: inertia_spread={inertia_spread!r} must be < 1")
     base = load_scenario(base)
     euler = rng.uniform(-max_tilt, max_tilt, size=3)
     direction = rng.normal(size=3)
@@ -179,10 +231,11 @@ def random_disturbance(rng: np.random.Generator, max_amplitude: float) -> Distur
 
 
 def random_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
-    """``n`` random scenarios from ``seed``, named ``random-<seed>-<i>``; deterministic."""
-    if n < 1:
-        raise ScenarioError(f"random_suite: n={n!r} must be >= 1")
-    if not is_count(seed):
-        raise ScenarioError(f"random_suite: seed={seed!r} must be an integer >= 0")
+    """``n`` random scenarios from ``seed``, named ``random-<seed>-<i>``; deterministic.
+
+    ``n`` an integer >= 1, ``seed`` an integer >= 0 (not bools), ``kwargs`` those of
+    :func:`random_scenario` but ``name``.
+    """
+    _check_suite("random_suite", n, seed, random_scenario, kwargs)
     rng = np.random.default_rng(seed)
     return [random_scenario(rng, name=f"random-{seed}-{i:03d}", **kwargs) for i in range(n)]

@@ -10,13 +10,16 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field, replace
+import unicodedata
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from space_capture.assets import SCENARIO_DIR
+from space_capture.checks import is_real, short_repr
 from space_capture.envs.floating import BASES
 from space_capture.envs.model import N_Q
 from space_capture.errors import ScenarioError
@@ -60,6 +63,44 @@ RANGES: dict[str, tuple[float, float, str]] = {
 }
 
 
+#: The most control steps an episode may have (``duration / control_dt``): 10**6 steps are
+#: hours of simulation; the shipped scenarios have 50, the envelope tumbles 300.
+MAX_CONTROL_STEPS = 1_000_000
+
+#: Unicode categories refused in a scenario's name: control characters (newline, tab, ...)
+#: and the line and paragraph separators, which would break a table or a log line.
+_CONTROL_CATEGORIES = frozenset({"Cc", "Zl", "Zp"})
+
+
+def _has_control_characters(text: str) -> bool:
+    """Whether ``text`` holds a control character or a line break (:data:`_CONTROL_CATEGORIES`)."""
+    return any(unicodedata.category(ch) in _CONTROL_CATEGORIES for ch in text)
+
+
+def _plain(value):
+    """``value`` with numpy scalars and arrays as plain Python numbers and lists (for messages)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(_plain(v) for v in value)
+    return value
+
+
+def _shown(value) -> str:
+    """``value`` for a one-line error message: plain numbers, on one line, cut if long."""
+    return short_repr(_plain(value), limit=240)
+
+
+def _one_line(text) -> str:
+    """``text`` as given, or its ``repr`` if it holds a control character (one line)."""
+    text = str(text)
+    return repr(text) if _has_control_characters(text) else text
+
+
 def _check_range(src: str, key: str, value) -> None:
     lo, hi, what = RANGES[key]
     if what.startswith("norm"):
@@ -87,6 +128,10 @@ class Disturbance:
     frequency: tuple[float, ...] = (0.0,) * N_Q  # [rad/s]
     phase: tuple[float, ...] = (0.0,) * N_Q  # [rad]
 
+    def __post_init__(self):
+        for key in ("amplitude", "frequency", "phase"):
+            _check_vector("Disturbance", f"disturbance.{key}", getattr(self, key), N_Q)
+
     def __call__(self, t) -> np.ndarray:
         """``d(t)`` [N m] at a time ``t`` [s] (shape (5,)), or at a column of times (n, 1)."""
         return np.asarray(self.amplitude) * np.sin(np.asarray(self.frequency) * t + np.asarray(self.phase))
@@ -102,7 +147,13 @@ class Disturbance:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated capture scenario. Angles [rad], rates [rad/s], lengths [m], time [s]."""
+    """A validated capture scenario. Angles [rad], rates [rad/s], lengths [m], time [s].
+
+    Every field is checked on construction (also by :meth:`with_`): numbers are finite reals
+    (not bools), vectors are sequences of the right length, each within :data:`RANGES`; an
+    episode has at most :data:`MAX_CONTROL_STEPS` control steps; the name is a non-empty
+    string without control characters.
+    """
 
     name: str
     duration: float
@@ -127,6 +178,10 @@ class Scenario:
 
     def with_(self, **changes) -> Scenario:
         """A copy with some fields changed, validated again."""
+        known = [f.name for f in fields(self)]
+        for key in changes:
+            if key not in known:
+                raise ScenarioError(f"Scenario.with_: unknown field {_shown(key)} (fields: {known})")
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -158,7 +213,7 @@ class Scenario:
         """Serialise to the scenario file format (round-trips through :func:`load_scenario`)."""
         d = self.to_dict()
         lines = [f"name = {_toml_str(d['name'])}"]
-        lines += [f"duration = {d['duration']!r}", f"control_dt = {d['control_dt']!r}"]
+        lines += [f"duration = {float(d['duration'])!r}", f"control_dt = {float(d['control_dt'])!r}"]
         for sec in ("servicer", "target", "disturbance"):
             if sec in d:
                 lines.append(f"\n[{sec}]")
@@ -175,25 +230,58 @@ def _toml_str(s: str) -> str:
 
 
 def _fail(src: str, key: str, value, why: str):
-    raise ScenarioError(f"{src}: key {key!r} = {value!r}: {why}")
+    raise ScenarioError(f"{_one_line(src)}: key {key!r} = {_shown(value)}: {why}")
+
+
+def _check_vector(src: str, key: str, v, n: int) -> None:
+    """``v`` must be a sequence (or 1-D array) of ``n`` finite real numbers, not bools."""
+    is_sequence = isinstance(v, (Sequence, np.ndarray)) and not isinstance(v, (str, bytes, bytearray))
+    if not is_sequence or (isinstance(v, np.ndarray) and v.ndim != 1):
+        _fail(src, key, v, f"must be a sequence of {n} numbers")
+    if len(v) != n:
+        _fail(src, key, list(v), f"must have length {n}, got {len(v)}")
+    if not all(is_real(x) for x in v):
+        _fail(src, key, list(v), "must hold finite numbers (real, not bools)")
+
+
+def _check_name(src: str, name) -> None:
+    if not isinstance(name, str) or not name:
+        _fail(src, "name", name, "must be a non-empty string")
+    if _has_control_characters(name):
+        _fail(src, "name", name, "must not hold control characters (newline, tab, ...)")
+
+
+def _check_timing(src: str, s: Scenario) -> None:
+    """``duration`` and ``control_dt`` [s]: finite, positive, in range, a whole number of at
+    most :data:`MAX_CONTROL_STEPS` control steps."""
+    for key in ("duration", "control_dt"):
+        v = getattr(s, key)
+        if not (is_real(v) and v > 0):
+            _fail(src, key, v, "must be a finite positive number (real, not a bool)")
+    _check_range(src, "duration", s.duration)
+    _check_range(src, "control_dt", s.control_dt)
+    if not math.isfinite(s.duration / s.control_dt):
+        _fail(src, "control_dt", s.control_dt, f"too small for duration={_shown(s.duration)}")
+    if s.duration / s.control_dt > MAX_CONTROL_STEPS:
+        _fail(
+            src,
+            "control_dt",
+            s.control_dt,
+            f"duration / control_dt = {_shown(s.duration)} / {_shown(s.control_dt)} = {s.n_steps} control "
+            f"steps, more than MAX_CONTROL_STEPS = {MAX_CONTROL_STEPS}; raise control_dt or shorten duration",
+        )
+    if abs(s.duration / s.control_dt - s.n_steps) > 1e-9 * s.n_steps:
+        _fail(src, "duration", s.duration, f"must be a whole number of control_dt={_shown(s.control_dt)}")
 
 
 def _validate(s: Scenario) -> None:
     src = s.source
-    if not isinstance(s.name, str) or not s.name:
-        _fail(src, "name", s.name, "must be a non-empty string")
+    _check_name(src, s.name)
     if not isinstance(s.base, str) or s.base not in BASES:
         _fail(src, "servicer.base", s.base, f"unknown base, choose one of {list(BASES)}")
-    for key in ("duration", "control_dt"):
-        v = getattr(s, key)
-        if not math.isfinite(v) or v <= 0:
-            _fail(src, key, v, "must be a finite positive number")
-    _check_range(src, "duration", s.duration)
-    _check_range(src, "control_dt", s.control_dt)
-    if not math.isfinite(s.duration / s.control_dt):
-        _fail(src, "control_dt", s.control_dt, f"too small for duration={s.duration}")
-    if abs(s.duration / s.control_dt - s.n_steps) > 1e-9 * s.n_steps:
-        _fail(src, "duration", s.duration, f"must be a whole number of control_dt={s.control_dt}")
+    _check_timing(src, s)
+    if not isinstance(s.disturbance, Disturbance):
+        _fail(src, "disturbance", s.disturbance, "must be a Disturbance")
     vectors = {
         "servicer.q0": (s.q0, N_Q),
         "servicer.qdot0": (s.qdot0, N_Q),
@@ -207,10 +295,7 @@ def _validate(s: Scenario) -> None:
     if s.target_inertia is not None:
         vectors["target.inertia"] = (s.target_inertia, 3)
     for key, (v, n) in vectors.items():
-        if len(v) != n:
-            _fail(src, key, list(v), f"must have length {n}, got {len(v)}")
-        if not all(math.isfinite(x) for x in v):
-            _fail(src, key, list(v), "must hold finite numbers")
+        _check_vector(src, key, v, n)
     for key, (v, _n) in vectors.items():
         _check_range(src, key, tuple(v))
     if s.target_inertia is not None:
@@ -233,9 +318,12 @@ def _read_vec(src, sec, key, raw, n):
     if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw):
         _fail(src, full, raw, "must hold numbers")
     try:
-        return _vec(raw)
+        vec = _vec(raw)
     except OverflowError:
         _fail(src, full, raw, "holds an integer too large for a float")
+    if not all(math.isfinite(x) for x in vec):  # here, before a Disturbance is built without the file
+        _fail(src, full, raw, "must hold finite numbers")
+    return vec
 
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
@@ -310,7 +398,7 @@ def load_scenario(spec: str | Path | Scenario) -> Scenario:
     if isinstance(spec, Scenario):
         return spec
     if not isinstance(spec, (str, os.PathLike)):
-        raise ScenarioError(f"scenario={spec!r}: must be a shipped scenario's name, a TOML path or a Scenario")
+        raise ScenarioError(f"scenario={_shown(spec)}: must be a shipped scenario's name, a TOML path or a Scenario")
     path = Path(spec)
     if not path.suffix and not path.exists():
         path = SCENARIO_DIR / f"{spec}.toml"
@@ -324,13 +412,13 @@ def load_scenario(spec: str | Path | Scenario) -> Scenario:
             if path.name in shipped_scenarios()
             else ""
         )
-        raise ScenarioError(f"{path}: is a folder, not a scenario file{shadow}")
+        raise ScenarioError(f"{_one_line(path)}: is a folder, not a scenario file{shadow}")
     if not path.is_file():
-        raise ScenarioError(f"{path}: scenario file does not exist")
+        raise ScenarioError(f"{_one_line(path)}: scenario file does not exist")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        raise ScenarioError(f"{_one_line(path)}: not valid TOML: {exc}") from None
     except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror})") from None
+        raise ScenarioError(f"{_one_line(path)}: cannot read the scenario file ({exc.strerror})") from None
     return scenario_from_dict(data, source=str(path))

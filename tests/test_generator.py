@@ -55,3 +55,76 @@ def test_paper_scenarios_are_feasible():
 
     assert is_feasible(load_scenario("training"), _reach())
     assert is_feasible(load_scenario("testing"), _reach())
+
+
+def _one_line_error(call) -> str:
+    """The message of the ScenarioError that ``call()`` raises, checked to be one line."""
+    with pytest.raises(ScenarioError) as err:
+        call()
+    msg = str(err.value)
+    assert "\n" not in msg, msg
+    return msg
+
+
+@pytest.mark.parametrize("n", [2.5, "3", None, True, False, 0, -1, np.float64(2.0)])
+def test_random_suite_refuses_a_count_that_is_not_a_positive_integer(n):
+    msg = _one_line_error(lambda: random_suite(n, 0))
+    assert msg.startswith("random_suite: n=") and "integer >= 1" in msg
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "0", None, True])
+def test_random_suite_refuses_a_seed_that_is_not_a_non_negative_integer(seed):
+    msg = _one_line_error(lambda: random_suite(1, seed))
+    assert msg.startswith("random_suite: seed=") and "integer >= 0" in msg
+
+
+@pytest.mark.parametrize("key", ["name", "max_rat", "rng"])
+def test_random_suite_refuses_a_keyword_random_scenario_does_not_take_from_it(key):
+    msg = _one_line_error(lambda: random_suite(1, 0, **{key: 0.1}))
+    assert f"unknown keyword {key!r}" in msg
+
+
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [
+        (dict(max_rate="x"), "max_rate"),
+        (dict(max_rate=np.float64(5.0)), "max_rate"),
+        (dict(max_tilt=-0.1), "max_tilt"),
+        (dict(max_tilt=float("inf")), "max_tilt"),
+        (dict(max_tilt=100.0), "max_tilt"),
+        (dict(inertia_spread=1.0), "inertia_spread"),
+        (dict(inertia_spread=None), "inertia_spread"),
+        (dict(max_disturbance=1e6), "max_disturbance"),
+        (dict(max_disturbance=True), "max_disturbance"),
+        (dict(reach="x"), "reach"),
+        (dict(reach=-1.0), "reach"),
+        (dict(reach=0.0), "reach"),
+        (dict(reach=float("nan")), "reach"),
+        (dict(anisotropic="no"), "anisotropic"),
+        (dict(feasible=None), "feasible"),
+    ],
+)
+def test_random_scenario_refuses_a_bad_parameter_by_name_before_drawing(kwargs, key):
+    from space_capture.envs import random_scenario
+
+    rng = np.random.default_rng(0)
+    state = rng.bit_generator.state
+    msg = _one_line_error(lambda: random_scenario(rng, **kwargs))
+    assert msg.startswith(f"random_scenario: {key}=") and "np." not in msg
+    assert rng.bit_generator.state == state  # refused up front: no draw, no 10000 attempts
+
+
+@pytest.mark.parametrize("rng", [3, None, "seed", np.random.RandomState(0)])
+def test_random_scenario_refuses_an_rng_that_is_not_a_numpy_generator(rng):
+    from space_capture.envs import random_scenario
+
+    msg = _one_line_error(lambda: random_scenario(rng))
+    assert msg.startswith("random_scenario: rng=") and "numpy.random.Generator" in msg
+
+
+def test_random_scenario_names_its_parameters_when_no_draw_is_feasible(monkeypatch):
+    from space_capture.envs import generator
+
+    monkeypatch.setattr(generator, "MAX_ATTEMPTS", 2)
+    msg = _one_line_error(lambda: generator.random_scenario(np.random.default_rng(0), reach=np.float64(0.5)))
+    assert "no feasible scenario in 2 draws" in msg and "reach=0.5" in msg and "max_rate=0.4" in msg

@@ -1,6 +1,7 @@
 """Scenario files load into validated dataclasses; bad files fail with named errors."""
 
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -147,3 +148,135 @@ def test_disturbance_at_many_times_equals_one_call_per_time_bit_for_bit():
     d = load_scenario("testing").disturbance
     times = np.cumsum(np.full(10, 0.01)) + 3.7
     np.testing.assert_array_equal(d.at(times), np.array([d(t) for t in times]))
+
+
+def _one_line_error(call, error=ScenarioError) -> str:
+    """The message of the ``error`` that ``call()`` raises, checked to be one line."""
+    with pytest.raises(error) as err:
+        call()
+    msg = str(err.value)
+    assert "\n" not in msg and "\r" not in msg, msg
+    return msg
+
+
+@pytest.mark.parametrize(
+    "changes, key",
+    [
+        (dict(duration="5"), "duration"),
+        (dict(duration=None), "duration"),
+        (dict(duration=True), "duration"),
+        (dict(control_dt=[0.1]), "control_dt"),
+        (dict(control_dt=np.bool_(True)), "control_dt"),
+        (dict(q0=None), "servicer.q0"),
+        (dict(q0="abcde"), "servicer.q0"),
+        (dict(q0=(1, 2, "a", 4, 5)), "servicer.q0"),
+        (dict(q0=(True,) * 5), "servicer.q0"),
+        (dict(q0=np.zeros((5, 1))), "servicer.q0"),
+        (dict(qdot0=(0.0,) * 4), "servicer.qdot0"),
+        (dict(target_position={"x": 1.0}), "target.position"),
+        (dict(target_euler0=(0.0, None, 0.0)), "target.euler0"),
+        (dict(target_omega0=(0.0, float("inf"), 0.0)), "target.omega0"),
+        (dict(target_inertia=(1, 1, "x")), "target.inertia"),
+        (dict(disturbance="x"), "disturbance"),
+        (dict(disturbance=None), "disturbance"),
+    ],
+)
+def test_a_scenario_built_directly_refuses_a_field_of_the_wrong_kind_by_name(changes, key):
+    msg = _one_line_error(lambda: load_scenario("training").with_(**changes))
+    assert f"key {key!r} = " in msg
+
+
+@pytest.mark.parametrize(
+    "fields, key",
+    [
+        (("abcde", "abcde", "abcde"), "disturbance.amplitude"),
+        (((0.0,) * 5, None, (0.0,) * 5), "disturbance.frequency"),
+        (((0.0,) * 5, (0.0,) * 5, (0.0,) * 4), "disturbance.phase"),
+        (((True,) * 5, (0.0,) * 5, (0.0,) * 5), "disturbance.amplitude"),
+        (((float("nan"),) * 5, (0.0,) * 5, (0.0,) * 5), "disturbance.amplitude"),
+    ],
+)
+def test_a_disturbance_refuses_anything_but_sequences_of_five_real_numbers(fields, key):
+    from space_capture.envs.scenario import Disturbance
+
+    msg = _one_line_error(lambda: Disturbance(*fields))
+    assert f"key {key!r} = " in msg
+
+
+@pytest.mark.parametrize(
+    "mutate, key",
+    [
+        (lambda d: d.update(name="two\nlines"), "name"),
+        (lambda d: d.update(duration=600.0, control_dt=1e-7), "control_dt"),
+        (
+            lambda d: d.update(
+                disturbance={"amplitude": [float("nan")] * 5, "frequency": [0.0] * 5, "phase": [0.0] * 5}
+            ),
+            "disturbance.amplitude",
+        ),
+        (lambda d: d["servicer"].update(q0=[0.0, 0.0, True, 0.0, 0.0]), "servicer.q0"),
+    ],
+)
+def test_scenario_from_dict_refuses_what_a_scenario_refuses_naming_file_and_key(mutate, key):
+    d = _base()
+    mutate(d)
+    msg = _one_line_error(lambda: scenario_from_dict(d, source="bad.toml"))
+    assert msg.startswith("bad.toml: ") and f"key {key!r} = " in msg
+
+
+@pytest.mark.parametrize(
+    "changes, steps",
+    [
+        (dict(control_dt=1e-6), 5_000_000),
+        (dict(duration=600.0, control_dt=1e-5), 60_000_000),
+        (dict(duration=600.0, control_dt=5e-4), 1_200_000),
+    ],
+)
+def test_an_episode_of_more_than_max_control_steps_is_refused_naming_duration_control_dt_and_count(changes, steps):
+    from space_capture.envs.scenario import MAX_CONTROL_STEPS
+
+    msg = _one_line_error(lambda: load_scenario("training").with_(**changes))
+    assert "'control_dt'" in msg and "duration / control_dt" in msg and f"= {steps} control steps" in msg
+    assert str(MAX_CONTROL_STEPS) in msg
+    # at the bound an episode is still accepted
+    assert load_scenario("training").with_(duration=500.0, control_dt=5e-4).n_steps == MAX_CONTROL_STEPS
+
+
+@pytest.mark.parametrize("name", ["two\nlines", "tab\there", "cr\r", "nul\x00", "esc\x1b[31m", "ls\u2028", "del\x7f"])
+def test_a_scenario_name_with_a_control_character_is_refused_naming_name(name):
+    msg = _one_line_error(lambda: load_scenario("training").with_(name=name))
+    assert "key 'name' = " in msg and "control characters" in msg
+
+
+def test_names_with_a_pipe_and_every_shipped_and_generated_name_pass_the_name_check():
+    from space_capture.envs import envelope_suite, random_suite
+
+    assert load_scenario("training").with_(name="a | b, ü").name == "a | b, ü"
+    assert all(load_scenario(n).name for n in shipped_scenarios())
+    names = [s.name for s in random_suite(2, seed=0, feasible=False) + envelope_suite(2, seed=0)]
+    assert names == ["random-0-000", "random-0-001", "envelope-0-000", "envelope-0-001"]
+
+
+@pytest.mark.parametrize(
+    "changes, shown",
+    [
+        (dict(target_omega0=tuple(np.array([3.0, 0.0, 0.0]))), "[3.0, 0.0, 0.0]"),
+        (dict(duration=np.float64(5.05)), "= 5.05: "),
+        (dict(target_inertia=np.array([1e6, 1e6, 1e6])), "[1000000.0, 1000000.0, 1000000.0]"),
+    ],
+)
+def test_scenario_errors_show_numpy_values_as_plain_numbers_on_one_line(changes, shown):
+    msg = _one_line_error(lambda: load_scenario("training").with_(**changes))
+    assert shown in msg and "np." not in msg and "array" not in msg
+
+
+def test_with_refuses_a_field_a_scenario_does_not_have_by_name():
+    msg = _one_line_error(lambda: load_scenario("training").with_(durration=5.0))
+    assert "'durration'" in msg and "'duration'" in msg
+
+
+def test_to_toml_writes_numpy_numbers_as_plain_toml_floats():
+    s = load_scenario("training").with_(duration=np.float64(5.0), control_dt=np.float64(0.1))
+    text = s.to_toml()
+    assert "duration = 5.0\n" in text and "control_dt = 0.1\n" in text
+    assert scenario_from_dict(tomllib.loads(text)).to_dict() == load_scenario("training").to_dict()
