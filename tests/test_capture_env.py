@@ -495,7 +495,7 @@ def test_reset_refuses_a_seed_that_is_not_a_whole_number_at_least_zero(seed):
 
 def test_reset_takes_a_numpy_integer_seed_as_the_same_int():
     env = gym.make("SpaceCapture-v0", reset_noise_scale=0.01)
-    a, _ = env.reset(seed=np.int64(3))
+    a, _ = env.reset(seed=np.int64(3))  # type: ignore[arg-type]
     b, _ = env.reset(seed=3)
     assert np.array_equal(a, b)
 

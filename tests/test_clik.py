@@ -169,4 +169,4 @@ def test_make_controller_refuses_a_file_argument_that_is_no_path(key):
     from space_capture.controllers import make_controller
 
     with pytest.raises(ControllerError, match=rf"^{key}=3 must be a file path or a shipped name$"):
-        make_controller("clik", **{key: 3})
+        make_controller("clik", **{key: 3})  # type: ignore[arg-type]

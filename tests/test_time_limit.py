@@ -110,4 +110,5 @@ def test_make_refuses_a_time_limit_that_is_not_a_python_int_above_zero(steps):
 
 
 def test_make_with_minus_one_keeps_the_scenario_limit():
-    assert gym.make("SpaceCapture-v0", max_episode_steps=-1).spec.max_episode_steps == 50
+    spec = gym.make("SpaceCapture-v0", max_episode_steps=-1).spec
+    assert spec is not None and spec.max_episode_steps == 50
