@@ -143,18 +143,31 @@ SHIPPED_LAMBDAS = {
 SHIPPED_WEIGHTS = {"clik_tuned": "clik_tuned.json"}
 
 
+#: The top-level keys of a Lambda file and of a tuned-CLIK weights file, the gene values'
+#: key first: all that :func:`save_lambda` and ``train.outputs.write_best`` write.
+LAMBDA_KEYS = ("lambda", "gene_names", "meta")
+WEIGHTS_KEYS = ("genes", "gene_names", "meta")
+
+
 def _resolve(name_or_path: str | Path, shipped: dict[str, str], what: str) -> Path:
     """A shipped name's file, else the path itself; a bare word that is neither is an error
     naming the shipped ones."""
     from space_capture.assets import LAMBDA_DIR
 
     if not isinstance(name_or_path, (str, os.PathLike)):
-        raise LambdaError(f"{what} {name_or_path!r}: must be a shipped name ({', '.join(sorted(shipped))}) or a path")
+        raise LambdaError(
+            f"{what} {short_repr(name_or_path)}: must be a shipped name ({', '.join(sorted(shipped))}) or a path"
+        )
     text = str(name_or_path)
     if text in shipped:
         return LAMBDA_DIR / shipped[text]
     path = Path(name_or_path)
-    if not path.exists() and path.suffix == "" and len(path.parts) == 1:
+    try:
+        exists = path.exists()
+    except (OSError, ValueError) as exc:  # a name the OS cannot take (too long, a NUL byte)
+        reason = exc.strerror if isinstance(exc, OSError) else str(exc)
+        raise LambdaError(f"{what} {short_repr(text)}: not a usable path ({reason})") from None
+    if not exists and path.suffix == "" and len(path.parts) == 1:
         raise LambdaError(f"{what} {text!r}: no such shipped name or file; shipped names: {', '.join(sorted(shipped))}")
     return path
 
@@ -173,11 +186,8 @@ def load_clik_weights(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
     """Read a tuned-CLIK weights file (``genes``, ``gene_names``, ``meta``) or a shipped
     name (:data:`SHIPPED_WEIGHTS`): ``(p, w, meta)``."""
     path = resolve_clik_weights(path)
-    payload = read_json(path, LambdaError, "weights file")
-    if not isinstance(payload, dict) or "genes" not in payload:
-        raise LambdaError(f"{path}: key 'genes' is missing")
-    x = validate_genes(payload["genes"], CLIK_WEIGHT_GENES, source=str(path))
-    return x[:5], x[5:].reshape(3, 2), payload.get("meta", {})
+    x, meta = _read_gene_file(path, CLIK_WEIGHT_GENES, WEIGHTS_KEYS, "weights file")
+    return x[:5], x[5:].reshape(3, 2), meta
 
 
 def gene_space(table: tuple[Gene, ...] = GENES) -> list:
@@ -193,32 +203,80 @@ def validate_lambda(values, source: str = "Lambda") -> np.ndarray:
 def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:
     """Write a Lambda JSON file (``lambda``, ``gene_names``, ``meta``) atomically."""
     lam = validate_lambda(values)
+    if meta is not None and not isinstance(meta, dict):
+        raise LambdaError(f"Lambda file {path}: meta={short_repr(meta)} must be a dict")
     payload = {
         "lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, lam, strict=True)],
         "gene_names": list(GENE_NAMES),
         "meta": dict(meta or {}),
     }
-    return write_atomic(path, json.dumps(payload, indent=2) + "\n", "Lambda file")
+    try:
+        text = json.dumps(payload, indent=2)
+    except (TypeError, ValueError) as exc:  # a value JSON has no form for, a circular meta
+        raise LambdaError(f"Lambda file {path}: meta cannot be written as JSON ({exc})") from None
+    return write_atomic(path, text + "\n", "Lambda file")
 
 
 def load_lambda(path: str | Path) -> tuple[np.ndarray, dict]:
     """Read and validate a Lambda JSON file or a shipped Lambda by name
     (:data:`SHIPPED_LAMBDAS`); returns ``(lambda, meta)``."""
     path = resolve_lambda(path)
-    payload = read_json(path, LambdaError, "Lambda file")
-    if not isinstance(payload, dict) or "lambda" not in payload:
-        raise LambdaError(f"{path}: key 'lambda' is missing")
-    names = payload.get("gene_names")
-    if names is not None and (not isinstance(names, list) or not all(isinstance(n, str) for n in names)):
-        raise LambdaError(f"{path}: key 'gene_names' = {names!r} must be a list of names")
-    if names is not None and list(names) != list(GENE_NAMES):
-        bad = next((i for i, (a, b) in enumerate(zip(names, GENE_NAMES, strict=False)) if a != b), len(GENE_NAMES))
-        got = names[bad] if bad < len(names) else None
+    return _read_gene_file(path, GENES, LAMBDA_KEYS, "Lambda file")
+
+
+def _read_gene_file(path: Path, table: tuple[Gene, ...], keys: tuple[str, ...], what: str) -> tuple[np.ndarray, dict]:
+    """The validated genes and the meta of a gene file whose top-level keys are ``keys``
+    (``keys[0]``, the genes, required): every key once, none unknown, ``gene_names`` (if
+    given) the table's names, ``meta`` (if given) an object."""
+    # a missing, unreadable or corrupt file, or a key written twice in one object
+    payload = read_json(path, LambdaError, what, object_pairs_hook=_pairs_once(path, what))
+    values_key = keys[0]
+    if not isinstance(payload, dict):
         raise LambdaError(
-            f"{path}: key 'gene_names' differs from the gene table at gene "
-            f"{bad + 1}: {got!r} != {GENE_NAMES[bad] if bad < N_GENES else None!r}"
+            f"{path}: the {what} must be a JSON object with key {values_key!r}, got {short_repr(payload)}"
         )
+    if values_key not in payload:
+        raise LambdaError(f"{path}: key {values_key!r} is missing")
+    unknown = [k for k in payload if k not in keys]
+    if unknown:
+        raise LambdaError(
+            f"{path}: unknown key(s) {short_repr(unknown)} in the {what}; allowed: {', '.join(map(repr, keys))}"
+        )
+    _check_gene_names(payload.get("gene_names"), table, payload[values_key], values_key, path)
     meta = payload.get("meta", {})
     if not isinstance(meta, dict):
-        raise LambdaError(f"{path}: key 'meta' = {meta!r} must be an object")
-    return validate_lambda(payload["lambda"], source=str(path)), meta
+        raise LambdaError(f"{path}: key 'meta' = {short_repr(meta)} must be an object")
+    return validate_genes(payload[values_key], table, source=str(path)), meta
+
+
+def _pairs_once(path: Path, what: str):
+    """A :func:`json.loads` ``object_pairs_hook`` that refuses a key written twice in one
+    object (plain JSON would keep the last silently)."""
+
+    def pairs_once(pairs: list[tuple[str, object]]) -> dict:
+        seen: set[str] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise LambdaError(f"{path}: key {short_repr(key)} appears twice in one object of the {what}")
+            seen.add(key)
+        return dict(pairs)
+
+    return pairs_once
+
+
+def _check_gene_names(names, table: tuple[Gene, ...], values, values_key: str, path: Path) -> None:
+    """``gene_names`` (None: not given) must be the table's names in order; a wrong count
+    is reported as such (with the genes' count), before any name is compared."""
+    if names is None:
+        return
+    if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        raise LambdaError(f"{path}: key 'gene_names' = {short_repr(names)} must be a list of names")
+    if len(names) != len(table):
+        also = f" (and {len(values)} values in {values_key!r})" if isinstance(values, list) else ""
+        raise LambdaError(f"{path}: {len(names)} gene_names{also}, expected {len(table)}")
+    for i, (got, gene) in enumerate(zip(names, table, strict=True)):
+        if got != gene.name:
+            raise LambdaError(
+                f"{path}: key 'gene_names' differs from the gene table at gene {i + 1}: "
+                f"{short_repr(got)} != {gene.name!r}"
+            )

@@ -15,6 +15,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from space_capture.checks import short_repr
 from space_capture.errors import OutputError
 
 
@@ -111,13 +112,17 @@ def _umask() -> int:
     return mask
 
 
-def read_json(path: str | Path, error: type[Exception], what: str):
-    """Parse a JSON file, raising ``error`` with the path for a missing or corrupt file."""
+def read_json(path: str | Path, error: type[Exception], what: str, object_pairs_hook=None):
+    """Parse a JSON file, raising ``error`` with the path for a missing, unreadable or
+    corrupt file or an impossible path (a NUL byte, a name too long); ``object_pairs_hook``
+    goes to :func:`json.loads` (it may raise ``error`` itself)."""
     path = Path(path)
-    if path.is_dir():
-        raise error(f"{path}: {what} is a directory, not a file")
     try:
-        return json.loads(path.read_text())
+        if path.is_dir():
+            raise error(f"{path}: {what} is a directory, not a file")
+        return json.loads(path.read_text(), object_pairs_hook=object_pairs_hook)
+    except error:
+        raise
     except FileNotFoundError:
         raise error(f"{path}: {what} does not exist") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -126,3 +131,5 @@ def read_json(path: str | Path, error: type[Exception], what: str):
         raise error(f"{path}: corrupt {what} (nested too deeply)") from None
     except OSError as exc:
         raise error(f"{path}: cannot read the {what} ({exc.strerror})") from None
+    except ValueError as exc:  # a path numpy or the OS cannot take (an embedded NUL byte)
+        raise error(f"{short_repr(str(path))}: not a usable path for the {what} ({exc})") from None

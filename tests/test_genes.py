@@ -168,3 +168,127 @@ def test_a_path_still_loads_and_a_missing_json_path_is_not_taken_for_a_name(tmp_
     with pytest.raises(LambdaError) as err:
         G.load_lambda(tmp_path / "missing.json")
     assert "shipped names" not in str(err.value)
+
+
+def _one_line(err) -> str:
+    msg = str(err.value)
+    assert "\n" not in msg, msg
+    return msg
+
+
+@pytest.mark.parametrize("n_names, n_values", [(29, 29), (29, 30), (31, 30), (0, 30)])
+def test_a_wrong_gene_names_count_is_reported_as_a_count_before_any_name_is_compared(tmp_path, n_names, n_values):
+    path = tmp_path / "l.json"
+    names = [*G.GENE_NAMES, "extra"][:n_names]
+    path.write_text(json.dumps({"lambda": hand_designed_lambda().tolist()[:n_values], "gene_names": names}))
+    with pytest.raises(LambdaError) as err:
+        G.load_lambda(path)
+    msg = _one_line(err)
+    assert f"{n_names} gene_names (and {n_values} values in 'lambda'), expected 30" in msg and str(path) in msg
+
+
+_WEIGHTS = [0.5, 1.0, 1.5, 2.0, 2.5, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
+
+
+def _gene_file(tmp_path, kind: str, text: str | None = None, **changes):
+    """A valid Lambda or weights file (``kind``), with ``changes`` to its keys or as ``text``."""
+    if kind == "lambda":
+        payload = {"lambda": hand_designed_lambda().tolist(), "gene_names": list(G.GENE_NAMES), "meta": {}}
+    else:
+        payload = {"genes": _WEIGHTS, "gene_names": [g.name for g in G.CLIK_WEIGHT_GENES], "meta": {}}
+    path = tmp_path / f"{kind}.json"
+    path.write_text(text if text is not None else json.dumps({**payload, **changes}))
+    return path, (G.load_lambda if kind == "lambda" else G.load_clik_weights)
+
+
+@pytest.mark.parametrize("kind", ["lambda", "weights"])
+@pytest.mark.parametrize(
+    "changes, fragment",
+    [
+        ({"extra": 1}, "unknown key(s) ['extra']"),
+        ({"Lambda": 1, "notes": "x"}, "unknown key(s) ['Lambda', 'notes']"),
+        ({"gene_names": ["x"] * 30}, "gene_names"),
+        ({"gene_names": ["x"] * 11}, "gene 1: 'x' != 'clik.p1'"),
+        ({"gene_names": 7}, "key 'gene_names' = 7 must be a list of names"),
+        ({"gene_names": [1, 2]}, "key 'gene_names' = [1, 2] must be a list of names"),
+        ({"meta": [1]}, "key 'meta' = [1] must be an object"),
+        ({"meta": "note"}, "key 'meta' = 'note' must be an object"),
+    ],
+)
+def test_lambda_and_weights_files_refuse_unknown_keys_bad_gene_names_and_bad_meta_alike(
+    tmp_path, kind, changes, fragment
+):
+    path, load = _gene_file(tmp_path, kind, **changes)
+    if kind == "lambda" and "clik.p1" in fragment:
+        fragment = "11 gene_names (and 30 values in 'lambda'), expected 30"
+    with pytest.raises(LambdaError) as err:
+        load(path)
+    msg = _one_line(err)
+    assert fragment in msg and str(path) in msg
+    if "unknown" in fragment:
+        assert "allowed: " in msg and "'gene_names', 'meta'" in msg
+
+
+@pytest.mark.parametrize("kind", ["lambda", "weights"])
+@pytest.mark.parametrize(
+    "template, key",
+    [
+        ('{{"{v}": [0], "{v}": {genes}}}', "{v}"),
+        ('{{"{v}": {genes}, "meta": {{}}, "meta": {{}}}}', "meta"),
+        ('{{"{v}": {genes}, "meta": {{"seed": 1, "seed": 2}}}}', "seed"),
+    ],
+)
+def test_a_key_written_twice_is_refused_naming_the_key_rather_than_the_last_one_winning(tmp_path, kind, template, key):
+    values_key = "lambda" if kind == "lambda" else "genes"
+    genes = json.dumps(hand_designed_lambda().tolist() if kind == "lambda" else _WEIGHTS)
+    path, load = _gene_file(tmp_path, kind, text=template.format(v=values_key, genes=genes))
+    with pytest.raises(LambdaError) as err:
+        load(path)
+    msg = _one_line(err)
+    assert f"key {key.format(v=values_key)!r} appears twice" in msg and str(path) in msg
+
+
+@pytest.mark.parametrize("problem", ["fis-clik", "clik-weights"])
+def test_every_file_the_trainer_writes_loads_with_its_meta(tmp_path, problem):
+    from types import SimpleNamespace
+
+    from space_capture.train import GASettings, get_problem
+    from space_capture.train.outputs import write_best
+
+    prob = get_problem(problem)
+    genes = hand_designed_lambda() if problem == "fis-clik" else np.array(_WEIGHTS)
+    result = SimpleNamespace(best_genes=genes, best_J=1.5, generations=1, evaluations=4)
+    settings = GASettings(problem=problem, population=4, generations=1, extra_scenarios=("testing",))
+    path = write_best(tmp_path / "best.json", prob, result, settings)
+    if problem == "fis-clik":
+        lam, meta = G.load_lambda(path)
+        np.testing.assert_array_equal(lam, genes)
+    else:
+        p, w, meta = G.load_clik_weights(path)
+        np.testing.assert_array_equal(np.concatenate([p, w.ravel()]), genes)
+    assert meta["extra_scenarios"] == ["testing"] and meta["best_J"] == 1.5
+
+
+@pytest.mark.parametrize("bad", [np.zeros(29), np.zeros((3, 30)), {"lambda": [0.5] * 30}, 3.5])
+def test_a_gene_vector_or_other_object_given_as_a_lambda_file_is_a_one_line_error(bad):
+    from space_capture.controllers import FISCLIK
+
+    for load in (G.load_lambda, FISCLIK.from_lambda, G.load_clik_weights):
+        with pytest.raises(LambdaError) as err:
+            load(bad)
+        msg = _one_line(err)
+        assert "must be a shipped name" in msg and len(msg) < 300
+
+
+@pytest.mark.parametrize("meta, fragment", [([1], "meta=[1] must be a dict"), ({"x": object()}, "meta cannot be")])
+def test_save_lambda_refuses_a_meta_it_cannot_write_and_leaves_no_file(tmp_path, meta, fragment):
+    with pytest.raises(LambdaError) as err:
+        G.save_lambda(tmp_path / "l.json", hand_designed_lambda(), meta=meta)
+    assert fragment in _one_line(err) and not (tmp_path / "l.json").exists()
+
+
+@pytest.mark.parametrize("name", ["a\x00.json", "b" * 5000 + ".json"])
+def test_a_path_the_os_cannot_take_is_a_one_line_lambda_error(name):
+    with pytest.raises(LambdaError, match="not a usable path") as err:
+        G.load_lambda(name)
+    assert "\n" not in str(err.value) and len(str(err.value)) < 400
