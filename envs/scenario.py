@@ -399,7 +399,17 @@ def load_scenario(spec: str | Path | Scenario) -> Scenario:
         return spec
     if not isinstance(spec, (str, os.PathLike)):
         raise ScenarioError(f"scenario={_shown(spec)}: must be a shipped scenario's name, a TOML path or a Scenario")
-    path = Path(spec)
+    try:
+        return _load_scenario_file(Path(spec), spec)
+    except OSError as exc:  # a name the OS cannot take (too long, ...)
+        raise ScenarioError(f"{_shown(str(spec))}: not a usable scenario path ({exc.strerror})") from None
+    except ValueError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError(f"{_shown(str(spec))}: not a usable scenario path ({exc})") from None  # a NUL byte
+
+
+def _load_scenario_file(path: Path, spec) -> Scenario:
     if not path.suffix and not path.exists():
         path = SCENARIO_DIR / f"{spec}.toml"
         if not path.exists():

@@ -280,3 +280,10 @@ def test_to_toml_writes_numpy_numbers_as_plain_toml_floats():
     text = s.to_toml()
     assert "duration = 5.0\n" in text and "control_dt = 0.1\n" in text
     assert scenario_from_dict(tomllib.loads(text)).to_dict() == load_scenario("training").to_dict()
+
+
+@pytest.mark.parametrize("name", ["a" * 5000, "b" * 5000 + ".toml"])
+def test_a_scenario_path_the_os_cannot_take_is_a_one_line_scenario_error(name):
+    with pytest.raises(ScenarioError, match="not a usable scenario path") as err:
+        load_scenario(name)
+    assert "\n" not in str(err.value) and len(str(err.value)) < 400
