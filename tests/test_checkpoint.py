@@ -105,3 +105,32 @@ def test_truncated_rng_state_is_a_checkpoint_error():
 
     with pytest.raises(CheckpointError, match="random generators"):
         _rng_from_json(None, ["MT19937", [1, 2]], [3])
+
+
+@pytest.mark.parametrize(
+    "settings, fragment",
+    [
+        ({}, "key 'settings' misses key 'population' (it is empty)"),
+        ({"seed": 1, "elitism": 2}, "key 'settings' misses key 'population' (it holds ['elitism', 'seed'])"),
+        ({"population": "2"}, "settings population='2' must be a whole number"),
+        ({"population": True}, "settings population=True must be a whole number"),
+        ({"population": -2}, "settings population=-2 must be a whole number"),
+    ],
+)
+def test_checkpoint_settings_without_a_population_size_are_named_not_compared_with_none(tmp_path, settings, fragment):
+    path = tmp_path / "checkpoint.json"
+    save_checkpoint(path, dict(STATE, settings=settings))
+    with pytest.raises(CheckpointError) as err:
+        load_checkpoint(path)
+    msg = str(err.value)
+    assert "\n" not in msg and msg == f"{path}: corrupt checkpoint, {fragment}"
+
+
+@pytest.mark.parametrize("where", ["corrupt checkpoint", "/runs/a/checkpoint.json: corrupt checkpoint"])
+def test_a_random_generator_state_error_starts_with_where_and_is_one_line(where):
+    from space_capture.train.ga import _rng_from_json
+
+    with pytest.raises(CheckpointError) as err:
+        _rng_from_json(None, ["MT19937", [1, 2]], [3], where)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{where}: the random generators' state cannot be restored (")

@@ -226,3 +226,200 @@ def test_settings_until_capture_is_checked_and_checkpointed(tmp_path):
     s = GASettings(problem="clik-weights", population=4, generations=1, until_capture=True)
     assert GASettings.from_dict(asdict(s)) == s
     assert GASettings.from_dict({k: v for k, v in asdict(s).items() if k != "until_capture"}).until_capture is False
+
+
+def _one_line(err) -> str:
+    msg = str(err.value)
+    assert "\n" not in msg, msg
+    return msg
+
+
+@pytest.mark.parametrize("workers", ["x", 2.5, 0, -3, True, False, None, np.float64(2.0)])
+def test_trainer_refuses_workers_that_are_not_an_integer_of_at_least_one_at_construction(tmp_path, workers):
+    with pytest.raises(SpaceCaptureError) as err:
+        Trainer(SMOKE, tmp_path / "run", workers=workers, progress=False, video=False)
+    msg = _one_line(err)
+    assert f"workers={workers!r}" in msg and "must be an integer >= 1" in msg
+    assert not (tmp_path / "run").exists()  # refused before any folder is made
+
+
+@pytest.mark.parametrize("workers", [1, 2, np.int64(3)])
+def test_trainer_accepts_the_workers_train_accepts(tmp_path, workers):
+    assert Trainer(SMOKE, tmp_path / "run", workers=workers).workers == workers
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"settings": {"population": 4}}, "settings={'population': 4} must be a GASettings"),
+        ({"out_dir": 3}, "out_dir=3 must be a folder path"),
+        ({"out_dir": None}, "out_dir=None must be a folder path"),
+        ({"dask": 8786}, "dask=8786 must be a scheduler address"),
+        ({"dask_timeout": 0}, "dask_timeout=0 must be a finite number of seconds > 0"),
+        ({"dask_timeout": float("nan")}, "dask_timeout=nan must be"),
+        ({"dask_timeout": True}, "dask_timeout=True must be"),
+    ],
+)
+def test_trainer_refuses_bad_arguments_naming_them(tmp_path, kwargs, fragment):
+    args = {"settings": SMOKE, "out_dir": tmp_path / "run", **kwargs}
+    with pytest.raises(SpaceCaptureError) as err:
+        Trainer(args.pop("settings"), args.pop("out_dir"), **args)
+    assert fragment in _one_line(err)
+
+
+@pytest.mark.parametrize("name", ["file", "file/below"])
+def test_an_out_dir_that_is_a_file_is_an_output_error_naming_it(tmp_path, name):
+    from space_capture.errors import OutputError
+
+    (tmp_path / "file").write_text("x")
+    out = tmp_path / name
+    with pytest.raises(OutputError) as err:
+        Trainer(SMOKE, out, workers=1, progress=False, video=False).run()
+    msg = _one_line(err)
+    assert "out_dir" in msg and str(tmp_path / "file") in msg
+
+
+@pytest.mark.parametrize(
+    "changes, key",
+    [
+        ({"scenario": "missing.toml"}, "scenario='missing.toml'"),
+        ({"scenario": "nope"}, "scenario='nope'"),
+        ({"extra_scenarios": ("missing.toml",)}, "extra_scenarios[0]='missing.toml'"),
+        ({"extra_scenarios": ("testing", "README.md")}, "extra_scenarios[1]='README.md'"),
+        ({"scenario": "x" * 5000 + ".toml"}, "scenario='xxx"),
+    ],
+)
+def test_a_scenario_that_does_not_load_is_refused_at_construction_naming_its_setting(tmp_path, changes, key):
+    from dataclasses import replace
+
+    from space_capture.errors import ScenarioError
+
+    with pytest.raises(ScenarioError) as err:
+        Trainer(replace(SMOKE, **changes), tmp_path / "run", workers=1)
+    msg = _one_line(err)
+    assert msg.startswith(f"GA setting {key}") and "does not load" in msg
+
+
+@pytest.mark.parametrize(
+    "changes, rule",
+    [
+        ({"population": 2}, "population=2 is invalid: must be an integer >= 4"),
+        ({"generations": 0}, "generations=0 is invalid: must be an integer >= 1"),
+        ({"population": 6, "elitism": 10}, "elitism=10 is invalid: must be an integer >= 0 and less than population=6"),
+        ({"elitism": -1}, "elitism=-1 is invalid: must be an integer >= 0 and less than population=20"),
+        (
+            {"population": 6, "tournament_size": 7},
+            "tournament_size=7 is invalid: must be an integer in [1, population=6]",
+        ),
+        ({"crossover_probability": 1.5}, "crossover_probability=1.5 is invalid: must be a probability in [0, 1]"),
+        ({"mutation_probability": -0.1}, "mutation_probability=-0.1 is invalid: must be a probability in [0, 1]"),
+        ({"crossover": "blend"}, "crossover='blend' is invalid: must be one of scattered, single_point"),
+        ({"penalty": 0.0}, "penalty=0.0 is invalid: must be a finite number > 0"),
+        ({"trajectory": "curved"}, "trajectory='curved' is invalid: must be one of direct, predictive"),
+        ({"base": "orbit"}, "base='orbit' is invalid: must be one of fixed, free-floating"),
+        ({"seed": -1}, "seed=-1 is invalid: must be a Python int >= 0"),
+        ({"population": np.arange(4)}, "population=array([0, 1, 2, 3]) is invalid: must be an integer"),
+    ],
+)
+def test_bad_settings_name_the_field_the_value_and_the_rule(changes, rule):
+    with pytest.raises(SpaceCaptureError) as err:
+        GASettings(**changes)
+    assert f"GA setting {rule}" in _one_line(err)
+
+
+def _crafted_checkpoint(out, settings: dict, **changes) -> None:
+    """A checkpoint at generation 0 written by hand (without a digest, as an older one)."""
+    import random
+    from types import SimpleNamespace
+
+    from space_capture.train.ga import _rng_to_json
+
+    fresh = SimpleNamespace(numpy_random_generator=np.random.RandomState(0), python_random_generator=random.Random(0))
+    numpy_rng, python_rng = _rng_to_json(fresh)
+    state = {
+        "format": "space-capture-ga-checkpoint",
+        "version": 1,
+        "settings": settings,
+        "generation": 0,
+        "population": [G.load_lambda("default")[0].tolist()] * 6,
+        "fitness": [0.0] * 6,
+        "numpy_rng": numpy_rng,
+        "python_rng": python_rng,
+        "best": {"J": 1.0, "genes": None},
+        "history": [],
+        "cache": {},
+        **changes,
+    }
+    out.mkdir(exist_ok=True)
+    (out / "checkpoint.json").write_text(json.dumps(state))
+
+
+def test_a_crafted_checkpoint_resumes(tmp_path):
+    _crafted_checkpoint(tmp_path, asdict(SMOKE))
+    assert Trainer.resume(tmp_path, workers=1).settings == SMOKE
+    old = {
+        k: v for k, v in asdict(SMOKE).items() if k not in ("extra_scenarios", "trajectory", "base", "until_capture")
+    }
+    _crafted_checkpoint(tmp_path, old)  # a checkpoint from before the settings beyond the paper
+    assert Trainer.resume(tmp_path, workers=1).settings == SMOKE
+
+
+@pytest.mark.parametrize(
+    "drop, add, fragment",
+    [
+        (("seed",), {}, "miss keys ['seed']"),
+        (("problem", "crossover"), {}, "miss keys ['problem', 'crossover']"),
+        ((), {"mutation_rate": 0.1}, "hold unknown keys ['mutation_rate']; allowed: ['problem',"),
+    ],
+)
+def test_checkpoint_settings_with_missing_or_unknown_keys_are_named(tmp_path, drop, add, fragment):
+    settings = {k: v for k, v in asdict(SMOKE).items() if k not in drop} | add
+    _crafted_checkpoint(tmp_path, settings)
+    with pytest.raises(CheckpointError) as err:
+        Trainer.resume(tmp_path, workers=1)
+    msg = _one_line(err)
+    assert f"{tmp_path}: checkpoint settings are invalid: checkpoint settings {fragment}" in msg
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"numpy_rng": ["MT19937", [1, 2], 0, 0, 0.0]},
+        {"numpy_rng": ["MT19937"]},
+        {"numpy_rng": ["PCG64", [0] * 624, 0, 0, 0.0]},
+        {"python_rng": [3]},
+        {"python_rng": [3, [1, 2], None]},
+    ],
+)
+def test_a_corrupt_random_generator_state_names_the_checkpoint_path(tmp_path, changes):
+    _crafted_checkpoint(tmp_path, asdict(SMOKE), **changes)
+    with pytest.raises(CheckpointError) as err:
+        Trainer.resume(tmp_path, workers=1)
+    msg = _one_line(err)
+    assert msg.startswith(f"{tmp_path / 'checkpoint.json'}: corrupt checkpoint: the random generators' state")
+
+
+def test_a_checkpoint_whose_scenario_no_longer_loads_is_a_checkpoint_error(tmp_path):
+    _crafted_checkpoint(tmp_path / "run", dict(asdict(SMOKE), scenario=str(tmp_path / "gone.toml")))
+    with pytest.raises(CheckpointError) as err:
+        Trainer.resume(tmp_path / "run", workers=1)
+    msg = _one_line(err)
+    assert "the checkpoint's scenario does not load" in msg and "scenario=" in msg and "gone.toml" in msg
+
+
+@pytest.mark.parametrize(
+    "out_dir, expect, fragment",
+    [(3, None, "out_dir=3 must be a folder path"), ("{tmp}", {"seed": 4}, "expect={'seed': 4} must be a GASettings")],
+)
+def test_resume_refuses_bad_arguments_naming_them(tmp_path, out_dir, expect, fragment):
+    out = out_dir.format(tmp=tmp_path) if isinstance(out_dir, str) else out_dir
+    with pytest.raises(SpaceCaptureError) as err:
+        Trainer.resume(out, expect=expect, workers=1)
+    assert fragment in _one_line(err)
+
+
+def test_numpy_numbers_in_the_settings_become_python_numbers_the_checkpoint_can_hold():
+    given: dict = {"population": np.int64(6), "generations": np.int64(1), "mutation_probability": np.float64(0.2)}
+    s = GASettings(**given)
+    assert type(s.population) is int and type(s.generations) is int and type(s.mutation_probability) is float
+    json.dumps(asdict(s))

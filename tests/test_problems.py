@@ -34,3 +34,24 @@ def test_clik_weights_problem_sets_p_and_w():
 def test_unknown_problem_is_rejected():
     with pytest.raises(LambdaError, match="problem='nope'"):
         get_problem("nope")
+
+
+@pytest.mark.parametrize("name", [["fis-clik"], {"fis-clik": 1}, None, 3, "FIS-CLIK"])
+def test_a_problem_that_is_not_a_known_name_is_a_one_line_lambda_error(name):
+    with pytest.raises(LambdaError) as err:
+        get_problem(name)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"problem={name!r}: choose one of ['clik-weights', 'fis-clik']")
+
+
+@pytest.mark.parametrize(
+    "values",
+    [[[0.1] * 11, [0.1] * 10], [[0.1] * 11, 0.1], [np.full(11, 0.1), np.full(3, 0.1)]],
+)
+def test_ragged_gene_rows_are_a_one_line_lambda_error_naming_the_genes(values):
+    prob = get_problem("clik-weights")
+    ctrl = prob.make_controller()
+    with pytest.raises(LambdaError) as err:
+        prob.apply(ctrl, values)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith("genes: must be one vector of 11 genes or one per row")

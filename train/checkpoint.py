@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from space_capture.checks import is_count, short_repr
 from space_capture.errors import CheckpointError
 from space_capture.fileio import read_json, write_atomic
 
@@ -83,9 +84,21 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
                 f"{path}: corrupt checkpoint, key {key!r} must be a JSON {'object' if kind is dict else 'array'}"
             )
     pop, fit = state["population"], state["fitness"]
-    n = state["settings"].get("population")
+    n = _settings_population(state["settings"], path)
     if not (isinstance(pop, list) and len(pop) == n and len(fit) == n):
         raise CheckpointError(
             f"{path}: corrupt checkpoint, population of {len(pop)} and {len(fit)} fitness values for population={n!r}"
         )
     return state
+
+
+def _settings_population(settings: dict[str, Any], path: Path) -> int:
+    """The population size the checkpoint's settings hold (the count its population and
+    fitness must match); the settings' other keys are checked by ``GASettings.from_dict``."""
+    if "population" not in settings:
+        held = f"it holds {short_repr(sorted(settings))}" if settings else "it is empty"
+        raise CheckpointError(f"{path}: corrupt checkpoint, key 'settings' misses key 'population' ({held})")
+    n = settings["population"]
+    if not is_count(n):
+        raise CheckpointError(f"{path}: corrupt checkpoint, settings population={short_repr(n)} must be a whole number")
+    return n

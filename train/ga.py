@@ -40,6 +40,7 @@ import csv
 import io
 import logging
 import numbers
+import os
 import random
 import time
 from dataclasses import asdict, dataclass, fields
@@ -48,12 +49,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from space_capture.checks import is_count, is_real
+from space_capture.checks import is_count, is_real, short_repr
 from space_capture.controllers.trajectory import TRAJECTORIES
 from space_capture.envs.floating import BASES
 from space_capture.envs.scenario import Scenario, load_scenario
-from space_capture.errors import CheckpointError, LambdaError, SpaceCaptureError
-from space_capture.fileio import write_atomic
+from space_capture.errors import CheckpointError, LambdaError, ScenarioError, SpaceCaptureError
+from space_capture.fileio import ensure_writable_dir, write_atomic
 from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
 from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
 from space_capture.train.fitness import PENALTY
@@ -66,6 +67,8 @@ _pygad_log = logging.getLogger("space_capture.train.pygad")
 _pygad_log.addHandler(logging.NullHandler())
 _pygad_log.propagate = False
 CHECKPOINT = "checkpoint.json"
+#: pygad's crossover types that a run may use
+CROSSOVERS = ("scattered", "single_point", "two_points", "uniform")
 
 
 @dataclass(frozen=True)
@@ -96,24 +99,36 @@ class GASettings:
 
     def __post_init__(self):
         self._check_types()
+        for f in fields(self):  # numpy numbers as Python's, so that the checkpoint can hold them
+            value = getattr(self, f.name)
+            if isinstance(value, np.generic):
+                object.__setattr__(self, f.name, value.item())
         get_problem(self.problem)
         object.__setattr__(self, "extra_scenarios", tuple(str(x) for x in self.extra_scenarios))
-        checks = {
-            "population": self.population >= 4,
-            "generations": self.generations >= 1,
-            "crossover_probability": 0 <= self.crossover_probability <= 1,
-            "mutation_probability": 0 <= self.mutation_probability <= 1,
-            "elitism": 0 <= self.elitism < self.population,
-            "tournament_size": 1 <= self.tournament_size <= self.population,
-            "crossover": self.crossover in ("scattered", "single_point", "two_points", "uniform"),
-            "penalty": np.isfinite(self.penalty) and self.penalty > 0,
-            "trajectory": self.trajectory in TRAJECTORIES,
-            "base": self.base in BASES,
-            "seed": isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
-        }
-        for key, ok in checks.items():
+        for key, (ok, rule) in self._rules().items():
             if not ok:
-                raise SpaceCaptureError(f"GA setting {key}={getattr(self, key)!r} is invalid")
+                raise SpaceCaptureError(f"GA setting {key}={short_repr(getattr(self, key))} is invalid: {rule}")
+
+    def _rules(self) -> dict[str, tuple[bool, str]]:
+        """``{setting: (whether it holds, the rule it must follow)}`` for the values (their
+        kinds already checked), in the order they are reported."""
+        n = self.population
+        return {
+            "population": (n >= 4, "must be an integer >= 4"),
+            "generations": (self.generations >= 1, "must be an integer >= 1"),
+            "crossover_probability": (0 <= self.crossover_probability <= 1, "must be a probability in [0, 1]"),
+            "mutation_probability": (0 <= self.mutation_probability <= 1, "must be a probability in [0, 1]"),
+            "elitism": (0 <= self.elitism < n, f"must be an integer >= 0 and less than population={n}"),
+            "tournament_size": (1 <= self.tournament_size <= n, f"must be an integer in [1, population={n}]"),
+            "crossover": (self.crossover in CROSSOVERS, f"must be one of {', '.join(CROSSOVERS)}"),
+            "penalty": (bool(np.isfinite(self.penalty) and self.penalty > 0), "must be a finite number > 0"),
+            "trajectory": (self.trajectory in TRAJECTORIES, f"must be one of {', '.join(TRAJECTORIES)}"),
+            "base": (self.base in BASES, f"must be one of {', '.join(BASES)}"),
+            "seed": (
+                isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
+                "must be a Python int >= 0",
+            ),
+        }
 
     def _check_types(self) -> None:
         """Each field of its declared kind (a checkpoint is untrusted JSON): integers, real
@@ -131,13 +146,15 @@ class GASettings:
         for what, (ok, keys) in kinds.items():
             for key in keys:
                 if not ok(getattr(self, key)):
-                    raise SpaceCaptureError(f"GA setting {key}={getattr(self, key)!r} is invalid: must be {what}")
+                    raise SpaceCaptureError(
+                        f"GA setting {key}={short_repr(getattr(self, key))} is invalid: must be {what}"
+                    )
         if not (
             isinstance(self.extra_scenarios, (list, tuple))
             and all(isinstance(x, (str, Path)) for x in self.extra_scenarios)
         ):
             raise SpaceCaptureError(
-                f"GA setting extra_scenarios={self.extra_scenarios!r} is invalid: "
+                f"GA setting extra_scenarios={short_repr(self.extra_scenarios)} is invalid: "
                 "must be a list of scenario names or paths"
             )
 
@@ -152,11 +169,35 @@ class GASettings:
 
     @classmethod
     def from_dict(cls, d: dict) -> GASettings:
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
+        """The settings a checkpoint holds: every key of :data:`CHECKPOINT_SETTINGS` (each
+        checkpoint ever written has them; a later field may be absent: its default), and no
+        key that is not a field."""
+        names = [f.name for f in fields(cls)]
+        missing = [k for k in CHECKPOINT_SETTINGS if k not in d]
+        if missing:
+            raise CheckpointError(f"checkpoint settings miss keys {missing}")
+        unknown = sorted(str(k) for k in d if k not in names)
         if unknown:
-            raise CheckpointError(f"checkpoint settings hold unknown keys {sorted(unknown)}")
+            raise CheckpointError(f"checkpoint settings hold unknown keys {short_repr(unknown)}; allowed: {names}")
         return cls(**d)
+
+
+#: The settings every checkpoint has held since the first (format version 1); the fields
+#: added later (extra_scenarios, trajectory, base, until_capture) take their defaults.
+CHECKPOINT_SETTINGS = (
+    "problem",
+    "scenario",
+    "population",
+    "generations",
+    "crossover_probability",
+    "mutation_probability",
+    "elitism",
+    "tournament_size",
+    "crossover",
+    "seed",
+    "penalty",
+    "seed_default",
+)
 
 
 def _key(genes) -> str:
@@ -169,14 +210,16 @@ def _rng_to_json(ga) -> tuple[list, list]:
     return [name, keys.tolist(), int(pos), int(has_gauss), float(cached)], [version, list(internal), gauss]
 
 
-def _rng_from_json(ga, numpy_state, python_state) -> None:
+def _rng_from_json(ga, numpy_state, python_state, where: str = "corrupt checkpoint") -> None:
+    """Restore both generators' states (``where``: the message's prefix, the checkpoint)."""
     try:
         name, keys, pos, has_gauss, cached = numpy_state
         ga.numpy_random_generator.set_state((name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
         version, internal, gauss = python_state
         ga.python_random_generator.setstate((version, tuple(internal), gauss))
     except (TypeError, ValueError, OverflowError, IndexError, KeyError) as exc:
-        raise CheckpointError(f"corrupt checkpoint: the random generators' state cannot be restored ({exc})") from None
+        reason = " ".join(str(exc).split())
+        raise CheckpointError(f"{where}: the random generators' state cannot be restored ({reason})") from None
 
 
 HISTORY_FIELDS = ("generation", "best_J", "mean_J", "worst_J", "evaluations", "evals_per_s")
@@ -215,7 +258,7 @@ def _check_state(state: dict, settings: GASettings, problem, where: str) -> None
         bad("history", f"must be a list of {{{', '.join(HISTORY_FIELDS)}}} records")
     # restoring the generators' states onto fresh ones proves them whole
     probe = SimpleNamespace(numpy_random_generator=np.random.RandomState(), python_random_generator=random.Random())
-    _rng_from_json(probe, state["numpy_rng"], state["python_rng"])
+    _rng_from_json(probe, state["numpy_rng"], state["python_rng"], where)
 
 
 @contextlib.contextmanager
@@ -235,6 +278,49 @@ def _locked(out: Path):
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _check_settings_arg(name: str, settings) -> None:
+    """``settings`` (the argument ``name``) must be a :class:`GASettings`."""
+    if not isinstance(settings, GASettings):
+        raise SpaceCaptureError(f"Trainer {name}={short_repr(settings)} must be a GASettings")
+
+
+def _check_out_dir(out_dir) -> None:
+    """``out_dir`` must be a path (whether it can be written is probed by the run)."""
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise SpaceCaptureError(f"Trainer out_dir={short_repr(out_dir)} must be a folder path")
+
+
+def _check_trainer_args(settings, out_dir, workers, dask, dask_timeout) -> None:
+    """The trainer's own arguments, as ``train``'s flags: a :class:`GASettings`, a folder
+    path, ``workers`` an integer >= 1 (1 = serial, not a bool), ``dask`` a scheduler
+    address or None, ``dask_timeout`` a finite number of seconds > 0."""
+    _check_settings_arg("settings", settings)
+    _check_out_dir(out_dir)
+    if not (is_count(workers) and workers >= 1):
+        raise SpaceCaptureError(f"Trainer workers={short_repr(workers)} must be an integer >= 1 (1 = serial)")
+    if not (dask is None or isinstance(dask, str)):
+        raise SpaceCaptureError(f"Trainer dask={short_repr(dask)} must be a scheduler address, 'local' or None")
+    if not (is_real(dask_timeout) and dask_timeout > 0):
+        raise SpaceCaptureError(
+            f"Trainer dask_timeout={short_repr(dask_timeout)} must be a finite number of seconds > 0"
+        )
+
+
+def _check_scenarios(settings: GASettings) -> None:
+    """Every fitness scenario loads before any work; one that does not is a
+    :class:`ScenarioError` naming its setting (``scenario``, ``extra_scenarios[i]``)."""
+    named = [("scenario", settings.scenario)]
+    named += [(f"extra_scenarios[{i}]", spec) for i, spec in enumerate(settings.extra_scenarios)]
+    for key, spec in named:
+        try:
+            load_scenario(spec)
+        except ScenarioError as exc:
+            raise ScenarioError(f"GA setting {key}={short_repr(spec)} does not load: {exc}") from None
+        except OSError as exc:  # a path the system refuses (a name too long)
+            reason = exc.strerror or type(exc).__name__
+            raise ScenarioError(f"GA setting {key}={short_repr(spec)} does not load: {reason}") from None
 
 
 @dataclass
@@ -261,6 +347,8 @@ class Trainer:
         stream=None,
         dask_timeout: float = DASK_TIMEOUT_S,
     ):
+        _check_trainer_args(settings, out_dir, workers, dask, dask_timeout)
+        _check_scenarios(settings)
         self.settings = settings
         self.problem = get_problem(settings.problem)
         self.out = Path(out_dir)
@@ -277,6 +365,9 @@ class Trainer:
     @classmethod
     def resume(cls, out_dir: str | Path, expect: GASettings | None = None, **kwargs) -> Trainer:
         """A trainer that continues the run checkpointed in ``out_dir``."""
+        _check_out_dir(out_dir)
+        if expect is not None:
+            _check_settings_arg("expect", expect)
         state = load_checkpoint(Path(out_dir) / CHECKPOINT)
         try:
             settings = GASettings.from_dict(state["settings"])
@@ -288,8 +379,11 @@ class Trainer:
                 f"{out_dir}: checkpoint does not match the requested run: "
                 + ", ".join(f"{k}={a!r} (checkpoint has {b!r})" for k, (a, b) in diff.items())
             )
-        t = cls(settings, out_dir, **kwargs)
-        _check_state(state, settings, t.problem, f"{out_dir}: corrupt checkpoint")
+        try:
+            t = cls(settings, out_dir, **kwargs)
+        except ScenarioError as exc:
+            raise CheckpointError(f"{out_dir}: the checkpoint's scenario does not load: {exc}") from None
+        _check_state(state, settings, t.problem, f"{Path(out_dir) / CHECKPOINT}: corrupt checkpoint")
         t.cache = {k: float(v) for k, v in state["cache"].items()}
         t.history = [dict(h) for h in state["history"]]
         t.best = {"J": float(state["best"]["J"]), "genes": state["best"]["genes"]}
@@ -326,7 +420,7 @@ class Trainer:
         from tqdm.auto import tqdm
 
         s, p = self.settings, self.problem
-        self.out.mkdir(parents=True, exist_ok=True)
+        ensure_writable_dir(self.out, "Trainer out_dir")  # made, or OutputError naming it (a file, read-only)
         with _locked(self.out):
             return self._run(s, p, pygad, tqdm)
 
@@ -359,7 +453,9 @@ class Trainer:
             logger=_pygad_log,
         )
         if self._state:
-            _rng_from_json(ga, self._state["numpy_rng"], self._state["python_rng"])
+            _rng_from_json(
+                ga, self._state["numpy_rng"], self._state["python_rng"], f"{self.out / CHECKPOINT}: corrupt checkpoint"
+            )
             ga.generations_completed = self.generation
         self._last_ga_state: dict | None = None
         interrupted = False

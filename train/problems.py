@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from space_capture.checks import short_repr
 from space_capture.controllers import CLIK, FISCLIK
 from space_capture.controllers import genes as G
 from space_capture.errors import LambdaError
@@ -45,6 +46,17 @@ class Problem:
     def validate(self, values, source: str = "genes") -> np.ndarray:
         return G.validate_genes(values, self.genes, source)
 
+    def _ndim(self, values) -> int:
+        """The number of dimensions of ``values``; a ragged nesting (rows of different
+        lengths) is a :class:`LambdaError`."""
+        try:
+            return np.ndim(values)
+        except ValueError:  # numpy refuses an inhomogeneous nesting
+            raise LambdaError(
+                f"genes: must be one vector of {len(self.genes)} genes or one per row, got rows of different lengths "
+                f"{short_repr(values)}"
+            ) from None
+
     def make_controller(self, trajectory: str = "direct", base: str = "fixed"):
         """A controller whose genes :meth:`apply` can replace cheaply (``base``: its model's
         servicer base, :mod:`space_capture.controllers.generalized`)."""
@@ -55,7 +67,7 @@ class Problem:
         """Give ``controller`` the genes ``values`` without rebuilding its MuJoCo model:
         one gene vector (k,) for every row, or one per row (n, k) for a batched controller
         (each row validated with the same messages)."""
-        arr = np.asarray(values, dtype=float) if np.ndim(values) == 2 else None
+        arr = np.asarray(values, dtype=float) if self._ndim(values) == 2 else None
         x = np.stack([self.validate(row) for row in arr]) if arr is not None and len(arr) else self.validate(values)
         if self.name == "fis-clik":
             controller.set_lambda(x)
@@ -68,6 +80,7 @@ PROBLEMS = {"fis-clik": Problem("fis-clik", G.GENES), "clik-weights": Problem("c
 
 
 def get_problem(name: str) -> Problem:
-    if name not in PROBLEMS:
-        raise LambdaError(f"problem={name!r}: choose one of {sorted(PROBLEMS)}")
+    """The problem named ``name`` (:data:`PROBLEMS`)."""
+    if not isinstance(name, str) or name not in PROBLEMS:
+        raise LambdaError(f"problem={short_repr(name)}: choose one of {sorted(PROBLEMS)}")
     return PROBLEMS[name]
