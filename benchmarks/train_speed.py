@@ -10,9 +10,10 @@ Prints:
     by the cores, and the physics of a real training episode replayed (the states an
     evaluation visits cost more per ``mj_step``);
   * with ``--full``, the wall time of the paper's full GA (100 x 20, Table 4) on both
-    paths, each against the physics floor of its evaluations, and that both find the
-    same best Lambda; ``--repeat K`` runs each path K times, alternated, and keeps the
-    fastest of each.
+    paths, each against the physics floor of its evaluations (estimated from one bare
+    episode, and run for real: the evaluations as bare episodes on the worker processes,
+    after each pair of GA runs), and that both find the same best Lambda; ``--repeat K``
+    runs each path K times, alternated, and keeps the fastest of each (and the least floor run).
 
 Usage: python benchmarks/train_speed.py [--episodes N] [--full [--repeat K]] [--workers 2]
 """
@@ -98,6 +99,33 @@ def replayed_episode_seconds(scenario: str = "training") -> float:
     return best
 
 
+def _bare_episodes(count: int, scenario: str = "training") -> float:
+    """Seconds of ``count`` bare episodes (reset, then the episode's ``mj_step``s) in this process."""
+    env = gym.make("SpaceCapture-v0", scenario=scenario).unwrapped
+    n = env.frame_skip * env.scenario.n_steps
+    start = time.perf_counter()
+    for _ in range(count):
+        env.reset()
+        mujoco.mj_step(env.model, env.data, n)
+    return time.perf_counter() - start
+
+
+def parallel_floor(evaluations: int, workers: int) -> float:
+    """The physics floor run for real: ``evaluations`` bare episodes shared by ``workers``
+    processes (started and warmed first), wall time [s]. Unlike ``evaluations x one
+    episode / cores`` it pays what two busy cores cost each other and samples the host's
+    speed next to the GA runs it is alternated with."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    shares = [evaluations // workers + (i < evaluations % workers) for i in range(workers)]
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        list(pool.map(_bare_episodes, [1] * workers))  # start and import in every worker
+        start = time.perf_counter()
+        list(pool.map(_bare_episodes, shares))
+        return time.perf_counter() - start
+
+
 def _timed(fn) -> tuple[float, object]:
     t = time.perf_counter()
     out = fn()
@@ -159,8 +187,12 @@ def main() -> None:
     )
 
     if args.full:
-        # alternated, so that a change in the host's speed meets both paths alike
-        runs = [(_full_ga(args.workers, False), _full_ga(args.workers, True)) for _ in range(max(1, args.repeat))]
+        # alternated, so that a change in the host's speed meets both paths alike; the real
+        # floor (the GA's evaluations as bare episodes on the workers) next to each pair
+        runs, floors = [], []
+        for _ in range(max(1, args.repeat)):
+            runs.append((_full_ga(args.workers, False), _full_ga(args.workers, True)))
+            floors.append(parallel_floor(runs[-1][0][1].evaluations, cores))
         (wall_new, new), (wall_old, old_r) = (min((r[k] for r in runs), key=lambda x: x[0]) for k in (0, 1))
         if args.repeat > 1:
             print(
@@ -170,12 +202,18 @@ def main() -> None:
                 + ", ".join(f"{r[1][0]:.1f}" for r in runs)
             )
         floor, replay = (new.evaluations * t / cores for t in (t_bare, t_replay))
+        run_floor = min(floors)
         print(f"full paper GA (100 x 20, {args.workers} workers), {new.evaluations} evaluations:")
         print(f"  physics floor ({cores} cores): {floor:.1f} s bare mj_step, {replay:.1f} s replayed episodes")
+        print(
+            f"  physics floor run on {cores} worker processes next to each GA pair: "
+            + ", ".join(f"{f:.1f}" for f in floors)
+            + " s"
+        )
         for label, wall, r in (("lockstep:   ", wall_new, new), ("per episode:", wall_old, old_r)):
             print(
-                f"  {label}  {wall:.1f} s = {wall / floor:.2f}x the floor ({wall / replay:.2f}x the replayed), "
-                f"best J = {r.best_J:.4f}"
+                f"  {label}  {wall:.1f} s = {wall / floor:.2f}x the floor ({wall / replay:.2f}x the replayed, "
+                f"{wall / run_floor:.2f}x the floor run), best J = {r.best_J:.4f}"
             )
         print(
             f"  lockstep is {wall_old / wall_new:.2f}x faster; same best Lambda: "

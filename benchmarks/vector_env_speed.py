@@ -8,8 +8,10 @@ whatever the torques) and auto-resets at the end of an episode. The bounds are t
 alone: ``frame_skip`` bare ``mj_step`` calls per env step on one core, and the same steps of
 all N envs through one ``mujoco.rollout`` call on as many threads as the native env uses.
 ``--baseline`` (default: the commit before the batched episode semantics) runs that
-revision's native env and single env in a fresh process, alternated with this tree's. The
-best of ``--repeat`` runs is reported for each.
+revision's native env and single env in a fresh process, alternated with this tree's. Each
+of ``--repeat`` rounds times every path back to back; the best rate of each path and the
+median over the rounds of each round's ratio to sync are reported (the host's speed drifts
+between rounds, so a ratio of two bests can pair a fast moment with a slow one).
 """
 
 from __future__ import annotations
@@ -139,21 +141,22 @@ def main() -> None:
         ),
     }
     threads = min(n, os.cpu_count() or 1)  # the native env's default
-    best = {k: 0.0 for k in runs}
-    phys = pool = 0.0
-    for _ in range(a.repeat):
+    label = f"physics, rollout {threads} threads"
+    rates: dict[str, list[float]] = {k: [] for k in [*runs, "physics, 1 core", label]}
+    for _ in range(a.repeat):  # one round measures every path back to back
         for k, make in runs.items():
-            best[k] = max(best[k], _rate(make, n, a.steps))
-        phys = max(phys, _physics_rate(a.steps * 4))
-        pool = max(pool, _rollout_rate(n, a.steps, threads))
+            rates[k].append(_rate(make, n, a.steps))
+        rates["physics, 1 core"].append(_physics_rate(a.steps * 4))
+        rates[label].append(_rollout_rate(n, a.steps, threads))
     new, old = _against_baseline(a.baseline, n, a.steps, a.repeat)
     print(f"{n} envs, {a.steps} steps each, {os.cpu_count()} cores, mujoco {mujoco.__version__}")
-    print(f"{'path':<28} {'env steps/s':>12} {'vs sync':>8}")
-    for k, v in best.items():
-        print(f"{k:<28} {v:>12.0f} {v / best['sync']:>7.2f}x")
-    print(f"{'physics, 1 core':<28} {phys:>12.0f} {phys / best['sync']:>7.2f}x   (bare mj_step bound)")
-    label = f"physics, rollout {threads} threads"
-    print(f"{label:<28} {pool:>12.0f} {pool / best['sync']:>7.2f}x   (the native bound)")
+    # the host's speed drifts between rounds: a ratio is taken within each round, and the
+    # median over the rounds reported (next to the best rate of each path)
+    print(f"{'path':<28} {'env steps/s':>12} {'vs sync':>8}   (best rate; median of {a.repeat} rounds' ratios)")
+    notes = {"physics, 1 core": "   (bare mj_step bound)", label: "   (the native bound)"}
+    for k, v in rates.items():
+        ratio = float(np.median([x / y for x, y in zip(v, rates["sync"], strict=True)]))
+        print(f"{k:<28} {max(v):>12.0f} {ratio:>7.2f}x{notes.get(k, '')}")
     print(
         f"native, fresh processes: this tree {new[0]:.0f} / {a.baseline} {old[0]:.0f} env steps/s "
         f"= {new[0] / old[0]:.2f}x"
