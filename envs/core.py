@@ -267,7 +267,9 @@ class Lockstep:
         self.divergence_speed = float(sem.divergence_speed)  # [rad/s]
         self.nthread = int(nthread)
         self._scratch = [mujoco.MjData(m0) for _ in range(max(1, self.nthread))]
-        self._pool = mujoco.rollout.Rollout(nthread=self.nthread) if self.nthread > 0 else None
+        # one persistent rollout object (with nthread = 0 it runs on the calling thread): the
+        # module-level function would build one per call
+        self._pool: mujoco.rollout.Rollout | None = mujoco.rollout.Rollout(nthread=self.nthread)
         self._state0 = np.empty((self.n, self.nstate))
         self._good = np.empty((self.n, self.nstate))  # each row's last finite state
         for r in range(self.n):
@@ -334,10 +336,10 @@ class Lockstep:
         models = [self.models[r] for r in rows]
         states, sensors = self._states[:k], self._sensor[:k]
         if self._pool is None:
-            run, scratch = mujoco.rollout.rollout, self._scratch[:1]
-        else:
-            run, scratch = self._pool.rollout, self._scratch
-        run(models, scratch, self._state0[:k], ctrl, state=states, sensordata=sensors, **self._rollout_args)
+            raise EnvError("the lockstep is closed")
+        self._pool.rollout(
+            models, self._scratch, self._state0[:k], ctrl, state=states, sensordata=sensors, **self._rollout_args
+        )
         # every check at once, on the recorded states (N, frame_skip, nstate)
         h = np.array([m.opt.timestep for m in models])
         t0 = self._state0[:k, self._time_col]
