@@ -29,6 +29,7 @@ import numpy as np
 from space_capture.envs.generator import (
     _check_bounds,
     _check_rng,
+    _check_spread,
     _check_suite,
     _params,
     capture_point_track,
@@ -71,8 +72,7 @@ def _check_envelope_arguments(rng, min_rate, max_rate, duration, inertia_spread,
     )
     if min_rate > max_rate:
         raise ScenarioError(f"{where}: min_rate={_shown(min_rate)} exceeds max_rate={_shown(max_rate)}")
-    if inertia_spread >= 1:
-        raise ScenarioError(f"{where}: inertia_spread={_shown(inertia_spread)} must be < 1")
+    _check_spread(where, inertia_spread)
 
 
 def envelope_scenario(

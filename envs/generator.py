@@ -125,6 +125,12 @@ def _check_bounds(where: str, bounds) -> None:
             raise ScenarioError(f"{where}: {key}={_shown(value)} must be <= {high} (the scenario's admissible range)")
 
 
+def _check_spread(where: str, inertia_spread) -> None:
+    """The inertia spread (already within [0, 1]) must stay below 1: a moment of 0 is no body."""
+    if inertia_spread >= 1:
+        raise ScenarioError(f"{where}: inertia_spread={_shown(inertia_spread)} must be < 1")
+
+
 def _check_suite(where: str, n, seed, draw, kwargs) -> None:
     """``n`` an integer >= 1, ``seed`` an integer >= 0, ``kwargs`` keywords of ``draw`` (not
     ``rng`` nor ``name``, which the suite sets)."""
@@ -151,8 +157,7 @@ def _check_random_arguments(rng, max_tilt, max_rate, inertia_spread, max_disturb
             ("max_disturbance", max_disturbance, RANGES["disturbance.amplitude"][1]),  # [N m]
         ),
     )
-    if inertia_spread >= 1:
-        raise ScenarioError(f"{where}: inertia_spread={_shown(inertia_spread)} must be < 1")
+    _check_spread(where, inertia_spread)
     _check_flags(where, flags)
     if reach is not None and not (is_real(reach) and reach > 0):
         raise ScenarioError(f"{where}: reach={_shown(reach)} must be a finite number > 0 [m] (or None)")

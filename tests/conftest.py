@@ -39,3 +39,12 @@ def full_mass_matrix(m, d, out):
     except TypeError:
         mujoco.mj_fullM(m, out, d.qM)
     return out
+
+
+def one_line_error(call, error: type[Exception]) -> str:
+    """The message of the ``error`` that ``call()`` raises, checked to be one line."""
+    with pytest.raises(error) as err:
+        call()
+    msg = str(err.value)
+    assert "\n" not in msg, msg
+    return msg

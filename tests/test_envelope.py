@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import one_line_error
 
 from space_capture.envs.envelope import envelope_scenario, envelope_suite
 from space_capture.errors import ScenarioError
@@ -9,11 +10,7 @@ from space_capture.errors import ScenarioError
 
 def _one_line_error(call) -> str:
     """The message of the ScenarioError that ``call()`` raises, checked to be one line."""
-    with pytest.raises(ScenarioError) as err:
-        call()
-    msg = str(err.value)
-    assert "\n" not in msg, msg
-    return msg
+    return one_line_error(call, ScenarioError)
 
 
 @pytest.mark.parametrize("rng", [None, 3, "seed", np.random.RandomState(0)])

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import one_line_error
 
 from space_capture.envs import random_suite
 from space_capture.errors import ScenarioError
@@ -59,11 +60,7 @@ def test_paper_scenarios_are_feasible():
 
 def _one_line_error(call) -> str:
     """The message of the ScenarioError that ``call()`` raises, checked to be one line."""
-    with pytest.raises(ScenarioError) as err:
-        call()
-    msg = str(err.value)
-    assert "\n" not in msg, msg
-    return msg
+    return one_line_error(call, ScenarioError)
 
 
 @pytest.mark.parametrize("n", [2.5, "3", None, True, False, 0, -1, np.float64(2.0)])
