@@ -481,7 +481,7 @@ class Predictive(Trajectory):
             x0 = cur.at(t0, target)[0]
             out = x0 - target.centre
             hold = target.centre + self.hold_distance * out / np.linalg.norm(out)
-            self.hold = hold if np.linalg.norm(hold) <= self.r_max else hold * self.r_max / np.linalg.norm(hold)
+            self.hold = self._hold_within_reach(hold)
             way = float(np.linalg.norm(x0 - self.hold))
             duration = max(sp.transfer_time, way / self.transfer_speed)
             self.segment = _blend(cur, Fixed(self.hold), t0, duration, ArcBlend)
@@ -494,7 +494,7 @@ class Predictive(Trajectory):
         t = self.t
         if self.segment is None:  # first step: move from where the arm is to the hold point
             rt = np.array(o.target_position, dtype=float)
-            self.hold = rt - rt / np.linalg.norm(rt) * self.hold_distance
+            self.hold = self._hold_within_reach(rt - rt / np.linalg.norm(rt) * self.hold_distance)
             self.segment = Blend(Fixed(np.array(o.ee_pos)), Fixed(self.hold), t, self.hold_time)
             self._plan(o)
         elif self._drifted(o):
@@ -526,6 +526,12 @@ class Predictive(Trajectory):
         ref = self._within_reach(*self.segment.at(t, target))
         self.t = t + self.dt
         return ref
+
+    def _hold_within_reach(self, hold: np.ndarray) -> np.ndarray:
+        """A hold point [m] no farther from the servicer centre than :attr:`r_max` (a target
+        beyond the reach plus ``hold_distance`` is held at the margin, on the line to it)."""
+        r = float(np.linalg.norm(hold))
+        return hold if r <= self.r_max else hold * (self.r_max / r)
 
     def _within_reach(self, x, v, a) -> Reference:
         """Keep the reference inside the reach margin: a retreat while the face turns away can

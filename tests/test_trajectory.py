@@ -161,3 +161,19 @@ def test_the_planner_moves_a_docking_without_a_docking_pose_and_aims_at_one():
         seen.add((plan.phase, plan.aim(Observation.parse(obs)) is not None))
     assert ("transfer", True) in seen and ("dock", True) not in seen and ("hold", True) not in seen
     assert Direct().aim(o) is None
+
+
+@pytest.mark.parametrize("distance", [4.0, 5.0])
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_a_target_beyond_the_reach_is_held_at_the_margin_without_violation_or_divergence(name, distance):
+    from space_capture.envs import load_scenario
+
+    s = load_scenario("training").with_(
+        duration=30.0, target_position=(distance, 0.0, 0.0), target_omega0=(0.0, 0.1, 0.2)
+    )
+    env = gym.make("SpaceCapture-v0", scenario=s)
+    ctrl = make_controller(name, trajectory="predictive")
+    r = rollout(env, ctrl, scenario=s)
+    assert not (r.joint_limit_violated or r.diverged or r.collided or r.captured)
+    hold = ctrl.trajectory.hold
+    assert np.linalg.norm(hold) <= ctrl.trajectory.r_max + 1e-12 and hold[0] > 0
