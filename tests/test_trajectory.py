@@ -173,7 +173,9 @@ def test_a_target_beyond_the_reach_is_held_at_the_margin_without_violation_or_di
     )
     env = gym.make("SpaceCapture-v0", scenario=s)
     ctrl = make_controller(name, trajectory="predictive")
+    assert isinstance(ctrl, CLIK)
     r = rollout(env, ctrl, scenario=s)
     assert not (r.joint_limit_violated or r.diverged or r.collided or r.captured)
-    hold = ctrl.trajectory.hold
-    assert np.linalg.norm(hold) <= ctrl.trajectory.r_max + 1e-12 and hold[0] > 0
+    planner = ctrl.trajectory
+    assert isinstance(planner, Predictive)
+    assert np.linalg.norm(planner.hold) <= planner.r_max + 1e-12 and planner.hold[0] > 0
