@@ -531,7 +531,7 @@ class Predictive(Trajectory):
         """A hold point [m] no farther from the servicer centre than :attr:`r_max` (a target
         beyond the reach plus ``hold_distance`` is held at the margin, on the line to it)."""
         r = float(np.linalg.norm(hold))
-        return hold if r <= self.r_max else hold * (self.r_max / r)
+        return hold if r <= self.r_max else hold * self.r_max / r  # the withdrawal's arithmetic, as it was
 
     def _within_reach(self, x, v, a) -> Reference:
         """Keep the reference inside the reach margin: a retreat while the face turns away can
