@@ -272,10 +272,17 @@ class RowModels:
 
     def _rows(self, n: int) -> list:
         while len(self.datas) < n:
-            d = mujoco.MjData(self.own.model)
-            self.datas.append(d)
-            self._views.append((d.qpos, d.qvel, d.site_xpos, d.xpos, d.xmat))
+            self.datas.append(mujoco.MjData(self.own.model))
+            self._views.append(_views(self.datas[-1]))
         return self.datas[:n]
+
+    def __getstate__(self) -> dict:
+        # the views belong to these datas: a copy (deepcopy, pickle) rebuilds them on its own
+        return {k: v for k, v in self.__dict__.items() if k != "_views"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views = [_views(d) for d in self.datas]
 
     def states(self, q: np.ndarray, qdot: np.ndarray, observe=None) -> RowKinematics:
         """Write n states (n, 5) (paper order) and read the kinematics of each.
@@ -379,6 +386,11 @@ class RowModels:
             d.qacc[:] = acc[i]
             mujoco.mj_rne(m, d, 1, out[i])
         return np.take(out, dof, axis=1)
+
+
+def _views(d: mujoco.MjData) -> tuple:
+    """``d``'s qpos, qvel, site_xpos, xpos and xmat arrays (views into it)."""
+    return d.qpos, d.qvel, d.site_xpos, d.xpos, d.xmat
 
 
 def _stack_frames(frames: list) -> Link2Frames:

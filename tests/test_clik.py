@@ -170,3 +170,15 @@ def test_make_controller_refuses_a_file_argument_that_is_no_path(key):
 
     with pytest.raises(ControllerError, match=rf"^{key}=3 must be a file path or a shipped name$"):
         make_controller("clik", **{key: 3})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_used_controller_copied_controls_as_the_original(how):
+    import copy
+    import pickle
+
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    ctrl = FISCLIK()
+    first = rollout(env, ctrl)
+    twin = pickle.loads(pickle.dumps(ctrl)) if how == "pickle" else copy.deepcopy(ctrl)
+    assert rollout(env, twin).J == first.J == rollout(env, ctrl).J
