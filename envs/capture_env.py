@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import logger as gym_logger
 from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.utils import seeding
 
 from space_capture.assets import SCENE_XML
 from space_capture.checks import is_count, is_real, require_non_negative, short_repr
@@ -681,6 +682,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             "J": ep.J,
             "capture": ep.capture,
             "time_limit_steps": self.time_limit_steps,
+            "reset_needed": self._reset_needed,
+            # the reset noise's generator, so that a copy's next reset draws what the original's does
+            "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
+            "np_random_seed": self._np_random_seed,
         }
         return state
 
@@ -698,3 +703,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             ep.step, ep.J = sim["step"], sim["J"]
             ep.capture = sim.get("capture", ep.capture)
             self.time_limit_steps = sim.get("time_limit_steps")
+            self._reset_needed = sim.get("reset_needed", False)  # a never-reset env stays so
+            if sim.get("np_random") is not None:
+                self._np_random, _ = seeding.np_random()
+                self._np_random.bit_generator.state = sim["np_random"]
+                self._np_random_seed = sim.get("np_random_seed")

@@ -216,6 +216,22 @@ class SpaceCaptureVectorEnv(VectorEnv):
             return None
         return tuple(env.render() for env in self.envs)
 
+    # -- pickling: the sub-envs (each with its state) and the bookkeeping; the lockstep is
+    # rebuilt on the unpickled sub-envs' models and datas (its thread pool does not copy)
+    def __getstate__(self) -> dict:
+        state = {k: v for k, v in self.__dict__.items() if k != "lockstep"}
+        return state | {"_nthread": self.lockstep.nthread, "_lockstep_open": self.lockstep._pool is not None}
+
+    def __setstate__(self, state: dict) -> None:
+        nthread, is_open = state.pop("_nthread"), state.pop("_lockstep_open")
+        self.__dict__.update(state)
+        first = self.envs[0]
+        self.lockstep = core.Lockstep(
+            [e.model for e in self.envs], [e.data for e in self.envs], first.idx, first.semantics, nthread=nthread
+        )
+        if not is_open:
+            self.lockstep.close()
+
     def close_extras(self, **kwargs):
         self.lockstep.close()
         for env in self.envs:

@@ -548,3 +548,13 @@ def test_the_largest_torque_limit_keeps_reward_and_j_finite():
 def test_a_physics_dt_that_would_record_too_many_steps_per_control_step_is_refused(dt):
     with pytest.raises(EnvError, match=r"^physics_dt=.* physics steps per control step, at most 100000$"):
         SpaceCaptureEnv(physics_dt=dt)
+
+
+def test_a_pickled_env_draws_the_same_reset_noise_and_a_never_reset_one_still_needs_a_reset():
+    env = SpaceCaptureEnv(reset_noise_scale=0.01)
+    env.reset(seed=5)
+    copy_ = pickle.loads(pickle.dumps(env))
+    np.testing.assert_array_equal(env.reset()[0], copy_.reset()[0])
+    fresh = pickle.loads(pickle.dumps(SpaceCaptureEnv()))
+    with pytest.raises(EnvError, match=r"step\(\) before reset\(\)"):
+        fresh.step(np.zeros(5))

@@ -136,3 +136,21 @@ def test_vector_step_refuses_a_ragged_action_list_in_one_line():
 def test_vector_env_refuses_a_time_limit_that_is_not_a_whole_number_above_zero(steps):
     with pytest.raises(EnvError, match=r"^max_episode_steps="):
         _vec(max_episode_steps=steps)
+
+
+@pytest.mark.parametrize("nthread", [0, 2])
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_vector_env_steps_like_the_original_across_autoresets(nthread, how):
+    import copy
+    import pickle
+
+    v = SpaceCaptureVectorEnv(3, nthread=nthread, reset_noise_scale=0.01)
+    v.reset(seed=1)
+    actions = np.random.default_rng(0).uniform(-50, 50, size=(3, 5))
+    for _ in range(7):
+        v.step(actions)
+    c = pickle.loads(pickle.dumps(v)) if how == "pickle" else copy.deepcopy(v)
+    for _ in range(60):  # past the 50-step episodes: the autoresets draw the same noise
+        a, b = v.step(actions), c.step(actions)
+        for x, y in zip(a[:4], b[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
