@@ -399,17 +399,26 @@ def load_scenario(spec: str | Path | Scenario) -> Scenario:
         return spec
     if not isinstance(spec, (str, os.PathLike)):
         raise ScenarioError(f"scenario={_shown(spec)}: must be a shipped scenario's name, a TOML path or a Scenario")
-    try:
-        return _load_scenario_file(Path(spec), spec)
-    except OSError as exc:  # a name the OS cannot take (too long, ...)
+    path = Path(spec)
+    try:  # a path the OS cannot take (too long, a NUL byte) fails already here
+        path = _scenario_file(path, spec)
+    except OSError as exc:
         raise ScenarioError(f"{_shown(str(spec))}: not a usable scenario path ({exc.strerror})") from None
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
-        raise ScenarioError(f"{_shown(str(spec))}: not a usable scenario path ({exc})") from None  # a NUL byte
+        raise ScenarioError(f"{_shown(str(spec))}: not a usable scenario path ({exc})") from None
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{_one_line(path)}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{_one_line(path)}: cannot read the scenario file ({exc.strerror})") from None
+    return scenario_from_dict(data, source=str(path))
 
 
-def _load_scenario_file(path: Path, spec) -> Scenario:
+def _scenario_file(path: Path, spec) -> Path:
+    """The scenario file ``spec`` names: the path, or a shipped scenario's file."""
     if not path.suffix and not path.exists():
         path = SCENARIO_DIR / f"{spec}.toml"
         if not path.exists():
@@ -425,10 +434,4 @@ def _load_scenario_file(path: Path, spec) -> Scenario:
         raise ScenarioError(f"{_one_line(path)}: is a folder, not a scenario file{shadow}")
     if not path.is_file():
         raise ScenarioError(f"{_one_line(path)}: scenario file does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{_one_line(path)}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise ScenarioError(f"{_one_line(path)}: cannot read the scenario file ({exc.strerror})") from None
-    return scenario_from_dict(data, source=str(path))
+    return path
