@@ -336,11 +336,7 @@ def cmd_train(args) -> int:
     else:
         if args.out is None:
             raise SpaceCaptureError("train needs --out DIR (or --resume DIR)")
-        scenarios = args.scenario or ["training"]
-        from space_capture.envs.scenario import load_scenario
-
-        for spec in scenarios:  # every scenario loads before the first evaluation
-            load_scenario(spec)
+        scenarios = args.scenario or ["training"]  # the Trainer loads each before any evaluation
         _check_output(Path(args.out) / "best.json", "--out")
         settings = GASettings(
             problem=args.problem,

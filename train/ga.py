@@ -316,11 +316,8 @@ def _check_scenarios(settings: GASettings) -> None:
     for key, spec in named:
         try:
             load_scenario(spec)
-        except ScenarioError as exc:
+        except ScenarioError as exc:  # load_scenario reports unusable paths this way too
             raise ScenarioError(f"GA setting {key}={short_repr(spec)} does not load: {exc}") from None
-        except OSError as exc:  # a path the system refuses (a name too long)
-            reason = exc.strerror or type(exc).__name__
-            raise ScenarioError(f"GA setting {key}={short_repr(spec)} does not load: {reason}") from None
 
 
 @dataclass
