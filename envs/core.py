@@ -286,6 +286,10 @@ class Lockstep:
         # checks (tens of microseconds a call) are skipped
         self._rollout_args = {"control_spec": _CONTROL, "skip_checks": True, "nstep": self.frame_skip}
 
+    @property
+    def closed(self) -> bool:
+        return self._pool is None
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.close()
@@ -335,7 +339,7 @@ class Lockstep:
             mujoco.mj_getState(self.models[r], self.datas[r], self._state0[j], _STATE)
         models = [self.models[r] for r in rows]
         states, sensors = self._states[:k], self._sensor[:k]
-        if self._pool is None:
+        if self._pool is None:  # closed
             raise EnvError("the lockstep is closed")
         self._pool.rollout(
             models, self._scratch, self._state0[:k], ctrl, state=states, sensordata=sensors, **self._rollout_args

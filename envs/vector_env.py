@@ -220,7 +220,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
     # rebuilt on the unpickled sub-envs' models and datas (its thread pool does not copy)
     def __getstate__(self) -> dict:
         state = {k: v for k, v in self.__dict__.items() if k != "lockstep"}
-        return state | {"_nthread": self.lockstep.nthread, "_lockstep_open": self.lockstep._pool is not None}
+        return state | {"_nthread": self.lockstep.nthread, "_lockstep_open": not self.lockstep.closed}
 
     def __setstate__(self, state: dict) -> None:
         nthread, is_open = state.pop("_nthread"), state.pop("_lockstep_open")
