@@ -494,6 +494,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             self.model, self.data, self.idx, self.scenario, self._default_target_inertia, noise, self.base_idx
         )
         self._lockstep.mark_good(0)
+        core.check_start(self.scenario, self._clearance(), self.collision_margin)
         self._reset_needed = False
         obs = self._get_obs()
         self._episode.capture.update(0.0, *core.capture_errors(obs))

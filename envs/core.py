@@ -34,7 +34,7 @@ from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs.model import CONSTRAINED_JOINTS, Indices
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES
 from space_capture.envs.scenario import Scenario
-from space_capture.errors import EnvError
+from space_capture.errors import EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
 
 #: the MJCF's clearance sensors (arm collision geom, target collision geom)
@@ -126,6 +126,17 @@ def reset_row(
         d.qvel[base_idx.dof] = floating.zero_momentum_base_velocity(m, d, base_idx)
         mujoco.mj_forward(m, d)
     return Episode(scenario)
+
+
+def check_start(scenario: Scenario, clearance: float, margin: float) -> None:
+    """Refuse a scenario whose initial state already has the arm within ``margin`` [m] of
+    the target (or inside it): its episode would end in a collision before any control."""
+    if not clearance >= margin:
+        position = [round(float(x), 3) for x in scenario.target_position]
+        raise ScenarioError(
+            f"{scenario.source}: key 'target.position' = {position}: the arm starts {clearance:.3f} m "
+            f"from the target, within collision_margin={margin!r}; move the target or the servicer's q0"
+        )
 
 
 _NEXT, _LAST = np.array([1, 2, 0]), np.array([2, 0, 1])

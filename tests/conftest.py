@@ -48,3 +48,14 @@ def one_line_error(call, error: type[Exception]) -> str:
     msg = str(err.value)
     assert "\n" not in msg, msg
     return msg
+
+
+#: ``Scenario.with_`` changes that make the paper's training scenario strike the arm at once:
+#: the arm stretched along x, 1 cm from a target spinning into it at 2 rad/s (a collision
+#: in the first control step, from a start the env accepts)
+STRUCK_AT_ONCE = {
+    "q0": (0.0, 0.0, 0.0, 0.0, 0.0),
+    "target_position": (2.9, 0.0, 0.0),
+    "target_omega0": (0.0, 2.0, 0.0),
+    "target_euler0": (0.0, 0.0, 0.0),
+}

@@ -210,11 +210,12 @@ def test_joint_limit_violation_is_flagged_unless_enforced():
 
 
 def test_arm_through_the_target_is_a_collision():
-    s = load_scenario("training").with_(q0=(0.0, 0.0, 0.0, 0.0, 0.0))
-    env = SpaceCaptureEnv(scenario=s)
-    _, info0 = env.reset()
+    env = SpaceCaptureEnv(scenario="training")
+    env.reset()
+    env.data.qpos[env.idx.qpos] = 0.0  # the arm stretched along x, through the target at 2.5 m
+    mujoco.mj_forward(env.model, env.data)
     _, _, _, _, info = env.step(np.zeros(5))
-    assert info0["min_clearance"] < 0 and info["collided"]
+    assert info["min_clearance"] < 0 and info["collided"]
     assert info["reward_penalty"] == -env.violation_penalty
 
 
@@ -558,3 +559,26 @@ def test_a_pickled_env_draws_the_same_reset_noise_and_a_never_reset_one_still_ne
     fresh = pickle.loads(pickle.dumps(SpaceCaptureEnv()))
     with pytest.raises(EnvError, match=r"step\(\) before reset\(\)"):
         fresh.step(np.zeros(5))
+
+
+@pytest.mark.parametrize(
+    ("position", "margin"), [((1.98, 0.04, 1.66), 0.0), ((1.78, 0.0, 1.9), 0.0), ((2.5, 0.0, 0.0), 1.5)]
+)
+def test_reset_refuses_a_scenario_whose_arm_starts_within_the_collision_margin_of_the_target(position, margin):
+    from space_capture.envs import load_scenario
+
+    s = load_scenario("training").with_(target_position=position)
+    env = gym.make("SpaceCapture-v0", scenario=s, collision_margin=margin)
+    with pytest.raises(ScenarioError, match=r"key 'target.position' = \[.*collision_margin=") as err:
+        env.reset()
+    assert "\n" not in str(err.value)
+    with pytest.raises(ScenarioError, match=r"target\.position"):  # the vector env resets through it too
+        gym.make_vec(
+            "SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario=s, collision_margin=margin
+        ).reset(seed=0)
+
+
+def test_the_shipped_scenarios_start_clear_of_the_target():
+    for name in ("training", "testing"):
+        _, info = gym.make("SpaceCapture-v0", scenario=name).reset()
+        assert info["min_clearance"] > 0.5

@@ -1,6 +1,7 @@
 """Eq. 34 fitness: deterministic, penalised on collision, limit violation and failure."""
 
 import numpy as np
+from conftest import STRUCK_AT_ONCE
 
 from space_capture.controllers import hand_designed_lambda
 from space_capture.envs import load_scenario
@@ -22,7 +23,7 @@ def test_fitness_is_deterministic_and_unpenalised_for_a_good_lambda():
 
 
 def test_forced_collision_is_penalised(tmp_path):
-    path = _scenario_file(tmp_path, "through", q0=(0.0, 0.0, 0.0, 0.0, 0.0))
+    path = _scenario_file(tmp_path, "struck", **STRUCK_AT_ONCE)
     e = evaluate(hand_designed_lambda(), "fis-clik", path)
     assert e.penalised and e.J >= PENALTY
 
@@ -50,7 +51,7 @@ def test_several_scenarios_sum_their_effort_and_share_one_penalty(tmp_path):
     a, b = evaluate(lam, "fis-clik", "training"), evaluate(lam, "fis-clik", "testing")
     both = evaluate(lam, "fis-clik", ("training", "testing"))
     assert both.J == a.J + b.J and not both.penalised
-    bad = _scenario_file(tmp_path, "through", q0=(0.0, 0.0, 0.0, 0.0, 0.0))
+    bad = _scenario_file(tmp_path, "struck", **STRUCK_AT_ONCE)
     mixed = evaluate(lam, "fis-clik", ("training", bad))
     assert mixed.penalised and PENALTY <= mixed.J < 2 * PENALTY
 

@@ -80,9 +80,11 @@ def test_controller_exception_is_caught_as_a_failed_episode_when_asked():
 
 
 def test_stop_on_failure_ends_at_the_first_violation():
+    from conftest import STRUCK_AT_ONCE
+
     from space_capture.envs import load_scenario
 
-    s = load_scenario("training").with_(q0=(0.0, 0.0, 0.0, 0.0, 0.0))
+    s = load_scenario("training").with_(**STRUCK_AT_ONCE)
     r = rollout(gym.make("SpaceCapture-v0", scenario=s), Zero(), stop_on_failure=True)
     assert r.collided and len(r.t) == 2
 
