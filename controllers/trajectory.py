@@ -139,6 +139,11 @@ class OnNormal(Segment):
         return (s.centre + s.R @ p, s.R @ wxp, s.R @ (cross3(s.omega_dot, p) + cross3(s.omega, wxp)))
 
 
+def smoothstep_array(u: np.ndarray) -> np.ndarray:
+    """:func:`smoothstep`'s value at each of ``u`` (in [0, 1])."""
+    return u**3 * (10 - 15 * u + 6 * u * u)
+
+
 def smoothstep(u: float) -> tuple[float, float, float]:
     """Quintic ``10u^3 - 15u^4 + 6u^5`` and its first two derivatives in ``u``."""
     if u <= 0.0:
@@ -182,24 +187,69 @@ class ArcBlend(Blend):
     differences in time on the target state advanced by :meth:`TargetState.advanced`."""
 
     step: float = 1e-3  # [s]
+    #: the point the arc turns about [m]: None = the target centre; a fixed point (the
+    #: servicer centre) for a move between points at rest, which needs no target state
+    pivot: np.ndarray | None = None
+    #: with a pivot: the unit axis through it that the path turns about (cylindrical: the
+    #: angle about the axis, the distance from it and the height along it each blend), as
+    #: the servicer's yaw joint turns the arm; None = the shortest way on spheres about it
+    axis: np.ndarray | None = None
 
     def _position(self, t: float, s: TargetState) -> np.ndarray:
         xa, xb = self.a.at(t, s)[0], self.b.at(t, s)[0]
-        ua, ub = xa - s.centre, xb - s.centre
+        centre = s.centre if self.pivot is None else self.pivot
+        if self.axis is not None:
+            return centre + self._turned(xa - centre, xb - centre, smoothstep((t - self.t0) / self.duration)[0])
+        ua, ub = xa - centre, xb - centre
         ra, rb = float(np.linalg.norm(ua)), float(np.linalg.norm(ub))
         da, db = ua / ra, ub / rb
         sg = smoothstep((t - self.t0) / self.duration)[0]
         omega = math.acos(max(-1.0, min(1.0, float(da @ db))))
-        d = da if omega < 1e-09 else (math.sin((1 - sg) * omega) * da + math.sin(sg * omega) * db) / math.sin(omega)
-        return s.centre + ((1 - sg) * ra + sg * rb) * d
+        if omega < 1e-09:
+            d = da
+        elif omega > math.pi - 1e-6:  # opposite directions: the slerp has no plane; turn through one
+            d = math.cos(sg * omega) * da + math.sin(sg * omega) * _perpendicular(da)
+        else:
+            d = (math.sin((1 - sg) * omega) * da + math.sin(sg * omega) * db) / math.sin(omega)
+        return centre + ((1 - sg) * ra + sg * rb) * d
 
     def at(self, t, s):
         if t >= self.t0 + self.duration - 1e-9 or t <= self.t0:
             return super().at(t, s)
         h = self.step
         x0 = self._position(t, s)
-        xp, xm = self._position(t + h, s.advanced(h)), self._position(t - h, s.advanced(-h))
+        sp, sm = (s, s) if self.pivot is not None else (s.advanced(h), s.advanced(-h))
+        xp, xm = self._position(t + h, sp), self._position(t - h, sm)
         return x0, (xp - xm) / (2 * h), (xp - 2 * x0 + xm) / (h * h)
+
+    def _turned(self, ua: np.ndarray, ub: np.ndarray, sg: float) -> np.ndarray:
+        """The offset ``sg`` of the way from ``ua`` to ``ub`` turning about :attr:`axis`."""
+        k = np.asarray(self.axis, dtype=float)
+        ha, hb = float(ua @ k), float(ub @ k)
+        pa, pb = ua - ha * k, ub - hb * k  # the parts perpendicular to the axis
+        ra, rb = float(np.linalg.norm(pa)), float(np.linalg.norm(pb))
+        e1 = pa / ra
+        e2 = np.cross(k, e1)
+        phi = math.atan2(float(pb @ e2), float(pb @ e1))  # the short way, in (-pi, pi]
+        a = sg * phi
+        return ((1 - sg) * ra + sg * rb) * (math.cos(a) * e1 + math.sin(a) * e2) + ((1 - sg) * ha + sg * hb) * k
+
+    def length(self, s: TargetState | None = None) -> float:
+        """The path's length [m], by 64 chords."""
+        ts = self.t0 + self.duration * np.linspace(0.0, 1.0, 65)
+        pts = np.array([self._position(float(t), s) for t in ts])  # type: ignore[arg-type]
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def _perpendicular(u: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to the unit ``u``: towards +z where ``u`` leaves room
+    (an arc over the servicer's top), else towards +y."""
+    for axis in (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])):
+        v = axis - (axis @ u) * u
+        n = float(np.linalg.norm(v))
+        if n > 1e-3:
+            return v / n
+    raise AssertionError("unreachable: a unit vector is parallel to at most one of z and y")
 
 
 def _blend(current: Segment, new: Segment, t0: float, duration: float, kind=Blend) -> Segment:
@@ -244,6 +294,13 @@ class Predictive(Trajectory):
     #: a docking moved later, to a time with a docking pose, must leave this much of the
     #: window after the tracking [s]
     aim_margin = 1.0
+    #: the first move goes around the servicer where a straight line would pass within its
+    #: collision box's bounding sphere plus this [m] (:meth:`_first_move`)
+    pass_margin = 0.25
+    #: a straight first move's mean speed is at most this [m/s]: it lasts ``hold_time`` or
+    #: longer (the paper's scenarios move 1.77 m in the 2 s of ``hold_time``); one around the
+    #: servicer, which turns the base far, goes at ``transfer_speed``
+    hold_speed = 1.0
 
     def __init__(
         self,
@@ -279,6 +336,7 @@ class Predictive(Trajectory):
         self.rho3 = own.params.rho[3]
         self.reach = own.params.reach
         self.max_tilt = self._max_tilt(own.model)
+        self.keep_out = float(own.model.geom("servicer_collision").rbound[0]) + self.pass_margin
         rng = own.params.q_range
         half = (rng[:, 1] - rng[:, 0]) / 2
         self._pose_mid = rng.mean(axis=1)
@@ -333,7 +391,8 @@ class Predictive(Trajectory):
         normals = p.normals()
         args = (p.times, self._dist, self._facing, self.reach, self.spec)
         transfer = self._transfer_times(o)
-        self.window = find_window(*args, t_from=self.t, transfer_time=transfer)
+        clear = self._clear_approaches(o, normals)
+        self.window = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=clear)
         self.events, self.aim_pose = [], None
         if self.window is None:
             return
@@ -341,6 +400,8 @@ class Predictive(Trajectory):
         if self.aim_pose is None:
             poses = [self._docking_pose(o, n) for n in normals]
             mask = [pose is not None for pose in poses]
+            if clear is not None:
+                mask = [m and c for m, c in zip(mask, clear, strict=True)]
             w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=mask)
             sp = self.spec
             if w is not None and w.dock + sp.dock_time + sp.track_time + self.aim_margin <= w.close + 1e-9:
@@ -363,6 +424,29 @@ class Predictive(Trajectory):
         ref = np.array([self._seg.at(t, None)[0] for t in p.times])  # type: ignore[arg-type]
         way = np.linalg.norm(standoff - ref, axis=1)
         return np.maximum(self.spec.transfer_time, way / self.transfer_speed)
+
+    def _clear_approaches(self, o: Observation, normals: np.ndarray) -> list | None:
+        """Per grid time, whether an approach docking then keeps out of the servicer's
+        :attr:`keep_out`: the transfer's path around the target from the hold point to the
+        standoff point (the :class:`ArcBlend`'s geometry, 16 points) and the standoff point.
+        ``None`` (every approach clear) when no point that near the target can be that near
+        the servicer, which is always the case for the paper's target position."""
+        centre = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
+        rt = np.asarray(o.target_position, dtype=float) - centre
+        ua = self.hold - centre - rt
+        ra, rb = float(np.linalg.norm(ua)), self.rho3 + self.standoff
+        if float(np.linalg.norm(rt)) - max(ra, rb) >= self.keep_out:
+            return None
+        da, db = ua / ra, normals
+        sg = smoothstep_array(np.linspace(0.0, 1.0, 16))
+        omega = np.arccos(np.clip(db @ da, -1.0, 1.0))[:, None]  # (m, 1)
+        sin = np.maximum(np.sin(omega), 1e-9)
+        w_a = np.where(omega < 1e-9, 1.0 - sg, np.sin((1 - sg) * omega) / sin)  # (m, 16)
+        w_b = np.where(omega < 1e-9, sg, np.sin(sg * omega) / sin)
+        d = w_a[:, :, None] * da + w_b[:, :, None] * db[:, None, :]
+        path = rt + ((1 - sg) * ra + sg * rb)[None, :, None] * d  # (m, 16, 3)
+        clear = np.linalg.norm(path, axis=2).min(axis=1) >= self.keep_out
+        return (clear & (omega[:, 0] < math.pi - 1e-6)).tolist()  # opposite sides: no plane, refused
 
     def _grid_index(self, t: float) -> int:
         times = self._pred.times
@@ -482,6 +566,9 @@ class Predictive(Trajectory):
             out = x0 - target.centre
             hold = target.centre + self.hold_distance * out / np.linalg.norm(out)
             self.hold = self._hold_within_reach(hold)
+            base = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
+            if float(np.linalg.norm(self.hold - base)) < self.keep_out:  # a near target: beside it
+                self.hold = base + self._beside(target.centre - base, x0 - base)
             way = float(np.linalg.norm(x0 - self.hold))
             duration = max(sp.transfer_time, way / self.transfer_speed)
             self.segment = _blend(cur, Fixed(self.hold), t0, duration, ArcBlend)
@@ -493,9 +580,8 @@ class Predictive(Trajectory):
             raise ControllerError("predictive trajectory: call the controller's reset(scenario) before the first step")
         t = self.t
         if self.segment is None:  # first step: move from where the arm is to the hold point
-            rt = np.array(o.target_position, dtype=float)
-            self.hold = self._hold_within_reach(rt - rt / np.linalg.norm(rt) * self.hold_distance)
-            self.segment = Blend(Fixed(np.array(o.ee_pos)), Fixed(self.hold), t, self.hold_time)
+            self.hold = self._first_hold(o)
+            self.segment = self._first_move(o, t)
             self._plan(o)
         elif self._drifted(o):
             self._replan(o)
@@ -526,6 +612,65 @@ class Predictive(Trajectory):
         ref = self._within_reach(*self.segment.at(t, target))
         self.t = t + self.dt
         return ref
+
+    def _first_hold(self, o: Observation) -> np.ndarray:
+        """The first hold point [m]: ``hold_distance`` short of the target on the line from
+        the servicer centre (within the reach margin), unless that point lies within
+        :attr:`keep_out` of the centre (a target nearer than about 2.3 m). Then the arm is held
+        stretched to the reach margin, turned from the line to the target towards where the
+        end-effector is, by the least angle at which the whole arm, from joint 1's circle of
+        radius ``rho_0`` out, keeps ``hold_distance`` from the target centre, or by the
+        end-effector's own angle if that is larger (the arm does not swing nearer)."""
+        centre = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
+        rt = np.array(o.target_position, dtype=float) - centre
+        dist = float(np.linalg.norm(rt))
+        u = rt / dist
+        hold = self._hold_within_reach(rt - u * self.hold_distance)
+        if float(np.linalg.norm(hold)) >= self.keep_out:
+            return hold + centre
+        return centre + self._beside(rt, np.asarray(o.ee_pos, dtype=float) - centre)
+
+    def _beside(self, rt: np.ndarray, ee: np.ndarray) -> np.ndarray:
+        """The hold point (from the servicer centre) beside a target at ``rt`` too near for
+        one on the line (:meth:`_first_hold`), on the side of ``ee`` (both from the centre)."""
+        dist = float(np.linalg.norm(rt))
+        u = rt / dist
+        side = ee - (ee @ u) * u
+        v = side / float(np.linalg.norm(side)) if float(np.linalg.norm(side)) > 1e-6 else _perpendicular(u)
+        rho0 = float(self._model.params.rho[0])
+        turned = math.acos(max(-1.0, min(1.0, float(ee @ u) / max(float(np.linalg.norm(ee)), 1e-9))))
+        for theta in np.radians(np.arange(0.0, 181.0, 1.0)):  # at 180 degrees the arm points away
+            # the nearest point of the ray's stretch [rho0, r_max] to the target centre
+            nearest = min(self.r_max, max(rho0, dist * math.cos(theta)))
+            if float(np.linalg.norm(nearest * (math.cos(theta) * u + math.sin(theta) * v) - rt)) >= self.hold_distance:
+                break
+        theta = max(float(theta), turned)  # an arm turned farther away already stays on its side
+        return self.r_max * (math.cos(theta) * u + math.sin(theta) * v)
+
+    def _first_move(self, o: Observation, t: float) -> Segment:
+        """From the end-effector to the hold point in ``hold_time``: straight, unless that
+        line passes within :attr:`keep_out` of the servicer centre or turns the arm by more
+        than 90 degrees about it (a target behind or beside the servicer): the arm cannot
+        follow such a line, and the base pitching after it meets its Euler angles' gimbal lock.
+        Then the move turns about the yaw joint's axis through the centre (:class:`ArcBlend`),
+        at ``transfer_speed`` on average. A straight move is no faster than ``hold_speed`` on
+        average."""
+        x0 = np.array(o.ee_pos, dtype=float)
+        centre = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
+        a, b = x0 - centre, self.hold - centre
+        d = b - a
+        u = min(1.0, max(0.0, -float(a @ d) / float(d @ d))) if float(d @ d) > 0 else 0.0
+        turn = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
+        if float(np.linalg.norm(a + u * d)) >= self.keep_out and turn >= 0.0:
+            way = float(np.linalg.norm(d))
+            return Blend(Fixed(x0), Fixed(self.hold), t, max(self.hold_time, way / self.hold_speed))
+        # about the yaw joint's axis, unless an end lies near it (then the shortest way on spheres)
+        axis = np.array([0.0, 0.0, 1.0])
+        near_axis = min(float(np.linalg.norm(np.cross(a, axis))), float(np.linalg.norm(np.cross(b, axis)))) < 0.1
+        turn_axis = None if near_axis else axis
+        way = ArcBlend(Fixed(x0), Fixed(self.hold), t, 1.0, pivot=centre, axis=turn_axis).length()
+        duration = max(self.hold_time, way / self.transfer_speed)
+        return ArcBlend(Fixed(x0), Fixed(self.hold), t, duration, pivot=centre, axis=turn_axis)
 
     def _hold_within_reach(self, hold: np.ndarray) -> np.ndarray:
         """A hold point [m] no farther from the servicer centre than :attr:`r_max` (a target

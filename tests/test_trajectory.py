@@ -7,7 +7,7 @@ import pytest
 
 from space_capture.controllers import CLIK, make_controller
 from space_capture.controllers.kinematics import OwnModel
-from space_capture.controllers.trajectory import Blend, Direct, Fixed, OnNormal, Predictive, TargetState
+from space_capture.controllers.trajectory import ArcBlend, Blend, Direct, Fixed, OnNormal, Predictive, TargetState
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
 from space_capture.rollout import rollout
@@ -179,3 +179,85 @@ def test_a_target_beyond_the_reach_is_held_at_the_margin_without_violation_or_di
     planner = ctrl.trajectory
     assert isinstance(planner, Predictive)
     assert np.linalg.norm(planner.hold) <= planner.r_max + 1e-12 and planner.hold[0] > 0
+
+
+def _first_segment(position):
+    """The planner's first hold point and segment for the training servicer with the target at ``position``."""
+    from space_capture.envs import load_scenario
+
+    s = load_scenario("training").with_(duration=30.0, target_position=position, target_omega0=(0.3, 0.1, 0.2))
+    env = gym.make("SpaceCapture-v0", scenario=s)
+    ctrl = make_controller("clik", trajectory="predictive")
+    assert isinstance(ctrl, CLIK)
+    obs, _ = env.reset()
+    ctrl.reset(s)
+    ctrl(obs)
+    planner = ctrl.trajectory
+    assert isinstance(planner, Predictive)
+    return s, planner, Observation.parse(obs)
+
+
+def test_the_paper_scenarios_first_move_is_the_straight_blend_of_hold_time_to_the_point_short_of_the_target():
+    _, planner, _ = _first_segment((2.5, 0.0, 0.0))
+    seg = planner.segment
+    assert type(seg) is Blend and seg.duration == planner.hold_time
+    np.testing.assert_array_equal(planner.hold, [2.5 - planner.hold_distance, 0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("position", "turns"),
+    [((-2.5, 0.0, 0.0), True), ((-4.46, -1.35, 0.0), True), ((-1.33, 0.29, 0.0), False), ((0.3, -2.6, -0.4), True)],
+)
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_a_target_behind_or_beside_the_servicer_is_reached_around_it_without_touch_violation_or_divergence(
+    name, position, turns
+):
+    """The straight line from the arm to the hold point would cross the servicer or turn the
+    arm past 90 degrees, which the arm cannot follow (joint 1 left its range, then the base
+    diverged): the first move turns about the servicer's yaw axis instead, outside its keep-out."""
+    s, planner, o = _first_segment(position)
+    seg = planner.segment
+    straight = np.linspace(0.0, 1.0, 41)[:, None] * (planner.hold - o.ee_pos) + o.ee_pos
+    crosses = np.linalg.norm(straight, axis=1).min() < planner.keep_out
+    around = crosses or float(o.ee_pos @ planner.hold) < 0.0  # through the keep-out, or a turn past 90 degrees
+    assert around == turns  # (-1.33, 0.29, 0): near, held beside it on the arm's side, straight
+    assert isinstance(seg, ArcBlend) == around and (not around or seg.pivot is not None)
+    radii = [np.linalg.norm(seg.at(t, planner._target)[0]) for t in np.linspace(0.0, seg.duration, 41)]
+    assert min(radii) >= planner.keep_out
+    r = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller(name, trajectory="predictive"), scenario=s)
+    assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
+
+
+@pytest.mark.parametrize("position", [(1.08, 0.0, 0.0), (1.24, 0.0, 0.0), (0.46, -1.07, 0.0), (-0.41, 0.1, 1.69)])
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_a_target_too_near_for_the_hold_point_on_the_line_is_held_beside_it_and_never_touched(name, position):
+    """hold_distance short of a target nearer than about 2.3 m lies inside the servicer's
+    keep-out: the arm is held stretched to the reach margin, turned away until the whole arm
+    (joint 1's circle out) keeps hold_distance from the target centre."""
+    s, planner, _ = _first_segment(position)
+    hold = planner.hold
+    assert np.linalg.norm(hold) == pytest.approx(planner.r_max)
+    rho0 = planner._model.params.rho[0]
+    ray = np.linspace(rho0, planner.r_max, 200)[:, None] * hold / np.linalg.norm(hold)
+    assert np.linalg.norm(ray - np.asarray(position), axis=1).min() >= planner.hold_distance - 1e-9
+    r = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller(name, trajectory="predictive"), scenario=s)
+    assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
+
+
+def test_an_arc_about_a_pivot_between_opposite_points_turns_through_a_perpendicular_with_consistent_rates():
+    pivot = np.zeros(3)
+    arc = ArcBlend(Fixed(np.array([2.0, 0.0, 0.0])), Fixed(np.array([-1.5, 0.0, 0.0])), 0.0, 4.0, pivot=pivot)
+    s = TargetState(np.full(3, 9.0), np.eye(3), np.zeros(3), np.zeros(3))  # ignored with a pivot
+    ts = np.linspace(0.0, 4.0, 81)
+    xs = np.array([arc.at(t, s)[0] for t in ts])
+    np.testing.assert_allclose(xs[0], [2.0, 0.0, 0.0])
+    np.testing.assert_allclose(xs[-1], [-1.5, 0.0, 0.0], atol=1e-12)
+    r = np.linalg.norm(xs, axis=1)
+    assert r.min() >= 1.5 - 1e-12 and r.max() <= 2.0 + 1e-12
+    assert xs[40, 2] > 1.5  # over the top (+z), the perpendicular chosen
+    for t in (0.7, 2.0, 3.3):
+        _, v, a = arc.at(t, s)
+        h = 1e-4
+        np.testing.assert_allclose(v, (arc.at(t + h, s)[0] - arc.at(t - h, s)[0]) / (2 * h), atol=1e-5)
+        np.testing.assert_allclose(a, (arc.at(t + h, s)[1] - arc.at(t - h, s)[1]) / (2 * h), atol=1e-3)
+    assert arc.length() == pytest.approx(np.linalg.norm(np.diff(xs, axis=0), axis=1).sum(), rel=1e-3)
