@@ -430,7 +430,9 @@ class Predictive(Trajectory):
         :attr:`keep_out`: the transfer's path around the target from the hold point to the
         standoff point (the :class:`ArcBlend`'s geometry, 16 points) and the standoff point.
         ``None`` (every approach clear) when no point that near the target can be that near
-        the servicer, which is always the case for the paper's target position."""
+        the servicer, which is always the case for the paper's target position. (A steep
+        approach, :meth:`_steep`, is left to the docking poses' pitch barrier, which it meets
+        for a short while only.)"""
         centre = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
         rt = np.asarray(o.target_position, dtype=float) - centre
         ua = self.hold - centre - rt
@@ -447,6 +449,16 @@ class Predictive(Trajectory):
         path = rt + ((1 - sg) * ra + sg * rb)[None, :, None] * d  # (m, 16, 3)
         clear = np.linalg.norm(path, axis=2).min(axis=1) >= self.keep_out
         return (clear & (omega[:, 0] < math.pi - 1e-6)).tolist()  # opposite sides: no plane, refused
+
+    def _steep(self, p: np.ndarray) -> np.ndarray:
+        """Whether points ``p`` (..., 3) from the servicer centre lie above or below it more
+        steeply than the pitch's barrier onset: a stretched arm lies about along the line from
+        the centre (joint 1 on the servicer's x axis), so holding there pitches the base into
+        its barrier, towards the gimbal lock of its Euler angles (where the simulation
+        diverged on the way to a hold point above the servicer); with the shipped ranges,
+        within 33 degrees of the vertical."""
+        r = np.maximum(np.linalg.norm(p, axis=-1), 1e-12)
+        return np.abs(p[..., 2]) / r > math.sin(self._pose_limit[1])
 
     def _grid_index(self, t: float) -> int:
         times = self._pred.times
@@ -567,7 +579,7 @@ class Predictive(Trajectory):
             hold = target.centre + self.hold_distance * out / np.linalg.norm(out)
             self.hold = self._hold_within_reach(hold)
             base = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
-            if float(np.linalg.norm(self.hold - base)) < self.keep_out:  # a near target: beside it
+            if float(np.linalg.norm(self.hold - base)) < self.keep_out or self._steep(self.hold - base):
                 self.hold = base + self._beside(target.centre - base, x0 - base)
             way = float(np.linalg.norm(x0 - self.hold))
             duration = max(sp.transfer_time, way / self.transfer_speed)
@@ -616,7 +628,8 @@ class Predictive(Trajectory):
     def _first_hold(self, o: Observation) -> np.ndarray:
         """The first hold point [m]: ``hold_distance`` short of the target on the line from
         the servicer centre (within the reach margin), unless that point lies within
-        :attr:`keep_out` of the centre (a target nearer than about 2.3 m). Then the arm is held
+        :attr:`keep_out` of the centre (a target nearer than about 2.3 m) or too steeply above
+        or below it (:meth:`_steep`). Then the arm is held
         stretched to the reach margin, turned from the line to the target towards where the
         end-effector is, by the least angle at which the whole arm, from joint 1's circle of
         radius ``rho_0`` out, keeps ``hold_distance`` from the target centre, or by the
@@ -626,25 +639,31 @@ class Predictive(Trajectory):
         dist = float(np.linalg.norm(rt))
         u = rt / dist
         hold = self._hold_within_reach(rt - u * self.hold_distance)
-        if float(np.linalg.norm(hold)) >= self.keep_out:
+        if float(np.linalg.norm(hold)) >= self.keep_out and not self._steep(hold):
             return hold + centre
         return centre + self._beside(rt, np.asarray(o.ee_pos, dtype=float) - centre)
 
     def _beside(self, rt: np.ndarray, ee: np.ndarray) -> np.ndarray:
-        """The hold point (from the servicer centre) beside a target at ``rt`` too near for
-        one on the line (:meth:`_first_hold`), on the side of ``ee`` (both from the centre)."""
+        """The hold point (from the servicer centre) beside a target at ``rt`` too near or too
+        steep for one on the line (:meth:`_first_hold`), on the side of ``ee`` (both from the
+        centre): the least turn from the line that keeps the whole arm ``hold_distance`` from
+        the target and the hold out of the steep cone (:meth:`_steep`)."""
         dist = float(np.linalg.norm(rt))
         u = rt / dist
         side = ee - (ee @ u) * u
         v = side / float(np.linalg.norm(side)) if float(np.linalg.norm(side)) > 1e-6 else _perpendicular(u)
         rho0 = float(self._model.params.rho[0])
         turned = math.acos(max(-1.0, min(1.0, float(ee @ u) / max(float(np.linalg.norm(ee)), 1e-9))))
-        for theta in np.radians(np.arange(0.0, 181.0, 1.0)):  # at 180 degrees the arm points away
-            # the nearest point of the ray's stretch [rho0, r_max] to the target centre
-            nearest = min(self.r_max, max(rho0, dist * math.cos(theta)))
-            if float(np.linalg.norm(nearest * (math.cos(theta) * u + math.sin(theta) * v) - rt)) >= self.hold_distance:
-                break
-        theta = max(float(theta), turned)  # an arm turned farther away already stays on its side
+
+        def fits(theta: float) -> bool:
+            d = math.cos(theta) * u + math.sin(theta) * v
+            nearest = min(self.r_max, max(rho0, dist * math.cos(theta)))  # the ray's stretch [rho0, r_max]
+            return float(np.linalg.norm(nearest * d - rt)) >= self.hold_distance and not self._steep(d)
+
+        thetas = [float(x) for x in np.radians(np.arange(0.0, 181.0, 1.0))]  # at 180 degrees the arm points away
+        theta = next((x for x in thetas if fits(x)), math.pi)
+        if turned > theta and fits(turned):  # an arm turned farther away already stays on its side
+            theta = turned
         return self.r_max * (math.cos(theta) * u + math.sin(theta) * v)
 
     def _first_move(self, o: Observation, t: float) -> Segment:

@@ -261,3 +261,16 @@ def test_an_arc_about_a_pivot_between_opposite_points_turns_through_a_perpendicu
         np.testing.assert_allclose(v, (arc.at(t + h, s)[0] - arc.at(t - h, s)[0]) / (2 * h), atol=1e-5)
         np.testing.assert_allclose(a, (arc.at(t + h, s)[1] - arc.at(t - h, s)[1]) / (2 * h), atol=1e-3)
     assert arc.length() == pytest.approx(np.linalg.norm(np.diff(xs, axis=0), axis=1).sum(), rel=1e-3)
+
+
+@pytest.mark.parametrize("position", [(0.0, 0.0, 2.5), (0.434, 0.0, 2.462), (0.0, -0.434, 2.462)])
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_a_target_steeply_above_the_servicer_is_held_out_of_the_pitch_cone_without_divergence(name, position):
+    """A hold point on the line to a target above the servicer lies within 33 degrees of the
+    vertical: reaching it pitched the base into its Euler angles' gimbal lock and the
+    simulation diverged in 0.8 s. The hold turns out of that cone, clear of the target."""
+    s, planner, _ = _first_segment(position)
+    hold = planner.hold
+    assert not planner._steep(hold) and np.linalg.norm(hold) == pytest.approx(planner.r_max)
+    r = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller(name, trajectory="predictive"), scenario=s)
+    assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
