@@ -71,6 +71,10 @@ MAX_TORQUE_LIMIT = 1e9
 #: records every one of them
 MAX_FRAME_SKIP = 100_000
 
+#: How many times ``reset`` draws its noise (``reset_noise_scale``) before it gives up on a
+#: start with the arm clear of the target (a ``ScenarioError``).
+NOISE_DRAWS = 100
+
 
 def check_options(options) -> None:
     """``reset``'s ``options``: None or a dict of :data:`RESET_OPTIONS` (every env's reset
@@ -483,17 +487,31 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return super().reset(seed=seed, options=options)
 
     def reset_model(self) -> np.ndarray:
-        noise = None
-        if self.reset_noise_scale > 0:  # v5's reset noise on the servicer and the arm
-            k, idx = self.reset_noise_scale, self.idx
-            noise = (
-                self.np_random.uniform(-k, k, size=len(idx.qpos)),
-                self.np_random.uniform(-k, k, size=len(idx.dof)),
+        # v5's reset noise on the servicer and the arm, drawn again (up to NOISE_DRAWS times)
+        # where it would start the arm within collision_margin of the target; without noise,
+        # or when no draw is clear, such a start is refused (core.check_start)
+        for _ in range(NOISE_DRAWS if self.reset_noise_scale > 0 else 1):
+            noise = None
+            if self.reset_noise_scale > 0:
+                k, idx = self.reset_noise_scale, self.idx
+                noise = (
+                    self.np_random.uniform(-k, k, size=len(idx.qpos)),
+                    self.np_random.uniform(-k, k, size=len(idx.dof)),
+                )
+            self._episode = core.reset_row(
+                self.model, self.data, self.idx, self.scenario, self._default_target_inertia, noise, self.base_idx
             )
-        self._episode = core.reset_row(
-            self.model, self.data, self.idx, self.scenario, self._default_target_inertia, noise, self.base_idx
-        )
-        self._lockstep.mark_good(0)
+            self._lockstep.mark_good(0)
+            if self._clearance() >= self.collision_margin:
+                break
+        else:
+            if self.reset_noise_scale > 0:
+                raise ScenarioError(
+                    f"{self.scenario.source}: key 'target.position' = "
+                    f"{[round(float(x), 3) for x in self.scenario.target_position]}: {NOISE_DRAWS} draws of "
+                    f"reset_noise_scale={self.reset_noise_scale!r} all start the arm within "
+                    f"collision_margin={self.collision_margin!r} of the target; move the target or lower the noise"
+                )
         core.check_start(self.scenario, self._clearance(), self.collision_margin)
         self._reset_needed = False
         obs = self._get_obs()

@@ -10,7 +10,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from conftest import full_mass_matrix, unwrapped
+from conftest import full_mass_matrix, one_line_error, unwrapped
 from gymnasium.utils.env_checker import check_env
 
 from space_capture.envs import OBS_DIM, SpaceCaptureEnv, load_scenario
@@ -582,3 +582,32 @@ def test_the_shipped_scenarios_start_clear_of_the_target():
     for name in ("training", "testing"):
         _, info = gym.make("SpaceCapture-v0", scenario=name).reset()
         assert info["min_clearance"] > 0.5
+
+
+def test_reset_noise_that_would_start_the_arm_in_the_target_is_drawn_again_deterministically(monkeypatch):
+    from space_capture.envs import capture_env, load_scenario
+
+    s = load_scenario("training").with_(q0=(0.0, 0.0, 0.4, 0.0, 0.0), target_position=(2.6, 0.0, 0.0))
+    env = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.5)
+    starts = [env.reset(seed=k)[1]["min_clearance"] for k in range(40)]
+    assert min(starts) >= 0.0
+    noisy = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.5)
+    assert [noisy.reset(seed=k)[1]["min_clearance"] for k in range(40)] == starts
+    monkeypatch.setattr(capture_env, "NOISE_DRAWS", 1)  # the first draw only: some seeds start inside
+    once = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.5)
+    refused = 0
+    for k in range(40):
+        try:
+            once.reset(seed=k)
+        except ScenarioError:
+            refused += 1
+    assert refused >= 1
+
+
+def test_reset_noise_around_a_start_inside_the_target_is_refused_naming_the_noise():
+    from space_capture.envs import load_scenario
+
+    s = load_scenario("training").with_(target_position=(1.98, 0.04, 1.66))
+    env = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.01)
+    message = one_line_error(lambda: env.reset(seed=0), ScenarioError)
+    assert "reset_noise_scale=0.01" in message and "target.position" in message
