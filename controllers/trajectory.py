@@ -668,9 +668,10 @@ class Predictive(Trajectory):
 
     def _first_move(self, o: Observation, t: float) -> Segment:
         """From the end-effector to the hold point in ``hold_time``: straight, unless that
-        line passes within :attr:`keep_out` of the servicer centre or turns the arm by more
-        than 90 degrees about it (a target behind or beside the servicer): the arm cannot
-        follow such a line, and the base pitching after it meets its Euler angles' gimbal lock.
+        line passes within :attr:`keep_out` of the servicer centre, through the steep cone
+        over or under it (:meth:`_steep`), or turns the arm by more than 90 degrees about it
+        (a target behind or beside the servicer): the arm cannot follow such a line, and the
+        base pitching after it meets its Euler angles' gimbal lock.
         Then the move turns about the yaw joint's axis through the centre (:class:`ArcBlend`),
         at ``transfer_speed`` on average. A straight move is no faster than ``hold_speed`` on
         average."""
@@ -680,7 +681,8 @@ class Predictive(Trajectory):
         d = b - a
         u = min(1.0, max(0.0, -float(a @ d) / float(d @ d))) if float(d @ d) > 0 else 0.0
         turn = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
-        if float(np.linalg.norm(a + u * d)) >= self.keep_out and turn >= 0.0:
+        steep = self._steep(a + np.linspace(0.0, 1.0, 17)[:, None] * d).any()
+        if float(np.linalg.norm(a + u * d)) >= self.keep_out and turn >= 0.0 and not steep:
             way = float(np.linalg.norm(d))
             return Blend(Fixed(x0), Fixed(self.hold), t, max(self.hold_time, way / self.hold_speed))
         # about the yaw joint's axis, unless an end lies near it (then the shortest way on spheres)

@@ -206,20 +206,28 @@ def test_the_paper_scenarios_first_move_is_the_straight_blend_of_hold_time_to_th
 
 @pytest.mark.parametrize(
     ("position", "turns"),
-    [((-2.5, 0.0, 0.0), True), ((-4.46, -1.35, 0.0), True), ((-1.33, 0.29, 0.0), False), ((0.3, -2.6, -0.4), True)],
+    [
+        ((-2.5, 0.0, 0.0), True),
+        ((-4.46, -1.35, 0.0), True),
+        ((-1.33, 0.29, 0.0), False),
+        ((0.3, -2.6, -0.4), True),
+        ((-1.46, -0.46, 1.88), True),  # the straight line passes over the servicer, steeply
+    ],
 )
 @pytest.mark.parametrize("name", ["clik", "fis-clik"])
 def test_a_target_behind_or_beside_the_servicer_is_reached_around_it_without_touch_violation_or_divergence(
     name, position, turns
 ):
-    """The straight line from the arm to the hold point would cross the servicer or turn the
-    arm past 90 degrees, which the arm cannot follow (joint 1 left its range, then the base
-    diverged): the first move turns about the servicer's yaw axis instead, outside its keep-out."""
+    """The straight line from the arm to the hold point would cross the servicer, pass steeply
+    over it or turn the arm past 90 degrees, which the arm cannot follow (joint 1 left its
+    range, then the base diverged): the first move turns about the servicer's yaw axis
+    instead, outside its keep-out."""
     s, planner, o = _first_segment(position)
     seg = planner.segment
     straight = np.linspace(0.0, 1.0, 41)[:, None] * (planner.hold - o.ee_pos) + o.ee_pos
     crosses = np.linalg.norm(straight, axis=1).min() < planner.keep_out
-    around = crosses or float(o.ee_pos @ planner.hold) < 0.0  # through the keep-out, or a turn past 90 degrees
+    # through the keep-out, through the steep cone, or a turn past 90 degrees
+    around = crosses or bool(planner._steep(straight).any()) or float(o.ee_pos @ planner.hold) < 0.0
     assert around == turns  # (-1.33, 0.29, 0): near, held beside it on the arm's side, straight
     assert isinstance(seg, ArcBlend) == around and (not around or seg.pivot is not None)
     radii = [np.linalg.norm(seg.at(t, planner._target)[0]) for t in np.linspace(0.0, seg.duration, 41)]
