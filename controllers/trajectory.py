@@ -225,9 +225,12 @@ class ArcBlend(Blend):
     def _turned(self, ua: np.ndarray, ub: np.ndarray, sg: float) -> np.ndarray:
         """The offset ``sg`` of the way from ``ua`` to ``ub`` turning about :attr:`axis`."""
         k = np.asarray(self.axis, dtype=float)
+        k = k / float(np.linalg.norm(k))
         ha, hb = float(ua @ k), float(ub @ k)
         pa, pb = ua - ha * k, ub - hb * k  # the parts perpendicular to the axis
         ra, rb = float(np.linalg.norm(pa)), float(np.linalg.norm(pb))
+        if min(ra, rb) < 1e-9:  # an end on the axis: no angle about it; straight between the ends
+            return (1 - sg) * ua + sg * ub
         e1 = pa / ra
         e2 = np.cross(k, e1)
         phi = math.atan2(float(pb @ e2), float(pb @ e1))  # the short way, in (-pi, pi]
@@ -235,7 +238,9 @@ class ArcBlend(Blend):
         return ((1 - sg) * ra + sg * rb) * (math.cos(a) * e1 + math.sin(a) * e2) + ((1 - sg) * ha + sg * hb) * k
 
     def length(self, s: TargetState | None = None) -> float:
-        """The path's length [m], by 64 chords."""
+        """The path's length [m], by 64 chords (0 for a blend of no duration)."""
+        if self.duration <= 0:
+            return 0.0
         ts = self.t0 + self.duration * np.linspace(0.0, 1.0, 65)
         pts = np.array([self._position(float(t), s) for t in ts])  # type: ignore[arg-type]
         return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())

@@ -71,8 +71,8 @@ MAX_TORQUE_LIMIT = 1e9
 #: records every one of them
 MAX_FRAME_SKIP = 100_000
 
-#: How many times ``reset`` draws its noise (``reset_noise_scale``) before it gives up on a
-#: start with the arm clear of the target (a ``ScenarioError``).
+#: How many times ``reset`` draws its noise (``reset_noise_scale``) for a start with the arm
+#: clear of the target before it takes the scenario's own (noiseless, checked) start.
 NOISE_DRAWS = 100
 
 
@@ -483,40 +483,45 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                     f"{scenario.source}: key 'control_dt' = {scenario.control_dt!r}: must equal "
                     f"the env's dt {self.scenario.control_dt!r}; make a new env instead"
                 )
-            self.scenario = scenario
+            previous, self.scenario = self.scenario, scenario
+            try:
+                return super().reset(seed=seed, options=options)
+            except ScenarioError:  # refused: the env keeps the scenario it had (and needs a reset)
+                self.scenario = previous
+                raise
         return super().reset(seed=seed, options=options)
 
     def reset_model(self) -> np.ndarray:
-        # v5's reset noise on the servicer and the arm, drawn again (up to NOISE_DRAWS times)
-        # where it would start the arm within collision_margin of the target; without noise,
-        # or when no draw is clear, such a start is refused (core.check_start)
-        for _ in range(NOISE_DRAWS if self.reset_noise_scale > 0 else 1):
-            noise = None
-            if self.reset_noise_scale > 0:
-                k, idx = self.reset_noise_scale, self.idx
+        self._reset_needed = True  # until this reset succeeds: a refused one leaves nothing to step
+        # the scenario's own start is checked first, so whether it is accepted never depends
+        # on the noise (core.check_start); v5's reset noise on the servicer and the arm is then
+        # drawn again (up to NOISE_DRAWS times) where it would start the arm within
+        # collision_margin of the target, and the noiseless start taken if no draw is clear
+        self._start(None)
+        core.check_start(self.scenario, self._clearance(), self.collision_margin)
+        if self.reset_noise_scale > 0:
+            k, idx = self.reset_noise_scale, self.idx
+            for _ in range(NOISE_DRAWS):
                 noise = (
                     self.np_random.uniform(-k, k, size=len(idx.qpos)),
                     self.np_random.uniform(-k, k, size=len(idx.dof)),
                 )
-            self._episode = core.reset_row(
-                self.model, self.data, self.idx, self.scenario, self._default_target_inertia, noise, self.base_idx
-            )
-            self._lockstep.mark_good(0)
-            if self._clearance() >= self.collision_margin:
-                break
-        else:
-            if self.reset_noise_scale > 0:
-                raise ScenarioError(
-                    f"{self.scenario.source}: key 'target.position' = "
-                    f"{[round(float(x), 3) for x in self.scenario.target_position]}: {NOISE_DRAWS} draws of "
-                    f"reset_noise_scale={self.reset_noise_scale!r} all start the arm within "
-                    f"collision_margin={self.collision_margin!r} of the target; move the target or lower the noise"
-                )
-        core.check_start(self.scenario, self._clearance(), self.collision_margin)
+                self._start(noise)
+                if self._clearance() >= self.collision_margin:
+                    break
+            else:
+                self._start(None)
         self._reset_needed = False
         obs = self._get_obs()
         self._episode.capture.update(0.0, *core.capture_errors(obs))
         return obs
+
+    def _start(self, noise) -> None:
+        """Put the scenario's initial state, plus ``noise = (dq, dqdot)`` or None, into the data."""
+        self._episode = core.reset_row(
+            self.model, self.data, self.idx, self.scenario, self._default_target_inertia, noise, self.base_idx
+        )
+        self._lockstep.mark_good(0)
 
     def _get_reset_info(self) -> dict[str, Any]:
         clearance = self._clearance()

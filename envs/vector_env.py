@@ -121,6 +121,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         seeds = self._seeds(seed)
         scenarios = self._scenarios(options)
         sub_options = dict(options or {})
+        self._started = False  # until every sub-env has reset: a refused one leaves none steppable
         parts = []
         for i in range(self.num_envs):
             if scenarios is not None:

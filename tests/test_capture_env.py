@@ -593,21 +593,52 @@ def test_reset_noise_that_would_start_the_arm_in_the_target_is_drawn_again_deter
     assert min(starts) >= 0.0
     noisy = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.5)
     assert [noisy.reset(seed=k)[1]["min_clearance"] for k in range(40)] == starts
-    monkeypatch.setattr(capture_env, "NOISE_DRAWS", 1)  # the first draw only: some seeds start inside
-    once = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.5)
-    refused = 0
-    for k in range(40):
-        try:
-            once.reset(seed=k)
-        except ScenarioError:
-            refused += 1
-    assert refused >= 1
+    # one draw only: where it overlaps, the scenario's own start is taken instead
+    monkeypatch.setattr(capture_env, "NOISE_DRAWS", 1)
+    nominal = SpaceCaptureEnv(scenario=s).reset()[1]["min_clearance"]
+    once = [SpaceCaptureEnv(scenario=s, reset_noise_scale=0.5).reset(seed=k)[1]["min_clearance"] for k in range(40)]
+    assert min(once) >= 0.0 and nominal in once and once != starts
 
 
-def test_reset_noise_around_a_start_inside_the_target_is_refused_naming_the_noise():
+@pytest.mark.parametrize("noise", [0.0, 0.01, 0.05])
+def test_a_start_inside_the_target_is_refused_whatever_the_reset_noise(noise):
+    """Acceptance never depends on a draw: a scenario whose own start is inside the target is
+    refused at the first reset, even where some noisy draws would be clear (an autoreset
+    would otherwise fail later, mid-training)."""
     from space_capture.envs import load_scenario
 
-    s = load_scenario("training").with_(target_position=(1.98, 0.04, 1.66))
-    env = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.01)
-    message = one_line_error(lambda: env.reset(seed=0), ScenarioError)
-    assert "reset_noise_scale=0.01" in message and "target.position" in message
+    u = np.array([1.78, 0.0, 1.72]) / np.linalg.norm([1.78, 0.0, 1.72])
+    s = load_scenario("training").with_(target_position=tuple(2.9 * u))  # 0.12 m inside, at the nominal start
+    for seed in range(5):
+        env = SpaceCaptureEnv(scenario=s, reset_noise_scale=noise)
+        assert "target.position" in one_line_error(lambda env=env, seed=seed: env.reset(seed=seed), ScenarioError)
+    venv = gym.make_vec(
+        "SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario=s, reset_noise_scale=noise
+    )
+    with pytest.raises(ScenarioError, match=r"target\.position"):
+        venv.reset(seed=0)
+
+
+def test_a_refused_reset_leaves_nothing_to_step_on_the_single_and_the_vector_env():
+    from space_capture.envs import load_scenario
+
+    bad = load_scenario("training").with_(target_position=(1.78, 0.0, 1.72))
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    env.reset(seed=0)
+    env.step(np.zeros(5))
+    with pytest.raises(ScenarioError):
+        env.reset(options={"scenario": bad})
+    with pytest.raises(EnvError, match="reset"):
+        env.step(np.zeros(5))
+    assert unwrapped(env).scenario.target_position == (2.5, 0.0, 0.0)  # the refused one was not kept
+    env.reset()
+    env.step(np.zeros(5))
+    venv = gym.make_vec("SpaceCapture-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((3, 5)))
+    with pytest.raises(ScenarioError):
+        venv.reset(options={"scenario": ["training", bad, "training"]})
+    with pytest.raises(EnvError, match="reset"):
+        venv.step(np.zeros((3, 5)))
+    obs, _ = venv.reset(seed=0)  # a good reset makes it steppable again
+    assert np.isfinite(venv.step(np.zeros((3, 5)))[0]).all() and np.isfinite(obs).all()

@@ -282,3 +282,16 @@ def test_a_target_steeply_above_the_servicer_is_held_out_of_the_pitch_cone_witho
     assert not planner._steep(hold) and np.linalg.norm(hold) == pytest.approx(planner.r_max)
     r = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller(name, trajectory="predictive"), scenario=s)
     assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
+
+
+def test_an_arc_about_an_axis_takes_any_length_of_axis_and_ends_on_it_and_no_duration():
+    s = TargetState(np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
+    a, b = Fixed(np.array([2.0, 0.0, 1.0])), Fixed(np.array([0.0, 2.0, 0.5]))
+    unit = ArcBlend(a, b, 0.0, 2.0, pivot=np.zeros(3), axis=np.array([0.0, 0.0, 1.0]))
+    long = ArcBlend(a, b, 0.0, 2.0, pivot=np.zeros(3), axis=np.array([0.0, 0.0, 2.0]))
+    for t in (0.5, 1.0, 1.5):
+        np.testing.assert_allclose(long.at(t, s)[0], unit.at(t, s)[0], atol=1e-12)
+    np.testing.assert_allclose(unit.at(1.0, s)[0][:2], np.sqrt(2.0) * np.ones(2), atol=1e-12)  # halfway round
+    on_axis = ArcBlend(Fixed(np.array([0.0, 0.0, 2.0])), b, 0.0, 2.0, pivot=np.zeros(3), axis=np.array([0.0, 0.0, 1.0]))
+    assert all(np.isfinite(on_axis.at(t, s)[k]).all() for t in (0.3, 1.0, 1.7) for k in range(3))
+    assert ArcBlend(a, b, 0.0, 0.0, pivot=np.zeros(3)).length() == 0.0
