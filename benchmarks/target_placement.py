@@ -99,7 +99,7 @@ def main() -> None:
 
 
 #: the sweep's directions: polar angles from straight above [deg], and azimuths [deg]
-POLAR = (0, 10, 20, 30, 45, 150, 170, 180)
+POLAR = (0, 10, 20, 30, 35, 40, 45, 150, 170, 180)
 AZIMUTH = (0, 90, 180, 270)
 
 
