@@ -139,8 +139,8 @@ class OnNormal(Segment):
         return (s.centre + s.R @ p, s.R @ wxp, s.R @ (cross3(s.omega_dot, p) + cross3(s.omega, wxp)))
 
 
-def smoothstep_array(u: np.ndarray) -> np.ndarray:
-    """:func:`smoothstep`'s value at each of ``u`` (in [0, 1])."""
+def smoothstep_array(u):
+    """:func:`smoothstep`'s value (``10u^3 - 15u^4 + 6u^5``) at ``u`` in [0, 1], a number or an array."""
     return u**3 * (10 - 15 * u + 6 * u * u)
 
 
@@ -150,7 +150,7 @@ def smoothstep(u: float) -> tuple[float, float, float]:
         return 0.0, 0.0, 0.0
     if u >= 1.0:
         return 1.0, 0.0, 0.0
-    return (u**3 * (10 - 15 * u + 6 * u * u), 30 * u * u * (1 - u) ** 2, 60 * u * (1 - u) * (1 - 2 * u))
+    return (smoothstep_array(u), 30 * u * u * (1 - u) ** 2, 60 * u * (1 - u) * (1 - 2 * u))
 
 
 @dataclass(frozen=True)
@@ -244,6 +244,11 @@ class ArcBlend(Blend):
         ts = self.t0 + self.duration * np.linspace(0.0, 1.0, 65)
         pts = np.array([self._position(float(t), s) for t in ts])  # type: ignore[arg-type]
         return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def _centre(o: Observation) -> np.ndarray:
+    """The servicer centre [m]: the origin on the fixed base, ``base_pos`` on the free-floating one."""
+    return np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
 
 
 def _perpendicular(u: np.ndarray) -> np.ndarray:
@@ -438,7 +443,7 @@ class Predictive(Trajectory):
         the servicer, which is always the case for the paper's target position. (A steep
         approach, :meth:`_steep`, is left to the docking poses' pitch barrier, which it meets
         for a short while only.)"""
-        centre = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
+        centre = _centre(o)
         rt = np.asarray(o.target_position, dtype=float) - centre
         ua = self.hold - centre - rt
         ra, rb = float(np.linalg.norm(ua)), self.rho3 + self.standoff
@@ -454,6 +459,11 @@ class Predictive(Trajectory):
         path = rt + ((1 - sg) * ra + sg * rb)[None, :, None] * d  # (m, 16, 3)
         clear = np.linalg.norm(path, axis=2).min(axis=1) >= self.keep_out
         return (clear & (omega[:, 0] < math.pi - 1e-6)).tolist()  # opposite sides: no plane, refused
+
+    def _usable(self, hold: np.ndarray) -> bool:
+        """Whether a hold point (from the servicer centre) lies outside :attr:`keep_out` and
+        out of the steep cone (:meth:`_steep`); else the arm is held :meth:`_beside` the target."""
+        return float(np.linalg.norm(hold)) >= self.keep_out and not self._steep(hold)
 
     def _steep(self, p: np.ndarray) -> np.ndarray:
         """Whether points ``p`` (..., 3) from the servicer centre lie above or below it more
@@ -583,8 +593,8 @@ class Predictive(Trajectory):
             out = x0 - target.centre
             hold = target.centre + self.hold_distance * out / np.linalg.norm(out)
             self.hold = self._hold_within_reach(hold)
-            base = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
-            if float(np.linalg.norm(self.hold - base)) < self.keep_out or self._steep(self.hold - base):
+            base = _centre(o)
+            if not self._usable(self.hold - base):
                 self.hold = base + self._beside(target.centre - base, x0 - base)
             way = float(np.linalg.norm(x0 - self.hold))
             duration = max(sp.transfer_time, way / self.transfer_speed)
@@ -639,12 +649,12 @@ class Predictive(Trajectory):
         end-effector is, by the least angle at which the whole arm, from joint 1's circle of
         radius ``rho_0`` out, keeps ``hold_distance`` from the target centre, or by the
         end-effector's own angle if that is larger (the arm does not swing nearer)."""
-        centre = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
+        centre = _centre(o)
         rt = np.array(o.target_position, dtype=float) - centre
         dist = float(np.linalg.norm(rt))
         u = rt / dist
         hold = self._hold_within_reach(rt - u * self.hold_distance)
-        if float(np.linalg.norm(hold)) >= self.keep_out and not self._steep(hold):
+        if self._usable(hold):
             return hold + centre
         return centre + self._beside(rt, np.asarray(o.ee_pos, dtype=float) - centre)
 
@@ -681,7 +691,7 @@ class Predictive(Trajectory):
         at ``transfer_speed`` on average. A straight move is no faster than ``hold_speed`` on
         average."""
         x0 = np.array(o.ee_pos, dtype=float)
-        centre = np.zeros(3) if o.base_pos is None else np.asarray(o.base_pos, dtype=float)
+        centre = _centre(o)
         a, b = x0 - centre, self.hold - centre
         d = b - a
         u = min(1.0, max(0.0, -float(a @ d) / float(d @ d))) if float(d @ d) > 0 else 0.0
