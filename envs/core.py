@@ -41,6 +41,10 @@ from space_capture.rotations import cross3, euler321_to_quat
 CLEARANCE_SENSORS = ("clearance_link1_target", "clearance_link2_target")
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+#: an interval's end as written back into a row's data: its state, then the controls held over it
+_END = _STATE | _CONTROL
+#: the arrays of an ``MjData`` that the lockstep reads each step, fetched once per data (:func:`_views`)
+_QACC, _XMAT, _XPOS, _SITE_XPOS, _SENSORDATA = range(5)
 
 
 @dataclass(frozen=True)
@@ -201,20 +205,33 @@ def observe_rows(models, datas, idx: Indices, jacs: np.ndarray, base_idx=None) -
     k = len(datas)
     for m, d, jac in zip(models, datas, jacs, strict=True):
         mujoco.mj_jacSite(m, d, jac, None, idx.ee_site)
-    tb, tq, td = idx.target_body, idx.target_qpos, idx.target_dof
+    tb, td = idx.target_body, idx.target_dof
     if k == 1:  # one row (the single env): views, no copies
         d = datas[0]
-        qpos, qvel, wdot = d.qpos[None], d.qvel[None], d.qacc[None, td : td + 3]
-        R, centre, sites = d.xmat[tb].reshape(1, 3, 3), d.xpos[None, tb], d.site_xpos[None]
-        p = models[0].site_pos[None, idx.capture_site]
-    else:
-        qpos = np.array([d.qpos for d in datas])
-        qvel = np.array([d.qvel for d in datas])
-        wdot = np.array([d.qacc[td : td + 3] for d in datas])
-        R = np.array([d.xmat[tb] for d in datas]).reshape(k, 3, 3)
-        centre = np.array([d.xpos[tb] for d in datas])
-        sites = np.array([d.site_xpos for d in datas])
-        p = np.array([m.site_pos[idx.capture_site] for m in models])
+        return _observation(
+            idx, d.qpos[None], d.qvel[None], d.qacc[None, td : td + 3], d.xmat[tb].reshape(1, 3, 3),
+            d.xpos[None, tb], d.site_xpos[None], models[0].site_pos[None, idx.capture_site], jacs, base_idx,
+        )  # fmt: skip
+    return _observation(
+        idx,
+        np.array([d.qpos for d in datas]),
+        np.array([d.qvel for d in datas]),
+        np.array([d.qacc[td : td + 3] for d in datas]),
+        np.array([d.xmat[tb] for d in datas]).reshape(k, 3, 3),
+        np.array([d.xpos[tb] for d in datas]),
+        np.array([d.site_xpos for d in datas]),
+        np.array([m.site_pos[idx.capture_site] for m in models]),
+        jacs,
+        base_idx,
+    )
+
+
+def _observation(idx: Indices, qpos, qvel, wdot, R, centre, sites, p, jacs, base_idx) -> np.ndarray:
+    """The observations (k, dim) from k rows' ``qpos``, ``qvel``, the target's angular
+    acceleration ``wdot`` (its ``qacc``), attitude ``R`` and centre, the ``site_xpos``, the
+    capture point ``p`` in the target frame and the end-effector Jacobians ``jacs``."""
+    k = len(qpos)
+    tq, td = idx.target_qpos, idx.target_dof
     obs = np.empty((k, OBS_DIM if base_idx is None else OBS_DIM_FLOATING))
     w = qvel[:, td : td + 3]
     obs[:, SLICES["q"]] = qpos[:, idx.qpos]
@@ -225,7 +242,7 @@ def observe_rows(models, datas, idx: Indices, jacs: np.ndarray, base_idx=None) -
     obs[:, SLICES["capture_pos"]] = sites[:, idx.capture_site]
     obs[:, SLICES["capture_vel"]], obs[:, SLICES["capture_acc"]] = _capture_rows(R, w, wdot, p)
     obs[:, SLICES["ee_pos"]] = sites[:, idx.ee_site]
-    obs[:, SLICES["ee_vel"]] = (jacs[0] @ qvel[0])[None] if k == 1 else _mv(jacs, qvel)
+    obs[:, SLICES["ee_vel"]] = (jacs[0] @ qvel[0])[None] if k == 1 else _mv(jacs[:k], qvel)
     if base_idx is not None:
         obs[:, SLICES["base_pos"]] = qpos[:, base_idx.qpos]
         obs[:, SLICES["base_vel"]] = qvel[:, base_idx.dof]
@@ -281,8 +298,18 @@ class Lockstep:
         # one persistent rollout object (with nthread = 0 it runs on the calling thread): the
         # module-level function would build one per call
         self._pool: mujoco.rollout.Rollout | None = mujoco.rollout.Rollout(nthread=self.nthread)
+        if mujoco.mj_stateSize(m0, _END) != self.nstate + self.nu + self.nv:  # plugins with a state
+            raise EnvError("Lockstep: a model whose plugins hold a state is not supported")
         self._state0 = np.empty((self.n, self.nstate))
         self._good = np.empty((self.n, self.nstate))  # each row's last finite state
+        self._end = np.zeros((self.n, self.nstate + self.nu + self.nv))  # _END vectors written back
+        self._views = [_views(d) for d in self.datas]
+        self._step_index = np.arange(1, self.frame_skip + 1)
+        # per row, read at its reset (mark_good): the clock's expected advance over an
+        # interval [s] and the tolerance of that test, and the capture point in the target frame [m]
+        self._advance_s = np.empty((self.n, self.frame_skip))
+        self._clock_tol = np.empty((self.n, 1))
+        self._capture_local = np.empty((self.n, 3))
         for r in range(self.n):
             self.mark_good(r)
         self._control = np.zeros((self.n, self.frame_skip, self.nu + self.nv))
@@ -292,7 +319,8 @@ class Lockstep:
         self._time_col = 0
         self._qpos = slice(1, 1 + m0.nq)
         self._qvel = slice(1 + m0.nq, 1 + m0.nq + m0.nv)
-        self._step_index = np.arange(1, self.frame_skip + 1)
+        # a row runs away past these bounds of |qpos| [m, rad] and |qvel| [rad/s] at an interval's end
+        self._runaway = np.concatenate([np.full(m0.nq, OBS_BOUND), np.full(m0.nv, self.divergence_speed)])
         # every buffer is allocated here with the shapes the rollout needs, so its argument
         # checks (tens of microseconds a call) are skipped
         self._rollout_args = {"control_spec": _CONTROL, "skip_checks": True, "nstep": self.frame_skip}
@@ -308,8 +336,13 @@ class Lockstep:
 
     def mark_good(self, row: int) -> None:
         """Remember ``row``'s current state as the one a divergence goes back to (call it
-        after a reset)."""
-        mujoco.mj_getState(self.models[row], self.datas[row], self._good[row], _STATE)
+        after a reset), and read the row's constants that a reset may change."""
+        m = self.models[row]
+        mujoco.mj_getState(m, self.datas[row], self._good[row], _STATE)
+        h = float(m.opt.timestep)
+        self._advance_s[row] = h * self._step_index
+        self._clock_tol[row] = 1e-6 * h + 1e-12
+        self._capture_local[row] = m.site_pos[self.idx.capture_site]
 
     def times(self, row: int) -> np.ndarray:
         """The clock at the start of each physics step of the interval [s], as MuJoCo
@@ -346,61 +379,92 @@ class Lockstep:
         rows = list(rows)
         k = len(rows)
         ctrl = self.controls(rows, tau, disturbances)
-        for j, r in enumerate(rows):
-            mujoco.mj_getState(self.models[r], self.datas[r], self._state0[j], _STATE)
         models = [self.models[r] for r in rows]
+        state0 = self._state0[:k]
+        for j, r in enumerate(rows):
+            mujoco.mj_getState(models[j], self.datas[r], state0[j], _STATE)
         states, sensors = self._states[:k], self._sensor[:k]
         if self._pool is None:  # closed
             raise EnvError("the lockstep is closed")
-        self._pool.rollout(
-            models, self._scratch, self._state0[:k], ctrl, state=states, sensordata=sensors, **self._rollout_args
-        )
-        # every check at once, on the recorded states (N, frame_skip, nstate)
-        h = np.array([m.opt.timestep for m in models])
-        t0 = self._state0[:k, self._time_col]
-        expected = t0[:, None] + h[:, None] * self._step_index
+        self._pool.rollout(models, self._scratch, state0, ctrl, state=states, sensordata=sensors, **self._rollout_args)
+        # every check at once, on the recorded states (N, frame_skip, nstate); NaN compares
+        # False, and a non-finite state is caught by `finite`
+        expected = state0[:, self._time_col, None] + self._advance_s[rows]
         # MuJoCo resets a bad state (to qpos0, clock 0) and warns; the clock shows it
-        reset = np.any(np.abs(states[:, :, self._time_col] - expected) > 1e-6 * h[:, None] + 1e-12, axis=1)
-        qpos, qvel = states[:, :, self._qpos], states[:, :, self._qvel]
-        finite = np.isfinite(states[:, :, self._qpos.start : self._qvel.stop]).all(axis=(1, 2))
-        with np.errstate(invalid="ignore"):
-            runaway = (np.abs(qvel[:, -1]).max(axis=1) > self.divergence_speed) | (
-                np.abs(qpos[:, -1]).max(axis=1) > OBS_BOUND
-            )
-            lim = qpos[:, :, self.limit_adr]
-            violated = np.any((lim <= self.limit_lo) | (lim >= self.limit_hi), axis=(1, 2))
+        reset = (np.abs(states[:, :, self._time_col] - expected) > self._clock_tol[rows]).any(axis=1)
+        x = states[:, :, self._qpos.start : self._qvel.stop]  # qpos then qvel
+        finite = np.isfinite(x).reshape(k, -1).all(axis=1)
+        runaway = (np.abs(x[:, -1]) > self._runaway).any(axis=1)
+        lim = x[:, :, self.limit_adr]
+        violated = ((lim <= self.limit_lo) | (lim >= self.limit_hi)).reshape(k, -1).any(axis=1)
         diverged = reset | ~finite | runaway
         violated &= ~diverged
-        inner = sensors[:, 1:, :][:, :, self.sensors].reshape(k, -1)
+        inner = sensors[:, 1:, self.sensors].reshape(k, -1)
         clearance = inner.min(axis=1) if inner.shape[1] else np.full(k, np.inf)
-        for j, r in enumerate(rows):
-            self._finish_row(r, j, ctrl[j, -1], bool(diverged[j]))
+        self._write_back(rows, ctrl[:, -1], diverged)
         # sensors read the state at the start of each step: the end state is read here
         if k == 1:  # one row (the single env): the same values without the batch's overhead
             end1 = self.clearance(rows[0])
             clearance[0] = end1 if diverged[0] else min(clearance[0], end1)
             return clearance, violated, diverged
-        end = np.array([self.datas[r].sensordata for r in rows])[:, self.sensors].min(axis=1)
+        end = np.array([self._views[r][_SENSORDATA] for r in rows])[:, self.sensors].min(axis=1)
         return np.where(diverged, end, np.minimum(clearance, end)), violated, diverged
 
-    def _finish_row(self, r: int, j: int, last_control: np.ndarray, diverged: bool) -> None:
-        """Write the interval's end state (or, diverged, the last finite one) into row
-        ``r``'s data and forward it."""
-        m, d = self.models[r], self.datas[r]
-        if diverged:  # back to the last finite state, so that obs and info never hold NaN
-            mujoco.mj_setState(m, d, self._good[r], _STATE)
-            d.qfrc_applied[:] = 0.0
-            d.ctrl[:] = 0.0
-        else:
-            d.ctrl[:] = last_control[: self.nu]
-            d.qfrc_applied[:] = last_control[self.nu :]
-            mujoco.mj_setState(m, d, self._states[j, -1], _STATE)
-            self._good[r] = self._states[j, -1]
-        mujoco.mj_forward(m, d)
+    def _write_back(self, rows: list, last_control: np.ndarray, diverged: np.ndarray) -> None:
+        """Write each row's interval end into its data and forward it: the end state and the
+        controls held over the interval (``last_control``, ``ctrl`` then ``qfrc_applied``),
+        or, diverged, the last finite state and no controls, so that obs and info never
+        hold NaN. One ``mj_setState`` per row (:data:`_END`)."""
+        ns, index = self.nstate, np.asarray(rows)
+        end = self._end[: len(rows)]
+        end[:, :ns] = self._states[: len(rows), -1]
+        end[:, ns:] = last_control
+        if diverged.any():
+            bad = np.flatnonzero(diverged)
+            end[bad, :ns] = self._good[index[bad]]
+            end[bad, ns:] = 0.0
+        ok = np.flatnonzero(~diverged)
+        self._good[index[ok]] = end[ok, :ns]
+        for j, r in enumerate(rows):
+            m, d = self.models[r], self.datas[r]
+            mujoco.mj_setState(m, d, end[j], _END)
+            mujoco.mj_forward(m, d)
+
+    def observe(self, rows, jacs: np.ndarray, base_idx=None) -> np.ndarray:
+        """The observations of ``rows`` after :meth:`advance`: :func:`observe_rows`' values,
+        read through each data's arrays fetched once and the end states just written back."""
+        k, idx = len(rows), self.idx
+        views = [self._views[r] for r in rows]
+        for j, r in enumerate(rows):
+            mujoco.mj_jacSite(self.models[r], self.datas[r], jacs[j], None, idx.ee_site)
+        end = self._end[:k]
+        tb, td = idx.target_body, idx.target_dof
+        return _observation(
+            idx,
+            end[:, self._qpos],
+            end[:, self._qvel],
+            np.array([v[_QACC][td : td + 3] for v in views]),
+            np.array([v[_XMAT][tb] for v in views]).reshape(k, 3, 3),
+            np.array([v[_XPOS][tb] for v in views]),
+            np.array([v[_SITE_XPOS] for v in views]),
+            self._capture_local[rows],
+            jacs,
+            base_idx,
+        )
+
+    def clock(self, k: int) -> np.ndarray:
+        """The clock [s] of the states the last :meth:`advance` wrote back into its k rows."""
+        return self._end[:k, self._time_col].copy()
 
     def clearance(self, row: int) -> float:
         """Row ``row``'s clearance [m] at its current, forwarded state (the sensors)."""
-        return float(self.datas[row].sensordata[self.sensors].min())
+        return float(self._views[row][_SENSORDATA][self.sensors].min())
+
+
+def _views(d: mujoco.MjData) -> tuple:
+    """``d``'s qacc, xmat, xpos, site_xpos and sensordata arrays (views into it, valid as
+    long as ``d``): fetching an array from an ``MjData`` costs about a microsecond."""
+    return d.qacc, d.xmat, d.xpos, d.site_xpos, d.sensordata
 
 
 # -- the outcome of a step --------------------------------------------------------------------

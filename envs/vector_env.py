@@ -27,7 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from space_capture.checks import is_count, short_repr
 from space_capture.envs import core
-from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed, torque_of_action, torque_ranges
+from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed, torque_of_action
 from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import load_scenario
 from space_capture.errors import ActionError, EnvError
@@ -113,6 +113,12 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self._kinds: dict = {}  # info key -> array type, learned from the first values
         self._obs = np.zeros((self.num_envs, obs_dim(first.base)))
         self._jacs = np.zeros((self.num_envs, 3, first.model.nv))  # end-effector Jacobians (scratch)
+        # each sub-env's constants of an episode, read at its reset (_reset_sub): the motors'
+        # range [N m], the control step [s], the time limit [steps] and the disturbance
+        self._lo, self._hi = (np.zeros((self.num_envs, 5)) for _ in range(2))
+        self._dt = np.zeros(self.num_envs)
+        self._horizon = np.zeros(self.num_envs, dtype=int)
+        self._disturbances: list = [None] * self.num_envs
 
     # -- Gymnasium vector API -------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
@@ -169,16 +175,14 @@ class SpaceCaptureVectorEnv(VectorEnv):
         rows = [int(i) for i in rows]
         k = len(rows)
         envs = [self.envs[i] for i in rows]
-        lo, hi = torque_ranges([e.model for e in envs], self.envs[0].idx.actuator)
+        lo, hi = self._lo[rows], self._hi[rows]
         taus = self._torques(envs, rows, actions, lo, hi)
-        clearance, violated, diverged = self.lockstep.advance(rows, taus, [e._disturbance() for e in envs])
-        first = self.envs[0]
-        models, datas = [e.model for e in envs], [e.data for e in envs]
-        obs = core.observe_rows(models, datas, first.idx, self._jacs[:k], first.base_idx)
+        lockstep, first = self.lockstep, self.envs[0]
+        clearance, violated, diverged = lockstep.advance(rows, taus, [self._disturbances[i] for i in rows])
+        obs = lockstep.observe(rows, self._jacs[:k], first.base_idx)
         reward, terminated, truncated, info = core.outcome_rows(
-            first.semantics, [e._episode for e in envs], obs, np.array([d.time for d in datas]), taus, lo, hi,
-            np.array([e.dt for e in envs]), clearance, violated, diverged, np.array([e.horizon for e in envs]),
-            truncate=True,
+            first.semantics, [e._episode for e in envs], obs, lockstep.clock(k), taus, lo, hi, self._dt[rows],
+            clearance, violated, diverged, self._horizon[rows], truncate=True,
         )  # fmt: skip
         return obs, reward, terminated, truncated, info
 
@@ -242,8 +246,11 @@ class SpaceCaptureVectorEnv(VectorEnv):
     def _reset_sub(self, i: int, seed=None, options=None) -> dict:
         """Reset sub-env ``i`` (its observation into the batch, its state the lockstep's last
         finite one); returns its ``info``."""
-        obs, info = self.envs[i].reset(seed=seed, options=options)
+        env = self.envs[i]
+        obs, info = env.reset(seed=seed, options=options)
         self.lockstep.mark_good(i)
+        (self._lo[i], self._hi[i]), self._dt[i] = env.torque_bounds, env.dt
+        self._horizon[i], self._disturbances[i] = env.horizon, env._disturbance()
         self._obs[i] = obs
         self._needs_reset[i] = False
         return info

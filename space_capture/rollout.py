@@ -164,7 +164,7 @@ def rollout(
                 raise
             failure, diverged = f"{type(exc).__name__}: {exc}", True
             break
-        taus.append(np.clip(action, lo, hi))
+        taus.append(np.minimum(np.maximum(action, lo), hi))  # np.clip's values, at a fraction of its cost
         diag = getattr(controller, "diagnostics", None)
         if diag is not None and "cp_op_distances" in diag:
             dists.append(np.array(diag["cp_op_distances"]))
@@ -322,7 +322,7 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
         o, _, term, trunc, info = venv.step_batch(live, actions)
         if steps[live].max() >= applied.shape[1]:
             applied = np.concatenate([applied, np.empty_like(applied)], axis=1)
-        applied[live, steps[live]] = np.clip(t, lo[live], hi[live])
+        applied[live, steps[live]] = np.minimum(np.maximum(t, lo[live]), hi[live])  # np.clip's values
         steps[live] += 1
         obs[live] = o
         collided[live] |= info["collided"]

@@ -170,3 +170,32 @@ def test_outcome_of_k_rows_equals_k_single_outcomes():
         )
         assert (r, t, tr) == (reward[j], term[j], trunc[j]) and inf == core.row_info(info, j)
         assert alone[j].J == eps[j].J and alone[j].step == eps[j].step == 4
+
+
+def test_an_interval_writes_back_its_end_state_with_the_controls_held_and_observes_as_observe_rows():
+    """One ``mj_setState`` per row (``_END``): the end state, the torques and the last
+    physics step's disturbance; a diverged row gets its last finite state and no controls."""
+    from space_capture.envs.vector_env import SpaceCaptureVectorEnv
+
+    venv = SpaceCaptureVectorEnv(3, nthread=0, scenario="testing", divergence_speed=2.0)
+    venv.reset(seed=0)
+    lock, idx, nv = venv.lockstep, venv.envs[0].idx, venv.envs[0].model.nv
+    good = [venv.envs[2].data.qpos.copy(), venv.envs[2].data.time]
+    tau = np.array([[1.0, 2, 3, 4, 5], [-5.0, 4, -3, 2, -1], [0, 0, 0, 0, 1000.0]])  # row 2 runs away
+    dist = venv.envs[0].scenario.disturbance
+    last_clock = venv.envs[0].data.time + (venv.envs[0].frame_skip - 1) * venv.envs[0].model.opt.timestep
+    _, _, diverged = lock.advance([0, 1, 2], tau, [dist, None, dist])
+    assert list(diverged) == [False, False, True]
+    for j, env in enumerate(venv.envs):
+        d = env.data
+        np.testing.assert_array_equal(d.ctrl[idx.actuator], tau[j] if j < 2 else 0.0)
+        expected = dist(last_clock) if j == 0 else 0.0
+        np.testing.assert_allclose(d.qfrc_applied[idx.dof], expected, rtol=0, atol=1e-9)
+        assert not d.qfrc_applied[np.setdiff1d(np.arange(d.qfrc_applied.size), idx.dof)].any()
+    np.testing.assert_array_equal(venv.envs[2].data.qpos, good[0])
+    assert venv.envs[2].data.time == good[1]
+    np.testing.assert_array_equal(lock.clock(3), [e.data.time for e in venv.envs])
+    models, datas = [e.model for e in venv.envs], [e.data for e in venv.envs]
+    np.testing.assert_array_equal(
+        lock.observe([0, 1, 2], np.zeros((3, 3, nv))), core.observe_rows(models, datas, idx, np.zeros((3, 3, nv)))
+    )
