@@ -211,8 +211,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ``effort`` (``tau^T tau dt`` of this step [N^2 m^2 s]), ``J`` (running eq. 34 integral),
     ``captured``, ``capture_time_s`` [s] (see Capture),
     ``tracking_error`` [m], ``min_clearance`` (least distance between the arm's and the
-    target's collision geometry over the step's physics states [m], negative when
-    penetrating), ``collided``, ``joint_limit_violated`` (an arm joint outside eq. 35 during
+    target's collision geometry, and between link 2's and the servicer's own box, over the
+    step's physics states [m], negative when penetrating), ``collided`` (that clearance
+    below ``collision_margin``), ``joint_limit_violated`` (an arm joint outside eq. 35 during
     the step), ``diverged``, ``saturated``, ``time`` [s] and the three reward terms.
 
     ## Termination
@@ -266,7 +267,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
       ``base="free-floating"`` and its six observation entries (0.3); the physics through
       ``mujoco.rollout`` and the clearance from the MJCF's ``<distance>`` sensors, every
       result bit-identical, and the native vector env of :mod:`~space_capture.envs.vector_env`
-      (0.3).
+      (0.3). Link 2's clearance from the servicer's own box counts as a collision, and a
+      ``q0`` that starts link 2 inside it is refused (0.3): before, the arm could fold
+      through its own spacecraft unflagged (an RL agent's full-torque exploration did);
+      the paper's scenarios never bring link 2 within 0.75 m of it.
     """
 
     # a per-instance copy replaces it in __init__ (Gymnasium reads metadata per env)
@@ -498,7 +502,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         # drawn again (up to NOISE_DRAWS times) where it would start the arm within
         # collision_margin of the target, and the noiseless start taken if no draw is clear
         self._start(None)
-        core.check_start(self.scenario, self._clearance(), self.collision_margin)
+        core.check_start(self.scenario, self._lockstep.clearances(0), self.collision_margin)
         if self.reset_noise_scale > 0:
             k, idx = self.reset_noise_scale, self.idx
             for _ in range(NOISE_DRAWS):
@@ -670,7 +674,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return tau
 
     def _clearance(self) -> float:
-        """The arm's clearance from the target [m] at the current (forwarded) state."""
+        """The arm's clearance from the target and from the servicer's own body [m] at the
+        current (forwarded) state."""
         return self._lockstep.clearance(0)
 
     def q(self) -> np.ndarray:

@@ -37,8 +37,12 @@ from space_capture.envs.scenario import Scenario
 from space_capture.errors import EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
 
-#: the MJCF's clearance sensors (arm collision geom, target collision geom)
-CLEARANCE_SENSORS = ("clearance_link1_target", "clearance_link2_target")
+#: the MJCF's clearance sensors: the arm's collision geoms from the target's, then (beyond
+#: the paper) link 2's from the servicer's own box, which link 1 is mounted on; a
+#: collision is either
+CLEARANCE_SENSORS = ("clearance_link1_target", "clearance_link2_target", "clearance_link2_servicer")
+#: how many of :data:`CLEARANCE_SENSORS`, from the first, measure the clearance from the target
+N_TARGET_SENSORS = 2
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 #: an interval's end as written back into a row's data: its state, then the controls held over it
@@ -79,7 +83,8 @@ def clearance_sensors(model: mujoco.MjModel) -> np.ndarray:
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
         if sid < 0:
             raise EnvError(
-                f"the MJCF has no <distance> sensor named {name!r}: it measures the arm's clearance from the target"
+                f"the MJCF has no <distance> sensor named {name!r}: it measures the arm's clearance "
+                "from the target or from the servicer's own body"
             )
         out.append(int(model.sensor_adr[sid]))
     return np.array(out)
@@ -132,14 +137,23 @@ def reset_row(
     return Episode(scenario)
 
 
-def check_start(scenario: Scenario, clearance: float, margin: float) -> None:
+def check_start(scenario: Scenario, clearances: np.ndarray, margin: float) -> None:
     """Refuse a scenario whose initial state already has the arm within ``margin`` [m] of
-    the target (or inside it): its episode would end in a collision before any control."""
-    if not clearance >= margin:
+    the target or of the servicer's own body (or inside one): its episode would end in a
+    collision before any control. ``clearances`` [m] are the sensors' values at the start,
+    in :data:`CLEARANCE_SENSORS`' order."""
+    target, own = float(np.min(clearances[:N_TARGET_SENSORS])), float(np.min(clearances[N_TARGET_SENSORS:]))
+    if not target >= margin:
         position = [round(float(x), 3) for x in scenario.target_position]
         raise ScenarioError(
-            f"{scenario.source}: key 'target.position' = {position}: the arm starts {clearance:.3f} m "
+            f"{scenario.source}: key 'target.position' = {position}: the arm starts {target:.3f} m "
             f"from the target, within collision_margin={margin!r}; move the target or the servicer's q0"
+        )
+    if not own >= margin:
+        q0 = [round(float(x), 3) for x in scenario.q0]
+        raise ScenarioError(
+            f"{scenario.source}: key 'q0' = {q0}: link 2 starts {own:.3f} m from the servicer's own "
+            f"body, within collision_margin={margin!r}; choose a q0 with the arm clear of it"
         )
 
 
@@ -459,6 +473,10 @@ class Lockstep:
     def clearance(self, row: int) -> float:
         """Row ``row``'s clearance [m] at its current, forwarded state (the sensors)."""
         return float(self._views[row][_SENSORDATA][self.sensors].min())
+
+    def clearances(self, row: int) -> np.ndarray:
+        """Row ``row``'s sensors' clearances [m], in :data:`CLEARANCE_SENSORS`' order."""
+        return self._views[row][_SENSORDATA][self.sensors].copy()
 
 
 def _views(d: mujoco.MjData) -> tuple:

@@ -578,6 +578,48 @@ def test_reset_refuses_a_scenario_whose_arm_starts_within_the_collision_margin_o
         ).reset(seed=0)
 
 
+#: link 2 folded back over the servicer's box: 0.31 m inside it (within the eq. 35 ranges)
+FOLDED_INTO_THE_SERVICER = (0.0, 0.0, 0.0, 1.5, 2.8)
+
+
+def test_reset_refuses_a_q0_with_link2_inside_the_servicers_own_body_naming_q0():
+    s = load_scenario("training").with_(q0=FOLDED_INTO_THE_SERVICER)
+    message = one_line_error(lambda: gym.make("SpaceCapture-v0", scenario=s).reset(), ScenarioError)
+    assert "key 'q0' = [0.0, 0.0, 0.0, 1.5, 2.8]" in message and "servicer's own body" in message
+
+
+def test_link2_passing_through_the_servicers_own_body_is_a_collision():
+    """Beyond the paper: the arm cannot pass through its own spacecraft unflagged (link 2
+    folding back at 2 rad/s from 0.23 m clear)."""
+    s = load_scenario("training").with_(q0=(0.0, 0.0, 0.0, 1.4, 2.0), qdot0=(0.0, 0.0, 0.0, 0.0, 2.0))
+    env = gym.make("SpaceCapture-v0", scenario=s)
+    _, info = env.reset()
+    assert info["min_clearance"] > 0.2
+    collided = []
+    for _ in range(3):
+        _, _, _, _, info = env.step(np.zeros(5))
+        collided.append(info["collided"])
+    assert collided == [False, True, True] and info["min_clearance"] < -0.2 and info["reward_penalty"] < 0
+
+
+def test_random_actions_never_take_link2_into_the_servicer_unflagged():
+    """At every step end where link 2 is inside the servicer's box, ``collided`` is set (an RL
+    agent's full-torque exploration folds the arm into its own spacecraft)."""
+    env = unwrapped(gym.make("SpaceCapture-v0", normalize_actions=True))
+    m, rng, inside = env.model, np.random.default_rng(3), 0
+    link2, box = m.geom("link2_collision").id, m.geom("servicer_collision").id
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(30):
+            _, _, term, _, info = env.step(rng.uniform(-1, 1, 5))
+            if mujoco.mj_geomDistance(m, env.data, link2, box, 10.0, None) < 0 and not info["diverged"]:
+                inside += 1
+                assert info["collided"] and info["min_clearance"] < 0
+            if term:
+                break
+    assert inside > 0  # the case the test is about did occur
+
+
 def test_the_shipped_scenarios_start_clear_of_the_target():
     for name in ("training", "testing"):
         _, info = gym.make("SpaceCapture-v0", scenario=name).reset()

@@ -13,12 +13,23 @@ from space_capture.envs.generator import random_suite
 from space_capture.envs.model import load_model
 from space_capture.errors import EnvError
 
+#: the geom pairs whose clearance the env checks: the arm from the target, link 2 from the servicer
+CLEARANCE_PAIRS = (
+    ("link1_collision", "target_collision"),
+    ("link2_collision", "target_collision"),
+    ("link2_collision", "servicer_collision"),
+)
+
+
+def _pairs(m) -> list:
+    return [(m.geom(a).id, m.geom(b).id) for a, b in CLEARANCE_PAIRS]
+
 
 def test_clearance_sensors_equal_mj_geom_distance(rng):
     m = load_model()
     d = mujoco.MjData(m)
     adr = core.clearance_sensors(m)
-    pairs = [(m.geom(a).id, m.geom("target_collision").id) for a in ("link1_collision", "link2_collision")]
+    pairs = _pairs(m)
     for _ in range(200):
         d.qpos[:5] = rng.uniform(-3, 3, 5)
         quat = rng.normal(size=4)
@@ -35,7 +46,7 @@ def _reference_step(env, tau):
     dist = env.scenario.disturbance if env.scenario.disturbance.active else None
     clearance, violated = np.inf, False
     adr, lo, hi = core.limit_checks(m)
-    pairs = [(int(a), int(b)) for a in idx.arm_geoms for b in idx.target_geoms]
+    pairs = _pairs(m)
     for _ in range(env.frame_skip):
         if dist is not None:
             d.qfrc_applied[idx.dof] = dist(d.time)
