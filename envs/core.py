@@ -312,7 +312,9 @@ class Lockstep:
         # one persistent rollout object (with nthread = 0 it runs on the calling thread): the
         # module-level function would build one per call
         self._pool: mujoco.rollout.Rollout | None = mujoco.rollout.Rollout(nthread=self.nthread)
-        if mujoco.mj_stateSize(m0, _END) != self.nstate + self.nu + self.nv:  # plugins with a state
+        # _END's vector is the state, then the controls, only where no plugin holds a state
+        # (a plugin's state comes last in both)
+        if mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_PLUGIN):
             raise EnvError("Lockstep: a model whose plugins hold a state is not supported")
         self._state0 = np.empty((self.n, self.nstate))
         self._good = np.empty((self.n, self.nstate))  # each row's last finite state
