@@ -34,7 +34,7 @@ from space_capture.envs.capture import CaptureCriterion
 from space_capture.envs.observation import Observation
 from space_capture.envs.window import Window, WindowSpec, find_window, geometry
 from space_capture.errors import ControllerError
-from space_capture.rotations import cross3, quat_to_matrix
+from space_capture.rotations import cross3, euler321_to_matrix, quat_to_matrix
 
 TRAJECTORIES = ("direct", "predictive")
 
@@ -309,7 +309,8 @@ class Predictive(Trajectory):
     pass_margin = 0.25
     #: a straight first move's mean speed is at most this [m/s]: it lasts ``hold_time`` or
     #: longer (the paper's scenarios move 1.77 m in the 2 s of ``hold_time``); one around the
-    #: servicer, which turns the base far, goes at ``transfer_speed``
+    #: servicer, which turns the base far, goes at ``transfer_speed``, and so does the part of
+    #: a straight one out of the arm's plane, which only the base can turn (:meth:`_straight_time`)
     hold_speed = 1.0
 
     def __init__(
@@ -689,7 +690,7 @@ class Predictive(Trajectory):
         base pitching after it meets its Euler angles' gimbal lock.
         Then the move turns about the yaw joint's axis through the centre (:class:`ArcBlend`),
         at ``transfer_speed`` on average. A straight move is no faster than ``hold_speed`` on
-        average."""
+        average within the arm's plane and ``transfer_speed`` out of it (:meth:`_straight_time`)."""
         x0 = np.array(o.ee_pos, dtype=float)
         centre = _centre(o)
         a, b = x0 - centre, self.hold - centre
@@ -698,8 +699,7 @@ class Predictive(Trajectory):
         turn = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
         steep = self._steep(a + np.linspace(0.0, 1.0, 17)[:, None] * d).any()
         if float(np.linalg.norm(a + u * d)) >= self.keep_out and turn >= 0.0 and not steep:
-            way = float(np.linalg.norm(d))
-            return Blend(Fixed(x0), Fixed(self.hold), t, max(self.hold_time, way / self.hold_speed))
+            return Blend(Fixed(x0), Fixed(self.hold), t, self._straight_time(o, d))
         # about the yaw joint's axis, unless an end lies near it (then the shortest way on spheres)
         axis = np.array([0.0, 0.0, 1.0])
         near_axis = min(float(np.linalg.norm(np.cross(a, axis))), float(np.linalg.norm(np.cross(b, axis)))) < 0.1
@@ -707,6 +707,29 @@ class Predictive(Trajectory):
         way = ArcBlend(Fixed(x0), Fixed(self.hold), t, 1.0, pivot=centre, axis=turn_axis).length()
         duration = max(self.hold_time, way / self.transfer_speed)
         return ArcBlend(Fixed(x0), Fixed(self.hold), t, duration, pivot=centre, axis=turn_axis)
+
+    def _straight_time(self, o: Observation, d: np.ndarray) -> float:
+        """The duration [s] of a straight first move by ``d`` [m]: ``hold_time`` or longer, the
+        way within the arm's plane at ``hold_speed`` and the way out of it at
+        ``transfer_speed``. The arm's joints move the end-effector only within its plane; out
+        of it the base must turn, and it starts pitched near or past its barrier (the
+        training servicer: 1.05 rad of an onset at 1 rad). Carried out of the plane at the
+        in-plane speed (a target 34-50 degrees from the vertical and 2.3-2.6 m away, held
+        with the arm folded), the base pitched through its barrier into the Euler angles'
+        gimbal lock within 1 s, and the simulation diverged. In the paper's scenarios the
+        hold point lies in the arm's plane."""
+        out = abs(float(d @ self._arm_normal(o)))
+        inside = math.sqrt(max(0.0, float(d @ d) - out * out))
+        return max(self.hold_time, inside / self.hold_speed + out / self.transfer_speed)
+
+    def _arm_normal(self, o: Observation) -> np.ndarray:
+        """The unit normal of the arm's plane in N: arm joint 1's axis (the MJCF's, in link 1's
+        frame, turned by link 1's orientation on the servicer) turned by the servicer's attitude
+        (roll, pitch, yaw of ``o.q``, 3-2-1); joint 2's axis is parallel to it."""
+        m = self._model.model
+        joint = m.joint("arm_joint1")
+        axis = quat_to_matrix(m.body_quat[joint.bodyid[0]]) @ np.asarray(joint.axis, dtype=float)
+        return euler321_to_matrix(np.asarray(o.q, dtype=float)[:3]) @ (axis / float(np.linalg.norm(axis)))
 
     def _hold_within_reach(self, hold: np.ndarray) -> np.ndarray:
         """A hold point [m] no farther from the servicer centre than :attr:`r_max` (a target

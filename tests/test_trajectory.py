@@ -295,3 +295,20 @@ def test_an_arc_about_an_axis_takes_any_length_of_axis_and_ends_on_it_and_no_dur
     on_axis = ArcBlend(Fixed(np.array([0.0, 0.0, 2.0])), b, 0.0, 2.0, pivot=np.zeros(3), axis=np.array([0.0, 0.0, 1.0]))
     assert all(np.isfinite(on_axis.at(t, s)[k]).all() for t in (0.3, 1.0, 1.7) for k in range(3))
     assert ArcBlend(a, b, 0.0, 0.0, pivot=np.zeros(3)).length() == 0.0
+
+
+def test_a_straight_first_move_out_of_the_arms_plane_takes_that_part_at_the_transfer_speed():
+    """The way in the arm's plane at hold_speed and the way out of it, which only the base's
+    turn covers, at transfer_speed; in the paper's scenarios the hold lies in the plane."""
+    _, planner, o = _first_segment((0.0, 1.48, 1.76))
+    seg = planner.segment
+    assert type(seg) is Blend
+    d = planner.hold - o.ee_pos
+    normal = planner._arm_normal(o)
+    assert abs(normal @ o.ee_pos) < 1e-12  # the end-effector lies in the arm's plane
+    out = abs(d @ normal)
+    inside = np.linalg.norm(d - (d @ normal) * normal)
+    assert out > 0.5 and seg.duration == pytest.approx(inside / planner.hold_speed + out / planner.transfer_speed)
+    assert seg.duration > planner.hold_time
+    _, paper, o = _first_segment((2.5, 0.0, 0.0))
+    assert abs((paper.hold - o.ee_pos) @ paper._arm_normal(o)) < 1e-12
