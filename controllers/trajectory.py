@@ -262,6 +262,21 @@ def _perpendicular(u: np.ndarray) -> np.ndarray:
     raise AssertionError("unreachable: a unit vector is parallel to at most one of z and y")
 
 
+def _least_turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation matrix that turns the direction of ``a`` onto that of ``b`` about their
+    common normal (Rodrigues); about a perpendicular (:func:`_perpendicular`) where they are
+    opposite."""
+    ua, ub = a / float(np.linalg.norm(a)), b / float(np.linalg.norm(b))
+    k = np.cross(ua, ub)
+    s, c = float(np.linalg.norm(k)), float(ua @ ub)
+    if s < 1e-12 and c > 0:  # the same direction (to rounding)
+        return np.eye(3)
+    k = k / s if s >= 1e-12 else _perpendicular(ua)
+    angle = math.atan2(s, c)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
 def _blend(current: Segment, new: Segment, t0: float, duration: float, kind=Blend) -> Segment:
     if isinstance(current, Blend):
         current = current.settled(t0)
@@ -644,8 +659,9 @@ class Predictive(Trajectory):
     def _first_hold(self, o: Observation) -> np.ndarray:
         """The first hold point [m]: ``hold_distance`` short of the target on the line from
         the servicer centre (within the reach margin), unless that point lies within
-        :attr:`keep_out` of the centre (a target nearer than about 2.3 m) or too steeply above
-        or below it (:meth:`_steep`). Then the arm is held
+        :attr:`keep_out` of the centre (a target nearer than about 2.3 m), too steeply above
+        or below it (:meth:`_steep`), or where the arm folded to reach it would put joint 1's
+        axis that steeply (:meth:`_folded_steeply`). Then the arm is held
         stretched to the reach margin, turned from the line to the target towards where the
         end-effector is, by the least angle at which the whole arm, from joint 1's circle of
         radius ``rho_0`` out, keeps ``hold_distance`` from the target centre, or by the
@@ -655,9 +671,46 @@ class Predictive(Trajectory):
         dist = float(np.linalg.norm(rt))
         u = rt / dist
         hold = self._hold_within_reach(rt - u * self.hold_distance)
-        if self._usable(hold):
+        if self._usable(hold) and not self._folded_steeply(o, hold):
             return hold + centre
         return centre + self._beside(rt, np.asarray(o.ee_pos, dtype=float) - centre)
+
+    def _folded_steeply(self, o: Observation, hold: np.ndarray) -> bool:
+        """Whether holding ``hold`` (from the servicer centre) with the arm folded puts joint
+        1's axis into the steep cone (:meth:`_steep`), though the hold point lies outside it.
+        A stretched arm lies about along the line from the centre; a folded one does not: its
+        end-effector lies off joint 1's axis by up to about 40 degrees with the shipped links,
+        and the base must pitch by that much more to reach a hold point on that side (a
+        target 34-40 degrees from the vertical at 2.3-2.6 m: the base pitched into the
+        gimbal lock within 1 s, and the simulation diverged). The fold is modelled as the
+        elbow's alone from the present pose, the base turned the least way that carries the
+        folded end-effector onto the hold's direction (:meth:`_fold_axis`)."""
+        axis = self._fold_axis(o, hold)
+        return axis is not None and bool(self._steep(axis))
+
+    def _fold_axis(self, o: Observation, hold: np.ndarray) -> np.ndarray | None:
+        """Joint 1's direction from the servicer centre (its x axis) in N when the arm holds
+        ``hold`` [m] (from the centre; joint 1 sits on that axis, the arm turns in the
+        servicer's x-y plane): joint 1 at its present angle, joint 2 folded (the
+        solution nearest its present angle) to put the end-effector at ``|hold|`` from the
+        centre, and the servicer turned from its present attitude the least way that carries
+        the end-effector's direction onto ``hold``'s. ``None`` where the elbow alone cannot
+        reach ``|hold|``. Lengths from the MJCF (``rho_0`` to joint 1, ``2 rho_1`` and
+        ``2 rho_2`` the links, :class:`~space_capture.envs.model.PhysicalParameters`)."""
+        rho0, rho1, rho2, _ = self._model.params.rho
+        l1, l2 = 2 * rho1, 2 * rho2
+        q = np.asarray(o.q, dtype=float)
+        elbow = np.array([rho0 + l1 * math.cos(q[3]), l1 * math.sin(q[3]), 0.0])  # in the servicer's frame
+        r, e = float(np.linalg.norm(hold)), float(np.linalg.norm(elbow))
+        c = (r * r - e * e - l2 * l2) / (2 * l2 * e)  # cos of link 2's angle from the elbow's direction
+        if abs(c) > 1.0:
+            return None
+        at = math.atan2(elbow[1], elbow[0])
+        links = [at + math.acos(c), at - math.acos(c)]  # link 2's angle in the arm's plane, either fold
+        link2 = min(links, key=lambda a: abs(math.remainder(a - q[3] - q[4], 2 * math.pi)))
+        ee = elbow + l2 * np.array([math.cos(link2), math.sin(link2), 0.0])
+        R = euler321_to_matrix(q[:3])
+        return _least_turn(R @ ee, hold) @ R[:, 0]
 
     def _beside(self, rt: np.ndarray, ee: np.ndarray) -> np.ndarray:
         """The hold point (from the servicer centre) beside a target at ``rt`` too near or too

@@ -297,6 +297,40 @@ def test_an_arc_about_an_axis_takes_any_length_of_axis_and_ends_on_it_and_no_dur
     assert ArcBlend(a, b, 0.0, 0.0, pivot=np.zeros(3)).length() == 0.0
 
 
+def _direction(distance, polar, azimuth):
+    """The point ``distance`` [m] from the servicer centre, ``polar`` [deg] from straight above
+    and at ``azimuth`` [deg] about the vertical from the x axis."""
+    t, a = np.radians(polar), np.radians(azimuth)
+    return tuple(float(x) for x in distance * np.array([np.sin(t) * np.cos(a), np.sin(t) * np.sin(a), np.cos(t)]))
+
+
+#: how near the servicer's pitch may come to its Euler angles' gimbal lock at pi/2 [rad]: these
+#: episodes reached 1.49-1.57 rad and diverged before, 1.33-1.44 rad after
+GIMBAL_MARGIN = 0.1
+
+#: targets 34-50 degrees from the vertical at 2.3-2.6 m, out of the arm's plane (the x-z plane
+#: of the training servicer's start) and in front of it, where the hold point on the line
+#: lies just outside the steep cone and is reached with the arm folded
+STEEP_FOLDED = [(0.0, 1.48, 1.76), _direction(2.5, 40, 270), _direction(2.3, 45, 90), _direction(2.6, 35, 30)]
+
+
+@pytest.mark.parametrize("position", STEEP_FOLDED)
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_a_target_34_to_50_degrees_from_the_vertical_at_2_3_to_2_6_m_is_held_until_capture_off_the_gimbal_lock(
+    name, position
+):
+    """Until capture, as benchmarks/target_placement.py runs it. Reached with the arm folded,
+    the hold point on the line pitched the base through its barrier into the gimbal lock
+    within 1 s and the simulation diverged: a straight move out of the arm's plane now goes
+    at the transfer speed there, and a hold the folded arm would reach only with joint 1 in
+    the steep cone is replaced by one beside the target."""
+    s, _, _ = _first_segment(position)
+    env = gym.make("SpaceCapture-v0", scenario=s, terminate_on_capture=True)
+    r = rollout(env, make_controller(name, trajectory="predictive"), scenario=s)
+    assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
+    assert np.abs(r.q[:, 1]).max() < np.pi / 2 - GIMBAL_MARGIN
+
+
 def test_a_straight_first_move_out_of_the_arms_plane_takes_that_part_at_the_transfer_speed():
     """The way in the arm's plane at hold_speed and the way out of it, which only the base's
     turn covers, at transfer_speed; in the paper's scenarios the hold lies in the plane."""
@@ -312,3 +346,19 @@ def test_a_straight_first_move_out_of_the_arms_plane_takes_that_part_at_the_tran
     assert seg.duration > planner.hold_time
     _, paper, o = _first_segment((2.5, 0.0, 0.0))
     assert abs((paper.hold - o.ee_pos) @ paper._arm_normal(o)) < 1e-12
+
+
+@pytest.mark.parametrize("position", [_direction(2.6, 35, 30), _direction(2.45, 35, 330), _direction(2.3, 40, 30)])
+def test_a_hold_that_the_folded_arm_reaches_only_with_joint_1_in_the_steep_cone_is_moved_beside_the_target(position):
+    """The hold point on the line lies outside the steep cone, but folded at the elbow the arm
+    puts joint 1's axis into it; the arm is held stretched beside the target instead, out of
+    the cone and hold_distance from the target. The paper's hold point stays on the line."""
+    _, planner, o = _first_segment(position)
+    rt = np.asarray(position)
+    on_line = rt - planner.hold_distance * rt / np.linalg.norm(rt)
+    assert planner._usable(on_line) and planner._folded_steeply(o, on_line)
+    hold = planner.hold
+    assert np.linalg.norm(hold) == pytest.approx(planner.r_max) and not planner._steep(hold)
+    assert np.linalg.norm(hold - rt) >= planner.hold_distance
+    _, paper, o = _first_segment((2.5, 0.0, 0.0))
+    assert not paper._folded_steeply(o, paper.hold)
