@@ -107,8 +107,9 @@
   </actuator>
 
   <!-- The arm's clearance, one sensor per collision-geom pair: from the target (both
-       links), and from the servicer's own box (link 2; link 1 is mounted on it, so it
-       always sits at the box's face). Each is the signed distance [m] (negative when
+       links), and from the servicer's own box (link 2 and the end-effector tool, which is
+       meant to touch the capture point only; link 1 is mounted on the box, so it always
+       sits at its face). Each is the signed distance [m] (negative when
        penetrating), capped at the cutoff, equal to mj_geomDistance(..., distmax=cutoff).
        Contacts are off, so these are how the env detects a collision; a sensor reads the
        state at the start of each physics step. -->
@@ -116,6 +117,7 @@
     <distance name="clearance_link1_target" geom1="link1_collision" geom2="target_collision" cutoff="10"/>
     <distance name="clearance_link2_target" geom1="link2_collision" geom2="target_collision" cutoff="10"/>
     <distance name="clearance_link2_servicer" geom1="link2_collision" geom2="servicer_collision" cutoff="10"/>
+    <distance name="clearance_tool_servicer" geom1="end_effector_tool" geom2="servicer_collision" cutoff="10"/>
   </sensor>
 
   <!-- qpos order: yaw, pitch, roll, theta1, theta2, target quaternion (w x y z).

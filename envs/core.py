@@ -38,9 +38,14 @@ from space_capture.errors import EnvError, ScenarioError
 from space_capture.rotations import cross3, euler321_to_quat
 
 #: the MJCF's clearance sensors: the arm's collision geoms from the target's, then (beyond
-#: the paper) link 2's from the servicer's own box, which link 1 is mounted on; a
-#: collision is either
-CLEARANCE_SENSORS = ("clearance_link1_target", "clearance_link2_target", "clearance_link2_servicer")
+#: the paper) link 2's and the end-effector tool's from the servicer's own box, which link 1
+#: is mounted on; a collision is either
+CLEARANCE_SENSORS = (
+    "clearance_link1_target",
+    "clearance_link2_target",
+    "clearance_link2_servicer",
+    "clearance_tool_servicer",
+)
 #: how many of :data:`CLEARANCE_SENSORS`, from the first, measure the clearance from the target
 N_TARGET_SENSORS = 2
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -152,7 +157,7 @@ def check_start(scenario: Scenario, clearances: np.ndarray, margin: float) -> No
     if not own >= margin:
         q0 = [round(float(x), 3) for x in scenario.q0]
         raise ScenarioError(
-            f"{scenario.source}: key 'q0' = {q0}: link 2 starts {own:.3f} m from the servicer's own "
+            f"{scenario.source}: key 'q0' = {q0}: link 2 or its tool starts {own:.3f} m from the servicer's own "
             f"body, within collision_margin={margin!r}; choose a q0 with the arm clear of it"
         )
 

@@ -18,6 +18,7 @@ CLEARANCE_PAIRS = (
     ("link1_collision", "target_collision"),
     ("link2_collision", "target_collision"),
     ("link2_collision", "servicer_collision"),
+    ("end_effector_tool", "servicer_collision"),
 )
 
 
