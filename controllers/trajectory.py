@@ -32,7 +32,7 @@ from space_capture.controllers.kinematics import aligned_poses, full_turns, pose
 from space_capture.controllers.tumble import TumblePrediction, euler_acceleration, predict_tumble
 from space_capture.envs.capture import CaptureCriterion
 from space_capture.envs.observation import Observation
-from space_capture.envs.window import Window, WindowSpec, find_window, geometry
+from space_capture.envs.window import Window, WindowSpec, find_window, geometry, transfer_steps
 from space_capture.errors import ControllerError
 from space_capture.rotations import cross3, euler321_to_matrix, quat_to_matrix
 
@@ -417,8 +417,8 @@ class Predictive(Trajectory):
         normals = p.normals()
         args = (p.times, self._dist, self._facing, self.reach, self.spec)
         transfer = self._transfer_times(o)
-        clear = self._clear_approaches(o, normals)
-        self.window = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=clear)
+        clear = self._clear_approaches(o, normals, transfer)
+        self.window = find_window(*args, t_from=self.t, transfer_time=transfer, start_mask=clear)
         self.events, self.aim_pose = [], None
         if self.window is None:
             return
@@ -426,9 +426,7 @@ class Predictive(Trajectory):
         if self.aim_pose is None:
             poses = [self._docking_pose(o, n) for n in normals]
             mask = [pose is not None for pose in poses]
-            if clear is not None:
-                mask = [m and c for m, c in zip(mask, clear, strict=True)]
-            w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=mask)
+            w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=mask, start_mask=clear)
             sp = self.spec
             if w is not None and w.dock + sp.dock_time + sp.track_time + self.aim_margin <= w.close + 1e-9:
                 self.window, self.aim_pose = w, poses[self._grid_index(w.dock)]
@@ -451,30 +449,37 @@ class Predictive(Trajectory):
         way = np.linalg.norm(standoff - ref, axis=1)
         return np.maximum(self.spec.transfer_time, way / self.transfer_speed)
 
-    def _clear_approaches(self, o: Observation, normals: np.ndarray) -> list | None:
-        """Per grid time, whether an approach docking then keeps out of the servicer's
-        :attr:`keep_out`: the transfer's path around the target from the hold point to the
-        standoff point (the :class:`ArcBlend`'s geometry, 16 points) and the standoff point.
-        ``None`` (every approach clear) when no point that near the target can be that near
-        the servicer, which is always the case for the paper's target position. (A steep
-        approach, :meth:`_steep`, is left to the docking poses' pitch barrier, which it meets
-        for a short while only.)"""
+    def _clear_approaches(self, o: Observation, normals: np.ndarray, transfer: np.ndarray) -> list | None:
+        """Per grid time, whether an approach starting then keeps out of the servicer's
+        :attr:`keep_out`: the transfer's path around the target from the hold point towards
+        the standoff point on the face normal as it turns during the transfer (the
+        :class:`ArcBlend` to :class:`OnNormal` that :meth:`_apply` flies, 16 points; the
+        normal at each point's time from the prediction, ``transfer`` [s] the transfers'
+        durations). ``None`` (every approach clear) when no point that near the target can
+        be that near the servicer, which is always the case for the paper's target position.
+        (A steep approach, :meth:`_steep`, is left to the docking poses' pitch barrier, which
+        it meets for a short while only.)"""
         centre = _centre(o)
         rt = np.asarray(o.target_position, dtype=float) - centre
         ua = self.hold - centre - rt
         ra, rb = float(np.linalg.norm(ua)), self.rho3 + self.standoff
         if float(np.linalg.norm(rt)) - max(ra, rb) >= self.keep_out:
             return None
-        da, db = ua / ra, normals
-        sg = smoothstep_array(np.linspace(0.0, 1.0, 16))
-        omega = np.arccos(np.clip(db @ da, -1.0, 1.0))[:, None]  # (m, 1)
+        u = np.linspace(0.0, 1.0, 16)
+        sg = smoothstep_array(u)
+        # the grid sample of each path point's time: start i, end i + steps[i]
+        steps = transfer_steps(self._pred.times, transfer)
+        at = np.arange(len(normals))[:, None] + np.rint(u * steps[:, None]).astype(int)
+        da, db = ua / ra, normals[np.minimum(at, len(normals) - 1)]  # (3,), (m, 16, 3)
+        omega = np.arccos(np.clip(db @ da, -1.0, 1.0))  # (m, 16)
         sin = np.maximum(np.sin(omega), 1e-9)
-        w_a = np.where(omega < 1e-9, 1.0 - sg, np.sin((1 - sg) * omega) / sin)  # (m, 16)
+        w_a = np.where(omega < 1e-9, 1.0 - sg, np.sin((1 - sg) * omega) / sin)
         w_b = np.where(omega < 1e-9, sg, np.sin(sg * omega) / sin)
-        d = w_a[:, :, None] * da + w_b[:, :, None] * db[:, None, :]
+        d = w_a[:, :, None] * da + w_b[:, :, None] * db
         path = rt + ((1 - sg) * ra + sg * rb)[None, :, None] * d  # (m, 16, 3)
         clear = np.linalg.norm(path, axis=2).min(axis=1) >= self.keep_out
-        return (clear & (omega[:, 0] < math.pi - 1e-6)).tolist()  # opposite sides: no plane, refused
+        # an end opposite the start has no slerp plane: such an approach is refused
+        return (clear & (omega < math.pi - 1e-6).all(axis=1)).tolist()
 
     def _usable(self, hold: np.ndarray) -> bool:
         """Whether a hold point (from the servicer centre) lies outside :attr:`keep_out` and

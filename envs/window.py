@@ -82,6 +82,27 @@ def geometry(r_c: np.ndarray, normals: np.ndarray, servicer=(0.0, 0.0, 0.0)) -> 
     return dist, np.arccos(np.clip(cos, -1.0, 1.0))
 
 
+def transfer_steps(times, transfer_time) -> np.ndarray:
+    """The grid steps (ints) a transfer of ``transfer_time`` [s] (one per grid time) takes
+    on the uniform grid ``times`` [s], rounded up: the transfer starting at sample i ends at
+    sample ``i + steps[i]`` (:func:`find_window`)."""
+    t = np.asarray(times, dtype=float)
+    tt = np.asarray(transfer_time, dtype=float)
+    if tt.shape != t.shape or not (np.isfinite(tt).all() and (tt >= 0).all()):
+        raise SpaceCaptureError(
+            f"find_window: transfer_time must be one finite duration >= 0 per grid time, got shape {tt.shape}"
+        )
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    return np.ceil(tt / dt - 1e-9).astype(int)
+
+
+def _mask(name: str, value, shape: tuple) -> np.ndarray:
+    mask = np.asarray(value, dtype=bool)
+    if mask.shape != shape:
+        raise SpaceCaptureError(f"find_window: {name} must have the shape of times {shape}, got {mask.shape}")
+    return mask
+
+
 def find_window(
     times,
     distance,
@@ -91,6 +112,7 @@ def find_window(
     t_from: float | None = None,
     transfer_time=None,
     dock_mask=None,
+    start_mask=None,
 ) -> Window | None:
     """The earliest feasible approach starting at or after ``t_from`` (module docstring).
 
@@ -98,7 +120,9 @@ def find_window(
     ``transfer_time`` [s], one value per grid time, replaces ``spec.transfer_time`` for an
     approach starting then (a planner that knows how far its arm must travel);
     ``dock_mask``, one bool per grid time, admits only those docking times (a planner that
-    knows where its arm can dock). Returns ``None`` when no approach fits on the track.
+    knows where its arm can dock), and ``start_mask`` only approaches starting then (one
+    that knows which of its transfers keep clear of an obstacle). Returns ``None`` when no
+    approach fits on the track.
     """
     if not isinstance(spec, WindowSpec):
         raise SpaceCaptureError(f"find_window: spec={spec!r} must be a WindowSpec")
@@ -118,12 +142,7 @@ def find_window(
     within = np.asarray(distance) <= spec.reach_fraction * reach
     ok_dock = within & (np.asarray(facing) <= spec.max_facing)
     ok_transfer = np.asarray(facing) <= spec.transfer_facing
-    tt = np.full(len(t), spec.transfer_time) if transfer_time is None else np.asarray(transfer_time, float)
-    if tt.shape != t.shape or not (np.isfinite(tt).all() and (tt >= 0).all()):
-        raise SpaceCaptureError(
-            f"find_window: transfer_time must be one finite duration >= 0 per grid time, got shape {tt.shape}"
-        )
-    n1 = np.ceil(tt / dt - 1e-9).astype(int)
+    n1 = transfer_steps(t, np.full(len(t), spec.transfer_time) if transfer_time is None else transfer_time)
     n2 = math.ceil((spec.dock_time + spec.track_time) / dt - 1e-9)
     first = 0 if t_from is None else int(np.searchsorted(t, t_from - 1e-9))
     starts = np.arange(first, len(t))
@@ -136,10 +155,9 @@ def find_window(
     # samples [i, i + n1] for the transfer and [i + n1, i + n1 + n2] for docking + tracking
     fine = ((bad_t[ends + 1] - bad_t[starts]) == 0) & ((bad_d[ends + n2 + 1] - bad_d[ends]) == 0)
     if dock_mask is not None:
-        mask = np.asarray(dock_mask, dtype=bool)
-        if mask.shape != t.shape:
-            raise SpaceCaptureError(f"find_window: dock_mask must have the shape of times {t.shape}, got {mask.shape}")
-        fine &= mask[ends]
+        fine &= _mask("dock_mask", dock_mask, t.shape)[ends]
+    if start_mask is not None:
+        fine &= _mask("start_mask", start_mask, t.shape)[starts]
     hits = np.flatnonzero(fine)
     if len(hits) == 0:
         return None

@@ -362,3 +362,27 @@ def test_a_hold_that_the_folded_arm_reaches_only_with_joint_1_in_the_steep_cone_
     assert np.linalg.norm(hold - rt) >= planner.hold_distance
     _, paper, o = _first_segment((2.5, 0.0, 0.0))
     assert not paper._folded_steeply(o, paper.hold)
+
+
+#: targets behind and below the servicer whose approach from the arm's side turns around the
+#: target and, with the face normal turning during the transfer, passed through the servicer
+BEHIND_BELOW = [_direction(2.5, 150, 180), _direction(2.5, 130, 180)]
+
+
+@pytest.mark.parametrize("position", BEHIND_BELOW)
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_the_flown_reference_keeps_out_of_the_servicer_with_the_face_normal_turning_during_the_transfer(name, position):
+    """The approach mask models the transfer as flown, towards the standoff point on the face
+    normal at each instant (not only at docking): before, it admitted an approach whose
+    reference crossed the servicer, and link 2 went into the servicer's own box."""
+    from space_capture.envs import load_scenario
+
+    s = load_scenario("training").with_(duration=20.0, target_position=position, target_omega0=(0.1, 0.1, 0.1))
+    env = gym.make("SpaceCapture-v0", scenario=s, terminate_on_capture=True)
+    ctrl = make_controller(name, trajectory="predictive")
+    assert isinstance(ctrl, CLIK) and isinstance(ctrl.trajectory, Predictive)
+    r = rollout(env, ctrl, scenario=s)
+    assert r.x_d is not None
+    # within 2 cm: the mask samples 16 points of the path and the normal on the prediction's grid
+    assert np.linalg.norm(r.x_d, axis=1).min() >= ctrl.trajectory.keep_out - 0.02
+    assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0

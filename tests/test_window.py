@@ -48,6 +48,28 @@ def test_a_dock_mask_moves_the_docking_to_the_first_admitted_time():
         find_window(*args, dock_mask=np.ones(3, dtype=bool))
 
 
+def test_a_start_mask_moves_the_approach_to_the_first_admitted_start():
+    spec = WindowSpec(transfer_time=1.0, dock_time=0.5, track_time=1.0)
+    t = np.round(np.arange(0, 10.01, 0.1), 10)
+    facing = np.where((t >= 3.0) & (t <= 8.0), 0.1, 2.0)
+    args = (t, np.full_like(t, 2.0), facing, 2.5, spec)
+    w = find_window(*args, start_mask=t >= 4.5)
+    assert w is not None and (w.start, w.dock) == pytest.approx((4.5, 5.5))
+    both = find_window(*args, start_mask=t >= 4.5, dock_mask=t >= 6.0)
+    assert both is not None and (both.start, both.dock) == pytest.approx((5.0, 6.0))
+    assert find_window(*args, start_mask=t >= 6.0) is None  # 6.0 + 1 + 1.5 > 8
+    with pytest.raises(SpaceCaptureError, match="start_mask"):
+        find_window(*args, start_mask=np.ones(3, dtype=bool))
+
+
+def test_transfer_steps_round_a_transfer_up_to_whole_grid_steps():
+    from space_capture.envs.window import transfer_steps
+
+    t = np.round(np.arange(0, 1.01, 0.1), 10)
+    steps = transfer_steps(t, np.array([0.0, 0.1, 0.15, 0.3, 1.0, 0.2, 0.25, 0.05, 0.4, 0.5, 0.6]))
+    assert steps.tolist() == [0, 1, 2, 3, 10, 2, 3, 1, 4, 5, 6]
+
+
 def _brute_force_start(t, dist, facing, reach, spec):
     """Earliest feasible start by explicit loops over every candidate."""
     dt = t[1] - t[0]
