@@ -363,6 +363,9 @@ class Predictive(Trajectory):
         self.reach = own.params.reach
         self.max_tilt = self._max_tilt(own.model)
         self.keep_out = float(own.model.geom("servicer_collision").rbound[0]) + self.pass_margin
+        # [m] joint 2's distance from the centre with link 1 along the servicer's x axis
+        # (rho_0 + 2 rho_1): nearer points are reached only with the arm folded at the elbow
+        self.elbow_radius = float(own.params.rho[0] + 2 * own.params.rho[1])
         rng = own.params.q_range
         half = (rng[:, 1] - rng[:, 0]) / 2
         self._pose_mid = rng.mean(axis=1)
@@ -451,14 +454,17 @@ class Predictive(Trajectory):
 
     def _clear_approaches(self, o: Observation, normals: np.ndarray, transfer: np.ndarray) -> list | None:
         """Per grid time, whether an approach starting then keeps out of the servicer's
-        :attr:`keep_out`: the transfer's path around the target from the hold point towards
+        :attr:`keep_out`, and out of the steep cone over and under it (:meth:`_steep`) where
+        the arm reaches only folded (nearer the centre than :attr:`elbow_radius`; the base
+        pitching after a folded arm that reaches steeply meets its gimbal lock): the
+        transfer's path around the target from the hold point towards
         the standoff point on the face normal as it turns during the transfer (the
         :class:`ArcBlend` to :class:`OnNormal` that :meth:`_apply` flies, 16 points; the
         normal at each point's time from the prediction, ``transfer`` [s] the transfers'
         durations). ``None`` (every approach clear) when no point that near the target can
         be that near the servicer, which is always the case for the paper's target position.
-        (A steep approach, :meth:`_steep`, is left to the docking poses' pitch barrier, which
-        it meets for a short while only.)"""
+        (A steep docking of the stretched arm is left to the docking poses' pitch barrier,
+        which it meets for a short while only.)"""
         centre = _centre(o)
         rt = np.asarray(o.target_position, dtype=float) - centre
         ua = self.hold - centre - rt
@@ -477,7 +483,9 @@ class Predictive(Trajectory):
         w_b = np.where(omega < 1e-9, sg, np.sin(sg * omega) / sin)
         d = w_a[:, :, None] * da + w_b[:, :, None] * db
         path = rt + ((1 - sg) * ra + sg * rb)[None, :, None] * d  # (m, 16, 3)
-        clear = np.linalg.norm(path, axis=2).min(axis=1) >= self.keep_out
+        r = np.linalg.norm(path, axis=2)
+        folded_steep = (self._steep(path) & (r < self.elbow_radius)).any(axis=1)
+        clear = (r.min(axis=1) >= self.keep_out) & ~folded_steep
         # an end opposite the start has no slerp plane: such an approach is refused
         return (clear & (omega < math.pi - 1e-6).all(axis=1)).tolist()
 

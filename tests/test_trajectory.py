@@ -386,3 +386,23 @@ def test_the_flown_reference_keeps_out_of_the_servicer_with_the_face_normal_turn
     # within 2 cm: the mask samples 16 points of the path and the normal on the prediction's grid
     assert np.linalg.norm(r.x_d, axis=1).min() >= ctrl.trajectory.keep_out - 0.02
     assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
+
+
+#: targets near and behind the servicer, 20-40 degrees from straight above: the transfer
+#: from the arm's side passed over the servicer's top with the arm folded
+BEHIND_ABOVE = [_direction(1.6, 30, 180), _direction(1.6, 40, 180)]
+
+
+@pytest.mark.parametrize("position", BEHIND_ABOVE)
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_no_transfer_is_planned_through_the_steep_cone_where_the_arm_reaches_only_folded(name, position):
+    """Such a transfer pitched the base into its gimbal lock (the simulation diverged) or
+    swung the arm into the target or the servicer; the mask now refuses path points in the
+    steep cone nearer the centre than the elbow's radius, and the arm holds safely."""
+    from space_capture.envs import load_scenario
+
+    s = load_scenario("training").with_(duration=20.0, target_position=position, target_omega0=(0.1, 0.1, 0.1))
+    env = gym.make("SpaceCapture-v0", scenario=s, terminate_on_capture=True)
+    r = rollout(env, make_controller(name, trajectory="predictive"), scenario=s)
+    assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
+    assert np.abs(r.q[:, 1]).max() < np.pi / 2 - GIMBAL_MARGIN
