@@ -211,7 +211,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     ``effort`` (``tau^T tau dt`` of this step [N^2 m^2 s]), ``J`` (running eq. 34 integral),
     ``captured``, ``capture_time_s`` [s] (see Capture),
     ``tracking_error`` [m], ``min_clearance`` (least distance between the arm's and the
-    target's collision geometry, and between link 2's and the servicer's own box, over the
+    target's collision geometry, and between link 2's or the tool's and the servicer's own box, over the
     step's physics states [m], negative when penetrating), ``collided`` (that clearance
     below ``collision_margin``), ``joint_limit_violated`` (an arm joint outside eq. 35 during
     the step), ``diverged``, ``saturated``, ``time`` [s] and the three reward terms.
@@ -267,8 +267,9 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
       ``base="free-floating"`` and its six observation entries (0.3); the physics through
       ``mujoco.rollout`` and the clearance from the MJCF's ``<distance>`` sensors, every
       result bit-identical, and the native vector env of :mod:`~space_capture.envs.vector_env`
-      (0.3). Link 2's clearance from the servicer's own box counts as a collision, and a
-      ``q0`` that starts link 2 inside it is refused (0.3): before, the arm could fold
+      (0.3). Link 2's and the end-effector tool's clearance from the servicer's own box
+      count as a collision, and a ``q0`` that starts either inside it is refused (0.3):
+      before, the arm could fold
       through its own spacecraft unflagged (an RL agent's full-torque exploration did);
       the paper's scenarios never bring link 2 within 0.75 m of it.
     """
