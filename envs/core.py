@@ -578,7 +578,8 @@ def outcome_rows(
     terminated = (failed_out | captured) if sem.terminate_on_capture else failed_out.copy()
     for j, ep in enumerate(episodes):
         ep.terminated = bool(terminated[j])
-    truncated = (steps >= horizons) & ~terminated if truncate else np.zeros(k, dtype=bool)
+    # as Gymnasium's TimeLimit: truncated at the limit, whether or not the step also terminated
+    truncated = steps >= horizons if truncate else np.zeros(k, dtype=bool)
     return reward, terminated, truncated, info
 
 

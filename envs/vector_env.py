@@ -201,6 +201,9 @@ class SpaceCaptureVectorEnv(VectorEnv):
         """The rows' checked torques [N m] (k, 5): at once for a finite float array of the
         right shape, else row by row with the single env's checks and messages."""
         a = actions if isinstance(actions, np.ndarray) else None
+        unreset = [r for r, e in zip(rows, envs, strict=True) if e._reset_needed]
+        if unreset:  # a refused reset (reset_rows raised) leaves its sub-env nothing to step
+            raise EnvError(f"sub-envs {unreset}: step before a successful reset: reset them first")
         fast = (
             a is not None
             and a.dtype.kind == "f"

@@ -154,3 +154,36 @@ def test_a_copied_vector_env_steps_like_the_original_across_autoresets(nthread, 
         a, b = v.step(actions), c.step(actions)
         for x, y in zip(a[:4], b[:4], strict=True):
             np.testing.assert_array_equal(x, y)
+
+
+def test_a_sub_env_whose_reset_rows_was_refused_cannot_step_until_reset():
+    from space_capture.envs import load_scenario
+    from space_capture.errors import ScenarioError
+
+    venv = SpaceCaptureVectorEnv(2, nthread=0)
+    venv.reset(seed=0)
+    folded = load_scenario("training").with_(q0=(0.0, 0.0, 0.0, 1.5, 2.8))  # link 2 inside the servicer
+    with pytest.raises(ScenarioError, match="'q0'"):
+        venv.reset_rows([1], [folded])
+    with pytest.raises(EnvError, match=r"sub-envs \[1\]: step before a successful reset"):
+        venv.step_batch([0, 1], np.zeros((2, 5)))
+    venv.step_batch([0], np.zeros((1, 5)))  # the other sub-env steps on
+    venv.reset_rows([1], [load_scenario("training")])
+    venv.step_batch([0, 1], np.zeros((2, 5)))
+
+
+def test_a_step_that_terminates_at_the_time_limit_is_truncated_too_as_by_gymnasiums_time_limit():
+    single = gym.make("SpaceCapture-v0", max_episode_steps=1, divergence_speed=1.0)
+    single.reset(seed=0)
+    _, _, term, trunc, info = single.step(np.array([0, 0, 0, 0, 1000.0]))  # diverges in its one step
+    assert term and trunc and info["diverged"]
+    venv = gym.make_vec(
+        "SpaceCapture-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=1,
+        divergence_speed=1.0,
+    )
+    venv.reset(seed=0)
+    _, _, terms, truncs, _ = venv.step(np.array([[0, 0, 0, 0, 1000.0], [0, 0, 0, 0, 0.0]]))
+    assert list(terms) == [True, False] and list(truncs) == [True, True]
