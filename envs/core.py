@@ -221,25 +221,44 @@ def observe_rows(models, datas, idx: Indices, jacs: np.ndarray, base_idx=None) -
     ``datas``, computed together; ``jacs`` (k, 3, nv) is scratch for the end-effector
     Jacobians. On the free-floating base (``base_idx``) the base's position and velocity are
     appended. :func:`observe` is its k = 1 case."""
-    k = len(datas)
-    for m, d, jac in zip(models, datas, jacs, strict=True):
-        mujoco.mj_jacSite(m, d, jac, None, idx.ee_site)
+    _ee_jacobians(models, datas, idx, jacs)
     tb, td = idx.target_body, idx.target_dof
-    if k == 1:  # one row (the single env): views, no copies
+    if len(datas) == 1:  # one row (the single env): views, no copies
         d = datas[0]
         return _observation(
             idx, d.qpos[None], d.qvel[None], d.qacc[None, td : td + 3], d.xmat[tb].reshape(1, 3, 3),
             d.xpos[None, tb], d.site_xpos[None], models[0].site_pos[None, idx.capture_site], jacs, base_idx,
         )  # fmt: skip
-    return _observation(
+    return _observed_views(
         idx,
         np.array([d.qpos for d in datas]),
         np.array([d.qvel for d in datas]),
-        np.array([d.qacc[td : td + 3] for d in datas]),
-        np.array([d.xmat[tb] for d in datas]).reshape(k, 3, 3),
-        np.array([d.xpos[tb] for d in datas]),
-        np.array([d.site_xpos for d in datas]),
+        [_views(d) for d in datas],
         np.array([m.site_pos[idx.capture_site] for m in models]),
+        jacs,
+        base_idx,
+    )
+
+
+def _ee_jacobians(models, datas, idx: Indices, jacs: np.ndarray) -> None:
+    """The end-effector Jacobians (k, 3, nv) of k forwarded datas, into ``jacs``."""
+    for m, d, jac in zip(models, datas, jacs, strict=True):
+        mujoco.mj_jacSite(m, d, jac, None, idx.ee_site)
+
+
+def _observed_views(idx: Indices, qpos, qvel, views: list, p, jacs, base_idx) -> np.ndarray:
+    """:func:`_observation` of k rows whose target and site quantities are read through
+    their datas' arrays (:func:`_views`)."""
+    tb, td = idx.target_body, idx.target_dof
+    return _observation(
+        idx,
+        qpos,
+        qvel,
+        np.array([v[_QACC][td : td + 3] for v in views]),
+        np.array([v[_XMAT][tb] for v in views]).reshape(len(views), 3, 3),
+        np.array([v[_XPOS][tb] for v in views]),
+        np.array([v[_SITE_XPOS] for v in views]),
+        p,
         jacs,
         base_idx,
     )
@@ -454,23 +473,11 @@ class Lockstep:
     def observe(self, rows, jacs: np.ndarray, base_idx=None) -> np.ndarray:
         """The observations of ``rows`` after :meth:`advance`: :func:`observe_rows`' values,
         read through each data's arrays fetched once and the end states just written back."""
-        k, idx = len(rows), self.idx
+        _ee_jacobians([self.models[r] for r in rows], [self.datas[r] for r in rows], self.idx, jacs)
+        end = self._end[: len(rows)]
         views = [self._views[r] for r in rows]
-        for j, r in enumerate(rows):
-            mujoco.mj_jacSite(self.models[r], self.datas[r], jacs[j], None, idx.ee_site)
-        end = self._end[:k]
-        tb, td = idx.target_body, idx.target_dof
-        return _observation(
-            idx,
-            end[:, self._qpos],
-            end[:, self._qvel],
-            np.array([v[_QACC][td : td + 3] for v in views]),
-            np.array([v[_XMAT][tb] for v in views]).reshape(k, 3, 3),
-            np.array([v[_XPOS][tb] for v in views]),
-            np.array([v[_SITE_XPOS] for v in views]),
-            self._capture_local[rows],
-            jacs,
-            base_idx,
+        return _observed_views(
+            self.idx, end[:, self._qpos], end[:, self._qvel], views, self._capture_local[rows], jacs, base_idx
         )
 
     def clock(self, k: int) -> np.ndarray:
@@ -478,12 +485,13 @@ class Lockstep:
         return self._end[:k, self._time_col].copy()
 
     def clearance(self, row: int) -> float:
-        """Row ``row``'s clearance [m] at its current, forwarded state (the sensors)."""
-        return float(self._views[row][_SENSORDATA][self.sensors].min())
+        """Row ``row``'s clearance [m] at its current, forwarded state (the sensors' least)."""
+        return float(self.clearances(row).min())
 
     def clearances(self, row: int) -> np.ndarray:
-        """Row ``row``'s sensors' clearances [m], in :data:`CLEARANCE_SENSORS`' order."""
-        return self._views[row][_SENSORDATA][self.sensors].copy()
+        """Row ``row``'s sensors' clearances [m], in :data:`CLEARANCE_SENSORS`' order (a copy:
+        an index array copies)."""
+        return self._views[row][_SENSORDATA][self.sensors]
 
 
 def _views(d: mujoco.MjData) -> tuple:
