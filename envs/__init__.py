@@ -20,15 +20,22 @@ def register_envs() -> None:
 
     # No fixed max_episode_steps and no registered wrapper (make_vec's native vector env
     # refuses one): the entry points apply the scenario's TimeLimit themselves, and an
-    # explicit max_episode_steps wins (space_capture.envs.time_limit).
+    # explicit max_episode_steps wins (space_capture.envs.time_limit). No PassiveEnvChecker
+    # unless asked (gym.make(..., disable_env_checker=False)): Gymnasium's marks its first
+    # reset checked before calling the env, so after a refused first reset (a ScenarioError)
+    # its first-step check fails with a TypeError of its own. The tests run Gymnasium's
+    # check_env on both envs instead.
     if ENV_ID not in gym.registry:
         gym.register(
             id=ENV_ID,
             entry_point="space_capture.envs.time_limit:make_env",
             vector_entry_point="space_capture.envs.vector_env:SpaceCaptureVectorEnv",
+            disable_env_checker=True,
         )
     if RANDOM_ENV_ID not in gym.registry:
-        gym.register(id=RANDOM_ENV_ID, entry_point="space_capture.envs.time_limit:make_random_env")
+        gym.register(
+            id=RANDOM_ENV_ID, entry_point="space_capture.envs.time_limit:make_random_env", disable_env_checker=True
+        )
 
 
 __all__ = [

@@ -272,6 +272,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
       before, the arm could fold
       through its own spacecraft unflagged (an RL agent's full-torque exploration did);
       the paper's scenarios never bring link 2 within 0.75 m of it.
+      ``reset`` refuses a ``q0`` outside the joint ranges (the arm's eq. 35 ranges and the
+      pitch's ±π/2; before, it failed at its first step) and a target within
+      ``collision_margin`` of the servicer's box (before, accepted), and ``gym.make`` adds
+      no ``PassiveEnvChecker`` unless asked (0.3). Every accepted scenario's results are unchanged.
     """
 
     # a per-instance copy replaces it in __init__ (Gymnasium reads metadata per env)
@@ -441,6 +445,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             terminate_on_capture=self.terminate_on_capture,
         )
         self._lockstep = core.Lockstep([self.model], [self.data], self.idx, self.semantics)
+        self._start_checks = core.start_checks(self.model, self.idx)
         self._episode = core.Episode(self.scenario)
         self._reset_needed = True  # until the first reset
         self.time_limit_steps: int | None = None  # set by gym.make's explicit max_episode_steps
@@ -501,9 +506,12 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         # the scenario's own start is checked first, so whether it is accepted never depends
         # on the noise (core.check_start); v5's reset noise on the servicer and the arm is then
         # drawn again (up to NOISE_DRAWS times) where it would start the arm within
-        # collision_margin of the target, and the noiseless start taken if no draw is clear
+        # collision_margin of the target or of the servicer, or a joint outside its range
+        # (core.START_RANGE_JOINTS), and the noiseless start taken if no draw is clear
+        core.check_q0(self.scenario, self._start_checks)
         self._start(None)
-        core.check_start(self.scenario, self._lockstep.clearances(0), self.collision_margin)
+        gap = core.target_gap(self.model, self.data, self._start_checks)
+        core.check_start(self.scenario, self._lockstep.clearances(0), self.collision_margin, gap)
         if self.reset_noise_scale > 0:
             k, idx = self.reset_noise_scale, self.idx
             for _ in range(NOISE_DRAWS):
@@ -512,7 +520,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                     self.np_random.uniform(-k, k, size=len(idx.dof)),
                 )
                 self._start(noise)
-                if self._clearance() >= self.collision_margin:
+                if (
+                    self._clearance() >= self.collision_margin
+                    and core.outside_range(self._start_checks, self.q()) is None
+                ):
                     break
             else:
                 self._start(None)

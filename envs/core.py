@@ -31,7 +31,7 @@ import numpy as np
 
 from space_capture.envs import floating
 from space_capture.envs.capture import CaptureMonitor
-from space_capture.envs.model import CONSTRAINED_JOINTS, Indices
+from space_capture.envs.model import COLLISION_GROUP, CONSTRAINED_JOINTS, PAPER_JOINTS, Indices
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES
 from space_capture.envs.scenario import Scenario
 from space_capture.errors import EnvError, ScenarioError
@@ -142,14 +142,83 @@ def reset_row(
     return Episode(scenario)
 
 
-def check_start(scenario: Scenario, clearances: np.ndarray, margin: float) -> None:
-    """Refuse a scenario whose initial state already has the arm within ``margin`` [m] of
-    the target or of the servicer's own body (or inside one): its episode would end in a
-    collision before any control. ``clearances`` [m] are the sensors' values at the start,
-    in :data:`CLEARANCE_SENSORS`' order."""
+#: Joints whose start must lie strictly inside their MJCF ``range``: the arm's (eq. 35; on
+#: a bound the first step is a violation) and the servicer's pitch (its Euler angles lock
+#: at +-pi/2, where the simulation diverges). The yaw and the roll wrap and are not checked.
+START_RANGE_JOINTS: tuple[str, ...] = (*CONSTRAINED_JOINTS, "servicer_pitch")
+
+
+@dataclass(frozen=True)
+class StartChecks:
+    """What :func:`check_start` reads from a model, looked up once per env by :func:`start_checks`."""
+
+    paper: np.ndarray  # paper index of each of START_RANGE_JOINTS
+    lo: np.ndarray  # their MJCF ranges [rad]
+    hi: np.ndarray
+    names: tuple[str, ...]
+    servicer_geoms: np.ndarray  # collision geoms of the servicer's own body
+    target_geoms: np.ndarray  # collision geoms of the target
+
+
+def start_checks(model: mujoco.MjModel, idx: Indices) -> StartChecks:
+    """:class:`StartChecks` of ``model`` (joint ranges and collision geoms, by MJCF name)."""
+    rng = model.jnt_range[[model.joint(j).id for j in START_RANGE_JOINTS]]
+    servicer = model.body("servicer").id
+    own = np.flatnonzero((model.geom_bodyid == servicer) & (model.geom_group == COLLISION_GROUP))
+    paper = np.array([PAPER_JOINTS.index(j) for j in START_RANGE_JOINTS])
+    return StartChecks(paper, rng[:, 0].copy(), rng[:, 1].copy(), START_RANGE_JOINTS, own, idx.target_geoms.copy())
+
+
+def outside_range(checks: StartChecks, q: np.ndarray) -> int | None:
+    """The first of ``checks``' joints whose coordinate in ``q`` (paper order [rad]) is not
+    strictly inside its range (or not finite), as an index into ``checks.names``; else None."""
+    x = np.asarray(q, dtype=float)[checks.paper]
+    bad = np.flatnonzero(~((x > checks.lo) & (x < checks.hi)))
+    return int(bad[0]) if len(bad) else None
+
+
+def target_gap(model: mujoco.MjModel, data: mujoco.MjData, checks: StartChecks) -> float:
+    """The least distance [m] between the target's and the servicer's collision geoms at
+    ``data``'s (forwarded) positions, negative where they overlap (``mj_geomDistance``, up
+    to 10 m). No sensor measures it: the target only turns in place, so it is checked at a
+    start, not at every step."""
+    fromto = np.empty(6)
+    return min(
+        float(mujoco.mj_geomDistance(model, data, int(a), int(b), 10.0, fromto))
+        for a in checks.servicer_geoms
+        for b in checks.target_geoms
+    )
+
+
+def check_q0(scenario: Scenario, checks: StartChecks) -> None:
+    """Refuse, with a one-line :class:`~space_capture.errors.ScenarioError` naming ``q0``, a
+    scenario whose ``q0`` leaves the range of one of :data:`START_RANGE_JOINTS` (before the
+    state is written: at the pitch's lock even the first forward pass is singular)."""
+    k = outside_range(checks, np.asarray(scenario.q0))
+    if k is not None:
+        q0 = [round(float(x), 3) for x in scenario.q0]
+        i, lo, hi = int(checks.paper[k]), float(checks.lo[k]), float(checks.hi[k])
+        raise ScenarioError(
+            f"{scenario.source}: key 'q0' = {q0}: entry {i} ({checks.names[k]}) = {float(scenario.q0[i]):.6g} rad "
+            f"must lie strictly inside its range ({lo:.6g}, {hi:.6g}) rad"
+        )
+
+
+def check_start(scenario: Scenario, clearances: np.ndarray, margin: float, gap: float = np.inf) -> None:
+    """Refuse, with a one-line :class:`~space_capture.errors.ScenarioError` naming the key,
+    a scenario whose initial state already has the target within ``margin`` [m] of the
+    servicer's own body (``gap``, :func:`target_gap`), or the arm within ``margin`` of the
+    target or of the servicer's body (or inside one): its episode would end in a collision
+    before any control. ``clearances`` [m] are the sensors' values at the start, in
+    :data:`CLEARANCE_SENSORS`' order."""
+    position = [round(float(x), 3) for x in scenario.target_position]
+    if not gap >= margin:
+        raise ScenarioError(
+            f"{scenario.source}: key 'target.position' = {position}: the target starts {gap:.3f} m from the "
+            f"servicer's own body (negative: overlapping), within collision_margin={margin!r}; move it farther"
+        )
     target, own = float(np.min(clearances[:N_TARGET_SENSORS])), float(np.min(clearances[N_TARGET_SENSORS:]))
     if not target >= margin:
-        position = [round(float(x), 3) for x in scenario.target_position]
         raise ScenarioError(
             f"{scenario.source}: key 'target.position' = {position}: the arm starts {target:.3f} m "
             f"from the target, within collision_margin={margin!r}; move the target or the servicer's q0"

@@ -588,6 +588,60 @@ def test_reset_refuses_a_q0_with_link2_inside_the_servicers_own_body_naming_q0()
     assert "key 'q0' = [0.0, 0.0, 0.0, 1.5, 2.8]" in message and "servicer's own body" in message
 
 
+@pytest.mark.parametrize(
+    ("q0", "joint"),
+    [
+        ((1.5707963267948966, np.pi / 2, 0.0, -0.3, -0.1), "servicer_pitch"),  # the Euler angles' lock
+        ((1.5707963267948966, -2.0, 0.0, -0.3, -0.1), "servicer_pitch"),
+        ((1.5707963267948966, -1.0, 0.0, 1.6, -0.1), "arm_joint1"),  # eq. 35
+        ((1.5707963267948966, -1.0, 0.0, -0.3, -np.pi), "arm_joint2"),  # on the bound: violated at once
+    ],
+)
+@pytest.mark.parametrize("base", ["fixed", "free-floating"])
+def test_reset_refuses_a_q0_outside_the_joint_ranges_naming_q0_and_the_joint(q0, joint, base):
+    s = load_scenario("training").with_(q0=q0)
+    message = one_line_error(lambda: gym.make("SpaceCapture-v0", scenario=s, base=base).reset(), ScenarioError)
+    assert "key 'q0'" in message and f"({joint})" in message and "strictly inside its range" in message
+    with pytest.raises(ScenarioError, match=joint):  # the vector env resets through the same check
+        gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario=s).reset(seed=0)
+
+
+def test_a_yaw_or_roll_past_a_half_turn_is_accepted_since_they_wrap():
+    s = load_scenario("training").with_(q0=(4.0, -1.0, -3.5, -0.3, -0.1))
+    obs, _ = gym.make("SpaceCapture-v0", scenario=s).reset()
+    assert np.all(np.isfinite(obs))
+
+
+def test_reset_noise_that_would_leave_a_joint_range_is_drawn_again():
+    """A start 0.05 rad inside joint 1's bound with noise of 0.3 rad: every accepted draw
+    stays inside the range (the first step would otherwise be a limit violation)."""
+    s = load_scenario("training").with_(q0=(1.5707963267948966, -1.0, 0.0, np.pi / 2 - 0.05, -0.1))
+    env = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.3)
+    lo, hi = env.model.jnt_range[env.model.joint("arm_joint1").id]
+    drawn = []
+    for k in range(30):
+        env.reset(seed=k)
+        drawn.append(env.q()[3])
+    assert lo < min(drawn) and max(drawn) < hi
+    assert len(set(drawn)) > 20  # the noise was applied
+
+
+@pytest.mark.parametrize(
+    ("position", "margin"), [((0.02, 0.83, 0.75), 0.0), ((-1.2, 0.0, 0.0), 0.0), ((-1.2, 0.0, 0.0), 0.3)]
+)
+def test_reset_refuses_a_target_overlapping_or_within_the_margin_of_the_servicers_body(position, margin):
+    """The target box (0.5 m half size) at 1.12 m from the servicer's centre overlaps its box;
+    1.2 m behind, face to face, it is 0.2 m clear: refused only with a margin of 0.3 m."""
+    s = load_scenario("training").with_(target_position=position, target_euler0=(0.0, 0.0, 0.0))
+    env = gym.make("SpaceCapture-v0", scenario=s, collision_margin=margin)
+    if position == (-1.2, 0.0, 0.0) and margin == 0.0:
+        _, info = env.reset()
+        assert info["min_clearance"] > 0
+        return
+    message = one_line_error(lambda: env.reset(), ScenarioError)
+    assert "key 'target.position'" in message and "from the servicer's own body" in message
+
+
 def test_link2_passing_through_the_servicers_own_body_is_a_collision():
     """Beyond the paper: the arm cannot pass through its own spacecraft unflagged (link 2
     folding back at 2 rad/s from 0.23 m clear)."""
@@ -659,6 +713,22 @@ def test_a_start_inside_the_target_is_refused_whatever_the_reset_noise(noise):
     )
     with pytest.raises(ScenarioError, match=r"target\.position"):
         venv.reset(seed=0)
+
+
+@pytest.mark.parametrize("env_id", ["SpaceCapture-v0", "SpaceCaptureRandom-v0"])
+def test_a_gym_make_env_whose_first_reset_was_refused_resets_and_steps(env_id):
+    """gym.make adds no PassiveEnvChecker by default: Gymnasium's marks its first reset
+    checked before calling the env, so its first-step check failed after a refused first
+    reset (the benchmark of target placements met it)."""
+    bad = load_scenario("training").with_(target_position=(0.02, 0.83, 0.75))  # overlaps the servicer
+    env = gym.make(env_id)
+    with pytest.raises(ScenarioError):
+        env.reset(options={"scenario": bad})
+    env.reset(seed=0, options={"scenario": "training"})
+    obs, *_ = env.step(np.zeros(5))
+    assert np.all(np.isfinite(obs))
+    spec = gym.make(env_id, disable_env_checker=False).spec
+    assert spec is not None and spec.disable_env_checker is False  # asked for: it is there
 
 
 def test_a_refused_reset_leaves_nothing_to_step_on_the_single_and_the_vector_env():

@@ -10,7 +10,7 @@ from conftest import unwrapped
 from space_capture.controllers import make_controller
 from space_capture.envs import core
 from space_capture.envs.generator import random_suite
-from space_capture.envs.model import load_model
+from space_capture.envs.model import PAPER_JOINTS, Indices, load_model
 from space_capture.errors import EnvError
 
 #: the geom pairs whose clearance the env checks: the arm from the target, link 2 from the servicer
@@ -38,6 +38,51 @@ def test_clearance_sensors_equal_mj_geom_distance(rng):
         mujoco.mj_forward(m, d)
         ref = [mujoco.mj_geomDistance(m, d, a, b, 10.0, None) for a, b in pairs]
         np.testing.assert_array_equal(d.sensordata[adr], ref)
+
+
+def test_start_checks_read_the_joint_ranges_and_geoms_from_the_model_by_name():
+    m = load_model()
+    checks = core.start_checks(m, Indices.from_model(m))
+    assert checks.names == ("arm_joint1", "arm_joint2", "servicer_pitch")
+    for k, name in enumerate(checks.names):
+        assert (checks.lo[k], checks.hi[k]) == tuple(m.jnt_range[m.joint(name).id])
+        assert PAPER_JOINTS[checks.paper[k]] == name
+    assert [m.geom(g).name for g in checks.servicer_geoms] == ["servicer_collision"]
+    assert [m.geom(g).name for g in checks.target_geoms] == ["target_collision"]
+
+
+@pytest.mark.parametrize(
+    ("q", "bad"),
+    [
+        ((0.0, 0.0, 0.0, 0.0, 0.0), None),
+        ((9.0, 0.0, -9.0, 0.0, 0.0), None),  # roll and yaw wrap
+        ((0.0, 0.0, 0.0, np.pi / 2, 0.0), "arm_joint1"),  # on a bound is outside
+        ((0.0, 0.0, 0.0, 0.0, -3.2), "arm_joint2"),
+        ((0.0, -np.pi / 2 - 1e-9, 0.0, 0.0, 0.0), "servicer_pitch"),
+        ((0.0, np.nan, 0.0, 0.0, 0.0), "servicer_pitch"),
+    ],
+)
+def test_outside_range_names_the_first_joint_not_strictly_inside(q, bad):
+    m = load_model()
+    checks = core.start_checks(m, Indices.from_model(m))
+    k = core.outside_range(checks, np.array(q))
+    assert (None if k is None else checks.names[k]) == bad
+
+
+def test_target_gap_is_the_box_to_box_distance_negative_when_overlapping():
+    m = load_model()
+    d = mujoco.MjData(m)
+    idx = Indices.from_model(m)
+    checks = core.start_checks(m, idx)
+    for x, expected in ((2.5, 1.5), (1.2, 0.2), (0.9, None)):
+        m.body_pos[idx.target_body] = (x, 0.0, 0.0)
+        d.qpos[idx.target_qpos : idx.target_qpos + 4] = (1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_forward(m, d)
+        gap = core.target_gap(m, d, checks)
+        if expected is None:
+            assert gap < 0
+        else:
+            assert gap == pytest.approx(expected, abs=1e-9)
 
 
 def _reference_step(env, tau):

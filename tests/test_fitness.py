@@ -30,8 +30,9 @@ def test_forced_collision_is_penalised(tmp_path):
 
 def test_forced_joint_limit_violation_is_penalised(tmp_path):
     weights = np.concatenate([np.ones(5), np.full(6, 0.05)])  # CLIK's own p and w: 11 genes
-    beyond = _scenario_file(tmp_path, "beyond", q0=(1.5707963267948966, -1.0471975511965976, 0.0, 1.6, -0.1))
-    e = evaluate(weights, "clik-weights", beyond)  # starts past the eq. 35 limit of joint 1
+    # 0.02 rad inside the eq. 35 limit of joint 1, moving out of it at 2 rad/s
+    q0, qdot0 = (1.5707963267948966, -1.0471975511965976, 0.0, 1.55, -0.1), (0.0, 0.0, 0.0, 2.0, 0.0)
+    e = evaluate(weights, "clik-weights", _scenario_file(tmp_path, "leaving", q0=q0, qdot0=qdot0))
     assert e.penalised and e.J >= PENALTY and e.failure is None
 
 
@@ -44,6 +45,9 @@ def test_what_is_not_an_episode_outcome_stops_the_run():
         evaluate(np.full(30, np.nan), "fis-clik", "training")
     with pytest.raises(ScenarioError, match="nonexistent"):
         evaluate(hand_designed_lambda(), "fis-clik", "/nonexistent.toml")
+    past = load_scenario("training").with_(q0=(1.5707963267948966, -1.0471975511965976, 0.0, 1.6, -0.1))
+    with pytest.raises(ScenarioError, match=r"key 'q0'.*arm_joint1"):  # a start past a limit is no episode
+        evaluate(hand_designed_lambda(), "fis-clik", past)
 
 
 def test_several_scenarios_sum_their_effort_and_share_one_penalty(tmp_path):

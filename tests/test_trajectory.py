@@ -236,7 +236,7 @@ def test_a_target_behind_or_beside_the_servicer_is_reached_around_it_without_tou
     assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
 
 
-@pytest.mark.parametrize("position", [(1.08, 0.0, 0.0), (1.24, 0.0, 0.0), (0.46, -1.07, 0.0), (-0.41, 0.1, 1.69)])
+@pytest.mark.parametrize("position", [(1.2, 0.0, 0.0), (1.24, 0.0, 0.0), (0.46, -1.07, 0.0), (-0.41, 0.1, 1.69)])
 @pytest.mark.parametrize("name", ["clik", "fis-clik"])
 def test_a_target_too_near_for_the_hold_point_on_the_line_is_held_beside_it_and_never_touched(name, position):
     """hold_distance short of a target nearer than about 2.3 m lies inside the servicer's
