@@ -312,6 +312,11 @@ class Predictive(Trajectory):
     #: docked or tracking, the arm retreats at once when link 2 tilts so far from the normal
     #: that its collision capsule would come within this of the capture face [m]
     tilt_margin = 0.02
+    #: ... or, once the scheduled tracking (the capture's) is done, when the servicer's pitch
+    #: comes within this of its range's end, the Euler angles' gimbal lock at pi/2 [rad]: a
+    #: face turning towards the vertical, tracked on after a capture, pitched the base on
+    #: until the withdrawal diverged (1.27 rad here)
+    lock_margin = 0.3
     #: during the transfer and the alignment the arm is drawn (gamma_5) towards an exact
     #: docking pose at the standoff point, at this rate [1/s] up to this speed [rad/s]
     aim_weight = 1.5
@@ -362,6 +367,7 @@ class Predictive(Trajectory):
         self.rho3 = own.params.rho[3]
         self.reach = own.params.reach
         self.max_tilt = self._max_tilt(own.model)
+        self._pitch_retreat = float(own.params.q_range[1, 1]) - self.lock_margin  # [rad]
         self.keep_out = float(own.model.geom("servicer_collision").rbound[0]) + self.pass_margin
         # [m] joint 2's distance from the centre with link 1 along the servicer's x axis
         # (rho_0 + 2 rho_1): nearer points are reached only with the arm folded at the elbow
@@ -625,11 +631,43 @@ class Predictive(Trajectory):
             base = _centre(o)
             if not self._usable(self.hold - base):
                 self.hold = base + self._beside(target.centre - base, x0 - base)
-            way = float(np.linalg.norm(x0 - self.hold))
-            duration = max(sp.transfer_time, way / self.transfer_speed)
-            self.segment = _blend(cur, Fixed(self.hold), t0, duration, ArcBlend)
+            self.segment, duration = self._withdrawal(cur, x0, t0, target)
+            if self._over_the_top(self.segment, t0, duration, target, base):
+                # the arc would carry the arm over the servicer, through the steep cone: to
+                # the point on the line to the target instead, if usable and its way is clear
+                line = self._line_hold(target.centre - base)
+                if self._usable(line):
+                    segment, way = self._withdrawal(cur, x0, t0, target, base + line)
+                    if not self._over_the_top(segment, t0, way, target, base):
+                        self.hold, self.segment, duration = base + line, segment, way
             self.events.append((t0 + duration, "hold"))
         self.phase = name
+
+    def _withdrawal(self, cur: Segment, x0: np.ndarray, t0: float, target: TargetState, hold=None):
+        """The withdrawal from ``x0`` to ``hold`` (default :attr:`hold`) about the target,
+        as fast as a transfer, and its duration [s]."""
+        hold = self.hold if hold is None else hold
+        way = float(np.linalg.norm(x0 - hold))
+        duration = max(self.spec.transfer_time, way / self.transfer_speed)
+        return _blend(cur, Fixed(hold), t0, duration, ArcBlend), duration
+
+    #: how much nearer the vertical than both its ends a withdrawal may pass [rad]
+    over_the_top_margin: float = math.radians(5.0)
+
+    def _over_the_top(self, segment: Segment, t0: float, duration: float, target: TargetState, base) -> bool:
+        """Whether ``segment``'s path over ``[t0, t0 + duration]`` passes through the steep
+        cone (:meth:`_steep`) nearer the vertical through the servicer centre than both its
+        ends, by :attr:`over_the_top_margin`: an arc between points on either side of the
+        vertical. Holding the arm there pitches the base into its Euler angles' gimbal lock
+        (after a capture 40 degrees from the vertical, 2.5 m away, the withdrawal's arc
+        passed 4 degrees from it and the simulation diverged). Sampled at 17 points, with
+        the target's present state."""
+        path = np.array([segment.at(t, target)[0] for t in np.linspace(t0, t0 + duration, 17)]) - base
+        cos = np.abs(path[:, 2]) / np.maximum(np.linalg.norm(path, axis=1), 1e-12)
+        angle = np.arccos(np.minimum(cos, 1.0))  # from the vertical [rad]
+        nearest = float(angle[1:-1].min())
+        dips = nearest < min(float(angle[0]), float(angle[-1])) - self.over_the_top_margin
+        return dips and bool(self._steep(path[1:-1]).any())
 
     def __call__(self, o: Observation) -> Reference:
         if self._own is None:
@@ -653,8 +691,13 @@ class Predictive(Trajectory):
             self._apply(name, t0, target, o)
             if name == "hold":
                 self._plan(o)
-        if self.phase in ("dock", "track") and self._tilt(o, target) > self.max_tilt:
-            # the face turns faster than link 2 follows: leave before the capsule reaches it
+        if self.phase in ("dock", "track") and (
+            self._tilt(o, target) > self.max_tilt
+            or (t >= self._schedule_end - 1e-9 and abs(float(o.q[1])) > self._pitch_retreat)
+        ):
+            # the face turns faster than link 2 follows: leave before the capsule reaches it;
+            # or, the scheduled tracking (the capture) done, following the face pitches the
+            # base towards its gimbal lock: leave while the way out is clear
             self._apply("retreat", t, target, o)
             self.events = [(t + self.spec.dock_time, "withdraw")]
         if (
@@ -681,12 +724,16 @@ class Predictive(Trajectory):
         end-effector's own angle if that is larger (the arm does not swing nearer)."""
         centre = _centre(o)
         rt = np.array(o.target_position, dtype=float) - centre
-        dist = float(np.linalg.norm(rt))
-        u = rt / dist
-        hold = self._hold_within_reach(rt - u * self.hold_distance)
+        hold = self._line_hold(rt)
         if self._usable(hold) and not self._folded_steeply(o, hold):
             return hold + centre
         return centre + self._beside(rt, np.asarray(o.ee_pos, dtype=float) - centre)
+
+    def _line_hold(self, rt: np.ndarray) -> np.ndarray:
+        """The hold point (from the servicer centre) ``hold_distance`` short of a target at
+        ``rt`` on the line to it, within the reach margin."""
+        dist = float(np.linalg.norm(rt))
+        return self._hold_within_reach(rt - rt / dist * self.hold_distance)
 
     def _folded_steeply(self, o: Observation, hold: np.ndarray) -> bool:
         """Whether holding ``hold`` (from the servicer centre) with the arm folded puts joint

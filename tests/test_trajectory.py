@@ -252,6 +252,35 @@ def test_a_target_too_near_for_the_hold_point_on_the_line_is_held_beside_it_and_
     assert not (r.collided or r.joint_limit_violated or r.diverged) and r.min_clearance_m > 0.0
 
 
+def test_an_arc_across_the_vertical_over_the_servicer_is_over_the_top_and_one_beside_it_is_not():
+    _, planner, _ = _first_segment((2.5, 0.0, 0.0))
+    still = TargetState(np.array([0.0, -1.6, 1.9]), np.eye(3), np.zeros(3), np.zeros(3))
+    across = ArcBlend(Fixed(np.array([0.1, -0.75, 2.2])), Fixed(np.array([0.2, 1.25, 1.9])), 0.0, 4.0)
+    assert planner._over_the_top(across, 0.0, 4.0, still, np.zeros(3))  # 4 degrees from the vertical
+    down = ArcBlend(Fixed(np.array([0.1, -0.75, 2.2])), Fixed(np.array([0.0, -0.9, 1.0])), 0.0, 2.5)
+    assert not planner._over_the_top(down, 0.0, 2.5, still, np.zeros(3))  # away from the vertical
+    level = ArcBlend(Fixed(np.array([2.0, -1.0, 0.0])), Fixed(np.array([2.0, 1.0, 0.0])), 0.0, 2.0)
+    assert not planner._over_the_top(level, 0.0, 2.0, still, np.zeros(3))  # far from the steep cone
+
+
+@pytest.mark.parametrize("name", ["clik", "fis-clik"])
+def test_the_withdrawal_after_a_steep_capture_keeps_off_the_vertical_and_the_episode_runs_on(name):
+    """Beyond the paper: a target 2.5 m away, 40 degrees from straight above (azimuth 270
+    degrees), is captured with link 2 19 degrees from the vertical; the withdrawal's arc to
+    the point beside the target passed 4 degrees from the vertical, the base pitched into its
+    gimbal lock and the simulation diverged 2 s after the capture. It now withdraws to the
+    point on the line to the target, and the 30 s episode runs on."""
+    from space_capture.envs import load_scenario
+
+    polar, azimuth = np.radians(40.0), np.radians(270.0)
+    u = np.array([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)])
+    s = load_scenario("training").with_(
+        duration=30.0, target_position=tuple(float(x) for x in 2.5 * u), target_omega0=(0.3, 0.1, 0.2)
+    )
+    r = rollout(gym.make("SpaceCapture-v0", scenario=s), make_controller(name, trajectory="predictive"), scenario=s)
+    assert r.captured and not (r.collided or r.joint_limit_violated or r.diverged) and len(r.tau) == 300
+
+
 def test_an_arc_about_a_pivot_between_opposite_points_turns_through_a_perpendicular_with_consistent_rates():
     pivot = np.zeros(3)
     arc = ArcBlend(Fixed(np.array([2.0, 0.0, 0.0])), Fixed(np.array([-1.5, 0.0, 0.0])), 0.0, 4.0, pivot=pivot)
