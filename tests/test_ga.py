@@ -1,5 +1,6 @@
 """The GA: Table 4 settings on pygad, identical results on every backend, exact resume."""
 
+import contextlib
 import json
 import os
 import signal
@@ -188,16 +189,45 @@ def test_ctrl_c_writes_the_checkpoint_and_exits_cleanly(tmp_path):
     )
     ckpt = out / "checkpoint.json"
     deadline = time.time() + 120
-    while time.time() < deadline and not (ckpt.exists() and json.loads(ckpt.read_text())["generation"] >= 1):
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
-    _, err = proc.communicate(timeout=120)
+    try:
+        while time.time() < deadline and not (ckpt.exists() and json.loads(ckpt.read_text())["generation"] >= 1):
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+        _, err = proc.communicate(timeout=120)
+    finally:  # whatever failed, no trainer or worker outlives the test
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert proc.returncode == 130
     assert "interrupted after generation" in err and "Traceback" not in err
     state = json.loads(ckpt.read_text())
     assert 1 <= state["generation"] < 100000  # far more generations than a run reaches before the signal
     resumed = Trainer.resume(out, workers=1, progress=False, video=False)
     assert resumed.generation == state["generation"]
+
+
+def test_a_ctrl_c_whose_keyboard_interrupt_is_swallowed_still_stops_the_run_at_the_next_generation(tmp_path):
+    """A KeyboardInterrupt raised where it is swallowed (a finaliser's: Python only prints
+    it) must not let the run go on: the latch stops it at the next generation boundary,
+    with the checkpoint of the last whole generation."""
+    out = tmp_path / "latched"
+    trainer = Trainer(
+        GASettings(population=4, generations=40, elitism=1, tournament_size=2), out, progress=False, video=False
+    )
+    own = trainer._on_generation
+
+    def on_generation(ga):
+        own(ga)
+        if ga.generations_completed == 2:
+            with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C, its KeyboardInterrupt lost
+                signal.raise_signal(signal.SIGINT)
+
+    trainer._on_generation = on_generation  # type: ignore[method-assign]
+    result = trainer.run()
+    assert result.interrupted and result.generations == 2
+    assert json.loads((out / "checkpoint.json").read_text())["generation"] == 2
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the latch is gone
+    assert Trainer.resume(out, workers=1, progress=False, video=False).generation == 2
 
 
 def test_multi_scenario_run_checkpoints_and_resumes_its_scenarios(tmp_path):

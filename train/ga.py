@@ -42,6 +42,8 @@ import logging
 import numbers
 import os
 import random
+import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -478,7 +480,8 @@ class Trainer:
             self._gen_start = time.perf_counter()
             self._gen_evals = 0
             try:
-                ga.run()
+                with self._ctrl_c_latch():
+                    ga.run()
             except KeyboardInterrupt:
                 interrupted = True
                 self._checkpoint(self._last_ga_state)  # keep the evaluations already done
@@ -489,7 +492,36 @@ class Trainer:
         self._bar.close()
         return self._finish(start, interrupted)
 
+    @contextlib.contextmanager
+    def _ctrl_c_latch(self):
+        """While the GA runs, Ctrl-C (SIGINT) also sets a latch that :meth:`_fitness` and
+        :meth:`_on_generation` check, so that the run stops at the next generation boundary
+        even where the ``KeyboardInterrupt`` is raised somewhere that swallows it (a
+        finaliser's, which Python only prints; under load one Ctrl-C of the tests' was lost
+        and the run went on). Installed only over Python's own handler, in the main thread."""
+        self._ctrl_c = False
+        if threading.current_thread() is not threading.main_thread() or (
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+        ):
+            yield
+            return
+
+        def on_sigint(signum, frame):
+            self._ctrl_c = True
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, on_sigint)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    def _stop_if_interrupted(self) -> None:
+        if getattr(self, "_ctrl_c", False):
+            raise KeyboardInterrupt
+
     def _fitness(self, ga, solutions, indices):
+        self._stop_if_interrupted()
         sols = np.atleast_2d(np.asarray(solutions, dtype=float))
         todo = [i for i, g in enumerate(sols) if _key(g) not in self.cache]
         if todo:
@@ -528,6 +560,7 @@ class Trainer:
         self._bar.set_postfix_str(f"best J={self.best['J']:.1f}")
         self._bar.update()
         self._gen_start, self._gen_evals = time.perf_counter(), 0
+        self._stop_if_interrupted()  # after the checkpoint: the run resumes from this generation
 
     def _checkpoint(self, ga_state: dict | None) -> None:
         if ga_state is None:
