@@ -11,13 +11,15 @@ target is refused by the env's reset (a :class:`~space_capture.errors.ScenarioEr
 counted as refused. ``--baseline REV`` first runs the same placements on another git
 revision (in a fresh process, :mod:`revision`), for the path a change replaced.
 ``--sweep DIST ...`` instead places a slowly spinning target at each distance in a grid of
-directions from straight above to straight below (:func:`sweep`).
+directions from straight above to straight below (:func:`sweep`); ``--omega`` sets its
+spin, ``--through`` runs each episode on for 30 s past a capture, and ``--baseline`` applies too.
 
 Prints, per band of distance (nearer than the hold distance plus the servicer's keep-out,
 within reach, beyond reach) and per controller: tumbles, refused, captured, collided, limit
 violations and divergences, and lists every failing tumble.
 
-Usage: python benchmarks/target_placement.py [--n 30] [--seed 11 [12 ...]] [--baseline REV] | --sweep DIST [DIST ...]
+Usage: python benchmarks/target_placement.py [--n 30] [--seed 11 [12 ...]] [--baseline REV]
+       python benchmarks/target_placement.py --sweep DIST [DIST ...] [--omega WX WY WZ] [--through] [--baseline REV]
 """
 
 from __future__ import annotations
@@ -75,22 +77,36 @@ def main() -> None:
     ap.add_argument(
         "--sweep", type=float, nargs="+", metavar="DIST", help="instead, the grid of directions at these distances [m]"
     )
+    ap.add_argument(
+        "--omega", type=float, nargs=3, default=SWEEP_OMEGA, metavar="W", help="the sweep's target spin [rad/s]"
+    )
+    ap.add_argument(
+        "--through",
+        action="store_true",
+        help="the sweep's episodes run on for 30 s past a capture (the retreat and the withdrawal included)",
+    )
     args = ap.parse_args()
-    if args.sweep:
-        for distance in args.sweep:
-            sweep(distance)
-        return
-    if args.n < 1 or min(args.seed) < 0:
+    if not args.sweep and (args.through or tuple(args.omega) != SWEEP_OMEGA):
+        ap.error("--omega and --through apply to --sweep only")
+    if not args.sweep and (args.n < 1 or min(args.seed) < 0):
         ap.error(f"--n={args.n} must be >= 1 and every --seed >= 0, got {args.seed}")
     if args.baseline:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         from revision import baseline_tree, run_script  # benchmarks/revision.py
 
-        argv = ["--n", str(args.n), "--seed", *(str(x) for x in args.seed)]
+        if args.sweep:
+            argv = ["--sweep", *(str(x) for x in args.sweep), "--omega", *(str(x) for x in args.omega)]
+            argv += ["--through"] if args.through else []
+        else:
+            argv = ["--n", str(args.n), "--seed", *(str(x) for x in args.seed)]
         with tempfile.TemporaryDirectory() as tmp:
             print(f"== revision {args.baseline}")
             print(run_script(Path(__file__), argv, str(baseline_tree(args.baseline, Path(tmp)))), end="")
         print("== this tree")
+    if args.sweep:
+        for distance in args.sweep:
+            sweep(distance, tuple(args.omega), args.through)
+        return
     total = 0
     for seed in args.seed:
         total += report(args.n, seed)
@@ -103,14 +119,24 @@ POLAR = (0, 10, 20, 30, 35, 40, 45, 150, 170, 180)
 AZIMUTH = (0, 90, 180, 270)
 
 
-def sweep(distance: float) -> None:
+#: the sweep's default target spin [rad/s]
+SWEEP_OMEGA = (0.1, 0.1, 0.1)
+
+
+def sweep(distance: float, omega: tuple = SWEEP_OMEGA, through: bool = False) -> None:
     """Each controller's outcome for a target at ``distance`` [m] in each direction of
-    :data:`POLAR` x :data:`AZIMUTH`, spinning at (0.1, 0.1, 0.1) rad/s, for 20 s: ``cap``
-    captured, ``ok`` held safely, ``ref`` refused at reset, else the failure."""
+    :data:`POLAR` x :data:`AZIMUTH`, spinning at ``omega`` [rad/s], for 20 s until capture:
+    ``cap`` captured, ``ok`` held safely, ``ref`` refused at reset, else the failure. With
+    ``through``, for 30 s whatever happens (after a capture the arm retreats, withdraws and
+    may approach again): ``cap`` captured and no failure, ``c-div`` (``c-lim``, ``c-col``)
+    captured, then failed; and per controller the count of captures and failures."""
     base = load_scenario("training")
+    if through or omega != SWEEP_OMEGA:
+        print(f"spin {list(omega)} rad/s" + (", whole 30 s episodes past any capture" if through else ""))
     print(f"target at {distance} m, polar angle from straight above [deg] across, azimuth down")
     for name in CONTROLLERS:
         print(f"{name:10s}" + "".join(f"{p:>6d}" for p in POLAR))
+        cells = []
         for az in AZIMUTH:
             row = []
             for polar in POLAR:
@@ -118,11 +144,11 @@ def sweep(distance: float) -> None:
                 d = np.array([np.sin(t) * np.cos(a), np.sin(t) * np.sin(a), np.cos(t)])
                 s = base.with_(
                     name=f"sweep-{polar}-{az}",
-                    duration=20.0,
+                    duration=30.0 if through else 20.0,
                     target_position=tuple(float(x) for x in distance * d),
-                    target_omega0=(0.1, 0.1, 0.1),
+                    target_omega0=tuple(float(x) for x in omega),
                 )
-                env = gym.make("SpaceCapture-v0", scenario=s, terminate_on_capture=True)
+                env = gym.make("SpaceCapture-v0", scenario=s, terminate_on_capture=not through)
                 try:
                     r = rollout(env, make_controller(name, trajectory="predictive"), scenario=s, catch_errors=True)
                 except ScenarioError:
@@ -130,8 +156,15 @@ def sweep(distance: float) -> None:
                     continue
                 checks = (("col", r.collided), ("lim", r.joint_limit_violated), ("div", r.diverged))
                 flags = [k for k, bad in checks if bad]
-                row.append("cap" if r.captured else (flags[0] if flags else "ok"))
+                if through and r.captured and flags:
+                    row.append(f"c-{flags[0]}")
+                else:
+                    row.append("cap" if r.captured else (flags[0] if flags else "ok"))
             print(f"{az:>10d}" + "".join(f"{x:>6s}" for x in row))
+            cells += row
+        if through:
+            failed = sum(c not in ("cap", "ok", "ref") for c in cells)
+            print(f"{name}: {sum(c.startswith('c') for c in cells)} captured, {failed} failed")
     print()
 
 
