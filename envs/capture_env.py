@@ -18,7 +18,7 @@ from space_capture.checks import is_count, is_real, require_non_negative, short_
 from space_capture.envs import core, floating
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, obs_dim
-from space_capture.envs.scenario import Scenario, load_scenario
+from space_capture.envs.scenario import MAX_CONTROL_STEPS, Scenario, load_scenario
 from space_capture.errors import ActionError, EnvError, ScenarioError
 
 #: ``render_quality``: "fast" renders without shadows and reflections (the default, for
@@ -38,9 +38,15 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+#: Normalised actions are taken within this bound before their map onto the motors' range
+#: (far past it anyway, where the motors saturate), so that the map never overflows.
+ACTION_BOUND = 1e6
+
+
 def torque_of_action(action: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Torques [N m] of normalised actions: the linear map from [-1, 1] onto ``[lo, hi]``
-    (any leading axes)."""
+    (any leading axes), of the actions taken within :data:`ACTION_BOUND`."""
+    action = np.minimum(np.maximum(action, -ACTION_BOUND), ACTION_BOUND)
     return lo + (action + 1.0) * 0.5 * (hi - lo)
 
 
@@ -56,6 +62,8 @@ def torque_ranges(models, actuator: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return np.take(ranges[:, :, 0], actuator, axis=1), np.take(ranges[:, :, 1], actuator, axis=1)
 
 
+#: The largest frame side the env renders [pixels] (as ``space-capture render``'s).
+MAX_PIXELS = 8192
 #: The camera the env renders through unless ``camera_name`` or ``camera_id`` says otherwise.
 DEFAULT_CAMERA = "overview"
 
@@ -108,6 +116,9 @@ def _check_kinds(args: dict) -> None:
     for key in ("width", "height", "max_geom"):
         if not (is_count(args[key]) and args[key] > 0):
             raise EnvError(f"{key}={args[key]!r} must be a whole number > 0")
+    for key in ("width", "height"):
+        if args[key] > MAX_PIXELS:
+            raise EnvError(f"{key}={args[key]!r} must be at most {MAX_PIXELS} pixels (an offscreen framebuffer's size)")
     modes = SpaceCaptureEnv.metadata["render_modes"]
     if args["render_mode"] is not None and args["render_mode"] not in modes:
         raise EnvError(f"render_mode={args['render_mode']!r} must be None or one of {modes}")
@@ -123,6 +134,32 @@ def _check_kinds(args: dict) -> None:
             raise EnvError(f"{key}={args[key]!r} must be a path to an MJCF file or None")
     if args["frame_skip"] is not None and not (is_count(args["frame_skip"]) and args["frame_skip"] > 0):
         raise EnvError(f"frame_skip={args['frame_skip']!r} must be a whole number > 0 (or None)")
+
+
+def _check_render_options(model: mujoco.MjModel, camera_id, camera_config, visual_options) -> None:
+    """A ``camera_id`` the model has, a ``default_camera_config`` of ``MjvCamera`` attributes
+    and ``visual_options`` of ``mjtVisFlag`` flags, or an :class:`EnvError` naming the
+    keyword and the value: Gymnasium applies them only at the first ``render()``, where a
+    camera index past the model's ends the process inside MuJoCo."""
+    if camera_id is not None and camera_id >= model.ncam:
+        raise EnvError(f"camera_id={camera_id!r}: the model has {model.ncam} cameras (0 to {model.ncam - 1}, or -1)")
+    cam = mujoco.MjvCamera()
+    for key, value in (camera_config or {}).items():
+        if not isinstance(key, str) or key.startswith("_") or not hasattr(cam, key):
+            raise EnvError(f"default_camera_config: {key!r} is no MjvCamera attribute (e.g. 'distance', 'lookat')")
+        try:
+            if isinstance(getattr(cam, key), np.ndarray):
+                getattr(cam, key)[:] = value
+            else:
+                setattr(cam, key, value)
+        except (TypeError, ValueError):
+            raise EnvError(f"default_camera_config: {key!r} = {short_repr(value)} is of the wrong kind") from None
+    flags = int(mujoco.mjtVisFlag.mjNVISFLAG)
+    for key, value in (visual_options or {}).items():
+        if not ((isinstance(key, mujoco.mjtVisFlag) or is_count(key)) and 0 <= int(key) < flags):
+            raise EnvError(f"visual_options: {key!r} is no mjtVisFlag (0 to {flags - 1})")
+        if not isinstance(value, (bool, np.bool_, int, np.integer)) or value not in (0, 1):
+            raise EnvError(f"visual_options: flag {key!r} = {short_repr(value)} must be True or False")
 
 
 class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
@@ -417,6 +454,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         if camera_name is not None and mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name) < 0:
             cams = [self.model.camera(i).name for i in range(self.model.ncam)]
             raise EnvError(f"camera_name={camera_name!r}: the model has no such camera (it has {cams})")
+        _check_render_options(self.model, camera_id, default_camera_config, visual_options)
         self.idx = Indices.from_model(self.model)
         self.base_idx = floating.BaseIndices.from_model(self.model) if self.base != "fixed" else None
         self._set_torque_limit(torque_limit)
@@ -444,6 +482,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             terminate_on_violation=self.terminate_on_violation,
             terminate_on_capture=self.terminate_on_capture,
         )
+        self._check_weights()
         self._lockstep = core.Lockstep([self.model], [self.data], self.idx, self.semantics)
         self._start_checks = core.start_checks(self.model, self.idx)
         self._episode = core.Episode(self.scenario)
@@ -629,6 +668,18 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         return core.worst_step_cost(self.semantics, *self.torque_bounds, self.dt)
 
     # -- actions ----------------------------------------------------------------------------
+    def _check_weights(self) -> None:
+        """Reward weights whose penalty of a failure (the worst step's cost times the steps
+        an episode may have, :data:`~space_capture.envs.scenario.MAX_CONTROL_STEPS`) stays a
+        finite number, or an :class:`EnvError` naming them (the reward would be ``-inf``)."""
+        worst = self.worst_step_cost()
+        if not np.isfinite(worst * (MAX_CONTROL_STEPS + 1)):
+            raise EnvError(
+                f"tracking_weight={self.tracking_weight!r}, effort_weight={self.effort_weight!r}, "
+                f"violation_penalty={self.violation_penalty!r}: one step can cost {worst:.3g}, so a "
+                "failure's penalty would overflow; choose smaller weights"
+            )
+
     def _set_torque_limit(self, torque_limit) -> None:
         """``torque_limit`` [N m] (a scalar or 5 values, paper order) sets the motors' symmetric
         ``ctrlrange``; ``None`` keeps the MJCF's (the paper's +-1000 N m)."""

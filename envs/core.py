@@ -142,10 +142,13 @@ def reset_row(
     return Episode(scenario)
 
 
-#: Joints whose start must lie strictly inside their MJCF ``range``: the arm's (eq. 35; on
+#: Joints whose start must lie inside their MJCF ``range``: the arm's (eq. 35; on
 #: a bound the first step is a violation) and the servicer's pitch (its Euler angles lock
 #: at +-pi/2, where the simulation diverges). The yaw and the roll wrap and are not checked.
 START_RANGE_JOINTS: tuple[str, ...] = (*CONSTRAINED_JOINTS, "servicer_pitch")
+#: How far inside those ranges a start must lie [rad]: the pitch 1e-12 rad short of its lock
+#: was inside, but its first forward pass was singular and the episode diverged at once.
+START_MARGIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -170,10 +173,11 @@ def start_checks(model: mujoco.MjModel, idx: Indices) -> StartChecks:
 
 
 def outside_range(checks: StartChecks, q: np.ndarray) -> int | None:
-    """The first of ``checks``' joints whose coordinate in ``q`` (paper order [rad]) is not
-    strictly inside its range (or not finite), as an index into ``checks.names``; else None."""
+    """The first of ``checks``' joints whose coordinate in ``q`` (paper order [rad]) does not
+    lie :data:`START_MARGIN` inside its range (or is not finite), as an index into
+    ``checks.names``; else None."""
     x = np.asarray(q, dtype=float)[checks.paper]
-    bad = np.flatnonzero(~((x > checks.lo) & (x < checks.hi)))
+    bad = np.flatnonzero(~((x >= checks.lo + START_MARGIN) & (x <= checks.hi - START_MARGIN)))
     return int(bad[0]) if len(bad) else None
 
 
@@ -199,8 +203,8 @@ def check_q0(scenario: Scenario, checks: StartChecks) -> None:
         q0 = [round(float(x), 3) for x in scenario.q0]
         i, lo, hi = int(checks.paper[k]), float(checks.lo[k]), float(checks.hi[k])
         raise ScenarioError(
-            f"{scenario.source}: key 'q0' = {q0}: entry {i} ({checks.names[k]}) = {float(scenario.q0[i]):.6g} rad "
-            f"must lie strictly inside its range ({lo:.6g}, {hi:.6g}) rad"
+            f"{scenario.source}: key 'q0' = {q0}: entry {i} ({checks.names[k]}) = {float(scenario.q0[i])!r} rad "
+            f"must lie at least {START_MARGIN} rad inside its range ({lo!r}, {hi!r}) rad"
         )
 
 

@@ -18,6 +18,7 @@ rewards, flags and ``info`` agree with N single envs.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from typing import Any
 
@@ -64,6 +65,13 @@ def _kind_of(columns: list) -> type:
     return object
 
 
+#: The most sub-envs a vector env holds: each has its own model, data and env (about a
+#: megabyte), so that an unbounded count cannot exhaust the memory.
+MAX_NUM_ENVS = 16_384
+#: The most physics threads (each holds a scratch ``MjData``).
+MAX_THREADS = 512
+
+
 class SpaceCaptureVectorEnv(VectorEnv):
     """N ``SpaceCapture-v0`` sub-envs stepped in lockstep (module docstring).
 
@@ -84,14 +92,14 @@ class SpaceCaptureVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}  # noqa: RUF012
 
     def __init__(self, num_envs: int, nthread: int | None = None, max_episode_steps: int | None = None, **kwargs):
-        if not (is_count(num_envs) and num_envs >= 1):
-            raise EnvError(f"num_envs={short_repr(num_envs)} must be an integer >= 1")
+        if not (is_count(num_envs) and 1 <= num_envs <= MAX_NUM_ENVS):
+            raise EnvError(f"num_envs={short_repr(num_envs)} must be an integer in [1, {MAX_NUM_ENVS}]")
         if kwargs.get("render_mode") not in (None, "rgb_array"):
             raise EnvError(f"render_mode={kwargs['render_mode']!r}: the vector env renders 'rgb_array' only")
         if nthread is None:
             nthread = min(int(num_envs), os.cpu_count() or 1)
-        if not is_count(nthread):
-            raise EnvError(f"nthread={short_repr(nthread)} must be an integer >= 0")
+        if not (is_count(nthread) and nthread <= MAX_THREADS):
+            raise EnvError(f"nthread={short_repr(nthread)} must be an integer in [0, {MAX_THREADS}]")
         self.num_envs = int(num_envs)
         if max_episode_steps is not None and not (is_count(max_episode_steps) and max_episode_steps >= 1):
             raise EnvError(f"max_episode_steps={short_repr(max_episode_steps)} must be an integer >= 1 (or None)")
@@ -129,10 +137,11 @@ class SpaceCaptureVectorEnv(VectorEnv):
         sub_options = dict(options or {})
         self._started = False  # until every sub-env has reset: a refused one leaves none steppable
         parts = []
-        for i in range(self.num_envs):
-            if scenarios is not None:
-                sub_options["scenario"] = scenarios[i]
-            parts.append((np.array([i]), self._reset_sub(i, seeds[i], sub_options or None)))
+        with self._all_or_none(range(self.num_envs)):
+            for i in range(self.num_envs):
+                if scenarios is not None:
+                    sub_options["scenario"] = scenarios[i]
+                parts.append((np.array([i]), self._reset_sub(i, seeds[i], sub_options or None)))
         self._started = True
         return self._obs.copy(), self._batch_infos(parts)
 
@@ -163,9 +172,24 @@ class SpaceCaptureVectorEnv(VectorEnv):
     def reset_rows(self, rows, scenarios, seeds=None) -> np.ndarray:
         """Reset sub-envs ``rows`` to ``scenarios`` (one each) without the vector API's
         bookkeeping; returns their observations (len(rows), obs_dim)."""
-        for j, i in enumerate(rows):
-            self._reset_sub(int(i), None if seeds is None else seeds[j], {"scenario": scenarios[j]})
+        with self._all_or_none(rows):
+            for j, i in enumerate(rows):
+                self._reset_sub(int(i), None if seeds is None else seeds[j], {"scenario": scenarios[j]})
         return self._obs[list(rows)].copy()
+
+    @contextlib.contextmanager
+    def _all_or_none(self, rows):
+        """A reset of several sub-envs that one of them refuses leaves every one of them with
+        the scenario it had and needing a reset (as a refused single env is left)."""
+        rows = [int(i) for i in rows]
+        previous = [self.envs[i].scenario for i in rows]
+        try:
+            yield
+        except BaseException:
+            for i, scenario in zip(rows, previous, strict=True):
+                self.envs[i].scenario = scenario
+                self.envs[i]._reset_needed = True
+            raise
 
     def step_batch(self, rows, actions) -> tuple:
         """Step sub-envs ``rows`` with ``actions`` (len(rows), 5) in lockstep, without
@@ -212,10 +236,15 @@ class SpaceCaptureVectorEnv(VectorEnv):
             and bool(np.isfinite(a).all())
         )
         if not fast:
-            try:
-                return np.array([e._torques(x) for e, x in zip(envs, actions, strict=True)]).reshape(-1, 5)
-            except (EnvError, ValueError) as exc:
-                raise EnvError(f"sub-envs {rows}: {exc}") from None
+            if a is not None and a.dtype != object and a.shape != (len(envs), 5):
+                raise ActionError(f"actions must have shape ({len(envs)}, 5) [N m, paper order], got shape {a.shape}")
+            out = []
+            for r, e, x in zip(rows, envs, actions, strict=True):
+                try:
+                    out.append(e._torques(x))
+                except (EnvError, ValueError) as exc:  # the first bad row named, with the single env's message
+                    raise ActionError(f"sub-env {r}: {exc}") from None
+            return np.array(out).reshape(-1, 5)
         a = np.asarray(a, dtype=np.float64)
         return torque_of_action(a, lo, hi) if self.envs[0].normalize_actions else a.copy()
 

@@ -335,6 +335,63 @@ def test_a_keyword_of_the_wrong_kind_is_a_one_line_error_naming_it_and_its_value
     assert "\n" not in msg and f"{key}={value!r}" in msg
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        ({"camera_id": 2}, "camera_id=2"),  # past the model's cameras: MuJoCo ended the process at render()
+        ({"camera_id": -1, "default_camera_config": {"bogus": 1}}, "'bogus'"),
+        ({"camera_id": -1, "default_camera_config": {"distance": "far"}}, "'distance' = 'far'"),
+        ({"visual_options": {999: True}}, "visual_options: 999"),
+        ({"visual_options": {"x": True}}, "visual_options: 'x'"),
+        ({"width": 40000, "height": 16}, "width=40000"),
+    ],
+)
+def test_render_options_the_model_cannot_take_are_refused_at_construction_naming_them(kwargs, named):
+    message = one_line_error(lambda: gym.make("SpaceCapture-v0", render_mode="rgb_array", **kwargs), EnvError)
+    assert named in message
+
+
+@pytest.mark.parametrize(
+    "weights", [{"tracking_weight": 1e308}, {"effort_weight": 1e300}, {"violation_penalty": 1e308}]
+)
+def test_reward_weights_whose_failure_penalty_would_overflow_are_refused_naming_them(weights):
+    ((key, value),) = weights.items()
+    message = one_line_error(lambda: gym.make("SpaceCapture-v0", **weights), EnvError)
+    assert f"{key}={value!r}" in message and "overflow" in message
+
+
+@pytest.mark.parametrize("make", ["single", "vector"])
+def test_a_normalised_action_of_any_size_saturates_without_overflow(make):
+    if make == "single":
+        env: Any = gym.make("SpaceCapture-v0", normalize_actions=True)
+        action = np.full(5, 1e308)
+    else:
+        env = gym.make_vec(
+            "SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point", normalize_actions=True
+        )
+        action = np.full((2, 5), -1e308)
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's overflow warning fails the test
+        _, reward, _, _, info = env.step(action)
+    assert np.all(np.isfinite(reward)) and np.all(info["saturated"])
+
+
+def test_render_options_of_the_right_kind_are_taken():
+    env = gym.make(
+        "SpaceCapture-v0",
+        render_mode="rgb_array",
+        camera_id=-1,
+        default_camera_config={"distance": 6.0, "lookat": np.array([1.0, 0.0, 0.0]), "elevation": -20.0},
+        visual_options={mujoco.mjtVisFlag.mjVIS_TRANSPARENT: True},
+        width=64,
+        height=48,
+    )
+    env.reset(seed=0)
+    frame = env.render()
+    assert isinstance(frame, np.ndarray) and frame.shape == (48, 64, 3)
+
+
 @pytest.mark.parametrize("make", ["single", "random", "vector"])
 def test_reset_options_that_are_no_dict_are_a_one_line_error_naming_them(make):
     env: Any
@@ -595,13 +652,14 @@ def test_reset_refuses_a_q0_with_link2_inside_the_servicers_own_body_naming_q0()
         ((1.5707963267948966, -2.0, 0.0, -0.3, -0.1), "servicer_pitch"),
         ((1.5707963267948966, -1.0, 0.0, 1.6, -0.1), "arm_joint1"),  # eq. 35
         ((1.5707963267948966, -1.0, 0.0, -0.3, -np.pi), "arm_joint2"),  # on the bound: violated at once
+        ((1.5707963267948966, np.pi / 2 - 1e-12, 0.0, -0.3, -0.1), "servicer_pitch"),  # singular at once
     ],
 )
 @pytest.mark.parametrize("base", ["fixed", "free-floating"])
 def test_reset_refuses_a_q0_outside_the_joint_ranges_naming_q0_and_the_joint(q0, joint, base):
     s = load_scenario("training").with_(q0=q0)
     message = one_line_error(lambda: gym.make("SpaceCapture-v0", scenario=s, base=base).reset(), ScenarioError)
-    assert "key 'q0'" in message and f"({joint})" in message and "strictly inside its range" in message
+    assert "key 'q0'" in message and f"({joint})" in message and "rad inside its range" in message
     with pytest.raises(ScenarioError, match=joint):  # the vector env resets through the same check
         gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point", scenario=s).reset(seed=0)
 

@@ -57,6 +57,8 @@ def test_start_checks_read_the_joint_ranges_and_geoms_from_the_model_by_name():
         ((0.0, 0.0, 0.0, 0.0, 0.0), None),
         ((9.0, 0.0, -9.0, 0.0, 0.0), None),  # roll and yaw wrap
         ((0.0, 0.0, 0.0, np.pi / 2, 0.0), "arm_joint1"),  # on a bound is outside
+        ((0.0, 0.0, 0.0, np.pi / 2 - 5e-4, 0.0), "arm_joint1"),  # so is within START_MARGIN of it
+        ((0.0, 0.0, 0.0, np.pi / 2 - 2e-3, 0.0), None),
         ((0.0, 0.0, 0.0, 0.0, -3.2), "arm_joint2"),
         ((0.0, -np.pi / 2 - 1e-9, 0.0, 0.0, 0.0), "servicer_pitch"),
         ((0.0, np.nan, 0.0, 0.0, 0.0), "servicer_pitch"),

@@ -172,6 +172,35 @@ def test_a_sub_env_whose_reset_rows_was_refused_cannot_step_until_reset():
     venv.step_batch([0, 1], np.zeros((2, 5)))
 
 
+def test_a_refused_vector_reset_leaves_every_sub_env_with_the_scenario_it_had():
+    """One bad scenario in the list: the sub-envs reset before it go back to their
+    scenarios too, and all of them need a reset (before, they kept the new ones)."""
+    from space_capture.envs import load_scenario
+    from space_capture.errors import ScenarioError
+
+    venv = SpaceCaptureVectorEnv(3, nthread=0)
+    venv.reset(seed=0)
+    bad = load_scenario("training").with_(q0=(1.5707963267948966, 1.6, 0.0, -0.3, -0.1))  # past the pitch's lock
+    with pytest.raises(ScenarioError, match="servicer_pitch"):
+        venv.reset(options={"scenario": ["testing", "testing", bad]})
+    assert [e.scenario.name for e in venv.envs] == ["training"] * 3
+    with pytest.raises(EnvError, match="reset"):
+        venv.step(np.zeros((3, 5)))
+    with pytest.raises(ScenarioError):
+        venv.reset_rows([0, 1], ["testing", bad])
+    assert venv.envs[0].scenario.name == "training"
+    venv.reset(seed=0)
+    assert [e.scenario.name for e in venv.envs] == ["training"] * 3
+    venv.step(np.zeros((3, 5)))
+
+
+@pytest.mark.parametrize(("key", "value"), [("num_envs", 0), ("num_envs", 20_000), ("nthread", 3000), ("nthread", -1)])
+def test_vector_env_sizes_outside_their_bounds_are_refused_naming_them(key, value):
+    kwargs = {"num_envs": 1, key: value}
+    with pytest.raises(EnvError, match=f"{key}={value}"):
+        SpaceCaptureVectorEnv(**kwargs)
+
+
 def test_a_step_that_terminates_at_the_time_limit_is_truncated_too_as_by_gymnasiums_time_limit():
     single = gym.make("SpaceCapture-v0", max_episode_steps=1, divergence_speed=1.0)
     single.reset(seed=0)
@@ -187,3 +216,14 @@ def test_a_step_that_terminates_at_the_time_limit_is_truncated_too_as_by_gymnasi
     venv.reset(seed=0)
     _, _, terms, truncs, _ = venv.step(np.array([[0, 0, 0, 0, 1000.0], [0, 0, 0, 0, 0.0]]))
     assert list(terms) == [True, False] and list(truncs) == [True, True]
+
+
+def test_vector_action_errors_name_the_shape_and_the_bad_sub_env():
+    venv = SpaceCaptureVectorEnv(3, nthread=0)
+    venv.reset(seed=0)
+    with pytest.raises(ActionError, match=r"must have shape \(3, 5\).*got shape \(3,\)"):
+        venv.step(np.zeros(3))
+    actions = np.zeros((3, 5))
+    actions[1, 2] = np.nan
+    with pytest.raises(ActionError, match=r"^sub-env 1: action holds non-finite torques"):
+        venv.step(actions)
