@@ -131,6 +131,7 @@ class Disturbance:
     def __post_init__(self):
         for key in ("amplitude", "frequency", "phase"):
             _check_vector("Disturbance", f"disturbance.{key}", getattr(self, key), N_Q)
+        _as_floats(self, ("amplitude", "frequency", "phase"))
 
     def __call__(self, t) -> np.ndarray:
         """``d(t)`` [N m] at a time ``t`` [s] (shape (5,)), or at a column of times (n, 1)."""
@@ -170,6 +171,11 @@ class Scenario:
 
     def __post_init__(self):
         _validate(self)
+        # stored as tuples of Python floats, whatever sequence of numbers was given: a list
+        # or an array would stay mutable (past the checks) and make == and hash fail
+        object.__setattr__(self, "duration", float(self.duration))
+        object.__setattr__(self, "control_dt", float(self.control_dt))
+        _as_floats(self, ("q0", "qdot0", "target_position", "target_euler0", "target_omega0", "target_inertia"))
 
     @property
     def n_steps(self) -> int:
@@ -249,6 +255,8 @@ def _check_name(src: str, name) -> None:
         _fail(src, "name", name, "must be a non-empty string")
     if _has_control_characters(name):
         _fail(src, "name", name, "must not hold control characters (newline, tab, ...)")
+    if any(unicodedata.category(ch) == "Cs" for ch in name):
+        _fail(src, "name", name, "must be valid Unicode text (it holds a lone surrogate, which no file can store)")
 
 
 def _check_timing(src: str, s: Scenario) -> None:
@@ -272,6 +280,15 @@ def _check_timing(src: str, s: Scenario) -> None:
         )
     if abs(s.duration / s.control_dt - s.n_steps) > 1e-9 * s.n_steps:
         _fail(src, "duration", s.duration, f"must be a whole number of control_dt={_shown(s.control_dt)}")
+
+
+def _as_floats(obj, names: tuple[str, ...]) -> None:
+    """Store each of ``names`` of the frozen ``obj`` (a checked sequence of numbers, or None)
+    as a tuple of Python floats."""
+    for name in names:
+        value = getattr(obj, name)
+        if value is not None:
+            object.__setattr__(obj, name, tuple(float(x) for x in value))
 
 
 def _validate(s: Scenario) -> None:
@@ -412,6 +429,8 @@ def load_scenario(spec: str | Path | Scenario) -> Scenario:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{_one_line(path)}: not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise ScenarioError(f"{_one_line(path)}: not a scenario: its TOML nests too deeply") from None
     except OSError as exc:
         raise ScenarioError(f"{_one_line(path)}: cannot read the scenario file ({exc.strerror})") from None
     return scenario_from_dict(data, source=str(path))

@@ -83,6 +83,28 @@ def test_invalid_toml_and_missing_file_fail_clearly(tmp_path):
         load_scenario("nosuch")
     with pytest.raises(ScenarioError, match="does not exist"):
         load_scenario(tmp_path / "absent.toml")
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 5000 + "]" * 5000)  # tomllib recurses: a RecursionError before
+    with pytest.raises(ScenarioError, match=r"deep\.toml.*nests too deeply"):
+        load_scenario(deep)
+
+
+def test_a_scenario_stores_its_vectors_as_tuples_of_floats_whatever_sequence_was_given():
+    import numpy as np
+
+    s = load_scenario("training")
+    given = list(s.q0)
+    listed, arrayed = s.with_(q0=given), s.with_(q0=np.array(s.q0), target_inertia=[18, 18, 18])
+    given[0] = float("nan")  # the caller's list changes after the checks
+    assert listed == s and listed.q0 == s.q0 and isinstance(listed.q0, tuple)
+    assert arrayed == s.with_(target_inertia=(18.0, 18.0, 18.0)) and hash(arrayed) == hash(arrayed)
+    assert arrayed.target_inertia is not None
+    assert all(type(x) is float for x in arrayed.q0 + arrayed.target_inertia)
+
+
+def test_a_name_with_a_lone_surrogate_is_refused_naming_it():
+    with pytest.raises(ScenarioError, match="lone surrogate"):
+        load_scenario("training").with_(name="a\ud800b")
 
 
 def test_scenario_is_frozen():
