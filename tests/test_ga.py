@@ -230,6 +230,22 @@ def test_a_ctrl_c_whose_keyboard_interrupt_is_swallowed_still_stops_the_run_at_t
     assert Trainer.resume(out, workers=1, progress=False, video=False).generation == 2
 
 
+def test_resume_refuses_a_scenario_file_that_changed_since_the_checkpoint(tmp_path):
+    """The resumed run would score its new evaluations on another episode than the restored
+    ones (before, a red-team pass found it mixed both silently)."""
+    from space_capture.envs import load_scenario
+
+    path = tmp_path / "sc.toml"
+    path.write_text(load_scenario("training").with_(name="sc").to_toml())
+    settings = GASettings(population=4, generations=2, elitism=1, tournament_size=2, scenario=str(path))
+    Trainer(settings, tmp_path / "run", workers=1, progress=False, video=False).run()
+    again = Trainer.resume(tmp_path / "run", workers=1, progress=False, video=False)  # unchanged: resumes
+    assert again.generation == 2
+    path.write_text(load_scenario("training").with_(name="sc", target_omega0=(0.0, 0.1, 0.0)).to_toml())
+    with pytest.raises(CheckpointError, match=r"sc\.toml.*changed since the checkpoint"):
+        Trainer.resume(tmp_path / "run", workers=1, progress=False, video=False)
+
+
 def test_multi_scenario_run_checkpoints_and_resumes_its_scenarios(tmp_path):
     settings = GASettings(population=4, generations=1, elitism=1, tournament_size=2, extra_scenarios=("testing",))
     assert settings.scenarios == ("training", "testing")
@@ -333,8 +349,10 @@ def test_a_scenario_that_does_not_load_is_refused_at_construction_naming_its_set
 @pytest.mark.parametrize(
     "changes, rule",
     [
-        ({"population": 2}, "population=2 is invalid: must be an integer >= 4"),
-        ({"generations": 0}, "generations=0 is invalid: must be an integer >= 1"),
+        ({"population": 2}, "population=2 is invalid: must be an integer in [4, 100000]"),
+        ({"population": 10**8}, "population=100000000 is invalid: must be an integer in [4, 100000]"),
+        ({"generations": 0}, "generations=0 is invalid: must be an integer in [1, 1000000]"),
+        ({"generations": 10**12}, "generations=1000000000000 is invalid: must be an integer in [1, 1000000]"),
         ({"population": 6, "elitism": 10}, "elitism=10 is invalid: must be an integer >= 0 and less than population=6"),
         ({"elitism": -1}, "elitism=-1 is invalid: must be an integer >= 0 and less than population=20"),
         (

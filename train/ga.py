@@ -71,6 +71,11 @@ _pygad_log.propagate = False
 CHECKPOINT = "checkpoint.json"
 #: pygad's crossover types that a run may use
 CROSSOVERS = ("scattered", "single_point", "two_points", "uniform")
+#: The largest population and generation count a run takes: pygad holds whole populations
+#: in memory (a population of 10**8 was killed for memory), and a checkpoint and a history
+#: row are written per generation. Table 4's run is 20 x 100.
+MAX_POPULATION = 100_000
+MAX_GENERATIONS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -116,8 +121,8 @@ class GASettings:
         kinds already checked), in the order they are reported."""
         n = self.population
         return {
-            "population": (n >= 4, "must be an integer >= 4"),
-            "generations": (self.generations >= 1, "must be an integer >= 1"),
+            "population": (4 <= n <= MAX_POPULATION, f"must be an integer in [4, {MAX_POPULATION}]"),
+            "generations": (1 <= self.generations <= MAX_GENERATIONS, f"must be an integer in [1, {MAX_GENERATIONS}]"),
             "crossover_probability": (0 <= self.crossover_probability <= 1, "must be a probability in [0, 1]"),
             "mutation_probability": (0 <= self.mutation_probability <= 1, "must be a probability in [0, 1]"),
             "elitism": (0 <= self.elitism < n, f"must be an integer >= 0 and less than population={n}"),
@@ -310,6 +315,20 @@ def _check_trainer_args(settings, out_dir, workers, dask, dask_timeout) -> None:
         )
 
 
+def scenario_digests(settings: GASettings) -> list[str]:
+    """A SHA-256 of each fitness scenario's content (``Scenario.to_dict``), in the order of
+    ``scenario`` then ``extra_scenarios``: a checkpoint keeps them, so that a resumed run refuses a
+    scenario file that changed since (its J would not compare with the restored ones)."""
+    import hashlib
+    import json
+
+    out = []
+    for spec in (settings.scenario, *settings.extra_scenarios):
+        body = json.dumps(load_scenario(spec).to_dict(), sort_keys=True)
+        out.append(hashlib.sha256(body.encode()).hexdigest())
+    return out
+
+
 def _check_scenarios(settings: GASettings) -> None:
     """Every fitness scenario loads before any work; one that does not is a
     :class:`ScenarioError` naming its setting (``scenario``, ``extra_scenarios[i]``)."""
@@ -348,6 +367,7 @@ class Trainer:
     ):
         _check_trainer_args(settings, out_dir, workers, dask, dask_timeout)
         _check_scenarios(settings)
+        self._digests = scenario_digests(settings)
         self.settings = settings
         self.problem = get_problem(settings.problem)
         self.out = Path(out_dir)
@@ -383,6 +403,14 @@ class Trainer:
         except ScenarioError as exc:
             raise CheckpointError(f"{out_dir}: the checkpoint's scenario does not load: {exc}") from None
         _check_state(state, settings, t.problem, f"{Path(out_dir) / CHECKPOINT}: corrupt checkpoint")
+        if "scenario_digests" in state:  # checkpoints before 0.3 do not keep them
+            specs, kept = (settings.scenario, *settings.extra_scenarios), state["scenario_digests"]
+            changed = [spec for spec, a, b in zip(specs, kept, t._digests, strict=False) if a != b]
+            if changed or len(kept) != len(specs):
+                raise CheckpointError(
+                    f"{out_dir}: the run's scenario {short_repr(changed[0] if changed else specs)} changed "
+                    "since the checkpoint (its content's digest differs): restore it, or start a new run"
+                )
         t.cache = {k: float(v) for k, v in state["cache"].items()}
         t.history = [dict(h) for h in state["history"]]
         t.best = {"J": float(state["best"]["J"]), "genes": state["best"]["genes"]}
@@ -580,6 +608,7 @@ class Trainer:
                 "history": self.history,
                 "cache": self.cache,
                 "evaluations": self.evaluations,
+                "scenario_digests": self._digests,
             },
         )
 
