@@ -36,7 +36,7 @@ from space_capture.controllers.base import Controller
 from space_capture.controllers.kinematics import Link2Frames, OwnModel, RowModels
 from space_capture.controllers.objectives import Objectives, Proximity
 from space_capture.controllers.trajectory import Direct, make_trajectory
-from space_capture.envs.observation import OBS_DIM, OBS_DIM_FLOATING, SLICES, Observation
+from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES, Observation
 from space_capture.envs.scenario import Scenario
 from space_capture.errors import ControllerError
 
@@ -442,11 +442,15 @@ def parse_rows(arr: np.ndarray, shown=None) -> tuple[Observation, list]:
             f"{OBS_DIM_FLOATING} entries for the free-floating base, got {shown or arr.shape}"
         )
     slices = {n: s for n, s in SLICES.items() if s.stop <= arr.shape[1]}
-    finite = np.isfinite(arr)
+    # the env's observation bound: past it no state of the env lies (and the algebra overflows)
+    finite = np.isfinite(arr) & (np.abs(arr) <= OBS_BOUND)
+    quat = arr[:, SLICES["target_quat"]]
     errors: list[str | None] = [None] * len(arr)
     for i in np.flatnonzero(~finite.all(axis=1)):
         bad = [n for n, s in slices.items() if not finite[i, s].all()]
-        errors[i] = f"ControllerError: observation fields {bad} hold non-finite values"
+        errors[i] = f"ControllerError: observation fields {bad} hold non-finite values or values past ±{OBS_BOUND:g}"
+    for i in np.flatnonzero(np.einsum("ij,ij->i", quat, quat) < 1e-12):
+        errors[i] = errors[i] or "ControllerError: observation field target_quat is no attitude (its norm is 0)"
     return Observation(**{name: arr[:, s] for name, s in slices.items()}), errors
 
 

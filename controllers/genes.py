@@ -205,14 +205,16 @@ def save_lambda(path: str | Path, values, meta: dict | None = None) -> Path:
     lam = validate_lambda(values)
     if meta is not None and not isinstance(meta, dict):
         raise LambdaError(f"Lambda file {path}: meta={short_repr(meta)} must be a dict")
+    if meta and not all(isinstance(k, str) for k in meta):  # JSON would turn 1 and "1" into one key
+        raise LambdaError(f"Lambda file {path}: meta keys must be strings, got {short_repr(list(meta))}")
     payload = {
         "lambda": [int(v) if g.integer else float(v) for g, v in zip(GENES, lam, strict=True)],
         "gene_names": list(GENE_NAMES),
         "meta": dict(meta or {}),
     }
     try:
-        text = json.dumps(payload, indent=2)
-    except (TypeError, ValueError) as exc:  # a value JSON has no form for, a circular meta
+        text = json.dumps(payload, indent=2, allow_nan=False)  # NaN is no JSON: load_lambda would refuse it
+    except (TypeError, ValueError) as exc:  # a value JSON has no form for, a circular meta, NaN
         raise LambdaError(f"Lambda file {path}: meta cannot be written as JSON ({exc})") from None
     return write_atomic(path, text + "\n", "Lambda file")
 

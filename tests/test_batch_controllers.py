@@ -1,5 +1,7 @@
 """Batched controllers: one (n, 35) call equals n single calls, row by row, to 1e-9."""
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -130,6 +132,23 @@ def test_a_singular_row_gives_nan_torques_and_a_row_error_not_an_exception():
         CLIK()(bad)
     with pytest.raises(ControllerError, match="non-finite"):
         CLIK()(nan_obs)
+
+
+@pytest.mark.parametrize("trajectory", ["direct", "predictive"])
+def test_an_observation_no_env_gives_is_a_row_error_not_a_crash_inside(trajectory):
+    """A zero quaternion, or values past the observation bound: before, the predictive
+    trajectory raised an AssertionError or an OverflowError from deep inside."""
+    from space_capture.controllers import make_controller
+
+    good = gym.make("SpaceCapture-v0", scenario="training").reset()[0]
+    ctrl: Any = make_controller("clik", trajectory=trajectory)
+    for bad, fragment in ((np.zeros(35), "target_quat is no attitude"), (np.full(35, 1e300), "past")):
+        ctrl.reset(load_scenario("training"))
+        with pytest.raises(ControllerError, match=fragment):
+            ctrl(bad)
+        ctrl.reset([load_scenario("training")] * 2)
+        tau = ctrl(np.stack([good, bad]))
+        assert np.isfinite(tau[0]).all() and np.isnan(tau[1]).all() and fragment in ctrl.row_errors[1]
 
 
 def test_bad_shapes_and_mismatched_rows_are_refused():

@@ -280,7 +280,15 @@ def test_a_gene_vector_or_other_object_given_as_a_lambda_file_is_a_one_line_erro
         assert "must be a shipped name" in msg and len(msg) < 300
 
 
-@pytest.mark.parametrize("meta, fragment", [([1], "meta=[1] must be a dict"), ({"x": object()}, "meta cannot be")])
+@pytest.mark.parametrize(
+    "meta, fragment",
+    [
+        ([1], "meta=[1] must be a dict"),
+        ({"x": object()}, "meta cannot be"),
+        ({1: 2, "1": 3}, "meta keys must be strings"),  # JSON would write the key "1" twice
+        ({"x": float("nan")}, "meta cannot be"),  # NaN is no JSON
+    ],
+)
 def test_save_lambda_refuses_a_meta_it_cannot_write_and_leaves_no_file(tmp_path, meta, fragment):
     with pytest.raises(LambdaError) as err:
         G.save_lambda(tmp_path / "l.json", hand_designed_lambda(), meta=meta)
