@@ -101,6 +101,10 @@ def _log(args) -> Callable[..., None]:
     return lambda *a: print(*a, file=stream)
 
 
+#: The most memory ``render``'s frames may take [bytes] (they are kept for the snapshot).
+MAX_FRAME_BYTES = 4 * 2**30
+
+
 def cmd_render(args) -> int:
     import gymnasium as gym
 
@@ -114,9 +118,19 @@ def cmd_render(args) -> int:
     _check_output(args.json, "--json")
     if not (math.isfinite(args.snapshot_at) and 0.0 <= args.snapshot_at <= 1.0):
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
+    from space_capture.envs import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    frames, size = scenario.n_steps + 1, args.width * args.height * 3
+    if size * frames > MAX_FRAME_BYTES:  # the frames stay in memory for the snapshot
+        raise SpaceCaptureError(
+            f"--width {args.width} --height {args.height}: {frames} frames of the scenario {scenario.name!r} "
+            f"would take {size * frames / 2**30:.1f} GiB of memory, at most {MAX_FRAME_BYTES / 2**30:.0f}; "
+            "render smaller frames or a shorter scenario"
+        )
     env = gym.make(
         "SpaceCapture-v0",
-        scenario=args.scenario,
+        scenario=scenario,
         render_mode="rgb_array",
         width=args.width,
         height=args.height,

@@ -11,7 +11,7 @@ import numpy as np
 from space_capture.checks import is_real, short_repr
 from space_capture.envs.capture_env import action_of_torque, torque_ranges
 from space_capture.envs.observation import OBS_DIM, SLICES
-from space_capture.errors import SpaceCaptureError
+from space_capture.errors import ControllerError, SpaceCaptureError
 
 #: Keys of :meth:`RolloutResult.summary` -- the ``bench --json`` contract.
 SUMMARY_KEYS = (
@@ -111,6 +111,15 @@ def effort(tau: np.ndarray, dt: float) -> float:
     return float(np.sum(tau * tau) * dt)
 
 
+def _torques_of(output) -> np.ndarray:
+    """A policy's output as torques [N m] (float64), or a one-line :class:`ControllerError`
+    naming what it returned."""
+    try:
+        return np.asarray(output, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise ControllerError(f"the controller returned {short_repr(output, 80)}, not 5 torques [N m]") from None
+
+
 def rollout(
     env,
     controller,
@@ -142,6 +151,11 @@ def rollout(
     if not callable(controller):
         raise SpaceCaptureError(f"controller={short_repr(controller, 80)} must be callable (observation -> torques)")
     base = env.unwrapped
+    if not hasattr(base, "action_from_torque") or getattr(base, "num_envs", None) is not None:
+        raise SpaceCaptureError(
+            f"env={short_repr(env, 80)} must be one SpaceCapture env (gym.make); "
+            "for a vector env's rows use rollout_batch"
+        )
     options = {"scenario": scenario} if scenario is not None else None
     start = time.perf_counter()
     obs, info = env.reset(options=options)
@@ -157,7 +171,7 @@ def rollout(
     lo, hi = base.torque_bounds
     while True:
         try:
-            action = np.asarray(controller(obs), dtype=np.float64)  # torques [N m]
+            action = _torques_of(controller(obs))
             obs, _, term, trunc, info = env.step(base.action_from_torque(action))
         except Exception as exc:
             if not catch_errors:

@@ -538,3 +538,10 @@ def test_markdown_dash_writes_the_table_to_stdout(capsys):
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert out.startswith("| scenario | controller | J |") and "| training | zero |" in out
+
+
+def test_render_refuses_frames_that_would_not_fit_in_memory_before_rendering_any(tmp_path, capsys):
+    rc = main(["render", "--width", "8192", "--height", "8192", "--out", str(tmp_path / "x.mp4")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "\n" not in err and "--width 8192 --height 8192" in err and "GiB of memory" in err
+    assert not (tmp_path / "x.mp4").exists()

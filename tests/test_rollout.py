@@ -125,3 +125,21 @@ def test_rollout_batch_reports_a_raising_controller_in_its_row_only():
     )
     assert batch.diverged[0] and batch.failure[0] == "RuntimeError: boom" and batch.steps[0] == 0
     assert not batch.failed[1] and batch.steps[1] == 50
+
+
+def test_a_policy_that_returns_no_numbers_is_a_one_line_controller_error():
+    from space_capture.errors import ControllerError
+
+    with pytest.raises(ControllerError, match=r"^the controller returned 'abc', not 5 torques"):
+        rollout(gym.make("SpaceCapture-v0"), lambda obs: "abc")
+    caught = rollout(gym.make("SpaceCapture-v0"), lambda obs: "abc", catch_errors=True)
+    assert caught.diverged and str(caught.failure).startswith("ControllerError: the controller returned 'abc'")
+
+
+def test_rollout_of_a_vector_env_points_to_rollout_batch():
+    from space_capture.controllers import make_controller
+    from space_capture.errors import SpaceCaptureError
+
+    venv = gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(SpaceCaptureError, match="use rollout_batch"):
+        rollout(venv, make_controller("clik"))
