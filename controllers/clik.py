@@ -26,6 +26,7 @@ switches to damped least squares, ``J+ = J^T (J J^T + damping^2 I)^-1`` (then
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -342,6 +343,8 @@ class CLIK(Controller):
         trajectory's ``info`` entries as lists of n).
         """
         try:
+            if np.iscomplexobj(observation):  # float64 would drop the imaginary parts, with a warning
+                raise TypeError
             arr = np.asarray(observation, dtype=np.float64)
         except (TypeError, ValueError):
             raise ControllerError(
@@ -441,17 +444,31 @@ def parse_rows(arr: np.ndarray, shown=None) -> tuple[Observation, list]:
             f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), or "
             f"{OBS_DIM_FLOATING} entries for the free-floating base, got {shown or arr.shape}"
         )
-    slices = {n: s for n, s in SLICES.items() if s.stop <= arr.shape[1]}
-    # the env's observation bound: past it no state of the env lies (and the algebra overflows)
-    finite = np.isfinite(arr) & (np.abs(arr) <= OBS_BOUND)
-    quat = arr[:, SLICES["target_quat"]]
+    slices = _slices(arr.shape[1])
+    # within the env's observation bound (no state of the env lies past it, and the algebra
+    # would overflow); NaN and inf fail the comparison too
+    within = np.abs(arr) <= OBS_BOUND
+    quat = arr[:, _QUAT]
+    attitude = np.einsum("ij,ij->i", quat, quat) >= 1e-12
     errors: list[str | None] = [None] * len(arr)
-    for i in np.flatnonzero(~finite.all(axis=1)):
-        bad = [n for n, s in slices.items() if not finite[i, s].all()]
-        errors[i] = f"ControllerError: observation fields {bad} hold non-finite values or values past ±{OBS_BOUND:g}"
-    for i in np.flatnonzero(np.einsum("ij,ij->i", quat, quat) < 1e-12):
-        errors[i] = errors[i] or "ControllerError: observation field target_quat is no attitude (its norm is 0)"
+    if not (within.all() and attitude.all()):
+        for i in np.flatnonzero(~within.all(axis=1)):
+            bad = [n for n, s in slices.items() if not within[i, s].all()]
+            errors[i] = (
+                f"ControllerError: observation fields {bad} hold non-finite values or values past ±{OBS_BOUND:g}"
+            )
+        for i in np.flatnonzero(~attitude):
+            errors[i] = errors[i] or "ControllerError: observation field target_quat is no attitude (its norm is 0)"
     return Observation(**{name: arr[:, s] for name, s in slices.items()}), errors
+
+
+_QUAT = SLICES["target_quat"]
+
+
+@functools.cache
+def _slices(width: int) -> dict:
+    """The observation's fields that an observation of ``width`` entries holds."""
+    return {n: s for n, s in SLICES.items() if s.stop <= width}
 
 
 def quat_to_matrix_rows(quat: np.ndarray) -> np.ndarray:

@@ -156,6 +156,8 @@ def test_controller_rejects_a_bad_observation():
         assert "\n" not in str(err.value)
     with pytest.raises(ControllerError, match="shape"):
         CLIK()(None)
+    with pytest.raises(ControllerError, match=r"observation=.*must be numbers"):  # no imaginary part dropped
+        CLIK()(np.zeros(35, dtype=complex))
 
 
 @pytest.mark.parametrize("scenario", [3, "training", [load_scenario("training"), "testing"]])
