@@ -46,18 +46,20 @@ class SingularJacobianError(ControllerError):
     """The end-effector Jacobian is (near) singular and no damping was requested."""
 
 
-def _gain(name: str, value, size: int, allow_zero: bool = False) -> np.ndarray:
+def _gain(name: str, value, size: int, allow_zero: bool = False, shape: tuple | None = None) -> np.ndarray:
+    """A gain given as a scalar or ``size`` values (flat, or of ``shape``), each a finite
+    real number (not a string or a bool), > 0 (or >= 0); else a one-line ControllerError."""
     sign = ">= 0" if allow_zero else "> 0"
+    wrong = ControllerError(f"{name}={value!r} must be a finite scalar or {size} values {sign}")
     try:
-        arr = (
-            np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
-            if np.ndim(value) == 0
-            else np.asarray(value, dtype=float)
-        )
-    except (TypeError, ValueError):  # not numbers at all
-        arr = np.full(size, np.nan)
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr < 0 if allow_zero else arr <= 0):
-        raise ControllerError(f"{name}={value!r} must be a finite scalar or {size} values {sign}")
+        given = np.asarray(value, dtype=object)  # any nesting; ragged fails here
+    except (TypeError, ValueError):
+        raise wrong from None
+    if given.shape not in ((), (size,), shape) or not all(is_real(v) for v in given.reshape(-1)):
+        raise wrong
+    arr = np.broadcast_to(given.astype(float), (size,)).copy() if given.ndim == 0 else given.astype(float).reshape(-1)
+    if np.any(arr < 0 if allow_zero else arr <= 0):
+        raise wrong
     return arr
 
 
@@ -110,7 +112,7 @@ class CLIK(Controller):
         self.kd = _gain("kd", kd, 3, allow_zero=True)
         self.kn = _gain("kn", kn, 5, allow_zero=True)
         self.p = _gain("p", p, 5)
-        self.w = _gain("w", np.asarray(w, dtype=float).reshape(-1) if np.ndim(w) else w, 6).reshape(3, 2)
+        self.w = _gain("w", w, 6, shape=(3, 2)).reshape(3, 2)
         for name, v in (("damping", damping), ("singular_threshold", singular_threshold)):
             if not (is_real(v) and v >= 0):
                 raise ControllerError(f"{name}={v!r} must be finite and >= 0")

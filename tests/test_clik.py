@@ -139,6 +139,10 @@ def test_stretched_arm_is_reported_not_nan(rng):
         ({"damping": "x"}, "damping"),
         ({"singular_threshold": None}, "singular_threshold"),
         ({"fd_step": None}, "fd_step"),
+        ({"kp": "4"}, "kp"),  # a number's string, which float() took
+        ({"kp": True}, "kp"),
+        ({"w": ["a"] * 6}, "w"),  # a bare ValueError before
+        ({"w": [[0.1, 0.1], [0.1]]}, "w"),
     ],
 )
 def test_bad_gains_are_rejected_at_construction(kwargs, name):
