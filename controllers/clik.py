@@ -50,7 +50,7 @@ def _gain(name: str, value, size: int, allow_zero: bool = False, shape: tuple | 
     """A gain given as a scalar or ``size`` values (flat, or of ``shape``), each a finite
     real number (not a string or a bool), > 0 (or >= 0); else a one-line ControllerError."""
     sign = ">= 0" if allow_zero else "> 0"
-    wrong = ControllerError(f"{name}={value!r} must be a finite scalar or {size} values {sign}")
+    wrong = ControllerError(f"{name}={short_repr(value)} must be a finite scalar or {size} values {sign}")
     try:
         given = np.asarray(value, dtype=object)  # any nesting; ragged fails here
     except (TypeError, ValueError):

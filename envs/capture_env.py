@@ -147,8 +147,8 @@ def _check_render_options(model: mujoco.MjModel, camera_id, camera_config, visua
     for key, value in (camera_config or {}).items():
         if not isinstance(key, str) or key.startswith("_") or not hasattr(cam, key):
             raise EnvError(f"default_camera_config: {key!r} is no MjvCamera attribute (e.g. 'distance', 'lookat')")
-        try:
-            if isinstance(getattr(cam, key), np.ndarray):
+        try:  # as Gymnasium applies it: an array value into the attribute's array, else set
+            if isinstance(value, np.ndarray):
                 getattr(cam, key)[:] = value
             else:
                 setattr(cam, key, value)
@@ -559,9 +559,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                     self.np_random.uniform(-k, k, size=len(idx.dof)),
                 )
                 self._start(noise)
-                if (
+                if (  # the arm clear, the joints in range, the target clear (the servicer turned by the noise)
                     self._clearance() >= self.collision_margin
                     and core.outside_range(self._start_checks, self.q()) is None
+                    and core.target_gap(self.model, self.data, self._start_checks) >= self.collision_margin
                 ):
                     break
             else:

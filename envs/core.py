@@ -164,12 +164,14 @@ class StartChecks:
 
 
 def start_checks(model: mujoco.MjModel, idx: Indices) -> StartChecks:
-    """:class:`StartChecks` of ``model`` (joint ranges and collision geoms, by MJCF name)."""
-    rng = model.jnt_range[[model.joint(j).id for j in START_RANGE_JOINTS]]
+    """:class:`StartChecks` of ``model`` (joint ranges and collision geoms, by MJCF name); a
+    joint without a ``range`` in the MJCF (MuJoCo stores ``0 0``) is not checked."""
+    names = tuple(j for j in START_RANGE_JOINTS if np.diff(model.jnt_range[model.joint(j).id])[0] > 0)
+    rng = model.jnt_range[[model.joint(j).id for j in names]].reshape(-1, 2)
     servicer = model.body("servicer").id
     own = np.flatnonzero((model.geom_bodyid == servicer) & (model.geom_group == COLLISION_GROUP))
-    paper = np.array([PAPER_JOINTS.index(j) for j in START_RANGE_JOINTS])
-    return StartChecks(paper, rng[:, 0].copy(), rng[:, 1].copy(), START_RANGE_JOINTS, own, idx.target_geoms.copy())
+    paper = np.array([PAPER_JOINTS.index(j) for j in names], dtype=int)
+    return StartChecks(paper, rng[:, 0].copy(), rng[:, 1].copy(), names, own, idx.target_geoms.copy())
 
 
 def outside_range(checks: StartChecks, q: np.ndarray) -> int | None:

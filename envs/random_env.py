@@ -7,9 +7,11 @@ from typing import Any
 from gymnasium.utils import EzPickle, seeding
 
 from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed
-from space_capture.errors import EnvError
+from space_capture.errors import EnvError, ScenarioError
 
 SUITES = ("envelope", "random")
+#: How many tumbles a reset draws at most until one is a start that reset accepts.
+DRAWS = 100
 
 
 class SpaceCaptureRandomEnv(SpaceCaptureEnv):
@@ -21,8 +23,12 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
     ones; ``reset(options={"scenario": ...})`` still runs a given scenario. Every other
     argument is :class:`SpaceCaptureEnv`'s.
 
+    A drawn tumble that ``reset`` refuses (the start checks of :class:`SpaceCaptureEnv`:
+    a base whose target lies near the servicer, turned into it by the drawn attitude) is
+    drawn again, up to :data:`DRAWS` times.
+
     ## Version history
-    * v0: initial release (0.2).
+    * v0: initial release (0.2). Refused draws are drawn again (0.3).
     """
 
     def __init__(self, suite: str = "envelope", **kwargs):
@@ -62,4 +68,13 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
             return super().reset(seed=seed, options=options)
         if seed is not None:  # seed first, so that the draw itself follows the seed
             self._np_random, self._np_random_seed = seeding.np_random(seed)
-        return super().reset(options=dict(options or {}, scenario=self._draw()))
+        # a drawn start that reset refuses (a target near the servicer that the drawn attitude
+        # turns into it) is drawn again, deterministically, so that an autoreset never stops
+        # a training run; a base scenario that no draw makes a start is refused as the last
+        for attempt in range(DRAWS):
+            try:
+                return super().reset(options=dict(options or {}, scenario=self._draw()))
+            except ScenarioError:
+                if attempt == DRAWS - 1:
+                    raise
+        raise AssertionError("unreachable")

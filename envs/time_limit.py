@@ -28,6 +28,7 @@ import gymnasium as gym
 from gymnasium.wrappers import TimeLimit
 
 from space_capture.checks import is_count, short_repr
+from space_capture.envs.scenario import MAX_CONTROL_STEPS
 from space_capture.errors import EnvError
 
 if TYPE_CHECKING:
@@ -73,10 +74,11 @@ def _explicit_max_episode_steps() -> int | None:
             steps = frame.f_locals.get("max_episode_steps")
             if steps is None or (steps == -1 and not isinstance(steps, bool)):
                 return None
-            if not (is_count(steps) and isinstance(steps, int) and steps > 0):  # Gymnasium's TimeLimit takes an int
+            # Gymnasium's TimeLimit takes an int; the bound keeps a failure's penalty finite
+            if not (is_count(steps) and isinstance(steps, int) and 0 < steps <= MAX_CONTROL_STEPS):
                 raise EnvError(
-                    f"max_episode_steps={short_repr(steps)} must be a Python int > 0 (or None, or -1 for "
-                    "the scenario's own limit)"
+                    f"max_episode_steps={short_repr(steps)} must be a Python int in [1, {MAX_CONTROL_STEPS}] "
+                    "(or None, or -1 for the scenario's own limit)"
                 )
             return int(steps)
         frame = frame.f_back

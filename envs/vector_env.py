@@ -30,7 +30,7 @@ from space_capture.checks import is_count, short_repr
 from space_capture.envs import core
 from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed, torque_of_action
 from space_capture.envs.observation import obs_dim
-from space_capture.envs.scenario import load_scenario
+from space_capture.envs.scenario import MAX_CONTROL_STEPS, load_scenario
 from space_capture.errors import ActionError, EnvError
 
 _TYPES: dict[type, tuple] = {bool: (bool, np.bool_), float: (int, float, np.number)}
@@ -101,8 +101,13 @@ class SpaceCaptureVectorEnv(VectorEnv):
         if not (is_count(nthread) and nthread <= MAX_THREADS):
             raise EnvError(f"nthread={short_repr(nthread)} must be an integer in [0, {MAX_THREADS}]")
         self.num_envs = int(num_envs)
-        if max_episode_steps is not None and not (is_count(max_episode_steps) and max_episode_steps >= 1):
-            raise EnvError(f"max_episode_steps={short_repr(max_episode_steps)} must be an integer >= 1 (or None)")
+        if max_episode_steps is not None and not (
+            is_count(max_episode_steps) and 1 <= max_episode_steps <= MAX_CONTROL_STEPS
+        ):
+            raise EnvError(
+                f"max_episode_steps={short_repr(max_episode_steps)} must be an integer in [1, {MAX_CONTROL_STEPS}] "
+                "(or None)"
+            )
         self.envs = [SpaceCaptureEnv(**kwargs) for _ in range(self.num_envs)]
         for env in self.envs:  # each sub-env truncates at its scenario's duration, or this
             env.time_limit_steps = None if max_episode_steps is None else int(max_episode_steps)
@@ -240,10 +245,12 @@ class SpaceCaptureVectorEnv(VectorEnv):
                 raise ActionError(f"actions must have shape ({len(envs)}, 5) [N m, paper order], got shape {a.shape}")
             out = []
             for r, e, x in zip(rows, envs, actions, strict=True):
-                try:
+                try:  # the first bad row named, with the single env's message and kind
                     out.append(e._torques(x))
-                except (EnvError, ValueError) as exc:  # the first bad row named, with the single env's message
+                except ActionError as exc:
                     raise ActionError(f"sub-env {r}: {exc}") from None
+                except (EnvError, ValueError) as exc:  # a step the env refuses (after its termination)
+                    raise EnvError(f"sub-env {r}: {exc}") from None
             return np.array(out).reshape(-1, 5)
         a = np.asarray(a, dtype=np.float64)
         return torque_of_action(a, lo, hi) if self.envs[0].normalize_actions else a.copy()

@@ -13,7 +13,7 @@ import pytest
 from conftest import full_mass_matrix, one_line_error, unwrapped
 from gymnasium.utils.env_checker import check_env
 
-from space_capture.envs import OBS_DIM, SpaceCaptureEnv, load_scenario
+from space_capture.envs import OBS_DIM, SpaceCaptureEnv, core, load_scenario
 from space_capture.envs.observation import SLICES, markdown_table
 from space_capture.errors import ActionError, EnvError, ScenarioError
 from space_capture.rollout import rollout
@@ -341,6 +341,7 @@ def test_a_keyword_of_the_wrong_kind_is_a_one_line_error_naming_it_and_its_value
         ({"camera_id": 2}, "camera_id=2"),  # past the model's cameras: MuJoCo ended the process at render()
         ({"camera_id": -1, "default_camera_config": {"bogus": 1}}, "'bogus'"),
         ({"camera_id": -1, "default_camera_config": {"distance": "far"}}, "'distance' = 'far'"),
+        ({"camera_id": -1, "default_camera_config": {"distance": np.array(3.0)}}, "'distance' = "),
         ({"visual_options": {999: True}}, "visual_options: 999"),
         ({"visual_options": {"x": True}}, "visual_options: 'x'"),
         ({"width": 40000, "height": 16}, "width=40000"),
@@ -668,6 +669,19 @@ def test_a_yaw_or_roll_past_a_half_turn_is_accepted_since_they_wrap():
     s = load_scenario("training").with_(q0=(4.0, -1.0, -3.5, -0.3, -0.1))
     obs, _ = gym.make("SpaceCapture-v0", scenario=s).reset()
     assert np.all(np.isfinite(obs))
+
+
+def test_reset_noise_that_would_turn_the_servicer_into_a_near_target_is_drawn_again():
+    """The target 1.35 m ahead, face to face, 0.17 m clear: noise of 0.3 rad on the
+    servicer's attitude turned its box into the target's in 2 of 200 draws."""
+    s = load_scenario("training").with_(target_position=(1.35, 0.0, 0.0), target_euler0=(0.0, 0.0, 0.0))
+    env = SpaceCaptureEnv(scenario=s, reset_noise_scale=0.3)
+    checks = core.start_checks(env.model, env.idx)
+    gaps = []
+    for seed in range(200):
+        env.reset(seed=seed)
+        gaps.append(core.target_gap(env.model, env.data, checks))
+    assert min(gaps) >= 0.0 and len(set(gaps)) > 100
 
 
 def test_reset_noise_that_would_leave_a_joint_range_is_drawn_again():

@@ -143,6 +143,7 @@ def test_stretched_arm_is_reported_not_nan(rng):
         ({"kp": True}, "kp"),
         ({"w": ["a"] * 6}, "w"),  # a bare ValueError before
         ({"w": [[0.1, 0.1], [0.1]]}, "w"),
+        ({"w": -np.ones((3, 2))}, "w"),  # an array's repr spans lines: the message must not
     ],
 )
 def test_bad_gains_are_rejected_at_construction(kwargs, name):

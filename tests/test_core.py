@@ -49,6 +49,8 @@ def test_start_checks_read_the_joint_ranges_and_geoms_from_the_model_by_name():
         assert PAPER_JOINTS[checks.paper[k]] == name
     assert [m.geom(g).name for g in checks.servicer_geoms] == ["servicer_collision"]
     assert [m.geom(g).name for g in checks.target_geoms] == ["target_collision"]
+    m.jnt_range[m.joint("servicer_pitch").id] = (0.0, 0.0)  # an MJCF joint without a range
+    assert core.start_checks(m, Indices.from_model(m)).names == ("arm_joint1", "arm_joint2")
 
 
 @pytest.mark.parametrize(

@@ -349,8 +349,8 @@ def test_a_scenario_that_does_not_load_is_refused_at_construction_naming_its_set
 @pytest.mark.parametrize(
     "changes, rule",
     [
-        ({"population": 2}, "population=2 is invalid: must be an integer in [4, 100000]"),
-        ({"population": 10**8}, "population=100000000 is invalid: must be an integer in [4, 100000]"),
+        ({"population": 2}, "population=2 is invalid: must be an integer in [4, 16384]"),
+        ({"population": 10**8}, "population=100000000 is invalid: must be an integer in [4, 16384]"),
         ({"generations": 0}, "generations=0 is invalid: must be an integer in [1, 1000000]"),
         ({"generations": 10**12}, "generations=1000000000000 is invalid: must be an integer in [1, 1000000]"),
         ({"population": 6, "elitism": 10}, "elitism=10 is invalid: must be an integer >= 0 and less than population=6"),

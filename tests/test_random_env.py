@@ -9,6 +9,7 @@ import pytest
 from conftest import unwrapped
 from gymnasium.utils.env_checker import check_env
 
+from space_capture.envs import load_scenario
 from space_capture.errors import EnvError
 
 
@@ -57,3 +58,13 @@ def test_random_task_refuses_a_seed_that_is_not_a_whole_number_at_least_zero(see
     env = gym.make("SpaceCaptureRandom-v0")
     with pytest.raises(EnvError, match=r"^seed=.* must be None or a whole number >= 0$"):
         env.reset(seed=seed)
+
+
+def test_a_drawn_start_that_reset_refuses_is_drawn_again_deterministically():
+    """A base target 1.4 m ahead: about a quarter of the drawn attitudes turn its box into
+    the servicer's, and reset refused them (an autoreset would stop a training run)."""
+    base = load_scenario("training").with_(target_position=(1.4, 0.0, 0.0))
+    env = gym.make("SpaceCaptureRandom-v0", scenario=base)
+    starts = [env.reset(seed=s)[0] for s in range(60)]
+    np.testing.assert_array_equal(env.reset(seed=7)[0], starts[7])
+    assert len({s[10:14].tobytes() for s in starts}) == 60  # every seed its own tumble

@@ -103,10 +103,17 @@ def test_vector_envs_and_pickles_keep_the_limit():
     assert clone.unwrapped.horizon == 70 and _length(clone) == 70
 
 
-@pytest.mark.parametrize("steps", [0, -3, 2.5, "10", True, np.int64(9)])
+@pytest.mark.parametrize("steps", [0, -3, 2.5, "10", True, np.int64(9), 10**12])
 def test_make_refuses_a_time_limit_that_is_not_a_python_int_above_zero(steps):
-    with pytest.raises(EnvError, match=r"^max_episode_steps=.* must be a Python int > 0"):
+    """... nor one past MAX_CONTROL_STEPS, where a failure's penalty for the steps it skips
+    could overflow (10**12 steps: -inf at step 63 with violation_penalty=1e300)."""
+    with pytest.raises(EnvError, match=r"^max_episode_steps=.* must be a Python int in \[1, 1000000\]"):
         gym.make("SpaceCapture-v0", max_episode_steps=steps)
+    if steps == 10**12:  # the vector env takes numpy integers, and the same bound
+        with pytest.raises(EnvError, match=r"max_episode_steps="):
+            gym.make_vec(
+                "SpaceCapture-v0", num_envs=1, vectorization_mode="vector_entry_point", max_episode_steps=steps
+            )
 
 
 def test_make_with_minus_one_keeps_the_scenario_limit():

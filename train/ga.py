@@ -55,6 +55,7 @@ from space_capture.checks import is_count, is_real, short_repr
 from space_capture.controllers.trajectory import TRAJECTORIES
 from space_capture.envs.floating import BASES
 from space_capture.envs.scenario import Scenario, load_scenario
+from space_capture.envs.vector_env import MAX_NUM_ENVS
 from space_capture.errors import CheckpointError, LambdaError, ScenarioError, SpaceCaptureError
 from space_capture.fileio import ensure_writable_dir, write_atomic
 from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
@@ -71,10 +72,11 @@ _pygad_log.propagate = False
 CHECKPOINT = "checkpoint.json"
 #: pygad's crossover types that a run may use
 CROSSOVERS = ("scattered", "single_point", "two_points", "uniform")
-#: The largest population and generation count a run takes: pygad holds whole populations
-#: in memory (a population of 10**8 was killed for memory), and a checkpoint and a history
+#: The largest population and generation count a run takes: a process evaluates its share
+#: of a generation on one vector env (at most MAX_NUM_ENVS rows; pygad holds whole
+#: populations in memory too: 10**8 was killed for memory), and a checkpoint and a history
 #: row are written per generation. Table 4's run is 20 x 100.
-MAX_POPULATION = 100_000
+MAX_POPULATION = MAX_NUM_ENVS
 MAX_GENERATIONS = 1_000_000
 
 
