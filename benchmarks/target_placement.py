@@ -154,6 +154,8 @@ def sweep(distance: float, omega: tuple = SWEEP_OMEGA, through: bool = False) ->
                 except ScenarioError:
                     row.append("ref")
                     continue
+                finally:
+                    env.close()
                 checks = (("col", r.collided), ("lim", r.joint_limit_violated), ("div", r.diverged))
                 flags = [k for k, bad in checks if bad]
                 if through and r.captured and flags:
@@ -164,7 +166,8 @@ def sweep(distance: float, omega: tuple = SWEEP_OMEGA, through: bool = False) ->
             cells += row
         if through:
             failed = sum(c not in ("cap", "ok", "ref") for c in cells)
-            print(f"{name}: {sum(c.startswith('c') for c in cells)} captured, {failed} failed")
+            captured = sum(c == "cap" or c.startswith("c-") for c in cells)
+            print(f"{name}: {captured} captured, {failed} failed")
     print()
 
 
