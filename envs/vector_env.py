@@ -277,8 +277,12 @@ class SpaceCaptureVectorEnv(VectorEnv):
             self.lockstep.close()
 
     def close_extras(self, **kwargs):
-        self.lockstep.close()
-        for env in self.envs:
+        # also for a vector env whose construction was refused half-way (Gymnasium's __del__
+        # closes it): what was built is closed, nothing raises
+        lockstep = getattr(self, "lockstep", None)
+        if lockstep is not None:
+            lockstep.close()
+        for env in getattr(self, "envs", ()):
             env.close()
 
     # -- helpers ----------------------------------------------------------------------------

@@ -227,3 +227,16 @@ def test_vector_action_errors_name_the_shape_and_the_bad_sub_env():
     actions[1, 2] = np.nan
     with pytest.raises(ActionError, match=r"^sub-env 1: action holds non-finite torques"):
         venv.step(actions)
+
+
+def test_a_vector_env_refused_half_way_through_its_construction_closes_without_an_error():
+    import gc
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # pytest reports an error in __del__ as a warning
+        with pytest.raises(EnvError, match="max_episode_steps"):
+            SpaceCaptureVectorEnv(2, max_episode_steps=10**12)
+        gc.collect()
+    venv = SpaceCaptureVectorEnv.__new__(SpaceCaptureVectorEnv)
+    venv.close_extras()  # nothing built: nothing to close, and no AttributeError
