@@ -549,8 +549,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         # (core.START_RANGE_JOINTS), and the noiseless start taken if no draw is clear
         core.check_q0(self.scenario, self._start_checks)
         self._start(None)
-        gap = core.target_gap(self.model, self.data, self._start_checks)
-        core.check_start(self.scenario, self._lockstep.clearances(0), self.collision_margin, gap)
+        core.check_start(self.scenario, *self._start_geometry())
         if self.reset_noise_scale > 0:
             k, idx = self.reset_noise_scale, self.idx
             for _ in range(NOISE_DRAWS):
@@ -559,10 +558,10 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                     self.np_random.uniform(-k, k, size=len(idx.dof)),
                 )
                 self._start(noise)
-                if (  # the arm clear, the joints in range, the target clear (the servicer turned by the noise)
-                    self._clearance() >= self.collision_margin
-                    and core.outside_range(self._start_checks, self.q()) is None
-                    and core.target_gap(self.model, self.data, self._start_checks) >= self.collision_margin
+                # the start's own tests: the joints in range, the target and the arm clear
+                # (the servicer's box turned by the noise, too)
+                if core.outside_range(self._start_checks, self.q()) is None and (
+                    core.start_refusal(self.scenario, *self._start_geometry()) is None
                 ):
                     break
             else:
@@ -571,6 +570,12 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         obs = self._get_obs()
         self._episode.capture.update(0.0, *core.capture_errors(obs))
         return obs
+
+    def _start_geometry(self) -> tuple:
+        """``(clearances, collision_margin, target_gap)`` of the start just written, as
+        :func:`~space_capture.envs.core.start_refusal` takes them."""
+        gap = core.target_gap(self.model, self.data, self._start_checks)
+        return self._lockstep.clearances(0), self.collision_margin, gap
 
     def _start(self, noise) -> None:
         """Put the scenario's initial state, plus ``noise = (dq, dqdot)`` or None, into the data."""

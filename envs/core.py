@@ -210,31 +210,39 @@ def check_q0(scenario: Scenario, checks: StartChecks) -> None:
         )
 
 
-def check_start(scenario: Scenario, clearances: np.ndarray, margin: float, gap: float = np.inf) -> None:
-    """Refuse, with a one-line :class:`~space_capture.errors.ScenarioError` naming the key,
-    a scenario whose initial state already has the target within ``margin`` [m] of the
-    servicer's own body (``gap``, :func:`target_gap`), or the arm within ``margin`` of the
-    target or of the servicer's body (or inside one): its episode would end in a collision
-    before any control. ``clearances`` [m] are the sensors' values at the start, in
-    :data:`CLEARANCE_SENSORS`' order."""
+def start_refusal(scenario: Scenario, clearances: np.ndarray, margin: float, gap: float = np.inf) -> str | None:
+    """The one-line message refusing a start whose target lies within ``margin`` [m] of the
+    servicer's own body (``gap``, :func:`target_gap`), or whose arm lies within ``margin``
+    of the target or of the servicer's body (or inside one): its episode would end in a
+    collision before any control. ``None`` for a clear start. ``clearances`` [m] are the
+    sensors' values at the start, in :data:`CLEARANCE_SENSORS`' order."""
     position = [round(float(x), 3) for x in scenario.target_position]
     if not gap >= margin:
-        raise ScenarioError(
+        return (
             f"{scenario.source}: key 'target.position' = {position}: the target starts {gap:.3f} m from the "
             f"servicer's own body (negative: overlapping), within collision_margin={margin!r}; move it farther"
         )
     target, own = float(np.min(clearances[:N_TARGET_SENSORS])), float(np.min(clearances[N_TARGET_SENSORS:]))
     if not target >= margin:
-        raise ScenarioError(
+        return (
             f"{scenario.source}: key 'target.position' = {position}: the arm starts {target:.3f} m "
             f"from the target, within collision_margin={margin!r}; move the target or the servicer's q0"
         )
     if not own >= margin:
         q0 = [round(float(x), 3) for x in scenario.q0]
-        raise ScenarioError(
+        return (
             f"{scenario.source}: key 'q0' = {q0}: link 2 or its tool starts {own:.3f} m from the servicer's own "
             f"body, within collision_margin={margin!r}; choose a q0 with the arm clear of it"
         )
+    return None
+
+
+def check_start(scenario: Scenario, clearances: np.ndarray, margin: float, gap: float = np.inf) -> None:
+    """Refuse, with a one-line :class:`~space_capture.errors.ScenarioError` naming the key,
+    a start that :func:`start_refusal` refuses."""
+    message = start_refusal(scenario, clearances, margin, gap)
+    if message is not None:
+        raise ScenarioError(message)
 
 
 _NEXT, _LAST = np.array([1, 2, 0]), np.array([2, 0, 1])

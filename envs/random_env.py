@@ -71,10 +71,9 @@ class SpaceCaptureRandomEnv(SpaceCaptureEnv):
         # a drawn start that reset refuses (a target near the servicer that the drawn attitude
         # turns into it) is drawn again, deterministically, so that an autoreset never stops
         # a training run; a base scenario that no draw makes a start is refused as the last
-        for attempt in range(DRAWS):
+        for _ in range(DRAWS - 1):
             try:
                 return super().reset(options=dict(options or {}, scenario=self._draw()))
             except ScenarioError:
-                if attempt == DRAWS - 1:
-                    raise
-        raise AssertionError("unreachable")
+                pass
+        return super().reset(options=dict(options or {}, scenario=self._draw()))
