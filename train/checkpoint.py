@@ -34,11 +34,15 @@ REQUIRED = (
 )
 
 
+def json_digest(value: Any, sort_keys: bool = False) -> str:
+    """SHA-256 (hex) of ``value``'s JSON, its keys in their order or sorted."""
+    return hashlib.sha256(json.dumps(value, sort_keys=sort_keys).encode()).hexdigest()
+
+
 def _digest(payload: dict[str, Any], sort_keys: bool = False) -> str:
     """SHA-256 of the payload's JSON without its digest: as written (the key order of the
     file), or with sorted keys (how earlier versions digested them, still accepted)."""
-    body = {k: v for k, v in payload.items() if k != "digest"}
-    return hashlib.sha256(json.dumps(body, sort_keys=sort_keys).encode()).hexdigest()
+    return json_digest({k: v for k, v in payload.items() if k != "digest"}, sort_keys)
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:

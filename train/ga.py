@@ -59,7 +59,7 @@ from space_capture.envs.vector_env import MAX_NUM_ENVS
 from space_capture.errors import CheckpointError, LambdaError, ScenarioError, SpaceCaptureError
 from space_capture.fileio import ensure_writable_dir, write_atomic
 from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
-from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
+from space_capture.train.checkpoint import json_digest, load_checkpoint, save_checkpoint
 from space_capture.train.fitness import PENALTY
 from space_capture.train.problems import get_problem
 
@@ -317,30 +317,19 @@ def _check_trainer_args(settings, out_dir, workers, dask, dask_timeout) -> None:
         )
 
 
-def scenario_digests(settings: GASettings) -> list[str]:
-    """A SHA-256 of each fitness scenario's content (``Scenario.to_dict``), in the order of
-    ``scenario`` then ``extra_scenarios``: a checkpoint keeps them, so that a resumed run refuses a
-    scenario file that changed since (its J would not compare with the restored ones)."""
-    import hashlib
-    import json
-
-    out = []
-    for spec in (settings.scenario, *settings.extra_scenarios):
-        body = json.dumps(load_scenario(spec).to_dict(), sort_keys=True)
-        out.append(hashlib.sha256(body.encode()).hexdigest())
-    return out
-
-
-def _check_scenarios(settings: GASettings) -> None:
-    """Every fitness scenario loads before any work; one that does not is a
-    :class:`ScenarioError` naming its setting (``scenario``, ``extra_scenarios[i]``)."""
+def _load_scenarios(settings: GASettings) -> list[Scenario]:
+    """The fitness scenarios (``scenario``, then ``extra_scenarios``), each loaded before any
+    work; one that does not load is a :class:`ScenarioError` naming its setting
+    (``scenario``, ``extra_scenarios[i]``)."""
     named = [("scenario", settings.scenario)]
     named += [(f"extra_scenarios[{i}]", spec) for i, spec in enumerate(settings.extra_scenarios)]
+    out = []
     for key, spec in named:
         try:
-            load_scenario(spec)
+            out.append(load_scenario(spec))
         except ScenarioError as exc:  # load_scenario reports unusable paths this way too
             raise ScenarioError(f"GA setting {key}={short_repr(spec)} does not load: {exc}") from None
+    return out
 
 
 @dataclass
@@ -368,8 +357,9 @@ class Trainer:
         dask_timeout: float = DASK_TIMEOUT_S,
     ):
         _check_trainer_args(settings, out_dir, workers, dask, dask_timeout)
-        _check_scenarios(settings)
-        self._digests = scenario_digests(settings)
+        # a SHA-256 of each fitness scenario's content, kept in the checkpoint, so that a
+        # resumed run refuses a scenario file that changed since (its J would not compare)
+        self._digests = [json_digest(s.to_dict(), sort_keys=True) for s in _load_scenarios(settings)]
         self.settings = settings
         self.problem = get_problem(settings.problem)
         self.out = Path(out_dir)
