@@ -471,3 +471,24 @@ def test_numpy_numbers_in_the_settings_become_python_numbers_the_checkpoint_can_
     s = GASettings(**given)
     assert type(s.population) is int and type(s.generations) is int and type(s.mutation_probability) is float
     json.dumps(asdict(s))
+
+
+@pytest.mark.parametrize("digests", [5, None, [1, 2], "abc"])
+def test_a_checkpoint_whose_scenario_digests_are_no_list_of_digests_is_a_checkpoint_error(tmp_path, digests):
+    from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
+
+    out = tmp_path / "run"
+    Trainer(
+        GASettings(population=4, generations=1, elitism=1, tournament_size=2),
+        out,
+        workers=1,
+        progress=False,
+        video=False,
+    ).run()
+    state = {
+        k: v for k, v in load_checkpoint(out / "checkpoint.json").items() if k not in ("format", "version", "digest")
+    }
+    state["scenario_digests"] = digests
+    save_checkpoint(out / "checkpoint.json", state)  # digested again: only the field's check can refuse it
+    with pytest.raises(CheckpointError, match="scenario_digests"):
+        Trainer.resume(out, workers=1, progress=False, video=False)

@@ -258,6 +258,9 @@ def _check_state(state: dict, settings: GASettings, problem, where: str) -> None
         raise CheckpointError(str(exc)) from None
     if not all(is_real(f) for f in state["fitness"]):
         bad("fitness", "must hold real numbers")
+    digests = state.get("scenario_digests", [])  # checkpoints before 0.3 do not keep them
+    if not (isinstance(digests, list) and all(isinstance(d, str) for d in digests)):
+        bad("scenario_digests", f"= {str(digests)[:80]} must be a list of the scenarios' SHA-256 digests")
     if not all(isinstance(k, str) and is_real(v) for k, v in state["cache"].items()):
         bad("cache", "must map gene keys to real numbers")
     if not all(
