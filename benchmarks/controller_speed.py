@@ -14,10 +14,11 @@ Prints:
   * a single episode (env + controller, as above) against the single path of a baseline
     revision (default: main just before the batched controllers were merged, so the env is
     the same), each in a fresh process on a copy of that revision, alternated so that both
-    see the same load; and this tree with the numba FIS turned off (``SPACE_CAPTURE_NUMBA=0``).
+    see the same load; and this tree with numba turned off (``SPACE_CAPTURE_NUMBA=0``).
 
-The numba lines appear where numba is installed (``pip install -e ".[numba]"``); the FIS
-kernel's compile time is the first FIS call of a process and is reported on its own.
+The numba lines appear where numba is installed (``pip install -e ".[numba]"``): the
+compiled control law and FIS (controllers.clik_jit, controllers.fis_jit) beside the numpy
+path. Their warm-up, the first control step of a process, is reported on its own.
 
 Usage: python benchmarks/controller_speed.py [--repeat N] [--baseline REV]
 """
@@ -89,11 +90,20 @@ def main() -> None:
         f"bare physics: {t_bare * 1e3:.2f} ms per 5 s episode ({n_phys} mj_step, "
         f"{t_bare_step * 1e6:.0f} us per 0.1 s control interval)"
     )
+    from space_capture.controllers import fis_jit
+
+    jit = fis_jit.ENABLED
     for ctrl in (CLIK(), FISCLIK()):
         t = best_of(lambda ctrl=ctrl: [ctrl(obs) for _ in range(50)], args.repeat) / 50
+        plain = ""
+        if jit:  # the numpy path beside it
+            _numba(False)
+            t_np = best_of(lambda ctrl=ctrl: [ctrl(obs) for _ in range(50)], args.repeat) / 50
+            _numba(True)
+            plain = f" (numpy path {t_np * 1e6:.0f} us: numba {t_np / t:.2f} x faster)"
         print(
             f"{ctrl.name:>9} control step: {t * 1e6:7.0f} us = {t / t_bare_step:5.2f} x bare "
-            f"mj_step over the same 0.1 s"
+            f"mj_step over the same 0.1 s{plain}"
         )
 
     gym_env = gym.make("SpaceCapture-v0", scenario="training")
@@ -130,8 +140,6 @@ def main() -> None:
             sim.input["angle"], sim.input["rate"] = a, b
             sim.compute()
 
-    from space_capture.controllers import fis_jit
-
     a1, a2 = np.ascontiguousarray(x[..., 0]), np.ascontiguousarray(x[..., 1])
     t_sk = best_of(sk, args.repeat) / x[..., 0].size
     jit, fis_jit.ENABLED = fis_jit.ENABLED, False
@@ -154,21 +162,30 @@ def main() -> None:
 
 
 def jit_warm_up() -> str:
-    """The first FIS call of the process (numba compiles its kernel there) against the second."""
+    """The first FIS+CLIK control step of the process (numba compiles its kernels there, or
+    loads them from its on-disk cache) against the next ones."""
     from space_capture.controllers import fis_jit
 
-    fis1, _ = systems_from_lambda(default_lambda())
-    x = np.full(5, 0.3)
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset()
+    ctrl = FISCLIK()
     t0 = time.perf_counter()
-    fis1(x, x)
+    ctrl(obs)
     first = time.perf_counter() - t0
-    then = best_of(lambda: fis1(x, x), 20)
+    then = best_of(lambda: ctrl(obs), 20)
     if not fis_jit.ENABLED:
-        return "numba: not installed or SPACE_CAPTURE_NUMBA=0; the FIS runs on numpy"
+        return "numba: not installed or SPACE_CAPTURE_NUMBA=0; the control law and the FIS run on numpy"
     return (
-        f"numba: the FIS kernel compiles in the first call of a process: {first:.2f} s "
-        f"(then {then * 1e6:.1f} us per call of 5 inputs)"
+        f"numba: the first FIS+CLIK step of this process took {first:.2f} s (the kernels compiled, or "
+        f"loaded from numba's cache); then {then * 1e6:.0f} us a step"
     )
+
+
+def _numba(on: bool) -> None:
+    """Both kernels (the FIS and the control law) on or off, where numba is installed."""
+    from space_capture.controllers import clik_jit, fis_jit
+
+    fis_jit.ENABLED = clik_jit.ENABLED = on and fis_jit.numba is not None
 
 
 def record_batch(ctrl, scenario, n: int) -> np.ndarray:
@@ -199,14 +216,13 @@ def batched(env, t_bare: float, repeat: int) -> None:
 
     scenario = env.scenario
     jit = fis_jit.ENABLED
-    cases = [
-        ("fis-clik", jit, FISCLIK(lams), [FISCLIK(lam) for lam in lams]),
-        ("clik", jit, CLIK(), [CLIK() for _ in range(BATCH)]),
-    ]
-    if jit:
-        cases.insert(1, ("fis-clik", False, FISCLIK(lams), [FISCLIK(lam) for lam in lams]))
-    for name, use_jit, batch, singles in cases:
-        fis_jit.ENABLED = use_jit
+    cases = [(name, on) for name in ("fis-clik", "clik") for on in ((True, False) if jit else (False,))]
+    for name, use_jit in cases:
+        _numba(use_jit)
+        if name == "fis-clik":
+            batch, singles = FISCLIK(lams), [FISCLIK(lam) for lam in lams]
+        else:
+            batch, singles = CLIK(), [CLIK() for _ in range(BATCH)]
         obs = record_batch(batch, scenario, BATCH)
 
         def run_batch(batch=batch, obs=obs):
@@ -227,8 +243,8 @@ def batched(env, t_bare: float, repeat: int) -> None:
             t_s = min(t_s, best_of(run_singles, 1))
         steps = len(obs) * BATCH
         amortised = t_b / BATCH + t_bare
-        fis_jit.ENABLED = jit
-        label = f"{name} ({'numba' if use_jit else 'numpy'} FIS)" if name == "fis-clik" else name
+        _numba(jit)
+        label = f"{name} ({'numba' if use_jit else 'numpy'})"
         print(
             f"{label:>20} batched N = {BATCH}: {t_b / steps * 1e6:6.1f} us per row and control step "
             f"({t_s / steps * 1e6:6.1f} us as {BATCH} single calls: {t_s / t_b:4.1f} x); "

@@ -157,8 +157,11 @@ def main() -> None:
     cores = min(args.workers, os.cpu_count() or 1)
     t_bare, n_phys = bare_episode_seconds()
     t_replay = replayed_episode_seconds()
+    from space_capture.controllers import fis_jit
+
     print(
-        f"{os.cpu_count()} cores, mujoco {mujoco.__version__}; one bare episode: {t_bare * 1e3:.2f} ms "
+        f"{os.cpu_count()} cores, mujoco {mujoco.__version__}, numba kernels "
+        f"{'on' if fis_jit.ENABLED else 'off'}; one bare episode: {t_bare * 1e3:.2f} ms "
         f"for {n_phys} mj_step from the reset pose, {t_replay * 1e3:.2f} ms replaying a training episode"
     )
 

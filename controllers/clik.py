@@ -21,6 +21,11 @@ smallest singular value of ``J`` falls below ``singular_threshold`` the controll
 :class:`SingularJacobianError` rather than return huge or NaN torques. ``damping > 0``
 switches to damped least squares, ``J+ = J^T (J J^T + damping^2 I)^-1`` (then
 ``J qdd_S = 0`` holds only approximately).
+
+The kinematics (``J``, ``Jdot``, link 2's frames) and the inverse dynamics come from
+MuJoCo on the controller's own model; with numba installed the arithmetic between them
+runs as the compiled kernels of :mod:`~space_capture.controllers.clik_jit` (the same
+equations, held to the numpy path below by ``tests/test_clik_jit.py``).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from space_capture.checks import is_real, short_repr
+from space_capture.controllers import clik_jit
 from space_capture.controllers.base import Controller
 from space_capture.controllers.kinematics import Link2Frames, OwnModel, RowModels
 from space_capture.controllers.objectives import Objectives, Proximity
@@ -283,15 +289,20 @@ class CLIK(Controller):
             refs = [tr(oi) for tr, oi in zip(trajectories, singles, strict=True)]
             x_d, xdot_d, xddot_d = (np.array([r[k] for r in refs], dtype=float) for k in range(3))
         self._steps = getattr(self, "_steps", 0) + 1
-        e = x_d - kin.ee
-        edot = xdot_d - _mv(J, qdot)
-        R = quat_to_matrix_rows(o.target_quat)
-        op_pos, op_vel = obj.target_ops(o.target_position, R, o.target_omega)
-        prox = obj.proximity(qdot, op_pos, op_vel, kin.link2.points(obj.cp_local))
+        jit = clik_jit.ENABLED
+        if jit:  # the same arithmetic, compiled (controllers.clik_jit)
+            prox = clik_jit.proximity(obj, o, kin.link2)
+        else:
+            R = quat_to_matrix_rows(o.target_quat)
+            op_pos, op_vel = obj.target_ops(o.target_position, R, o.target_omega)
+            prox = obj.proximity(qdot, op_pos, op_vel, kin.link2.points(obj.cp_local))
         p, w = self.weights(o, prox)
         p, w = _per_row("p", p, n, (5,)), _per_row("w", w, n, (3, 2))
-        pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
-        qdd_p = _mv(pinv, xddot_d + self.kd * edot + self.kp * e - _mv(Jdot, qdot))
+        if not jit:
+            e = x_d - kin.ee
+            edot = xdot_d - _mv(J, qdot)
+            pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
+            qdd_p = _mv(pinv, xddot_d + self.kd * edot + self.kp * e - _mv(Jdot, qdot))
         h = self.fd_step
         aligns = (
             [None] * n if singles is None else [tr.alignment(oi) for tr, oi in zip(trajectories, singles, strict=True)]
@@ -304,20 +315,30 @@ class CLIK(Controller):
         # eq. 30's lambda at q, and at q +- h qdot for its rate by central differences: the
         # three gradients as one batch of 3n rows (each row's arithmetic is its own)
         qf, qb = q + h * qdot, q - h * qdot
-        g = obj.gradient_rows(
-            np.concatenate([q, qf, qb]),
-            np.concatenate([p, p, p]),
-            np.concatenate([prox.op, prox.op + h * prox.op_vel, prox.op - h * prox.op_vel]),
-            np.concatenate([w, w, w]),
-            Link2Frames.concatenate([kin.link2, rows.link2_frames(np.concatenate([qf, qb]))]),
-            cur + fwd + back,
-            aims * 3,
-        )
-        lam = -g[:n]
-        lam_dot = -(g[n : 2 * n] - g[2 * n :]) / (2 * h)
-        N = np.eye(5) - pinv @ J
-        err_n = _mv(N, lam - qdot)
-        qdd_s = _mv(N, lam_dot + self.kn * err_n) - _mv((pinv @ Jdot @ pinv + pinv_dot) @ J, lam - qdot)
+        moved = rows.link2_frames(np.concatenate([qf, qb]))
+        if jit:
+            extra = None
+            if any(a is not None for a in aims):
+                extra = obj.grad_aim_rows(np.concatenate([q, qf, qb]), aims * 3)
+            qdd_p, qdd_s, lam, lam_dot, smin = clik_jit.law(
+                self, q, qdot, kin, moved, (x_d, xdot_d, xddot_d), prox, p, w, cur + fwd + back, extra
+            )
+        else:
+            frames = Link2Frames.concatenate([kin.link2, moved])
+            g = obj.gradient_rows(
+                np.concatenate([q, qf, qb]),
+                np.concatenate([p, p, p]),
+                np.concatenate([prox.op, prox.op + h * prox.op_vel, prox.op - h * prox.op_vel]),
+                np.concatenate([w, w, w]),
+                frames,
+                cur + fwd + back,
+                aims * 3,
+            )
+            lam = -g[:n]
+            lam_dot = -(g[n : 2 * n] - g[2 * n :]) / (2 * h)
+            N = np.eye(5) - pinv @ J
+            err_n = _mv(N, lam - qdot)
+            qdd_s = _mv(N, lam_dot + self.kn * err_n) - _mv((pinv @ Jdot @ pinv + pinv_dot) @ J, lam - qdot)
         infos = [tr.info for tr in trajectories]
         diag = {
             "cp_op_distances": prox.distance,
@@ -367,7 +388,7 @@ class CLIK(Controller):
         tau = np.full((len(arr), 5), np.nan)
         if good.any():
             trajectories = self._trajectories(len(arr))
-            sub = o.map(lambda a: a[good])
+            sub = o if good.all() else o.map(lambda a: a[good])
             # a row's NaN (a CP on an OP, a runaway state) is that row's error, not the batch's
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 qdd_p, qdd_s, diag, errs = self._accelerations_rows(
@@ -399,7 +420,7 @@ def _per_row(name: str, value, n: int, shape: tuple) -> np.ndarray:
     """A weight given once (``shape``) or per row ((n,) + ``shape``), as (n,) + ``shape``."""
     arr = np.asarray(value, dtype=float)
     if arr.shape == shape:
-        return np.broadcast_to(arr, (n, *shape))
+        return arr[None].repeat(n, axis=0)
     if arr.shape != (n, *shape):
         raise ControllerError(f"{name} has shape {arr.shape}; {n} observation rows need {shape} or {(n, *shape)}")
     return arr

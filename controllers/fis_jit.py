@@ -97,8 +97,8 @@ def _infer(x1, x2, params, rules, out):
 
 
 if numba is not None:  # ENABLED
-    _tri3 = numba.njit(cache=False, fastmath=False)(_tri3)
-    _infer = numba.njit(cache=False, fastmath=False)(_infer)
+    _tri3 = numba.njit(cache=True, fastmath=False)(_tri3)
+    _infer = numba.njit(cache=True, fastmath=False)(_infer)
 
 
 def infer(x1: np.ndarray, x2: np.ndarray, params: np.ndarray, rules: np.ndarray) -> np.ndarray:

@@ -229,18 +229,18 @@ def test_numba_kernel_equals_the_numpy_path_to_1e_12():
             )
 
 
-def test_space_capture_numba_0_leaves_numba_unimported_and_the_kernel_off():
+def test_space_capture_numba_0_leaves_numba_unimported_and_the_kernels_off():
     import os
     import subprocess
     import sys
 
     code = (
-        "import sys; from space_capture.controllers import fis_jit, FISCLIK; FISCLIK(); "
-        "print('numba' in sys.modules, fis_jit.ENABLED)"
+        "import sys; from space_capture.controllers import clik_jit, fis_jit, FISCLIK; FISCLIK(); "
+        "print('numba' in sys.modules, fis_jit.ENABLED, clik_jit.ENABLED)"
     )
     env = dict(os.environ, SPACE_CAPTURE_NUMBA="0")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["False", "False"]
+    assert out.stdout.split() == ["False", "False", "False"]
 
 
 def test_row_dcms_equal_the_single_quaternion_conversion(rng):

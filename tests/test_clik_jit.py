@@ -1,0 +1,156 @@
+"""The compiled control law (controllers.clik_jit) equals the numpy path it replaces.
+
+Each test runs the kernels twice where numba is installed: compiled, and as the plain
+Python of their source (``py_func``); without numba only the plain Python, so the kernels'
+arithmetic is checked on every install. Tolerances are relative to each quantity's largest
+magnitude over the batch: 1e-12 for the CP-OP geometry, lambda, lambda_dot and qdd_P;
+qdd_S is the difference of terms as large as lambda_dot, so it is held to 1e-12 of that.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from space_capture.controllers import CLIK, FISCLIK, clik_jit, make_controller
+from space_capture.controllers import genes as G
+from space_capture.envs import load_scenario, random_suite
+
+MODES = ["python", pytest.param("compiled", marks=pytest.mark.skipif(not clik_jit.ENABLED, reason="needs numba"))]
+KEYS = ("cp_op_distances", "cp_op_rates", "lambda", "lambda_dot", "qdd_primary")
+
+
+@pytest.fixture(params=MODES)
+def kernels(request, monkeypatch):
+    """The kernels on: compiled, or their plain Python."""
+    monkeypatch.setattr(clik_jit, "ENABLED", True)
+    if request.param == "python":
+        for name in ("_proximity", "_law"):
+            f = getattr(clik_jit, name)
+            monkeypatch.setattr(clik_jit, name, getattr(f, "py_func", f))
+    return request.param
+
+
+def _observations(n_scenarios=3, steps=12, seed=3):
+    """Observations of CLIK episodes on random scenarios, the arm's state then perturbed
+    (other configurations, faster motions), as (m, 35)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for sc in random_suite(n_scenarios, seed=seed):
+        env = gym.make("SpaceCapture-v0", scenario=sc)
+        obs, _ = env.reset(seed=1)
+        ctrl = CLIK()
+        ctrl.reset(sc)
+        for _ in range(steps):
+            out.append(obs)
+            obs, _, term, trunc, _ = env.step(ctrl(obs))
+            if term or trunc:
+                break
+    obs = np.array(out)
+    obs[:, :5] += rng.normal(scale=0.3, size=(len(obs), 5))
+    obs[:, 5:10] += rng.normal(scale=0.2, size=(len(obs), 5))
+    return obs
+
+
+def _both(make, obs, scenario=None):
+    """Torques, diagnostics and row errors of the kernels' path and of the numpy path."""
+    out = []
+    for jit in (clik_jit.ENABLED, False):
+        saved, clik_jit.ENABLED = clik_jit.ENABLED, jit
+        try:
+            ctrl = make()
+            ctrl.reset([scenario] * len(obs) if scenario is not None else None)
+            tau = ctrl(obs)
+            diag = {k: np.asarray(ctrl.diagnostics[k], dtype=float) for k in (*KEYS, "qdd_secondary")}
+            out.append((tau, diag, list(ctrl.row_errors)))
+        finally:
+            clik_jit.ENABLED = saved
+    return out
+
+
+def _assert_agree(a, b):
+    (tau_a, diag_a, err_a), (tau_b, diag_b, err_b) = a, b
+    assert err_a == err_b
+    ok = np.array([e is None for e in err_b])
+    assert ok.any()
+    for key in KEYS:
+        scale = np.max(np.abs(diag_b[key][ok]))
+        np.testing.assert_allclose(diag_a[key][ok], diag_b[key][ok], rtol=0, atol=1e-12 * scale, err_msg=key)
+    scale = np.max(np.abs(diag_b["lambda_dot"][ok]))
+    np.testing.assert_allclose(diag_a["qdd_secondary"][ok], diag_b["qdd_secondary"][ok], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(tau_a[ok], tau_b[ok], rtol=1e-10, atol=1e-10)
+    assert np.isnan(tau_a[~ok]).all() and np.isnan(tau_b[~ok]).all()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        CLIK,
+        lambda: CLIK(damping=0.05),
+        lambda: CLIK(kp=[3.0, 4.0, 5.0], kd=[1.0, 2.0, 0.5], kn=[1, 2, 3, 4, 5]),
+        FISCLIK,
+        lambda: FISCLIK.from_lambda("paper_protocol"),
+    ],
+    ids=["clik", "clik-damped", "clik-gains-per-axis", "fis-clik", "fis-clik-paper-protocol"],
+)
+def test_kernels_equal_the_numpy_path_on_perturbed_states(kernels, make):
+    obs = _observations()
+    _assert_agree(*_both(make, obs))
+
+
+def test_kernels_equal_the_numpy_path_with_the_predictive_trajectory_and_its_barrier(kernels):
+    obs = _observations(steps=6)
+    sc = load_scenario("training")
+    make = lambda: CLIK(trajectory="predictive")  # noqa: E731
+    assert not make().objectives._barrier_off
+    # some coordinates past the barrier's onset: near the ends of their ranges
+    obs[::3, 3] = 0.95 * np.sign(obs[::3, 3] + 1e-9) * np.pi / 2
+    _assert_agree(*_both(make, obs, sc))
+
+
+def test_kernels_equal_the_numpy_path_with_a_lambda_per_row(kernels):
+    rng = np.random.default_rng(5)
+    obs = _observations(n_scenarios=2, steps=4)
+    lams = G.LOWER + rng.random((len(obs), G.N_GENES)) * (G.UPPER - G.LOWER)
+    lams[:, G.INTEGER] = np.round(lams[:, G.INTEGER])
+    _assert_agree(*_both(lambda: FISCLIK(lams), obs))
+
+
+def test_kernels_report_the_same_singular_rows_as_the_numpy_path(kernels):
+    obs = _observations(n_scenarios=1, steps=3)
+    threshold = 10.0  # above every smallest singular value of J [m]: every row is singular
+    a, b = _both(lambda: CLIK(singular_threshold=threshold), obs)
+    assert all(e is not None and e.startswith("SingularJacobianError") for e in a[2])
+    assert a[2] == b[2]  # the same smallest singular values in the messages
+    assert np.isnan(a[0]).all()
+
+
+def test_a_single_observation_through_the_kernels_equals_the_numpy_path(kernels):
+    obs = _observations(n_scenarios=1, steps=5)
+    for o in obs:
+        taus = []
+        for jit in (True, False):
+            saved, clik_jit.ENABLED = clik_jit.ENABLED, jit
+            try:
+                taus.append(make_controller("fis-clik")(o))
+            finally:
+                clik_jit.ENABLED = saved
+        np.testing.assert_allclose(taus[0], taus[1], rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.skipif(not clik_jit.ENABLED, reason="needs numba")
+def test_compiled_episodes_follow_the_numpy_episodes_and_end_alike():
+    from space_capture.rollout import rollout
+
+    for name in ("clik", "fis-clik"):
+        results = []
+        for jit in (True, False):
+            saved, clik_jit.ENABLED = clik_jit.ENABLED, jit
+            try:
+                env = gym.make("SpaceCapture-v0", scenario="training")
+                results.append(rollout(env, make_controller(name)))
+            finally:
+                clik_jit.ENABLED = saved
+        a, b = results
+        np.testing.assert_allclose(a.tau, b.tau, rtol=1e-8, atol=1e-8)
+        assert abs(a.J - b.J) <= 1e-9 * b.J
+        assert (a.success, a.collided, a.captured) == (b.success, b.collided, b.captured)
