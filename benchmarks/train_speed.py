@@ -10,7 +10,9 @@ Prints:
     by the cores, and the physics of a real training episode replayed (the states an
     evaluation visits cost more per ``mj_step``);
   * with ``--full``, the wall time of the paper's full GA (100 x 20, Table 4) on both
-    paths, each against the physics floor of its evaluations (estimated from one bare
+    paths (the whole ``Trainer.run``, and its generations alone, ``TrainResult.wall_time_s``,
+    without the set-up and the outputs such as the fitness plot), each against the physics
+    floor of its evaluations (estimated from one bare
     episode, and run for real: the evaluations as bare episodes on the worker processes,
     after each pair of GA runs), and that both find the same best Lambda; ``--repeat K``
     runs each path K times, alternated, and keeps the fastest of each (and the least floor run).
@@ -218,9 +220,15 @@ def main() -> None:
                 f"  {label}  {wall:.1f} s = {wall / floor:.2f}x the floor ({wall / replay:.2f}x the replayed, "
                 f"{wall / run_floor:.2f}x the floor run), best J = {r.best_J:.4f}"
             )
+            ga = r.wall_time_s  # the generations alone: the run less the trainer's set-up and outputs
+            print(
+                f"  {'':12}  of which the generations {ga:.1f} s = {ga / floor:.2f}x the floor "
+                f"({ga / run_floor:.2f}x the floor run); set-up and outputs (best.json, history, fitness plot) "
+                f"{wall - ga:.1f} s"
+            )
         print(
-            f"  lockstep is {wall_old / wall_new:.2f}x faster; same best Lambda: "
-            f"{np.array_equal(new.best_genes, old_r.best_genes)}"
+            f"  lockstep is {wall_old / wall_new:.2f}x faster ({old_r.wall_time_s / new.wall_time_s:.2f}x over the "
+            f"generations); same best Lambda: {np.array_equal(new.best_genes, old_r.best_genes)}"
         )
 
 

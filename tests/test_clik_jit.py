@@ -30,15 +30,15 @@ def kernels(request, monkeypatch):
     return request.param
 
 
-def _observations(n_scenarios=3, steps=12, seed=3):
+def _observations(n_scenarios=3, steps=12, seed=3, base="fixed"):
     """Observations of CLIK episodes on random scenarios, the arm's state then perturbed
-    (other configurations, faster motions), as (m, 35)."""
+    (other configurations, faster motions), as (m, 35) (more columns on the free-floating base)."""
     rng = np.random.default_rng(seed)
     out = []
     for sc in random_suite(n_scenarios, seed=seed):
-        env = gym.make("SpaceCapture-v0", scenario=sc)
+        env = gym.make("SpaceCapture-v0", scenario=sc, base=base)
         obs, _ = env.reset(seed=1)
-        ctrl = CLIK()
+        ctrl = CLIK(base=base)
         ctrl.reset(sc)
         for _ in range(steps):
             out.append(obs)
@@ -105,6 +105,12 @@ def test_kernels_equal_the_numpy_path_with_the_predictive_trajectory_and_its_bar
     # some coordinates past the barrier's onset: near the ends of their ranges
     obs[::3, 3] = 0.95 * np.sign(obs[::3, 3] + 1e-9) * np.pi / 2
     _assert_agree(*_both(make, obs, sc))
+
+
+def test_kernels_equal_the_numpy_path_on_the_free_floating_base(kernels):
+    obs = _observations(n_scenarios=2, steps=5, base="free-floating")
+    for make in (lambda: CLIK(base="free-floating"), lambda: FISCLIK(base="free-floating")):
+        _assert_agree(*_both(make, obs))
 
 
 def test_kernels_equal_the_numpy_path_with_a_lambda_per_row(kernels):
