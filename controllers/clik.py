@@ -47,6 +47,9 @@ from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING,
 from space_capture.envs.scenario import Scenario
 from space_capture.errors import ControllerError
 
+#: the largest damped-least-squares factor [m] (the arm's links are about a metre long)
+MAX_DAMPING = 1e6
+
 
 class SingularJacobianError(ControllerError):
     """The end-effector Jacobian is (near) singular and no damping was requested."""
@@ -78,7 +81,8 @@ class CLIK(Controller):
         kn: ``K_N`` [1/s], null-space gain, scalar or 5 values.
         p: the joint-limit weights ``p_i`` of eq. 32 (scalar or 5 values, > 0).
         w: the collision weights ``w_jk`` of eq. 33 [m^2] (scalar or 3x2 values, > 0).
-        damping: damped-least-squares factor [m]; 0 = the paper's plain pseudo-inverse.
+        damping: damped-least-squares factor [m], at most :data:`MAX_DAMPING`; 0 = the
+            paper's plain pseudo-inverse.
         singular_threshold: smallest admissible singular value of ``J`` [m] when
             ``damping == 0``.
         fd_step: time step [s] of the central difference for ``lambda_dot``.
@@ -122,6 +126,8 @@ class CLIK(Controller):
         for name, v in (("damping", damping), ("singular_threshold", singular_threshold)):
             if not (is_real(v) and v >= 0):
                 raise ControllerError(f"{name}={v!r} must be finite and >= 0")
+        if damping > MAX_DAMPING:  # past it (J J^T)'s inverse would overflow: the arm is ~1 m
+            raise ControllerError(f"damping={damping!r} must be <= {MAX_DAMPING:g} m")
         if not (is_real(fd_step) and 0 < fd_step <= 0.01):
             raise ControllerError(f"fd_step={fd_step!r} must be in (0, 0.01] s")
         self.damping = float(damping)

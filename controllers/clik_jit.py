@@ -15,8 +15,10 @@ Used when numba is installed (``pip install "space-capture[numba]"``) and
 ``SPACE_CAPTURE_NUMBA`` is not ``0``, like :mod:`~space_capture.controllers.fis_jit`. The
 numpy path stays the reference; without numba these functions run as plain Python (far
 too slow for control), so that the tests compare the two paths to 1e-12 on every install.
-The kernels are cached on disk (numba's ``cache=True``): a process after the first loads
-them instead of compiling.
+The kernels are cached on disk (numba's ``cache=True``, where it finds a writable place): a
+process after the first loads them instead of compiling. Ties in the nearest-OP choice go to
+the lower OP index on both paths; OPs whose distances differ only in the last bit (the two
+paths round the OP positions differently) may be chosen apart.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import math
 
 import numpy as np
 
-from space_capture.controllers.fis_jit import numba
+from space_capture.controllers.fis_jit import jit, numba
 from space_capture.controllers.objectives import N_NEAREST, Proximity
 
 #: whether the kernels are the compiled ones (and the controllers use them)
@@ -255,7 +257,9 @@ def _law(
         if damping > 0:
             for a in range(3):
                 JJt[a, a] += damping * damping
-        elif not _definite(JJt, threshold * threshold):  # maybe singular: eq. 25's test, exactly
+        elif not _definite(JJt, threshold * threshold * (1.0 + 1e-6)):
+            # within 1e-6 of the threshold or below: decided as the numpy path decides, by
+            # the smallest eigenvalue of J J^T (LAPACK's)
             smin = math.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
             if not smin >= threshold:  # a singular row is reported, not inverted
                 JJt[:] = 0.0
@@ -326,7 +330,10 @@ def _law(
 
 
 if numba is not None:  # ENABLED
-    _jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+
+    def _jit(fn):
+        return jit(fn, error_model="numpy")  # IEEE results (inf, NaN), as numpy's, not ZeroDivisionError
+
     _dcm, _axis_jac, _mat, _mat_t, _t_mat, _mv = (_jit(f) for f in (_dcm, _axis_jac, _mat, _mat_t, _t_mat, _mv))
     _gradient, _barrier = _jit(_gradient), _jit(_barrier)
     _definite, _inverse3 = _jit(_definite), _jit(_inverse3)
@@ -334,7 +341,9 @@ if numba is not None:  # ENABLED
 
 
 def _c(a) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=np.float64)
+    """``a`` as a C-contiguous, writable float64 array (a copy only where it is not one), so
+    that every call meets the one compiled signature (a read-only array would compile another)."""
+    return np.require(a, np.float64, ("C", "W"))
 
 
 def proximity(objectives, o, link2):
@@ -411,15 +420,13 @@ def law(ctrl, q, qdot, kin, moved, refs, prox, p, w, aligns, extra) -> tuple:
 
 
 def _constants(obj) -> tuple:
-    """The kernel's constants of an :class:`~space_capture.controllers.objectives.Objectives`
-    (fixed at its construction), made once: ``(q_mid, gamma_1's factors, CP offsets)`` and
-    the barrier's rows (start, half-width; weight, saturation; all 0 when it is off)."""
-    hit = obj.__dict__.get("_jit_constants")
-    if hit is None:
-        nv = len(obj.q_mid)
-        barrier = np.zeros((3, nv))
-        if not obj._barrier_off:
-            barrier[0], barrier[1] = obj.barrier_start, obj.barrier_half
-            barrier[2, 0], barrier[2, 1] = obj.barrier_weight, obj.barrier_max
-        hit = obj.__dict__["_jit_constants"] = ((_c(obj.q_mid), _c(obj._g1), _c(obj.cp_local)), barrier)
-    return hit
+    """The kernel's constants of an :class:`~space_capture.controllers.objectives.Objectives`,
+    read at each call (an attribute set since is honoured, as on the numpy path):
+    ``(q_mid, gamma_1's factors, CP offsets)`` and the barrier's rows (start, half-width;
+    weight, saturation; all 0 when it is off)."""
+    nv = len(obj.q_mid)
+    barrier = np.zeros((3, nv))
+    if not obj._barrier_off:
+        barrier[0], barrier[1] = obj.barrier_start, obj.barrier_half
+        barrier[2, 0], barrier[2, 1] = obj.barrier_weight, obj.barrier_max
+    return (_c(obj.q_mid), _c(obj._g1), _c(obj.cp_local)), barrier

@@ -96,9 +96,20 @@ def _infer(x1, x2, params, rules, out):
             out[i, j] = moment / (3.0 * area)
 
 
+def jit(fn, **options):
+    """``fn`` compiled by numba (``njit``), cached on disk where numba finds a writable place
+    for its cache (the package's ``__pycache__``, ``NUMBA_CACHE_DIR``, the user's cache
+    folder); compiled afresh in each process where none is writable."""
+    assert numba is not None
+    try:
+        return numba.njit(cache=True, fastmath=False, **options)(fn)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(cache=False, fastmath=False, **options)(fn)
+
+
 if numba is not None:  # ENABLED
-    _tri3 = numba.njit(cache=True, fastmath=False)(_tri3)
-    _infer = numba.njit(cache=True, fastmath=False)(_infer)
+    _tri3 = jit(_tri3)
+    _infer = jit(_infer)
 
 
 def infer(x1: np.ndarray, x2: np.ndarray, params: np.ndarray, rules: np.ndarray) -> np.ndarray:

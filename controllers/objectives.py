@@ -154,7 +154,9 @@ class Objectives:
         cps, jac = points
         diff = cps[:, :, None, :] - op_pos[:, None, :, :]  # (n, 3, 25, 3)
         dist = np.sqrt(np.einsum("njox,njox->njo", diff, diff))
-        nearest = np.argsort(dist, axis=2)[:, :, :N_NEAREST]  # (n, 3, 2)
+        # the nearer first and, between OPs at the same distance, the lower index (a stable
+        # sort: the default one's order of ties depends on the CPU's sorting kernel)
+        nearest = np.argsort(dist, axis=2, kind="stable")[:, :, :N_NEAREST]  # (n, 3, 2)
         rows, cp = np.arange(len(cps))[:, None, None], np.arange(3)[None, :, None]
         d, delta = dist[rows, cp, nearest], diff[rows, cp, nearest]  # (n, 3, 2), (n, 3, 2, 3)
         op, opv = op_pos[rows, nearest], op_vel[rows, nearest]

@@ -137,6 +137,7 @@ def test_stretched_arm_is_reported_not_nan(rng):
         ({"kp": "x"}, "kp"),
         ({"kd": [1.0, "fast", 1.0]}, "kd"),
         ({"damping": "x"}, "damping"),
+        ({"damping": 1e7}, "damping"),  # past MAX_DAMPING: (J J^T)'s inverse would overflow
         ({"singular_threshold": None}, "singular_threshold"),
         ({"fd_step": None}, "fd_step"),
         ({"kp": "4"}, "kp"),  # a number's string, which float() took

@@ -2,9 +2,11 @@
 
 Each test runs the kernels twice where numba is installed: compiled, and as the plain
 Python of their source (``py_func``); without numba only the plain Python, so the kernels'
-arithmetic is checked on every install. Tolerances are relative to each quantity's largest
-magnitude over the batch: 1e-12 for the CP-OP geometry, lambda, lambda_dot and qdd_P;
-qdd_S is the difference of terms as large as lambda_dot, so it is held to 1e-12 of that.
+arithmetic is checked on every install. Tolerances are 1e-12 of each quantity's scale over
+the batch: its largest magnitude for the CP-OP geometry, lambda and qdd_P; for lambda_dot,
+a difference quotient, the scale of its operands (the larger of |lambda_dot| and
+|lambda| / 2h); qdd_S is the difference of terms as large as lambda_dot, so it is held to
+the same scale.
 """
 
 import gymnasium as gym
@@ -67,16 +69,20 @@ def _both(make, obs, scenario=None):
     return out
 
 
-def _assert_agree(a, b):
+def _assert_agree(a, b, fd_step=1e-4):
     (tau_a, diag_a, err_a), (tau_b, diag_b, err_b) = a, b
     assert err_a == err_b
     ok = np.array([e is None for e in err_b])
     assert ok.any()
+    # lambda_dot is a difference quotient of two gradients as large as lambda over 2 h: its
+    # operands' scale is max(|lambda_dot|, |lambda| / 2h)
+    rate_scale = max(np.max(np.abs(diag_b["lambda_dot"][ok])), np.max(np.abs(diag_b["lambda"][ok])) / (2 * fd_step))
     for key in KEYS:
-        scale = np.max(np.abs(diag_b[key][ok]))
+        scale = rate_scale if key == "lambda_dot" else np.max(np.abs(diag_b[key][ok]))
         np.testing.assert_allclose(diag_a[key][ok], diag_b[key][ok], rtol=0, atol=1e-12 * scale, err_msg=key)
-    scale = np.max(np.abs(diag_b["lambda_dot"][ok]))
-    np.testing.assert_allclose(diag_a["qdd_secondary"][ok], diag_b["qdd_secondary"][ok], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(
+        diag_a["qdd_secondary"][ok], diag_b["qdd_secondary"][ok], rtol=0, atol=1e-12 * rate_scale
+    )
     np.testing.assert_allclose(tau_a[ok], tau_b[ok], rtol=1e-10, atol=1e-10)
     assert np.isnan(tau_a[~ok]).all() and np.isnan(tau_b[~ok]).all()
 
@@ -160,3 +166,81 @@ def test_compiled_episodes_follow_the_numpy_episodes_and_end_alike():
         np.testing.assert_allclose(a.tau, b.tau, rtol=1e-8, atol=1e-8)
         assert abs(a.J - b.J) <= 1e-9 * b.J
         assert (a.success, a.collided, a.captured) == (b.success, b.collided, b.captured)
+
+
+def test_nearest_op_ties_go_to_the_lower_index_on_both_paths(kernels):
+    from types import SimpleNamespace
+
+    from space_capture.controllers.kinematics import Link2Frames
+
+    rng = np.random.default_rng(2)
+    obj = CLIK().objectives
+    half = float(np.max(obj.op_local[:, 0]))  # the target's half size [m]
+    # the target at the origin, unrotated; link 2 along x with its middle CP on the normal of
+    # the +x face, 0.3 m out: the face's four edge centres tie exactly (y, z offsets are
+    # exactly 0 and +-half), and two of them are each CP's second nearest OP
+    n = 2
+    origin = np.zeros((n, 3))
+    origin[:, 0] = half + 0.3 - obj.cp_local[1]
+    axis = np.tile([1.0, 0.0, 0.0], (n, 1))
+    link2 = Link2Frames(origin, axis, rng.normal(size=(n, 3, 5)), rng.normal(size=(n, 3, 5)))
+    o = SimpleNamespace(
+        target_position=np.zeros((n, 3)),
+        target_quat=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+        target_omega=rng.normal(size=(n, 3)),
+        qdot=rng.normal(size=(n, 5)),
+    )
+    fast = clik_jit.proximity(obj, o, link2)
+    from space_capture.controllers.clik import quat_to_matrix_rows
+
+    op_pos, op_vel = obj.target_ops(o.target_position, quat_to_matrix_rows(o.target_quat), o.target_omega)
+    ref = obj.proximity(o.qdot, op_pos, op_vel, link2.points(obj.cp_local))
+    cp = link2.points(obj.cp_local)[0][0]
+    d = np.sort(np.linalg.norm(cp[:, None, :] - op_pos[0][None], axis=2), axis=1)
+    assert (d[:, 1] == d[:, 2]).all()  # every CP has a tie for its second nearest OP
+    np.testing.assert_array_equal(fast.op_index, ref.op_index)
+    for key in ("distance", "rate", "op", "op_vel", "cp", "cp_jac"):
+        np.testing.assert_allclose(getattr(fast, key), getattr(ref, key), rtol=0, atol=1e-14, err_msg=key)
+
+
+def test_kernels_read_the_objectives_attributes_at_each_call(kernels):
+    obs = _observations(n_scenarios=1, steps=4)
+    sc = load_scenario("training")
+
+    def make():
+        ctrl = CLIK(trajectory="predictive")
+        ctrl.objectives.barrier_weight, ctrl.objectives.barrier_max = 2.0, 1.0
+        return ctrl
+
+    obs[:, 3] = 0.97 * np.pi / 2  # past the pitch barrier's onset
+    _assert_agree(*_both(make, obs, sc))
+
+
+def test_a_read_only_observation_takes_the_same_path(kernels):
+    obs = _observations(n_scenarios=1, steps=2)
+    obs.setflags(write=False)
+    _assert_agree(*_both(CLIK, obs))
+
+
+def test_the_kernels_compile_without_a_writable_cache(tmp_path):
+    """numba refuses ``cache=True`` where it finds no place for its cache: compiled uncached."""
+    from unittest import mock
+
+    from space_capture.controllers import fis_jit
+
+    if fis_jit.numba is None:
+        pytest.skip("needs numba (installed, and SPACE_CAPTURE_NUMBA not 0)")
+
+    def twice(x):
+        return 2.0 * x
+
+    real = fis_jit.numba.njit
+
+    def refusing(*args, cache=False, **kwargs):
+        if cache:
+            raise RuntimeError("cannot cache function 'twice': no locator available")
+        return real(*args, cache=cache, **kwargs)
+
+    with mock.patch.object(fis_jit.numba, "njit", refusing):
+        f = fis_jit.jit(twice)
+    assert f(1.5) == 3.0
