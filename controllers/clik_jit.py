@@ -104,32 +104,12 @@ def _proximity(
 
 
 def _mat(A, B, out):
-    """``out = A B`` for small matrices."""
+    """``out = A B`` for small matrices (``A.T`` or ``B.T`` for a transposed factor)."""
     for r in range(A.shape[0]):
         for c in range(B.shape[1]):
             acc = 0.0
             for k in range(A.shape[1]):
                 acc += A[r, k] * B[k, c]
-            out[r, c] = acc
-
-
-def _mat_t(A, B, out):
-    """``out = A B^T``."""
-    for r in range(A.shape[0]):
-        for c in range(B.shape[0]):
-            acc = 0.0
-            for k in range(A.shape[1]):
-                acc += A[r, k] * B[c, k]
-            out[r, c] = acc
-
-
-def _t_mat(A, B, out):
-    """``out = A^T B``."""
-    for r in range(A.shape[1]):
-        for c in range(B.shape[1]):
-            acc = 0.0
-            for k in range(A.shape[0]):
-                acc += A[k, r] * B[k, c]
             out[r, c] = acc
 
 
@@ -252,7 +232,7 @@ def _law(
     qc, vec, err, lam, lam_dot = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv)
     for i in range(n):
         Ji, Jd = J[i], Jdot[i]
-        _mat_t(Ji, Ji, JJt)
+        _mat(Ji, Ji.T, JJt)
         smin = np.inf
         if damping > 0:
             for a in range(3):
@@ -270,14 +250,14 @@ def _law(
                 Jt[r, c] = Ji[c, r]
         _mat(Jt, A, pinv)
         # pinv_dot = Jdot^T A - pinv (Jdot J^T + J Jdot^T) A
-        _mat_t(Jd, Ji, tmp3)
-        _mat_t(Ji, Jd, JJt)
+        _mat(Jd, Ji.T, tmp3)
+        _mat(Ji, Jd.T, JJt)
         for a in range(3):
             for b in range(3):
                 JJt[a, b] += tmp3[a, b]
         _mat(pinv, JJt, tmp53)
         _mat(tmp53, A, pinv_dot)
-        _t_mat(Jd, A, tmp53)
+        _mat(Jd.T, A, tmp53)
         for r in range(nv):
             for c in range(3):
                 pinv_dot[r, c] = tmp53[r, c] - pinv_dot[r, c]
@@ -334,7 +314,7 @@ if numba is not None:  # ENABLED
     def _jit(fn):
         return jit(fn, error_model="numpy")  # IEEE results (inf, NaN), as numpy's, not ZeroDivisionError
 
-    _dcm, _axis_jac, _mat, _mat_t, _t_mat, _mv = (_jit(f) for f in (_dcm, _axis_jac, _mat, _mat_t, _t_mat, _mv))
+    _dcm, _axis_jac, _mat, _mv = (_jit(f) for f in (_dcm, _axis_jac, _mat, _mv))
     _gradient, _barrier = _jit(_gradient), _jit(_barrier)
     _definite, _inverse3 = _jit(_definite), _jit(_inverse3)
     _proximity, _law = _jit(_proximity), _jit(_law)
