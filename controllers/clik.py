@@ -304,11 +304,6 @@ class CLIK(Controller):
             prox = obj.proximity(qdot, op_pos, op_vel, kin.link2.points(obj.cp_local))
         p, w = self.weights(o, prox)
         p, w = _per_row("p", p, n, (5,)), _per_row("w", w, n, (3, 2))
-        if not jit:
-            e = x_d - kin.ee
-            edot = xdot_d - _mv(J, qdot)
-            pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
-            qdd_p = _mv(pinv, xddot_d + self.kd * edot + self.kp * e - _mv(Jdot, qdot))
         h = self.fd_step
         aligns = (
             [None] * n if singles is None else [tr.alignment(oi) for tr, oi in zip(trajectories, singles, strict=True)]
@@ -321,16 +316,19 @@ class CLIK(Controller):
         # eq. 30's lambda at q, and at q +- h qdot for its rate by central differences: the
         # three gradients as one batch of 3n rows (each row's arithmetic is its own)
         qf, qb = q + h * qdot, q - h * qdot
-        moved = rows.link2_frames(np.concatenate([qf, qb]))
+        frames = Link2Frames.concatenate([kin.link2, rows.link2_frames(np.concatenate([qf, qb]))])
         if jit:
             extra = None
             if any(a is not None for a in aims):
                 extra = obj.grad_aim_rows(np.concatenate([q, qf, qb]), aims * 3)
             qdd_p, qdd_s, lam, lam_dot, smin = clik_jit.law(
-                self, q, qdot, kin, moved, (x_d, xdot_d, xddot_d), prox, p, w, cur + fwd + back, extra
+                self, q, qdot, kin, frames, (x_d, xdot_d, xddot_d), prox, p, w, cur + fwd + back, extra
             )
         else:
-            frames = Link2Frames.concatenate([kin.link2, moved])
+            e = x_d - kin.ee
+            edot = xdot_d - _mv(J, qdot)
+            pinv, pinv_dot, smin = self._pseudo_inverse_rows(J, Jdot)
+            qdd_p = _mv(pinv, xddot_d + self.kd * edot + self.kp * e - _mv(Jdot, qdot))
             g = obj.gradient_rows(
                 np.concatenate([q, qf, qb]),
                 np.concatenate([p, p, p]),

@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from space_capture.controllers.fis_jit import jit, numba
-from space_capture.controllers.objectives import N_NEAREST, Proximity
+from space_capture.controllers.objectives import N_NEAREST, Proximity, alignment_arrays
 
 #: whether the kernels are the compiled ones (and the controllers use them)
 ENABLED = numba is not None
@@ -356,22 +356,17 @@ def proximity(objectives, o, link2):
     return Proximity(*out)
 
 
-def law(ctrl, q, qdot, kin, moved, refs, prox, p, w, aligns, extra) -> tuple:
+def law(ctrl, q, qdot, kin, frames, refs, prox, p, w, aligns, extra) -> tuple:
     """``(qdd_P, qdd_S, lambda, lambda_dot, smallest singular value)`` of n rows (n, 5) each
     but the last (n,), by :func:`_law`, for controller ``ctrl``: ``kin`` the rows'
     :class:`~space_capture.controllers.kinematics.RowKinematics` at ``(q, qdot)`` (n, 5)
-    each, ``moved`` link 2's frames at ``q + h qdot`` and ``q - h qdot`` (2n rows),
+    each, ``frames`` link 2's frames at ``q``, ``q + h qdot`` and ``q - h qdot`` (3n rows),
     ``refs`` the trajectory's ``(x_d, xdot_d, xddot_d)`` (n, 3) each, ``aligns`` gamma_4's 3n
     ``(normal, weight)`` or None, ``extra`` gamma_5's gradient (3n, 5) or None."""
     n, nv = qdot.shape
-    normal, weight = np.zeros((3 * n, 3)), np.zeros(3 * n)
-    for r, a in enumerate(aligns):
-        if a is not None:
-            normal[r], weight[r] = a[0], a[1]
+    normal, weight = alignment_arrays(aligns)
     cfg, barrier = _constants(ctrl.objectives)
     gains = (_c(ctrl.kp), _c(ctrl.kd), _c(ctrl.kn), np.array([ctrl.fd_step, ctrl.damping, ctrl.singular_threshold]))
-    here = kin.link2
-    frames = tuple(_c(np.concatenate([getattr(here, k), getattr(moved, k)])) for k in ("origin", "axis", "jp", "jr"))
     out = np.empty((n, 5, nv))
     x_d, xdot_d, xddot_d = refs
     _law(
@@ -383,7 +378,7 @@ def law(ctrl, q, qdot, kin, moved, refs, prox, p, w, aligns, extra) -> tuple:
         _c(kin.ee),
         _c(kin.J),
         _c(kin.Jdot),
-        frames,
+        tuple(_c(getattr(frames, k)) for k in ("origin", "axis", "jp", "jr")),
         _c(prox.op),
         _c(prox.op_vel),
         _c(p),

@@ -58,6 +58,14 @@ def obstacle_points(half_size: float) -> np.ndarray:
     return np.array(faces + edges + vertices, dtype=float)
 
 
+def alignment_arrays(aligns: list) -> tuple[np.ndarray, np.ndarray]:
+    """gamma_4's normals (n, 3) and weights (n,) from n ``(normal, weight)`` or ``None``
+    (0 for those rows)."""
+    normal = np.array([np.zeros(3) if a is None else a[0] for a in aligns], dtype=float).reshape(len(aligns), 3)
+    weight = np.array([0.0 if a is None else a[1] for a in aligns], dtype=float)
+    return normal, weight
+
+
 @dataclass(frozen=True)
 class Proximity:
     """CP-OP geometry at one instant: the two nearest OPs of each CP."""
@@ -260,9 +268,7 @@ class Objectives:
         g = self.grad_gamma1(q, p) + self.grad_gamma2_rows(frames, op_positions, w)
         g3 = self.grad_gamma3(q)
         if aligns is not None and any(a is not None for a in aligns):
-            normal = np.array([np.zeros(3) if a is None else a[0] for a in aligns], dtype=float)
-            weight = np.array([0.0 if a is None else a[1] for a in aligns], dtype=float)
-            g = g + self.grad_gamma4_rows(frames, normal, weight)
+            g = g + self.grad_gamma4_rows(frames, *alignment_arrays(aligns))
         if aims is not None and any(a is not None for a in aims):
             g = g + self.grad_aim_rows(q, aims)
         return g if g3 is None else g + g3
