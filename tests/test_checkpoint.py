@@ -7,7 +7,7 @@ import pytest
 
 from space_capture.errors import CheckpointError
 from space_capture.fileio import write_atomic
-from space_capture.train.checkpoint import load_checkpoint, save_checkpoint
+from space_capture.train.checkpoint import CheckpointWriter, load_checkpoint, save_checkpoint
 
 STATE = {
     "settings": {"population": 2},
@@ -134,3 +134,25 @@ def test_a_random_generator_state_error_starts_with_where_and_is_one_line(where)
         _rng_from_json(None, ["MT19937", [1, 2]], [3], where)
     msg = str(err.value)
     assert "\n" not in msg and msg.startswith(f"{where}: the random generators' state cannot be restored (")
+
+
+def test_the_background_writer_lands_every_checkpoint_in_order_by_flush(tmp_path):
+    path = tmp_path / "checkpoint.json"
+    with CheckpointWriter() as writer:
+        for g in range(1, 6):
+            writer.submit(path, dict(STATE, generation=g))
+        writer.flush()
+        assert load_checkpoint(path)["generation"] == 5
+    assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.json"]
+
+
+def test_a_failed_background_write_raises_at_the_next_flush(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    writer = CheckpointWriter()
+    writer.submit(blocker / "checkpoint.json", STATE)  # its directory is a file
+    with pytest.raises(OSError):
+        writer.flush()
+    writer.submit(tmp_path / "checkpoint.json", STATE)  # the writer goes on after a failure
+    writer.close()
+    assert load_checkpoint(tmp_path / "checkpoint.json")["generation"] == 1

@@ -3,13 +3,17 @@
 A checkpoint holds the settings, the generation count, the population and its fitness,
 both of pygad's random generators' states, the evaluation cache, the best solution and
 the history. It is written after every generation to a temporary file and renamed over
-``checkpoint.json``, so a crash never leaves a half-written file.
+``checkpoint.json``, so a crash never leaves a half-written file. The trainer writes it
+on a background thread (:class:`CheckpointWriter`), while the workers evaluate the next
+generation; a kill before that write lands leaves the previous generation's checkpoint,
+from which ``--resume`` gives the same run.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +57,43 @@ def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
     body = json.dumps({"format": FORMAT, "version": VERSION, **state})
     digest = hashlib.sha256(body.encode()).hexdigest()
     write_atomic(path, f'{body[:-1]}, "digest": "{digest}"}}', "checkpoint")
+
+
+class CheckpointWriter:
+    """:func:`save_checkpoint` on one background thread, the writes in the order submitted.
+
+    Encoding and writing a checkpoint (which holds every evaluation so far) then overlaps
+    the next generation's evaluations instead of delaying them. At most one write is in
+    flight: :meth:`submit` first waits for the one before. A failed write raises its error
+    in the caller at the next :meth:`submit`, :meth:`flush` or :meth:`close`. The state
+    handed over must not change afterwards (pass copies of what the caller goes on
+    mutating)."""
+
+    def __init__(self) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="checkpoint")
+        self._pending: Future | None = None
+
+    def submit(self, path: Path, state: dict[str, Any]) -> None:
+        self.flush()
+        self._pending = self._pool.submit(save_checkpoint, path, state)
+
+    def flush(self) -> None:
+        """Wait until every submitted checkpoint is written (or raise why one was not)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            self._pool.shutdown(wait=True)
+
+    def __enter__(self) -> CheckpointWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:

@@ -59,7 +59,7 @@ from space_capture.envs.vector_env import MAX_NUM_ENVS
 from space_capture.errors import CheckpointError, LambdaError, ScenarioError, SpaceCaptureError
 from space_capture.fileio import ensure_writable_dir, write_atomic
 from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
-from space_capture.train.checkpoint import json_digest, load_checkpoint, save_checkpoint
+from space_capture.train.checkpoint import CheckpointWriter, json_digest, load_checkpoint
 from space_capture.train.fitness import PENALTY
 from space_capture.train.problems import get_problem
 
@@ -481,16 +481,19 @@ class Trainer:
             ga.generations_completed = self.generation
         self._last_ga_state: dict | None = None
         interrupted = False
-        with make_backend(
-            p.name,
-            s.scenarios,
-            s.penalty,
-            self.workers,
-            self.dask,
-            s.trajectory,
-            self.dask_timeout,
-            until_capture=s.until_capture,
-        ) as backend:
+        with (
+            CheckpointWriter() as self._writer,
+            make_backend(
+                p.name,
+                s.scenarios,
+                s.penalty,
+                self.workers,
+                self.dask,
+                s.trajectory,
+                self.dask_timeout,
+                until_capture=s.until_capture,
+            ) as backend,
+        ):
             self._backend = backend  # connected (or refused) before the progress bar appears
             self._bar = tqdm(
                 total=s.generations,
@@ -508,6 +511,7 @@ class Trainer:
             except KeyboardInterrupt:
                 interrupted = True
                 self._checkpoint(self._last_ga_state)  # keep the evaluations already done
+                self._writer.flush()
                 if (self.out / CHECKPOINT).exists():
                     log.warning("interrupted after generation %d; resume with --resume %s", self.generation, self.out)
                 else:
@@ -590,7 +594,9 @@ class Trainer:
             ga_state = self._state
         if ga_state is None:  # interrupted before the first generation: nothing to resume
             return
-        save_checkpoint(
+        # copies of what the GA goes on mutating: the writer encodes it while the next
+        # generation runs (self.best is replaced, never changed in place)
+        self._writer.submit(
             self.out / CHECKPOINT,
             {
                 "settings": asdict(self.settings),
@@ -600,8 +606,8 @@ class Trainer:
                 "numpy_rng": ga_state["numpy_rng"],
                 "python_rng": ga_state["python_rng"],
                 "best": self.best,
-                "history": self.history,
-                "cache": self.cache,
+                "history": list(self.history),
+                "cache": dict(self.cache),
                 "evaluations": self.evaluations,
                 "scenario_digests": self._digests,
             },
