@@ -27,22 +27,12 @@ import math
 
 import numpy as np
 
+from space_capture.controllers.chain_jit import _c, _dcm
 from space_capture.controllers.fis_jit import jit, numba
 from space_capture.controllers.objectives import N_NEAREST, Proximity, alignment_arrays
 
 #: whether the kernels are the compiled ones (and the controllers use them)
 ENABLED = numba is not None
-
-
-def _dcm(quat, R):
-    """``R`` (3, 3) of the quaternion (w, x, y, z), normalised first:
-    ``C = (w^2 - v.v) I + 2 v v^T + 2 w [v]x``."""
-    s = math.sqrt(quat[0] * quat[0] + quat[1] * quat[1] + quat[2] * quat[2] + quat[3] * quat[3])
-    w, x, y, z = quat[0] / s, quat[1] / s, quat[2] / s, quat[3] / s
-    c = w * w - (x * x + y * y + z * z)
-    R[0, 0], R[0, 1], R[0, 2] = 2.0 * x * x + c, 2.0 * x * y - 2.0 * w * z, 2.0 * x * z + 2.0 * w * y
-    R[1, 0], R[1, 1], R[1, 2] = 2.0 * y * x + 2.0 * w * z, 2.0 * y * y + c, 2.0 * y * z - 2.0 * w * x
-    R[2, 0], R[2, 1], R[2, 2] = 2.0 * z * x - 2.0 * w * y, 2.0 * z * y + 2.0 * w * x, 2.0 * z * z + c
 
 
 def _axis_jac(axis, jr, K):
@@ -314,16 +304,10 @@ if numba is not None:  # ENABLED
     def _jit(fn):
         return jit(fn, error_model="numpy")  # IEEE results (inf, NaN), as numpy's, not ZeroDivisionError
 
-    _dcm, _axis_jac, _mat, _mv = (_jit(f) for f in (_dcm, _axis_jac, _mat, _mv))
+    _axis_jac, _mat, _mv = (_jit(f) for f in (_axis_jac, _mat, _mv))
     _gradient, _barrier = _jit(_gradient), _jit(_barrier)
     _definite, _inverse3 = _jit(_definite), _jit(_inverse3)
     _proximity, _law = _jit(_proximity), _jit(_law)
-
-
-def _c(a) -> np.ndarray:
-    """``a`` as a C-contiguous, writable float64 array (a copy only where it is not one), so
-    that every call meets the one compiled signature (a read-only array would compile another)."""
-    return np.require(a, np.float64, ("C", "W"))
 
 
 def proximity(objectives, o, link2):

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from space_capture.checks import is_count, is_real, short_repr
+from space_capture.controllers import chain_jit
 from space_capture.envs.model import ARM_BODIES, Indices, PhysicalParameters, load_model
 from space_capture.errors import ControllerError
 
@@ -265,10 +266,16 @@ class RowModels:
     dynamics need no second forward pass. Configurations that are only visited (the
     ``lambda_dot`` differences) use the own model's ``MjData``."""
 
-    def __init__(self, own: OwnModel):
+    def __init__(self, own: OwnModel, compiled: bool | None = None):
         self.own = own
         self.datas: list = []
         self._views: list = []  # per data: its qpos, qvel, site_xpos, xpos and xmat arrays
+        # the compiled chain kernels (controllers.chain_jit) where numba is on (or
+        # ``compiled``) and they cover the model; the model's constants read here, once
+        use = chain_jit.ENABLED if compiled is None else bool(compiled)
+        chain = chain_jit.chain_of(own.model, own.link2, own.idx.ee_site, own.idx.dof) if use else None
+        self._chain = chain if own.base == "fixed" else None
+        self._consts = None if self._chain is None else self._chain.constants(own.model)
 
     def _rows(self, n: int) -> list:
         while len(self.datas) < n:
@@ -294,6 +301,9 @@ class RowModels:
         self._q, self._qdot, self._observe = q, qdot, observe
         if self.own.base != "fixed":
             return self._states_generic(q, qdot, observe)
+        if self._consts is not None:
+            ee, J, Jdot, *frame, self._H, self._bias = chain_jit.states(self._consts, q, qdot)
+            return RowKinematics(ee, J, Jdot, Link2Frames(*frame))
         own, m = self.own, self.own.model
         n = len(q)
         dof, site, body = own.idx.dof, own.idx.ee_site, own.link2
@@ -353,6 +363,8 @@ class RowModels:
                 own.set_positions(q[i])
                 frames.append(self._frame())
             return _stack_frames(frames)
+        if self._consts is not None:
+            return Link2Frames(*chain_jit.frames(self._consts, q))
         m, d, body = own.model, own.data, own.link2
         d_qpos, d_xpos, d_xmat = d.qpos, d.xpos, d.xmat  # views, fetched once
         qpos = np.repeat(d_qpos[None], n, axis=0)
@@ -378,6 +390,8 @@ class RowModels:
                 own.set_state(self._q[i], self._qdot[i])
                 tau[i] = own.inverse_dynamics(qddot[i])
             return tau
+        if self._consts is not None:
+            return np.einsum("nij,nj->ni", self._H[: len(qddot)], qddot) + self._bias[: len(qddot)]
         dof = own.idx.dof
         acc = np.zeros((len(qddot), m.nv))
         acc[:, dof] = qddot

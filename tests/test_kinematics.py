@@ -94,7 +94,7 @@ def test_row_models_equal_the_single_model_row_by_row(rng):
     from space_capture.controllers.kinematics import RowModels
 
     own = OwnModel(model_error=0.2, model_error_seed=3)
-    rows = RowModels(own)
+    rows = RowModels(own, compiled=False)  # MuJoCo row by row (tests/test_chain_jit.py: the kernels)
     q = np.array([0.1, -0.2, 0.3, -0.5, -0.4]) + rng.normal(scale=0.3, size=(4, 5))
     qd, qdd = rng.normal(size=(4, 5)), rng.normal(size=(4, 5))
     kin = rows.states(q, qd)
@@ -121,7 +121,7 @@ def test_link2_frames_of_several_configurations_per_row_follow_row_i_mod_n(rng):
     from space_capture.controllers.kinematics import Link2Frames, RowModels
 
     own = OwnModel()
-    rows = RowModels(own)
+    rows = RowModels(own, compiled=False)  # MuJoCo row by row (tests/test_chain_jit.py: the kernels)
     q = np.array([0.1, -0.2, 0.3, -0.5, -0.4]) + rng.normal(scale=0.3, size=(3, 5))
     rows.states(q, rng.normal(size=(3, 5)))
     both = rows.link2_frames(np.concatenate([q + 0.01, q - 0.01]))
