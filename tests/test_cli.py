@@ -385,7 +385,7 @@ def test_a_checkpoint_that_cannot_be_written_stops_training_with_one_line(
     def full(path, state):
         raise OutputError(f"{path}: cannot write the output (No space left on device)")
 
-    monkeypatch.setattr("space_capture.train.ga.save_checkpoint", full)
+    monkeypatch.setattr("space_capture.train.checkpoint.save_checkpoint", full)  # the background writer's
     rc = main(
         [
             "train",
