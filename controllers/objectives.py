@@ -61,6 +61,8 @@ def obstacle_points(half_size: float) -> np.ndarray:
 def alignment_arrays(aligns: list) -> tuple[np.ndarray, np.ndarray]:
     """gamma_4's normals (n, 3) and weights (n,) from n ``(normal, weight)`` or ``None``
     (0 for those rows)."""
+    if all(a is None for a in aligns):  # no row aligns (the direct trajectory)
+        return np.zeros((len(aligns), 3)), np.zeros(len(aligns))
     normal = np.array([np.zeros(3) if a is None else a[0] for a in aligns], dtype=float).reshape(len(aligns), 3)
     weight = np.array([0.0 if a is None else a[1] for a in aligns], dtype=float)
     return normal, weight
