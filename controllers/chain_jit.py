@@ -6,7 +6,7 @@ Jacobians at ``q`` and at ``q +- h qdot``, and ``tau = H qdd + C qdot`` (eq. 10 
 by ``mj_rne``. For a serial chain of hinge and slide joints (the servicer's three attitude
 hinges and the two arm joints of the fixed-base model), these kernels compute the same
 quantities for every row in one compiled loop, from the model's own constants (read from
-the ``MjModel`` at each call):
+the ``MjModel`` at each control step, by :meth:`RowModels.states`):
 
 * forward kinematics as ``mj_kinematics`` composes it: each body at ``body_pos``,
   ``body_quat`` in its parent, then each joint's rotation about its anchor (a hinge by
@@ -35,6 +35,7 @@ import mujoco
 import numpy as np
 
 from space_capture.controllers.fis_jit import jit, numba
+from space_capture.errors import ControllerError
 
 #: whether the kernels are the compiled ones (and :class:`RowModels` uses them)
 ENABLED = numba is not None
@@ -65,6 +66,8 @@ class Chain:
         joints = np.concatenate([model.jnt_pos[j], model.jnt_axis[j], model.qpos0[model.jnt_qposadr[j], None]], axis=1)
         jtype = model.jnt_type[j].astype(np.int64)
         gravity = np.array(model.opt.gravity, dtype=np.float64)
+        if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY:
+            gravity[:] = 0.0  # as mj_rne leaves it out
         return bodies, self.body_end, jtype, joints, self.cols, gravity, np.array(model.site_pos[self.site])
 
 
@@ -90,6 +93,12 @@ def chain_of(model: mujoco.MjModel, tip: int, site: int, dofs) -> Chain | None:
             cols.append(paper[int(model.jnt_dofadr[j])])
         ends.append(len(joints))
     if sorted(cols) != list(range(len(paper))):
+        return None
+    # every other body that moves with the chain must be massless: the kernels sum the
+    # chain's bodies only, mj_rne the whole tree (a welded tool, a panel on a branch)
+    tree = np.flatnonzero(model.body_rootid == bodies[0])
+    others = np.setdiff1d(tree, bodies)
+    if np.any(model.body_mass[others] > 0) or np.any(model.body_inertia[others] > 0):
         return None
     as_int = lambda x: np.array(x, dtype=np.int64)  # noqa: E731
     return Chain(bodies, as_int(joints), as_int(ends), as_int(cols), int(site))
@@ -363,25 +372,39 @@ def _c(a) -> np.ndarray:
     return np.require(a, np.float64, ("C", "W"))
 
 
+def _rows(x, consts: tuple) -> np.ndarray:
+    """``x`` as rows (n, ncol) of the chain's paper coordinates (C-contiguous float64), or a
+    :class:`ControllerError` naming its shape (the kernels would read past its end)."""
+    x = _c(np.asarray(x, dtype=np.float64))
+    ncol = len(consts[4])
+    if x.ndim != 2 or x.shape[1] != ncol:
+        raise ControllerError(f"chain kernels: rows of shape {x.shape}, expected (n, {ncol})")
+    return x
+
+
 def states(consts: tuple, q, qdot) -> tuple:
     """``(ee, J, Jdot, origin, axis, jp, jr, H, bias)`` of n rows (n, 5) of ``q``, ``qdot``
     (``H`` (n, 5, 5), ``bias`` (n, 5): ``tau = H qdd + bias``); ``consts`` is
     :meth:`Chain.constants` of the model."""
+    q, qdot = _rows(q, consts), _rows(qdot, consts)
+    if qdot.shape != q.shape:
+        raise ControllerError(f"chain states: q of shape {q.shape} and qdot of shape {qdot.shape} differ")
     n, ncol = q.shape
     ee, origin, laxis = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     J, Jdot, jp, jr = np.empty((n, 3, ncol)), np.empty((n, 3, ncol)), np.empty((n, 3, ncol)), np.empty((n, 3, ncol))
     H, bias = np.empty((n, ncol, ncol)), np.empty((n, ncol))
     bodies, body_end, jtype, joints, cols, gravity, site_pos = consts
-    _states(bodies, body_end, jtype, joints, cols, gravity, site_pos, _c(q), _c(qdot), ee, J, Jdot, origin, laxis,
+    _states(bodies, body_end, jtype, joints, cols, gravity, site_pos, q, qdot, ee, J, Jdot, origin, laxis,
             jp, jr, H, bias)  # fmt: skip
     return ee, J, Jdot, origin, laxis, jp, jr, H, bias
 
 
 def frames(consts: tuple, q) -> tuple:
     """``(origin, axis, jp, jr)`` of the tip body at the m configurations ``q`` (m, 5)."""
+    q = _rows(q, consts)
     n, ncol = q.shape
     origin, laxis = np.empty((n, 3)), np.empty((n, 3))
     jp, jr = np.empty((n, 3, ncol)), np.empty((n, 3, ncol))
     bodies, body_end, jtype, joints, cols = consts[:5]
-    _frames(bodies, body_end, jtype, joints, cols, _c(q), origin, laxis, jp, jr)
+    _frames(bodies, body_end, jtype, joints, cols, q, origin, laxis, jp, jr)
     return origin, laxis, jp, jr

@@ -271,7 +271,7 @@ class RowModels:
         self.datas: list = []
         self._views: list = []  # per data: its qpos, qvel, site_xpos, xpos and xmat arrays
         # the compiled chain kernels (controllers.chain_jit) where numba is on (or
-        # ``compiled``) and they cover the model; the model's constants read here, once
+        # ``compiled``) and they cover the model; its constants are read at each states()
         use = chain_jit.ENABLED if compiled is None else bool(compiled)
         chain = chain_jit.chain_of(own.model, own.link2, own.idx.ee_site, own.idx.dof) if use else None
         self._chain = chain if own.base == "fixed" else None
@@ -301,7 +301,8 @@ class RowModels:
         self._q, self._qdot, self._observe = q, qdot, observe
         if self.own.base != "fixed":
             return self._states_generic(q, qdot, observe)
-        if self._consts is not None:
+        if self._chain is not None:
+            self._consts = self._chain.constants(self.own.model)  # the model's values now (an edit is honoured)
             ee, J, Jdot, *frame, self._H, self._bias = chain_jit.states(self._consts, q, qdot)
             return RowKinematics(ee, J, Jdot, Link2Frames(*frame))
         own, m = self.own, self.own.model

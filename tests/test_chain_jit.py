@@ -13,6 +13,7 @@ import pytest
 from space_capture.controllers import chain_jit
 from space_capture.controllers.generalized import FloatingOwnModel
 from space_capture.controllers.kinematics import OwnModel, RowModels
+from space_capture.errors import ControllerError
 
 MODES = ["python", pytest.param("compiled", marks=pytest.mark.skipif(not chain_jit.ENABLED, reason="needs numba"))]
 KERNELS = ("_dcm", "_cross", "_matmul", "_axis_angle", "_joint_rates", "_forward", "_point_jacobian",
@@ -182,3 +183,48 @@ def test_models_outside_the_kernels_are_left_to_mujoco():
     assert chain_jit.chain_of(ball, ball.body("b").id, ball.site("tip").id, [0, 1, 2]) is None
     floating = FloatingOwnModel()
     assert RowModels(floating, compiled=True)._consts is None  # the free-floating base: its own methods
+
+
+TOOL = '<body name="tool" pos="0.4 0 0"><inertial pos="0 0 0" mass="0.5" diaginertia="0.01 0.01 0.01"/></body>'
+PANEL = '<body name="panel" pos="0 0.3 0"><geom type="box" size="0.1 0.1 0.01"/></body>'
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [('<site name="tip"', TOOL + '<site name="tip"'), ('<body name="b"', PANEL + '<body name="b"')],
+    ids=["welded-tool-on-the-tip", "massive-branch-on-the-chain"],
+)
+def test_a_chain_with_mass_off_it_is_left_to_mujoco(edit):
+    # the kernels sum the chain's bodies only; mj_rne the whole tree
+    m = mujoco.MjModel.from_xml_string(GENERAL.replace(*edit))
+    assert (
+        chain_jit.chain_of(m, m.body("b").id, m.site("tip").id, [m.joint(n).dofadr[0] for n in ("h1", "s", "h0")])
+        is None
+    )
+
+
+def test_disabled_gravity_is_left_out_as_mj_rne_does(kernels, rng):
+    m, tip, site, dofs = _general()
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    q, qd, qdd = _states(rng, 3, len(dofs))
+    H, bias = chain_jit.states(_consts(m, tip, site, dofs), q, qd)[7:]
+    for i in range(len(q)):
+        _close(H[i] @ qdd[i] + bias[i], _reference(m, tip, site, dofs, q[i], qd[i], qdd[i])["tau"], "tau")
+
+
+def test_row_models_read_the_model_as_it_is_at_each_step(kernels, rng):
+    own = OwnModel()
+    ref, new = RowModels(own, compiled=False), RowModels(own, compiled=True)
+    own.model.body_mass[own.link2] *= 2.0  # edited after the rows were made
+    q, qd, qdd = _states(rng, 3, 5)
+    ref.states(q, qd), new.states(q, qd)
+    _close(new.inverse_dynamics(qdd), ref.inverse_dynamics(qdd), "tau")
+
+
+def test_rows_of_the_wrong_shape_are_refused_naming_it():
+    consts = _consts(*_models()[0])
+    with pytest.raises(ControllerError, match=r"\(4, 5\) and qdot of shape \(2, 5\)"):
+        chain_jit.states(consts, np.zeros((4, 5)), np.zeros((2, 5)))
+    with pytest.raises(ControllerError, match=r"rows of shape \(4, 3\)"):
+        chain_jit.frames(consts, np.zeros((4, 3)))
+    assert chain_jit.frames(consts, [[0.0] * 5])[0].shape == (1, 3)  # a list is rows too

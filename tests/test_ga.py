@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict
 
@@ -228,6 +229,29 @@ def test_a_ctrl_c_whose_keyboard_interrupt_is_swallowed_still_stops_the_run_at_t
     assert json.loads((out / "checkpoint.json").read_text())["generation"] == 2
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the latch is gone
     assert Trainer.resume(out, workers=1, progress=False, video=False).generation == 2
+
+
+def test_a_ctrl_c_while_the_last_checkpoint_is_written_reports_the_interrupted_run(tmp_path, monkeypatch):
+    """The checkpoints are written on a background thread: a Ctrl-C that arrives while the
+    trainer waits for the last one is handled as any other (the outputs are written and the
+    run can resume), not raised out of ``run`` (a red-team pass found it escaped)."""
+    from space_capture.train import checkpoint
+
+    out, writes = tmp_path / "last", []
+    real = checkpoint.save_checkpoint
+
+    def save(path, state):
+        writes.append(state["generation"])
+        if len(writes) == SMOKE.generations:  # the last generation's write: Ctrl-C meanwhile
+            real(path, state)
+            raise KeyboardInterrupt
+        real(path, state)
+
+    monkeypatch.setattr(checkpoint, "save_checkpoint", save)
+    result = Trainer(SMOKE, out, progress=False, video=False).run()
+    assert result.interrupted and result.generations == SMOKE.generations
+    assert (out / "best.json").exists() and json.loads((out / "checkpoint.json").read_text())["generation"] == 2
+    assert not [t for t in threading.enumerate() if t.name.startswith("checkpoint")]  # the writer is gone
 
 
 def test_resume_refuses_a_scenario_file_that_changed_since_the_checkpoint(tmp_path):

@@ -508,6 +508,7 @@ class Trainer:
             try:
                 with self._ctrl_c_latch():
                     ga.run()
+                    self._writer.flush()  # the last generation's checkpoint, within reach of Ctrl-C's handling
             except KeyboardInterrupt:
                 interrupted = True
                 self._checkpoint(self._last_ga_state)  # keep the evaluations already done
