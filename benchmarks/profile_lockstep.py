@@ -4,9 +4,11 @@ Evaluates ``--batches`` chunks of ``--rows`` random-Lambda FIS+CLIK episodes on 
 training scenario (as one GA worker evaluates its share of a generation,
 :func:`space_capture.train.fitness.evaluate_batch`) under cProfile and prints the share of
 the total time spent in the physics (``mujoco.rollout``), the controller (and, within it,
-MuJoCo's per-row kinematics and inverse dynamics, the FIS weights and the compiled or numpy
-control law), and the env's work around the physics. cProfile's own cost inflates the Python
-parts, so the shares bound what compiling them could save; they are not timings.
+the own model's kinematics and inverse dynamics, the FIS weights and the compiled or numpy
+control law), and the env's work around the physics. With numba the own model's
+kinematics and dynamics are the compiled chain kernels (``controllers/chain_jit.py``), else
+MuJoCo's calls row by row. cProfile's own cost inflates the Python parts, so the shares
+bound what compiling them could save; they are not timings.
 
 Usage: python benchmarks/profile_lockstep.py [--rows 9] [--batches 10]
 """
@@ -29,9 +31,9 @@ from space_capture.train.fitness import evaluate_batch
 PARTS = (
     ("physics (mujoco.rollout)", "~", "<built-in method mujoco._rollout.rollout>"),
     ("controller call", "controllers/clik.py", "__call__"),
-    ("  kinematics on MuJoCo (RowModels.states)", "controllers/kinematics.py", "states"),
+    ("  kinematics, H and C qdot (RowModels.states)", "controllers/kinematics.py", "states"),
     ("  link 2 at q +- h qdot (RowModels.link2_frames)", "controllers/kinematics.py", "link2_frames"),
-    ("  inverse dynamics (mj_rne per row)", "controllers/kinematics.py", "inverse_dynamics"),
+    ("  inverse dynamics (RowModels.inverse_dynamics)", "controllers/kinematics.py", "inverse_dynamics"),
     ("  FIS weights (FISCLIK.weights)", "controllers/fis_clik.py", "weights"),
     ("  control law, compiled (clik_jit.law)", "controllers/clik_jit.py", "law"),
     ("  CP-OP geometry, compiled (clik_jit.proximity)", "controllers/clik_jit.py", "proximity"),
