@@ -23,7 +23,9 @@ the ``MjModel`` at each control step, by :meth:`RowModels.states`):
 MuJoCo stays the reference: the tests compare every output with its functions to 1e-12,
 compiled and as plain Python. :func:`chain_of` returns None for a model these kernels do
 not cover (then MuJoCo is used): a joint that is neither hinge nor slide on the chain, a
-dof of the chain that is not a paper coordinate, an end-effector site off link 2.
+dof of the chain that is not a paper coordinate or a paper coordinate off it, an
+end-effector site off the tip body, or mass in the chain's tree off the chain (a welded
+tool, a branch: the kernels sum the chain's bodies, ``mj_rne`` the whole tree).
 """
 
 from __future__ import annotations
