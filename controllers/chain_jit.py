@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from space_capture.controllers.fis_jit import jit, numba
+from space_capture.controllers.fis_jit import _c, jit, numba
 from space_capture.errors import ControllerError
 
 #: whether the kernels are the compiled ones (and :class:`RowModels` uses them)
@@ -126,10 +126,14 @@ def _cross(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-def _matmul(A, B, out):
-    for r in range(3):
-        for c in range(3):
-            out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
+def _mat(A, B, out):
+    """``out = A B`` for small matrices (``A.T`` or ``B.T`` for a transposed factor)."""
+    for r in range(A.shape[0]):
+        for c in range(B.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[r, k] * B[k, c]
+            out[r, c] = acc
 
 
 def _axis_angle(u, angle, R):
@@ -156,7 +160,7 @@ def _forward(bodies, body_end, jtype, joints, cols, q, xpos, xmat, anchor, axis,
         for r in range(3):
             pos[r] += R[r, 0] * bodies[k, 0] + R[r, 1] * bodies[k, 1] + R[r, 2] * bodies[k, 2]
         _dcm(bodies[k, 3:7], Rb)
-        _matmul(R, Rb, tmp)
+        _mat(R, Rb, tmp)
         R[:, :] = tmp
         while j < body_end[k]:
             u = jaxis[j]
@@ -166,7 +170,7 @@ def _forward(bodies, body_end, jtype, joints, cols, q, xpos, xmat, anchor, axis,
             x = q[cols[j]] - jref[j]
             if jtype[j] == _HINGE:
                 _axis_angle(u, x, Rb)
-                _matmul(R, Rb, tmp)
+                _mat(R, Rb, tmp)
                 R[:, :] = tmp
                 for r in range(3):  # the anchor stays where it is
                     off[r] = R[r, 0] * jpos[j, 0] + R[r, 1] * jpos[j, 1] + R[r, 2] * jpos[j, 2]
@@ -264,7 +268,7 @@ def _dynamics(bodies, body_end, jtype, cols, gravity, xpos, xmat, anchor, axis, 
         if mass == 0.0 and bodies[k, 15] == 0.0 and bodies[k, 16] == 0.0 and bodies[k, 17] == 0.0:
             continue
         _dcm(bodies[k, 10:14], Ri)
-        _matmul(xmat[k], Ri, Rc)  # the principal axes in the world
+        _mat(xmat[k], Ri, Rc)  # the principal axes in the world
         com = b[0]
         for r in range(3):
             com[r] = xpos[k, r] + xmat[k, r, 0] * bodies[k, 7] + xmat[k, r, 1] * bodies[k, 8]
@@ -302,6 +306,16 @@ def _dynamics(bodies, body_end, jtype, cols, gravity, xpos, xmat, anchor, axis, 
                 H[e, c] += Jr[0, e] * IJ[0] + Jr[1, e] * IJ[1] + Jr[2, e] * IJ[2]
 
 
+def _tip_frame(xpos, xmat, jtype, cols, anchor, axis, origin, laxis, jp, jr, t):
+    """One row's tip body (the last of ``xpos``, ``xmat``): its origin, x axis and body
+    Jacobians (``mj_jacBody``)."""
+    tip = xpos.shape[0] - 1
+    for r in range(3):
+        origin[r] = xpos[tip, r]
+        laxis[r] = xmat[tip, r, 0]
+    _point_jacobian(origin, jtype.shape[0], jtype, cols, anchor, axis, jp, jr, t)
+
+
 def _states(
     bodies, body_end, jtype, joints, cols, gravity, site_pos, q, qdot, ee, J, Jdot, origin, laxis, jp, jr, H, bias
 ):
@@ -330,12 +344,10 @@ def _states(
         for r in range(3):
             ee[i, r] = xpos[tip, r] + xmat[tip, r, 0] * site_pos[0] + xmat[tip, r, 1] * site_pos[1]
             ee[i, r] += xmat[tip, r, 2] * site_pos[2]
-            origin[i, r] = xpos[tip, r]
-            laxis[i, r] = xmat[tip, r, 0]
+        _tip_frame(xpos, xmat, jtype, cols, anchor, axis, origin[i], laxis[i], jp[i], jr[i], t)
         _joint_rates(jtype, cols, anchor, axis, qdot[i], wa, xdot, t)
         _point_jacobian(ee[i], nj, jtype, cols, anchor, axis, J[i], Jr, t)
         _point_jacobian_dot(ee[i], nj, jtype, cols, anchor, axis, wa, xdot, qdot[i], J[i], Jdot[i], Jrdot, t)
-        _point_jacobian(origin[i], nj, jtype, cols, anchor, axis, jp[i], jr[i], t)
         _dynamics(bodies, body_end, jtype, cols, gravity, xpos, xmat, anchor, axis, wa, xdot, qdot[i], H[i], bias[i], w)
 
 
@@ -344,13 +356,9 @@ def _frames(bodies, body_end, jtype, joints, cols, q, origin, laxis, jp, jr):
     nb, nj = bodies.shape[0], jtype.shape[0]
     xpos, xmat, M, t = np.empty((nb, 3)), np.empty((nb, 3, 3)), np.empty((3, 3, 3)), np.empty((5, 3))
     anchor, axis = np.empty((nj, 3)), np.empty((nj, 3))
-    tip = nb - 1
     for i in range(q.shape[0]):
         _forward(bodies, body_end, jtype, joints, cols, q[i], xpos, xmat, anchor, axis, M, t)
-        for r in range(3):
-            origin[i, r] = xpos[tip, r]
-            laxis[i, r] = xmat[tip, r, 0]
-        _point_jacobian(origin[i], nj, jtype, cols, anchor, axis, jp[i], jr[i], t)
+        _tip_frame(xpos, xmat, jtype, cols, anchor, axis, origin[i], laxis[i], jp[i], jr[i], t)
 
 
 if numba is not None:  # ENABLED
@@ -359,19 +367,9 @@ if numba is not None:  # ENABLED
         return jit(fn, error_model="numpy")  # IEEE results (inf, NaN), as numpy's, not ZeroDivisionError
 
     _dcm = _jit(_dcm)
-    _cross, _matmul, _axis_angle, _joint_rates = _jit(_cross), _jit(_matmul), _jit(_axis_angle), _jit(_joint_rates)
+    _cross, _mat, _axis_angle, _joint_rates = _jit(_cross), _jit(_mat), _jit(_axis_angle), _jit(_joint_rates)
     _forward, _point_jacobian, _point_jacobian_dot = _jit(_forward), _jit(_point_jacobian), _jit(_point_jacobian_dot)
-    _dynamics, _states, _frames = _jit(_dynamics), _jit(_states), _jit(_frames)
-
-
-def _c(a) -> np.ndarray:
-    """``a`` as a C-contiguous, writable float64 array (a copy only where it is not one), so
-    that every call meets the one compiled signature (a read-only array would compile another)."""
-    if type(a) is np.ndarray and a.dtype == np.float64:  # the common cases, without np.require's overhead
-        if not a.flags.c_contiguous:
-            return np.ascontiguousarray(a)  # a copy: writable
-        return a if a.flags.writeable else a.copy()
-    return np.require(a, np.float64, ("C", "W"))
+    _tip_frame, _dynamics, _states, _frames = _jit(_tip_frame), _jit(_dynamics), _jit(_states), _jit(_frames)
 
 
 def _rows(x, consts: tuple) -> np.ndarray:

@@ -27,8 +27,8 @@ import math
 
 import numpy as np
 
-from space_capture.controllers.chain_jit import _c, _dcm
-from space_capture.controllers.fis_jit import jit, numba
+from space_capture.controllers.chain_jit import _dcm, _mat
+from space_capture.controllers.fis_jit import _c, jit, numba
 from space_capture.controllers.objectives import N_NEAREST, Proximity, alignment_arrays
 
 #: whether the kernels are the compiled ones (and the controllers use them)
@@ -91,16 +91,6 @@ def _proximity(
                     op[i, j, k, a], op_vel[i, j, k, a] = pos[o, a], vel[o, a]
                     r += (cps[i, j, a] - pos[o, a]) * (cpv[a] - vel[o, a])
                 rate[i, j, k] = r / d[o]
-
-
-def _mat(A, B, out):
-    """``out = A B`` for small matrices (``A.T`` or ``B.T`` for a transposed factor)."""
-    for r in range(A.shape[0]):
-        for c in range(B.shape[1]):
-            acc = 0.0
-            for k in range(A.shape[1]):
-                acc += A[r, k] * B[k, c]
-            out[r, c] = acc
 
 
 def _mv(A, x, out):
@@ -304,7 +294,7 @@ if numba is not None:  # ENABLED
     def _jit(fn):
         return jit(fn, error_model="numpy")  # IEEE results (inf, NaN), as numpy's, not ZeroDivisionError
 
-    _axis_jac, _mat, _mv = (_jit(f) for f in (_axis_jac, _mat, _mv))
+    _axis_jac, _mv = _jit(_axis_jac), _jit(_mv)
     _gradient, _barrier = _jit(_gradient), _jit(_barrier)
     _definite, _inverse3 = _jit(_definite), _jit(_inverse3)
     _proximity, _law = _jit(_proximity), _jit(_law)

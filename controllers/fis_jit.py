@@ -107,6 +107,17 @@ def jit(fn, **options):
         return numba.njit(cache=False, fastmath=False, **options)(fn)
 
 
+def _c(a) -> np.ndarray:
+    """``a`` as a C-contiguous, writable float64 array (a copy only where it is not one), so
+    that every call meets a kernel's one compiled signature (a read-only array would compile
+    another)."""
+    if type(a) is np.ndarray and a.dtype == np.float64:  # the common cases, without np.require's overhead
+        if not a.flags.c_contiguous:
+            return np.ascontiguousarray(a)  # a copy: writable
+        return a if a.flags.writeable else a.copy()
+    return np.require(a, np.float64, ("C", "W"))
+
+
 if numba is not None:  # ENABLED
     _tri3 = jit(_tri3)
     _infer = jit(_infer)
@@ -116,9 +127,9 @@ def infer(x1: np.ndarray, x2: np.ndarray, params: np.ndarray, rules: np.ndarray)
     """The compiled FIS bank (``ENABLED``), else the same loops in plain Python (tests)."""
     out = np.empty(x1.shape)
     _infer(
-        np.ascontiguousarray(x1, dtype=float),
-        np.ascontiguousarray(x2, dtype=float),
-        np.ascontiguousarray(params, dtype=float),
+        _c(x1),
+        _c(x2),
+        _c(params),
         np.ascontiguousarray(rules.reshape(len(rules), 9), dtype=np.int64),
         out,
     )

@@ -16,8 +16,8 @@ from space_capture.controllers.kinematics import OwnModel, RowModels
 from space_capture.errors import ControllerError
 
 MODES = ["python", pytest.param("compiled", marks=pytest.mark.skipif(not chain_jit.ENABLED, reason="needs numba"))]
-KERNELS = ("_dcm", "_cross", "_matmul", "_axis_angle", "_joint_rates", "_forward", "_point_jacobian",
-           "_point_jacobian_dot", "_dynamics", "_states", "_frames")  # fmt: skip
+KERNELS = ("_dcm", "_cross", "_mat", "_axis_angle", "_joint_rates", "_forward", "_point_jacobian",
+           "_point_jacobian_dot", "_tip_frame", "_dynamics", "_states", "_frames")  # fmt: skip
 
 #: a chain beyond the shipped arm: a slide, a hinge off its body's origin, a body rotated in
 #: its parent, an offset and tilted inertia, a hinge reference angle, and gravity
