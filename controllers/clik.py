@@ -181,6 +181,23 @@ class CLIK(Controller):
             self._rows = [self.trajectory]
         self._steps = 0
 
+    def narrowed(self, rows) -> CLIK:
+        """This controller for rows ``rows`` (indices into its current rows, in order) of a
+        batched episode: a shallow copy that keeps those rows' trajectories and per-row
+        weights (and Lambda, :class:`~space_capture.controllers.fis_clik.FISCLIK`), so that
+        observations of ``len(rows)`` rows continue their episodes. ``self`` is unchanged.
+        :func:`~space_capture.rollout.rollout_batch` drops the rows that end with it."""
+        idx = np.asarray(rows, dtype=int).reshape(-1)
+        new = copy.copy(self)
+        trajectories = getattr(self, "_rows", None)
+        if trajectories is not None and len(trajectories) > 1:  # one per row (else one for all)
+            new._rows = [trajectories[i] for i in idx]
+        for name, ndim in (("p", 1), ("w", 2)):  # the weights where they are given per row
+            value = getattr(self, name)
+            if np.ndim(value) > ndim:
+                setattr(new, name, value[idx])
+        return new
+
     def _trajectories(self, n: int) -> list:
         """The n rows' trajectories; after ``reset(scenario)`` with one scenario they are made
         at the first step (the direct trajectory is stateless and serves any n)."""

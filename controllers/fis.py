@@ -126,6 +126,11 @@ class FISBank:
     def __len__(self) -> int:
         return len(self.params)
 
+    def take(self, rows) -> FISBank:
+        """The bank of systems ``rows`` (indices, in order)."""
+        idx = np.asarray(rows, dtype=int).reshape(-1)
+        return FISBank(self.params[idx], self.rules[idx], self.name)
+
     def __call__(self, x1, x2) -> np.ndarray:
         """Crisp outputs (n, k) for inputs (n, k) (clipped): row i by system i, or every row
         by the only system (R = 1)."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import operator
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -120,6 +121,14 @@ class FISCLIK(CLIK):
             self.lam = G.validate_lambda(lam)
             systems = [systems_from_lambda(self.lam)]
         self.fis1, self.fis2 = (FISBank.stack(s[k] for s in systems) for k in range(2))
+
+    def narrowed(self, rows) -> FISCLIK:
+        """:meth:`CLIK.narrowed`, with the rows' Lambda where Lambda is per row."""
+        new = cast("FISCLIK", super().narrowed(rows))
+        if np.ndim(self.lam) == 2:
+            idx = np.asarray(rows, dtype=int).reshape(-1)
+            new.lam, new.fis1, new.fis2 = self.lam[idx], self.fis1.take(idx), self.fis2.take(idx)
+        return new
 
     @classmethod
     def from_lambda(cls, path: str | Path, **kwargs) -> FISCLIK:

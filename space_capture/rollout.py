@@ -292,13 +292,25 @@ def _batched_call(controller, obs: np.ndarray) -> tuple[np.ndarray, list]:
     return tau, list(getattr(controller, "row_errors", None) or [None] * len(obs))
 
 
+def _narrowed(controller, keep: np.ndarray):
+    """``controller`` for its rows ``keep``: a list's entries, or a batched controller's
+    :meth:`~space_capture.controllers.CLIK.narrowed` copy."""
+    if isinstance(controller, (list, tuple)):
+        return [controller[i] for i in keep.tolist()]
+    return controller.narrowed(keep)
+
+
 def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) -> BatchResult:
     """Run one episode per row of ``venv`` (a
     :class:`~space_capture.envs.vector_env.SpaceCaptureVectorEnv`; its first ``len(scenarios)``
     sub-envs) in lockstep: the same semantics as :func:`rollout` with ``catch_errors``
     (and ``stop_on_failure``), for the GA. ``controller`` is a batched controller (obs (N,
     35) -> torques (N, 5), per-row errors in ``row_errors``) or a list of N controllers.
-    Rows that end stop stepping; a batched controller keeps seeing their last observation.
+    Rows that end stop stepping and leave the controller: a list loses their controllers, a
+    batched controller with ``narrowed`` (:meth:`~space_capture.controllers.CLIK.narrowed`)
+    is replaced by its copy for the rows left, so that the episodes still running pay for
+    no other row (``controller`` itself keeps all its rows); any other batched controller
+    keeps seeing the ended rows' last observations.
     """
     n = len(scenarios)
     if not 1 <= n <= venv.num_envs:
@@ -319,8 +331,16 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     active = np.ones(n, dtype=bool)
     lo, hi = torque_ranges([e.model for e in envs], envs[0].idx.actuator)
     normalized = venv.envs[0].normalize_actions
+    held = np.arange(n)  # the rows the controller holds, in its order
     while active.any():
-        tau, errors = _batched_call(controller, obs)
+        if len(held) > active.sum() and (isinstance(controller, (list, tuple)) or hasattr(controller, "narrowed")):
+            keep = np.flatnonzero(active[held])  # drop the ended rows
+            controller = _narrowed(controller, keep)
+            held = held[keep]
+        tau, errors = np.full((n, 5), np.nan), [None] * n
+        tau[held], row_errors = _batched_call(controller, obs[held])
+        for i, e in zip(held.tolist(), row_errors, strict=True):
+            errors[i] = e
         act = np.flatnonzero(active)
         bad = ~np.isfinite(tau[act]).all(axis=1)
         if any(e is not None for e in errors):

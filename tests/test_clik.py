@@ -190,3 +190,47 @@ def test_a_used_controller_copied_controls_as_the_original(how):
     first = rollout(env, ctrl)
     twin = pickle.loads(pickle.dumps(ctrl)) if how == "pickle" else copy.deepcopy(ctrl)
     assert rollout(env, twin).J == first.J == rollout(env, ctrl).J
+
+
+def _narrowing_matches(make, n: int = 3, keep=(2, 0)) -> None:
+    """A controller narrowed to rows ``keep`` mid-episode gives those rows the torques a twin
+    of the whole batch gives them, and the whole controller keeps its n rows."""
+    from space_capture.envs.generator import random_suite
+    from space_capture.envs.vector_env import SpaceCaptureVectorEnv
+
+    scen = list(random_suite(n, 9, feasible=False))
+    venv = SpaceCaptureVectorEnv(n, nthread=0)
+    whole, twin = make(n), make(n)  # the twin runs on: a narrowed copy shares its rows' trajectories
+    for c in (whole, twin):
+        c.reset(scen)
+    obs, _ = venv.reset(options={"scenario": scen})
+    part, rows = whole, list(range(n))
+    for step in range(6):
+        tau = twin(obs)
+        if step == 2:
+            part, rows = whole.narrowed(list(keep)), list(keep)
+        np.testing.assert_array_equal(part(obs[rows]), tau[rows])
+        obs, *_ = venv.step(tau)
+    assert part is not whole and whole(obs).shape == (n, 5)  # the whole one still takes all n rows
+
+
+def test_narrowed_clik_keeps_its_rows_weights_and_trajectories():
+    def make(n):  # per-row weights, as the GA's clik-weights problem sets them
+        rng = np.random.default_rng(4)
+        ctrl = CLIK(trajectory="predictive")
+        ctrl.p, ctrl.w = rng.uniform(0.5, 2.0, (n, 5)), rng.uniform(0.01, 0.1, (n, 3, 2))
+        return ctrl
+
+    _narrowing_matches(make)
+
+
+def test_narrowed_fis_clik_keeps_its_rows_lambda():
+    from space_capture.controllers import genes as G
+
+    def make(n):
+        rng = np.random.default_rng(6)
+        lams = G.LOWER + rng.random((n, G.N_GENES)) * (G.UPPER - G.LOWER)
+        lams[:, G.INTEGER] = np.round(lams[:, G.INTEGER])
+        return FISCLIK(lams, trajectory="predictive")
+
+    _narrowing_matches(make)

@@ -77,3 +77,15 @@ def test_bad_mf_parameters_and_rules_raise():
         MFSet(0.5, 0.0)
     with pytest.raises(FISError, match="rules"):
         MamdaniFIS(MFSet(0.5, 0.3), MFSet(0.5, 0.3), MFSet(0.5, 0.3), np.full((3, 3), 3))
+
+
+def test_a_bank_taken_to_some_rows_gives_those_rows_outputs(rng):
+    from space_capture.controllers.fis import FISBank
+
+    lams = G.LOWER + rng.random((5, G.N_GENES)) * (G.UPPER - G.LOWER)
+    lams[:, G.INTEGER] = np.round(lams[:, G.INTEGER])
+    bank = FISBank.stack(systems_from_lambda(lam)[0] for lam in lams)
+    x1, x2 = rng.random((5, 5)), rng.random((5, 5))
+    rows = [4, 1, 1]
+    np.testing.assert_array_equal(bank.take(rows)(x1[rows], x2[rows]), bank(x1, x2)[rows])
+    assert len(bank.take(rows)) == 3 and len(bank) == 5

@@ -129,3 +129,43 @@ def test_until_capture_scores_the_effort_up_to_the_capture_on_both_paths():
     ref = rollout(env, make_controller("fis-clik", lam=lam, trajectory="predictive"))
     assert ref.captured and ref.t[-1] < 4.9  # the episode ended at the capture, before 5 s
     assert not until[0].penalised and until[0].J == ref.J < whole.J
+
+
+def test_every_scenario_of_a_group_runs_in_one_lockstep_batch():
+    """Gene vectors x scenarios that share a control step and a base run as one batch, in
+    one ``rollout_batch`` call; a scenario of another base or control step gets its own."""
+    from unittest import mock
+
+    from space_capture import rollout as rollout_module
+    from space_capture.controllers import genes as G
+    from space_capture.train.fitness import evaluate_batch
+
+    rng = np.random.default_rng(11)
+    lam = G.LOWER + rng.random(G.N_GENES) * (G.UPPER - G.LOWER)
+    lam[G.INTEGER] = np.round(lam[G.INTEGER])
+    lams = [hand_designed_lambda(), lam]
+    short = load_scenario("testing").with_(duration=1.0)
+    scen = (
+        "training",
+        short,
+        short.with_(name="floating", base="free-floating"),
+        short.with_(name="coarse", control_dt=0.05),
+        short.with_(name="short2", duration=1.5),
+        short.with_(name="struck", **STRUCK_AT_ONCE),
+    )
+    calls = []
+    real = rollout_module.rollout_batch
+
+    def spy(venv, ctrl, scenarios, **kw):
+        calls.append([s.name for s in scenarios])
+        return real(venv, ctrl, scenarios, **kw)
+
+    with mock.patch.object(rollout_module, "rollout_batch", spy):
+        got = evaluate_batch(lams, "fis-clik", scen)
+    assert sorted(map(len, calls)) == [2, 2, 8]  # (training, testing, short2, struck) x 2; 2 each apart
+    assert calls[0] == [name for name in ("training", "testing", "short2", "struck") for _ in lams]
+    alone = [[evaluate_batch([lam], "fis-clik", s)[0] for s in scen] for lam in lams]
+    for g, parts in zip(got, alone, strict=True):
+        assert g.effort == float(sum(p.effort for p in parts))
+        assert g.penalised and g.J == g.effort + PENALTY  # struck
+        assert g.failure == next(p.failure for p in parts if p.penalised)

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from space_capture.controllers import CLIK, Controller, Zero
+from space_capture.controllers import CLIK, FISCLIK, Controller, Zero
 from space_capture.errors import SpaceCaptureError
 from space_capture.rollout import SUMMARY_KEYS, rollout
 
@@ -143,3 +143,49 @@ def test_rollout_of_a_vector_env_points_to_rollout_batch():
     venv = gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point")
     with pytest.raises(SpaceCaptureError, match="use rollout_batch"):
         rollout(venv, make_controller("clik"))
+
+
+def _lambdas(n: int, seed: int) -> np.ndarray:
+    from space_capture.controllers import genes as G
+
+    rng = np.random.default_rng(seed)
+    lams = G.LOWER + rng.random((n, G.N_GENES)) * (G.UPPER - G.LOWER)
+    lams[:, G.INTEGER] = np.round(lams[:, G.INTEGER])
+    return lams
+
+
+def test_a_batched_controller_leaves_rows_as_they_end_and_each_row_keeps_its_own_result():
+    """Episodes of different lengths and failures in one batch: the rows that end are dropped
+    from the controller (rollout_batch narrows it), every row's J equals its episode alone,
+    and the controller handed in keeps all its rows."""
+    from conftest import STRUCK_AT_ONCE
+
+    from space_capture.controllers import make_controller
+    from space_capture.envs import load_scenario
+    from space_capture.envs.generator import random_suite
+    from space_capture.envs.vector_env import SpaceCaptureVectorEnv
+    from space_capture.rollout import rollout_batch
+
+    scen = [load_scenario("training").with_(duration=d) for d in (1.0, 3.0, 2.0)]
+    scen += [*random_suite(3, 5, feasible=False), load_scenario("training").with_(name="struck", **STRUCK_AT_ONCE)]
+    lams = _lambdas(len(scen), seed=2)
+    ctrl = FISCLIK(lams, trajectory="predictive")
+    narrowed = []
+    real = FISCLIK.narrowed
+
+    def spy(self, rows):
+        narrowed.append(len(rows))
+        return real(self, rows)
+
+    from unittest import mock
+
+    with mock.patch.object(FISCLIK, "narrowed", spy):
+        batch = rollout_batch(SpaceCaptureVectorEnv(len(scen), nthread=0), ctrl, scen)
+    assert narrowed and narrowed == sorted(narrowed, reverse=True) and narrowed[-1] < len(scen)
+    assert len(ctrl.fis1) == len(scen) and ctrl.lam.shape == (len(scen), 30)
+    assert len(set(batch.steps.tolist())) > 2 and batch.failed.any() and not batch.failed.all()
+    for i, s in enumerate(scen):
+        alone = rollout_batch(
+            SpaceCaptureVectorEnv(1, nthread=0), make_controller("fis-clik", lam=lams[i], trajectory="predictive"), [s]
+        )
+        assert batch.J[i] == alone.J[0] and batch.steps[i] == alone.steps[0] and batch.failed[i] == alone.failed[0]

@@ -88,39 +88,66 @@ def evaluate_batch(
     until_capture: bool = False,
 ) -> list[Evaluation]:
     """Score gene vectors on one scenario, or on a tuple of scenarios (the sum of their J;
-    penalised if any episode fails), all episodes of a scenario in lockstep
-    (:func:`~space_capture.rollout.rollout_batch`). Deterministic, and each row's result is
+    penalised if any episode fails). Every episode, of every gene vector on every scenario,
+    runs in one lockstep batch (:func:`~space_capture.rollout.rollout_batch`; one batch per
+    group of scenarios that share a control step and a base), so that the fixed cost of a
+    control step is shared by all of them. Deterministic, and each row's result is
     independent of the others in its batch; never raises for an episode outcome. With
     ``until_capture`` (beyond the paper) each episode ends at capture (the env's
     ``terminate_on_capture``), so J is the effort up to the capture."""
-    if isinstance(scenario, (tuple, list)):
-        per = [evaluate_batch(batch, problem_name, s, penalty, trajectory, until_capture) for s in scenario]
-        out = []
-        for parts in zip(*per, strict=True):
-            bad = [p for p in parts if p.penalised]
-            effort = float(sum(p.effort for p in parts if np.isfinite(p.effort)))
-            out.append(
-                Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0].failure if bad else None)
-            )
-        return out
-    from space_capture.rollout import rollout_batch
+    from space_capture.envs.scenario import load_scenario
 
     if not batch:
         return []
-    # Loading the scenario and applying the genes are not episode outcomes: a failure there
+    # Loading the scenarios and applying the genes are not episode outcomes: a failure there
     # (an unloadable file, a gene vector the problem rejects) stops the run with its message.
-    problem, venv, ctrl, sc = _workspace(problem_name, scenario, trajectory, len(batch), until_capture)
-    problem.apply(ctrl, np.array([np.asarray(g, dtype=float) for g in batch]))  # one row per gene vector
-    # The episodes themselves never raise: a controller or env failure is a penalised outcome.
-    r = rollout_batch(venv, ctrl, [sc] * len(batch), stop_on_failure=True)
+    several = isinstance(scenario, (tuple, list))
+    scenarios = [load_scenario(s) for s in scenario] if several else [load_scenario(scenario)]
+    genes = np.array([np.asarray(g, dtype=float) for g in batch])
+    per: list = [None] * len(scenarios)  # per scenario: (effort, failed, failure) per gene vector
+    for group in _groups(scenarios):
+        runs_of_group = _runs(genes, problem_name, group, trajectory, until_capture)
+        for (i, _), runs in zip(group, runs_of_group, strict=True):
+            per[i] = runs
     out = []
-    for i in range(len(batch)):
-        if r.failure[i]:
-            log.info("rollout failed: %s", r.failure[i])
-        effort = float(r.J[i]) if np.isfinite(r.J[i]) else 0.0
-        failed = bool(r.failed[i]) or not np.isfinite(r.J[i])
-        out.append(Evaluation(effort + (penalty if failed else 0.0), effort, failed, r.failure[i]))
+    for g in range(len(batch)):
+        runs = [p[g] for p in per]
+        bad = [failure for _, failed, failure in runs if failed]
+        effort = float(sum(e for e, _, _ in runs))  # in scenario order, as a sum of separate runs
+        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0] if bad else None))
     return out
+
+
+def _groups(scenarios: list) -> list[list[tuple[int, object]]]:
+    """The scenarios (with their indices) in groups that one vector env can step together:
+    the same control step and base, in order of first appearance."""
+    groups: dict = {}
+    for i, s in enumerate(scenarios):
+        groups.setdefault((s.control_dt, s.base), []).append((i, s))
+    return list(groups.values())
+
+
+def _runs(genes: np.ndarray, problem_name: str, group: list, trajectory: str, until_capture: bool) -> list:
+    """Every gene vector on every scenario of ``group`` (:func:`_groups`) as one lockstep
+    batch, scenario-major: for each scenario, one ``(effort, failed, failure)`` per gene
+    vector."""
+    from space_capture.rollout import rollout_batch
+
+    n, scenarios = len(genes), [s for _, s in group]
+    problem, venv, ctrl, _ = _workspace(problem_name, scenarios[0], trajectory, n * len(scenarios), until_capture)
+    problem.apply(ctrl, np.tile(genes, (len(scenarios), 1)))  # one row per (scenario, gene vector)
+    # The episodes themselves never raise: a controller or env failure is a penalised outcome.
+    r = rollout_batch(venv, ctrl, [s for s in scenarios for _ in range(n)], stop_on_failure=True)
+    runs = []
+    for k in range(len(scenarios)):
+        rows = []
+        for i in range(k * n, (k + 1) * n):
+            if r.failure[i]:
+                log.info("rollout failed: %s", r.failure[i])
+            finite = bool(np.isfinite(r.J[i]))
+            rows.append((float(r.J[i]) if finite else 0.0, bool(r.failed[i]) or not finite, r.failure[i]))
+        runs.append(rows)
+    return runs
 
 
 def evaluate_episodes(

@@ -1,0 +1,143 @@
+"""Multi-scenario fitness speed: one lockstep batch of every gene vector on every scenario,
+against one batch per scenario (the path it replaced), measured side by side in one run.
+
+    python benchmarks/multi_scenario_speed.py [--genes 18] [--n-train 16] [--rounds 3] [--workers 2] [--baseline REV]
+
+The workload is one generation of ``benchmarks/robust_training.py``'s GA: ``--genes`` random
+Lambdas (a generation's new individuals) scored on the training scenario plus the first
+``--n-train`` clear envelope tumbles of seed 100, with the predictive trajectory, each
+episode ending at capture, on a ``--workers`` process pool. Both paths run on the same pool
+kind, each warmed up by one generation (its workers' vector envs built, numba compiled);
+then ``--rounds`` rounds time one generation of each, alternated. The best time of each
+path and the median of the rounds' ratios are printed, and both paths must give the same
+J bit for bit. ``--baseline`` (default: the commit before the one batch, whose per-scenario
+batches also kept computing the rows that had ended) times the same generations on that
+revision in a fresh process, which must give the same J too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import space_capture  # noqa: F401
+from space_capture.envs.envelope import envelope_suite, oracle
+from space_capture.envs.scenario import load_scenario
+from space_capture.train import PoolBackend
+from space_capture.train.fitness import Evaluation, evaluate_batch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from revision import baseline_tree, run_script  # benchmarks/revision.py
+from train_speed import random_lambdas  # benchmarks/train_speed.py
+
+#: the fitness before one batch of all scenarios and the narrowing of ended rows
+BASELINE = "cdbae0a"
+
+
+def per_scenario(batch, problem, scenarios, penalty, trajectory, until_capture) -> list[Evaluation]:
+    """The path replaced: one lockstep batch per scenario, their J summed in scenario order."""
+    parts = [evaluate_batch(batch, problem, s, penalty, trajectory, until_capture) for s in scenarios]
+    out = []
+    for runs in zip(*parts, strict=True):
+        bad = [r for r in runs if r.penalised]
+        effort = float(sum(r.effort for r in runs))
+        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0].failure if bad else None))
+    return out
+
+
+class PerScenarioPool(PoolBackend):
+    evaluator = staticmethod(per_scenario)
+
+
+def tumbles(n: int, seed: int = 100) -> list:
+    """The first ``n`` clear-window envelope tumbles of ``seed`` (robust_training.py's set)."""
+    picked, k = [], 0
+    while len(picked) < n:
+        k += 4 * n
+        picked = [s for s in envelope_suite(k, seed) if oracle(s).label == "clear"][:n]
+    return picked
+
+
+def _generation(pool, genes) -> tuple[float, list]:
+    t0 = time.perf_counter()
+    out = pool.map(genes)
+    return time.perf_counter() - t0, [e.J for e in out]
+
+
+def _setup(a) -> tuple:
+    scenarios = (load_scenario("training"), *tumbles(a.n_train))
+    return ("fis-clik", scenarios, 1e9), {"workers": a.workers, "trajectory": "predictive", "until_capture": True}
+
+
+def _one_batch_only(a) -> None:
+    """The one-batch path alone, for a fresh process (``--baseline``): its times and J as JSON."""
+    args, kw = _setup(a)
+    with PoolBackend(*args, **kw) as pool:
+        _generation(pool, random_lambdas(a.genes, seed=1))
+        runs = [_generation(pool, random_lambdas(a.genes, seed=10 + r)) for r in range(a.rounds)]
+    print(json.dumps({"times": [t for t, _ in runs], "J": [j for _, j in runs]}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--genes", type=int, default=18)
+    ap.add_argument("--n-train", type=int, default=16)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--baseline", default=BASELINE, help="a git revision to time too ('' for none)")
+    ap.add_argument("--one-batch-only", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.one_batch_only:
+        return _one_batch_only(a)
+    args, kw = _setup(a)
+    warm = random_lambdas(a.genes, seed=1)
+    times: dict = {"one batch": [], "per scenario": []}
+    js = []
+    with PoolBackend(*args, **kw) as new, PerScenarioPool(*args, **kw) as old:
+        for pool in (new, old):
+            _generation(pool, warm)
+        for r in range(a.rounds):
+            genes = random_lambdas(a.genes, seed=10 + r)
+            t_new, j_new = _generation(new, genes)
+            t_old, j_old = _generation(old, genes)
+            if j_new != j_old:
+                raise SystemExit(f"round {r}: the two paths' J differ: {j_new} vs {j_old}")
+            times["one batch"].append(t_new)
+            times["per scenario"].append(t_old)
+            js.append(j_new)
+    if a.baseline:
+        with tempfile.TemporaryDirectory() as tmp:
+            tree = str(baseline_tree(a.baseline, Path(tmp)))
+            argv = ["--one-batch-only", "--genes", str(a.genes), "--n-train", str(a.n_train)]
+            argv += ["--rounds", str(a.rounds), "--workers", str(a.workers)]
+            got = json.loads(run_script(Path(__file__), argv, pythonpath=tree).strip().splitlines()[-1])
+        if got["J"] != js:
+            raise SystemExit(f"{a.baseline}'s J differ from this tree's: {got['J']} vs {js}")
+        times[a.baseline] = got["times"]
+    episodes = a.genes * len(args[1])
+    print(
+        f"{a.genes} Lambdas x {len(args[1])} scenarios = {episodes} episodes per generation "
+        f"(fis-clik, predictive, until capture), {a.workers} workers, {a.rounds} rounds; "
+        f"the same J bit for bit on every path"
+    )
+    print(f"{'path':<28}{'best [s]':>10}{'episodes/s':>12}{'one batch is':>14}")
+    for name, ts in times.items():
+        label = {"one batch": "one batch (this tree)", "per scenario": "per scenario (this tree)"}.get(
+            name, f"{name} (fresh process)"
+        )
+        ratio = "" if name == "one batch" else f"{min(ts) / min(times['one batch']):.2f}x faster"
+        print(f"{label:<28}{min(ts):>10.2f}{episodes / min(ts):>12.1f}{ratio:>14}")
+    ratios = [o / n for n, o in zip(times["one batch"], times["per scenario"], strict=True)]
+    print(f"one batch against per scenario, median of the rounds' ratios: {statistics.median(ratios):.2f}x")
+    print(f"penalised in the last round: {int(np.sum(np.asarray(js[-1]) >= 1e9))} of {a.genes}")
+
+
+if __name__ == "__main__":
+    main()
