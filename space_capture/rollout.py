@@ -337,10 +337,13 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
             keep = np.flatnonzero(active[held])  # drop the ended rows
             controller = _narrowed(controller, keep)
             held = held[keep]
-        tau, errors = np.full((n, 5), np.nan), [None] * n
-        tau[held], row_errors = _batched_call(controller, obs[held])
-        for i, e in zip(held.tolist(), row_errors, strict=True):
-            errors[i] = e
+        if len(held) == n:
+            tau, errors = _batched_call(controller, obs)
+        else:  # the controller's rows into the batch's
+            tau, errors = np.full((n, 5), np.nan), [None] * n
+            tau[held], row_errors = _batched_call(controller, obs[held])
+            for i, e in zip(held.tolist(), row_errors, strict=True):
+                errors[i] = e
         act = np.flatnonzero(active)
         bad = ~np.isfinite(tau[act]).all(axis=1)
         if any(e is not None for e in errors):
