@@ -125,7 +125,7 @@ class FISCLIK(CLIK):
     def narrowed(self, rows) -> FISCLIK:
         """:meth:`CLIK.narrowed`, with the rows' Lambda where Lambda is per row."""
         new = cast("FISCLIK", super().narrowed(rows))
-        if np.ndim(self.lam) == 2:
+        if np.ndim(self.lam) == 2 and len(self.lam) > 1:  # (else one Lambda serves every row)
             idx = np.asarray(rows, dtype=int).reshape(-1)
             new.lam, new.fis1, new.fis2 = self.lam[idx], self.fis1.take(idx), self.fis2.take(idx)
         return new

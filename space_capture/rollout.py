@@ -309,8 +309,9 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     Rows that end stop stepping and leave the controller: a list loses their controllers, a
     batched controller with ``narrowed`` (:meth:`~space_capture.controllers.CLIK.narrowed`)
     is replaced by its copy for the rows left, so that the episodes still running pay for
-    no other row (``controller`` itself keeps all its rows); any other batched controller
-    keeps seeing the ended rows' last observations.
+    no other row (``controller`` itself keeps all its rows, and its ``row_errors`` and
+    ``diagnostics`` are those of its last step, before the first row ended); any other
+    batched controller keeps seeing the ended rows' last observations.
     """
     n = len(scenarios)
     if not 1 <= n <= venv.num_envs:

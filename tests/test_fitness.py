@@ -48,6 +48,8 @@ def test_what_is_not_an_episode_outcome_stops_the_run():
     past = load_scenario("training").with_(q0=(1.5707963267948966, -1.0471975511965976, 0.0, 1.6, -0.1))
     with pytest.raises(ScenarioError, match=r"key 'q0'.*arm_joint1"):  # a start past a limit is no episode
         evaluate(hand_designed_lambda(), "fis-clik", past)
+    with pytest.raises(ScenarioError, match=r"^scenario=\(\): name at least one scenario$"):
+        evaluate(hand_designed_lambda(), "fis-clik", ())
 
 
 def test_several_scenarios_sum_their_effort_and_share_one_penalty(tmp_path):

@@ -189,3 +189,20 @@ def test_a_batched_controller_leaves_rows_as_they_end_and_each_row_keeps_its_own
             SpaceCaptureVectorEnv(1, nthread=0), make_controller("fis-clik", lam=lams[i], trajectory="predictive"), [s]
         )
         assert batch.J[i] == alone.J[0] and batch.steps[i] == alone.steps[0] and batch.failed[i] == alone.failed[0]
+
+
+def test_a_batched_controller_with_one_lambda_for_all_rows_narrows_too():
+    """One Lambda given as a batch of one (1, 30) serves every row, and stays one when rows
+    end (a red-team case: narrowing indexed it by row)."""
+    from space_capture.controllers.fis_clik import default_lambda
+    from space_capture.envs import load_scenario
+    from space_capture.envs.vector_env import SpaceCaptureVectorEnv
+    from space_capture.rollout import rollout_batch
+
+    tr = load_scenario("training")
+    scen = [tr.with_(duration=d) for d in (1.0, 2.0, 0.5)]
+    shared = rollout_batch(SpaceCaptureVectorEnv(3, nthread=0), FISCLIK(lam=default_lambda()[None]), scen)
+    assert shared.steps.tolist() == [10, 20, 5]
+    for i, s in enumerate(scen):
+        alone = rollout_batch(SpaceCaptureVectorEnv(1, nthread=0), FISCLIK(lam=default_lambda()), [s])
+        assert shared.J[i] == alone.J[0]

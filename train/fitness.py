@@ -95,13 +95,17 @@ def evaluate_batch(
     independent of the others in its batch; never raises for an episode outcome. With
     ``until_capture`` (beyond the paper) each episode ends at capture (the env's
     ``terminate_on_capture``), so J is the effort up to the capture."""
+    from space_capture.checks import short_repr
     from space_capture.envs.scenario import load_scenario
+    from space_capture.errors import ScenarioError
 
     if not batch:
         return []
     # Loading the scenarios and applying the genes are not episode outcomes: a failure there
     # (an unloadable file, a gene vector the problem rejects) stops the run with its message.
     several = isinstance(scenario, (tuple, list))
+    if several and not scenario:
+        raise ScenarioError(f"scenario={short_repr(scenario)}: name at least one scenario")
     scenarios = [load_scenario(s) for s in scenario] if several else [load_scenario(scenario)]
     genes = np.array([np.asarray(g, dtype=float) for g in batch])
     per: list = [None] * len(scenarios)  # per scenario: (effort, failed, failure) per gene vector
