@@ -8,16 +8,18 @@ Lambdas (a generation's new individuals) scored on the training scenario plus th
 ``--n-train`` clear envelope tumbles of seed 100, with the predictive trajectory, each
 episode ending at capture, on a ``--workers`` process pool. Both paths run on the same pool
 kind, each warmed up by one generation (its workers' vector envs built, numba compiled);
-then ``--rounds`` rounds time one generation of each, alternated. The best time of each
-path and the median of the rounds' ratios are printed, and both paths must give the same
-J bit for bit. ``--baseline`` (default: the commit before the one batch, whose per-scenario
-batches also kept computing the rows that had ended) times the same generations on that
-revision in a fresh process, which must give the same J too.
+then ``--rounds`` rounds time one generation of each, alternated. ``--baseline`` (default:
+the commit before the one batch, whose per-scenario batches also kept computing the rows
+that had ended) times each round's generation on that revision too, in a fresh process of
+its own (warmed up the same way) between this tree's rounds. The best time of each path
+and the median of the rounds' ratios are printed, and every path must give the same J bit
+for bit.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
 import sys
@@ -77,12 +79,21 @@ def _setup(a) -> tuple:
 
 
 def _one_batch_only(a) -> None:
-    """The one-batch path alone, for a fresh process (``--baseline``): its times and J as JSON."""
+    """The one-batch path alone on round ``--first-round`` onwards, for a fresh process
+    (``--baseline``): its times and J as JSON."""
     args, kw = _setup(a)
     with PoolBackend(*args, **kw) as pool:
         _generation(pool, random_lambdas(a.genes, seed=1))
-        runs = [_generation(pool, random_lambdas(a.genes, seed=10 + r)) for r in range(a.rounds)]
+        runs = [_generation(pool, random_lambdas(a.genes, seed=10 + r)) for r in range(a.first_round, a.rounds)]
     print(json.dumps({"times": [t for t, _ in runs], "J": [j for _, j in runs]}))
+
+
+def _baseline_round(a, tree: str, r: int) -> tuple[float, list]:
+    """Round ``r`` of the one-batch path on the baseline tree, in a fresh process."""
+    argv = ["--one-batch-only", "--genes", str(a.genes), "--n-train", str(a.n_train), "--workers", str(a.workers)]
+    argv += ["--first-round", str(r), "--rounds", str(r + 1)]
+    got = json.loads(run_script(Path(__file__), argv, pythonpath=tree).strip().splitlines()[-1])
+    return got["times"][0], got["J"][0]
 
 
 def main() -> None:
@@ -93,34 +104,35 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--baseline", default=BASELINE, help="a git revision to time too ('' for none)")
     ap.add_argument("--one-batch-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--first-round", type=int, default=0, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one_batch_only:
         return _one_batch_only(a)
     args, kw = _setup(a)
     warm = random_lambdas(a.genes, seed=1)
     times: dict = {"one batch": [], "per scenario": []}
-    js = []
-    with PoolBackend(*args, **kw) as new, PerScenarioPool(*args, **kw) as old:
+    if a.baseline:
+        times[a.baseline] = []
+    with contextlib.ExitStack() as stack:
+        tree = (
+            str(baseline_tree(a.baseline, Path(stack.enter_context(tempfile.TemporaryDirectory()))))
+            if a.baseline
+            else ""
+        )
+        new = stack.enter_context(PoolBackend(*args, **kw))
+        old = stack.enter_context(PerScenarioPool(*args, **kw))
         for pool in (new, old):
             _generation(pool, warm)
-        for r in range(a.rounds):
+        for r in range(a.rounds):  # the paths alternated, each round on the same gene vectors
             genes = random_lambdas(a.genes, seed=10 + r)
-            t_new, j_new = _generation(new, genes)
-            t_old, j_old = _generation(old, genes)
-            if j_new != j_old:
-                raise SystemExit(f"round {r}: the two paths' J differ: {j_new} vs {j_old}")
-            times["one batch"].append(t_new)
-            times["per scenario"].append(t_old)
-            js.append(j_new)
-    if a.baseline:
-        with tempfile.TemporaryDirectory() as tmp:
-            tree = str(baseline_tree(a.baseline, Path(tmp)))
-            argv = ["--one-batch-only", "--genes", str(a.genes), "--n-train", str(a.n_train)]
-            argv += ["--rounds", str(a.rounds), "--workers", str(a.workers)]
-            got = json.loads(run_script(Path(__file__), argv, pythonpath=tree).strip().splitlines()[-1])
-        if got["J"] != js:
-            raise SystemExit(f"{a.baseline}'s J differ from this tree's: {got['J']} vs {js}")
-        times[a.baseline] = got["times"]
+            runs = {"one batch": _generation(new, genes), "per scenario": _generation(old, genes)}
+            if a.baseline:
+                runs[a.baseline] = _baseline_round(a, tree, r)
+            j = runs["one batch"][1]
+            for name, (t, jj) in runs.items():
+                if jj != j:
+                    raise SystemExit(f"round {r}: {name}'s J differ from the one batch's: {jj} vs {j}")
+                times[name].append(t)
     episodes = a.genes * len(args[1])
     print(
         f"{a.genes} Lambdas x {len(args[1])} scenarios = {episodes} episodes per generation "
@@ -134,9 +146,10 @@ def main() -> None:
         )
         ratio = "" if name == "one batch" else f"{min(ts) / min(times['one batch']):.2f}x faster"
         print(f"{label:<28}{min(ts):>10.2f}{episodes / min(ts):>12.1f}{ratio:>14}")
-    ratios = [o / n for n, o in zip(times["one batch"], times["per scenario"], strict=True)]
-    print(f"one batch against per scenario, median of the rounds' ratios: {statistics.median(ratios):.2f}x")
-    print(f"penalised in the last round: {int(np.sum(np.asarray(js[-1]) >= 1e9))} of {a.genes}")
+    for name in list(times)[1:]:
+        ratios = [o / n for n, o in zip(times["one batch"], times[name], strict=True)]
+        print(f"one batch against {name}, median of the rounds' ratios: {statistics.median(ratios):.2f}x")
+    print(f"penalised in the last round: {int(np.sum(np.asarray(j) >= 1e9))} of {a.genes}")
 
 
 if __name__ == "__main__":
