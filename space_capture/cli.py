@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -586,5 +587,16 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``space-capture`` command: :func:`main`, then the exit with its status. After an
+    interrupted command (status 130) a further Ctrl-C is ignored while the interpreter shuts
+    down: Python puts SIGINT back to the system's default late in its shutdown, and a Ctrl-C
+    then killed the process instead of letting it exit with 130."""
+    code = main()
+    if code == 130:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

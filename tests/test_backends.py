@@ -72,13 +72,31 @@ def _wait_for_workers(p, out, n=2, timeout=60.0):
 
 @linux_only
 def test_two_quick_ctrl_c_end_the_pool_trainer_within_seconds(tmp_path):
+    """The second Ctrl-C lands while the run saves itself: it is deferred (a KeyboardInterrupt
+    inside matplotlib's import exited 1, one after the outputs killed Python's shutdown)."""
     p = _trainer(tmp_path / "run")
     kids = _wait_for_workers(p, tmp_path / "run")
     os.killpg(p.pid, signal.SIGINT)
     time.sleep(0.05)
     os.killpg(p.pid, signal.SIGINT)
     assert p.wait(timeout=15) == 130
+    assert all((tmp_path / "run" / f).exists() for f in ("checkpoint.json", "best.json", "history.csv"))
     time.sleep(1.0)
+    assert not any(_alive(k) for k in kids)
+
+
+@linux_only
+def test_a_third_quick_ctrl_c_quits_the_saving_trainer_at_once(tmp_path):
+    p = _trainer(tmp_path / "run")
+    kids = _wait_for_workers(p, tmp_path / "run")
+    for _ in range(3):
+        os.killpg(p.pid, signal.SIGINT)
+        time.sleep(0.02)
+    assert p.wait(timeout=15) == 130
+    assert b"Ctrl-C again to quit without it" in p.stdout.read()
+    deadline = time.time() + 5
+    while time.time() < deadline and any(_alive(k) for k in kids):
+        time.sleep(0.1)
     assert not any(_alive(k) for k in kids)
 
 

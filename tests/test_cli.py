@@ -545,3 +545,22 @@ def test_render_refuses_frames_that_would_not_fit_in_memory_before_rendering_any
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "\n" not in err and "--width 8192 --height 8192" in err and "GiB of memory" in err
     assert not (tmp_path / "x.mp4").exists()
+
+
+@pytest.mark.parametrize("code", [0, 2, 130])
+def test_the_command_exits_with_mains_status_and_ignores_ctrl_c_after_an_interrupt(monkeypatch, code):
+    """``space-capture`` is :func:`run`: main's status, and after an interrupted command a
+    further Ctrl-C cannot kill the shutting-down interpreter (it would exit -SIGINT, not 130)."""
+    import signal
+
+    from space_capture import cli
+
+    monkeypatch.setattr(cli, "main", lambda: code)
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        with pytest.raises(SystemExit) as exit_:
+            cli.run()
+        assert exit_.value.code == code
+        assert (signal.getsignal(signal.SIGINT) == signal.SIG_IGN) == (code == 130)
+    finally:
+        signal.signal(signal.SIGINT, before)

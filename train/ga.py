@@ -345,6 +345,32 @@ class TrainResult:
     interrupted: bool = False
 
 
+@contextlib.contextmanager
+def _saving_after_ctrl_c():
+    """While an interrupted run saves itself (its checkpoint, the workers stopped, best.json,
+    history.csv, the fitness plot): the next Ctrl-C only says so, since a KeyboardInterrupt
+    inside a write or an import (matplotlib's) left the outputs half done, or turned into an
+    ImportError, exit status 1; a third one quits at once with status 130 (the checkpoint is
+    written atomically, and the workers end with their parent). Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    presses = 0
+
+    def on_sigint(signum, frame):
+        nonlocal presses
+        presses += 1
+        if presses > 1:
+            os._exit(130)
+        os.write(2, b"space-capture train: saving the interrupted run; Ctrl-C again to quit without it\n")
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class Trainer:
     """Runs (or resumes) a GA, writing checkpoints and outputs into ``out_dir``."""
 
@@ -481,44 +507,49 @@ class Trainer:
             ga.generations_completed = self.generation
         self._last_ga_state: dict | None = None
         interrupted = False
-        with (
-            CheckpointWriter() as self._writer,
-            make_backend(
-                p.name,
-                s.scenarios,
-                s.penalty,
-                self.workers,
-                self.dask,
-                s.trajectory,
-                self.dask_timeout,
-                until_capture=s.until_capture,
-            ) as backend,
-        ):
-            self._backend = backend  # connected (or refused) before the progress bar appears
-            self._bar = tqdm(
-                total=s.generations,
-                initial=self.generation,
-                desc="GA",
-                unit="gen",
-                disable=not self.progress,
-                file=self.stream,
-            )
-            self._gen_start = time.perf_counter()
-            self._gen_evals = 0
-            try:
-                with self._ctrl_c_latch():
-                    ga.run()
-                    self._writer.flush()  # the last generation's checkpoint, within reach of Ctrl-C's handling
-            except KeyboardInterrupt:
-                interrupted = True
-                self._checkpoint(self._last_ga_state)  # keep the evaluations already done
-                self._writer.flush()
-                if (self.out / CHECKPOINT).exists():
-                    log.warning("interrupted after generation %d; resume with --resume %s", self.generation, self.out)
-                else:
-                    log.warning("interrupted before the first generation ended: nothing to resume")
-        self._bar.close()
-        return self._finish(start, interrupted)
+        saving = contextlib.ExitStack()  # after a Ctrl-C: further Ctrl-C deferred until the run is saved
+        with saving:
+            with (
+                CheckpointWriter() as self._writer,
+                make_backend(
+                    p.name,
+                    s.scenarios,
+                    s.penalty,
+                    self.workers,
+                    self.dask,
+                    s.trajectory,
+                    self.dask_timeout,
+                    until_capture=s.until_capture,
+                ) as backend,
+            ):
+                self._backend = backend  # connected (or refused) before the progress bar appears
+                self._bar = tqdm(
+                    total=s.generations,
+                    initial=self.generation,
+                    desc="GA",
+                    unit="gen",
+                    disable=not self.progress,
+                    file=self.stream,
+                )
+                self._gen_start = time.perf_counter()
+                self._gen_evals = 0
+                try:
+                    with self._ctrl_c_latch():
+                        ga.run()
+                        self._writer.flush()  # the last checkpoint, within reach of Ctrl-C's handling
+                except KeyboardInterrupt:
+                    interrupted = True
+                    saving.enter_context(_saving_after_ctrl_c())
+                    self._checkpoint(self._last_ga_state)  # keep the evaluations already done
+                    self._writer.flush()
+                    if (self.out / CHECKPOINT).exists():
+                        log.warning(
+                            "interrupted after generation %d; resume with --resume %s", self.generation, self.out
+                        )
+                    else:
+                        log.warning("interrupted before the first generation ended: nothing to resume")
+            self._bar.close()
+            return self._finish(start, interrupted)
 
     @contextlib.contextmanager
     def _ctrl_c_latch(self):
