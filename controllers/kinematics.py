@@ -19,6 +19,7 @@ from space_capture.checks import is_count, is_real, short_repr
 from space_capture.controllers import chain_jit
 from space_capture.envs.model import ARM_BODIES, Indices, PhysicalParameters, load_model
 from space_capture.errors import ControllerError
+from space_capture.rotations import cross3
 
 #: Bodies whose mass and inertia ``model_error`` perturbs.
 PERTURBED_BODIES = ("servicer", *ARM_BODIES)
@@ -185,13 +186,13 @@ def aligned_poses(params: PhysicalParameters, point, direction) -> list[np.ndarr
     rho0, rho1, rho2, _ = params.rho
     point, a = np.asarray(point, dtype=float), np.asarray(direction, dtype=float)
     wrist = point - 2 * rho2 * a
-    normal = np.cross(point, a)
+    normal = cross3(point, a)
     size, d = float(np.linalg.norm(normal)), float(np.linalg.norm(wrist))
     if size < 1e-9 or d < 1e-9:
         return []
     normal /= size
     b1 = wrist / d
-    b2 = np.cross(normal, b1)
+    b2 = cross3(normal, b1)
     x = (d * d + rho0 * rho0 - 4 * rho1 * rho1) / (2 * d)
     if x * x > rho0 * rho0:
         return []
@@ -201,7 +202,7 @@ def aligned_poses(params: PhysicalParameters, point, direction) -> list[np.ndarr
         ex = mount / rho0
         for sign in (1.0, -1.0):
             ez = sign * normal
-            ey = np.cross(ez, ex)
+            ey = cross3(ez, ex)
             v = wrist - mount
             q1 = math.atan2(float(v @ ey), float(v @ ex))
             q12 = math.atan2(float(a @ ey), float(a @ ex))

@@ -232,7 +232,7 @@ class ArcBlend(Blend):
         if min(ra, rb) < 1e-9:  # an end on the axis: no angle about it; straight between the ends
             return (1 - sg) * ua + sg * ub
         e1 = pa / ra
-        e2 = np.cross(k, e1)
+        e2 = cross3(k, e1)
         phi = math.atan2(float(pb @ e2), float(pb @ e1))  # the short way, in (-pi, pi]
         a = sg * phi
         return ((1 - sg) * ra + sg * rb) * (math.cos(a) * e1 + math.sin(a) * e2) + ((1 - sg) * ha + sg * hb) * k
@@ -267,7 +267,7 @@ def _least_turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     common normal (Rodrigues); about a perpendicular (:func:`_perpendicular`) where they are
     opposite."""
     ua, ub = a / float(np.linalg.norm(a)), b / float(np.linalg.norm(b))
-    k = np.cross(ua, ub)
+    k = cross3(ua, ub)
     s, c = float(np.linalg.norm(k)), float(ua @ ub)
     if s < 1e-12 and c > 0:  # the same direction (to rounding)
         return np.eye(3)
@@ -815,7 +815,7 @@ class Predictive(Trajectory):
             return Blend(Fixed(x0), Fixed(self.hold), t, self._straight_time(o, d))
         # about the yaw joint's axis, unless an end lies near it (then the shortest way on spheres)
         axis = np.array([0.0, 0.0, 1.0])
-        near_axis = min(float(np.linalg.norm(np.cross(a, axis))), float(np.linalg.norm(np.cross(b, axis)))) < 0.1
+        near_axis = min(float(np.linalg.norm(cross3(a, axis))), float(np.linalg.norm(cross3(b, axis)))) < 0.1
         turn_axis = None if near_axis else axis
         way = ArcBlend(Fixed(x0), Fixed(self.hold), t, 1.0, pivot=centre, axis=turn_axis).length()
         duration = max(self.hold_time, way / self.transfer_speed)
