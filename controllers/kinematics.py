@@ -19,7 +19,7 @@ from space_capture.checks import is_count, is_real, short_repr
 from space_capture.controllers import chain_jit
 from space_capture.envs.model import ARM_BODIES, Indices, PhysicalParameters, load_model
 from space_capture.errors import ControllerError
-from space_capture.rotations import cross3
+from space_capture.rotations import cross3, norm3
 
 #: Bodies whose mass and inertia ``model_error`` perturbs.
 PERTURBED_BODIES = ("servicer", *ARM_BODIES)
@@ -187,7 +187,7 @@ def aligned_poses(params: PhysicalParameters, point, direction) -> list[np.ndarr
     point, a = np.asarray(point, dtype=float), np.asarray(direction, dtype=float)
     wrist = point - 2 * rho2 * a
     normal = cross3(point, a)
-    size, d = float(np.linalg.norm(normal)), float(np.linalg.norm(wrist))
+    size, d = norm3(normal), norm3(wrist)
     if size < 1e-9 or d < 1e-9:
         return []
     normal /= size

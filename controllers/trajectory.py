@@ -34,7 +34,7 @@ from space_capture.envs.capture import CaptureCriterion
 from space_capture.envs.observation import Observation
 from space_capture.envs.window import Window, WindowSpec, find_window, geometry, transfer_steps
 from space_capture.errors import ControllerError
-from space_capture.rotations import cross3, euler321_to_matrix, quat_to_matrix
+from space_capture.rotations import cross3, euler321_to_matrix, norm3, quat_to_matrix
 
 TRAJECTORIES = ("direct", "predictive")
 
@@ -100,7 +100,7 @@ class TargetState:
     def advanced(self, h: float) -> TargetState:
         """The state ``h`` [s] later, to third order: ``C_NT exp([omega h + omega_dot h^2/2]x)``."""
         phi = self.omega * h + 0.5 * self.omega_dot * h * h
-        angle = float(np.linalg.norm(phi))
+        angle = norm3(phi)
         K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
         if angle < 1e-12:
             E = np.eye(3) + K
@@ -201,7 +201,7 @@ class ArcBlend(Blend):
         if self.axis is not None:
             return centre + self._turned(xa - centre, xb - centre, smoothstep((t - self.t0) / self.duration)[0])
         ua, ub = xa - centre, xb - centre
-        ra, rb = float(np.linalg.norm(ua)), float(np.linalg.norm(ub))
+        ra, rb = norm3(ua), norm3(ub)
         da, db = ua / ra, ub / rb
         sg = smoothstep((t - self.t0) / self.duration)[0]
         omega = math.acos(max(-1.0, min(1.0, float(da @ db))))
@@ -225,10 +225,10 @@ class ArcBlend(Blend):
     def _turned(self, ua: np.ndarray, ub: np.ndarray, sg: float) -> np.ndarray:
         """The offset ``sg`` of the way from ``ua`` to ``ub`` turning about :attr:`axis`."""
         k = np.asarray(self.axis, dtype=float)
-        k = k / float(np.linalg.norm(k))
+        k = k / norm3(k)
         ha, hb = float(ua @ k), float(ub @ k)
         pa, pb = ua - ha * k, ub - hb * k  # the parts perpendicular to the axis
-        ra, rb = float(np.linalg.norm(pa)), float(np.linalg.norm(pb))
+        ra, rb = norm3(pa), norm3(pb)
         if min(ra, rb) < 1e-9:  # an end on the axis: no angle about it; straight between the ends
             return (1 - sg) * ua + sg * ub
         e1 = pa / ra
@@ -256,7 +256,7 @@ def _perpendicular(u: np.ndarray) -> np.ndarray:
     (an arc over the servicer's top), else towards +y."""
     for axis in (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])):
         v = axis - (axis @ u) * u
-        n = float(np.linalg.norm(v))
+        n = norm3(v)
         if n > 1e-3:
             return v / n
     raise AssertionError("unreachable: a unit vector is parallel to at most one of z and y")
@@ -266,9 +266,9 @@ def _least_turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The rotation matrix that turns the direction of ``a`` onto that of ``b`` about their
     common normal (Rodrigues); about a perpendicular (:func:`_perpendicular`) where they are
     opposite."""
-    ua, ub = a / float(np.linalg.norm(a)), b / float(np.linalg.norm(b))
+    ua, ub = a / norm3(a), b / norm3(b)
     k = cross3(ua, ub)
-    s, c = float(np.linalg.norm(k)), float(ua @ ub)
+    s, c = norm3(k), float(ua @ ub)
     if s < 1e-12 and c > 0:  # the same direction (to rounding)
         return np.eye(3)
     k = k / s if s >= 1e-12 else _perpendicular(ua)
@@ -474,8 +474,8 @@ class Predictive(Trajectory):
         centre = _centre(o)
         rt = np.asarray(o.target_position, dtype=float) - centre
         ua = self.hold - centre - rt
-        ra, rb = float(np.linalg.norm(ua)), self.rho3 + self.standoff
-        if float(np.linalg.norm(rt)) - max(ra, rb) >= self.keep_out:
+        ra, rb = norm3(ua), self.rho3 + self.standoff
+        if norm3(rt) - max(ra, rb) >= self.keep_out:
             return None
         u = np.linspace(0.0, 1.0, 16)
         sg = smoothstep_array(u)
@@ -498,7 +498,7 @@ class Predictive(Trajectory):
     def _usable(self, hold: np.ndarray) -> bool:
         """Whether a hold point (from the servicer centre) lies outside :attr:`keep_out` and
         out of the steep cone (:meth:`_steep`); else the arm is held :meth:`_beside` the target."""
-        return float(np.linalg.norm(hold)) >= self.keep_out and not self._steep(hold)
+        return norm3(hold) >= self.keep_out and not self._steep(hold)
 
     def _steep(self, p: np.ndarray) -> np.ndarray:
         """Whether points ``p`` (..., 3) from the servicer centre lie above or below it more
@@ -647,7 +647,7 @@ class Predictive(Trajectory):
         """The withdrawal from ``x0`` to ``hold`` (default :attr:`hold`) about the target,
         as fast as a transfer, and its duration [s]."""
         hold = self.hold if hold is None else hold
-        way = float(np.linalg.norm(x0 - hold))
+        way = norm3(x0 - hold)
         duration = max(self.spec.transfer_time, way / self.transfer_speed)
         return _blend(cur, Fixed(hold), t0, duration, ArcBlend), duration
 
@@ -732,7 +732,7 @@ class Predictive(Trajectory):
     def _line_hold(self, rt: np.ndarray) -> np.ndarray:
         """The hold point (from the servicer centre) ``hold_distance`` short of a target at
         ``rt`` on the line to it, within the reach margin."""
-        dist = float(np.linalg.norm(rt))
+        dist = norm3(rt)
         return self._hold_within_reach(rt - rt / dist * self.hold_distance)
 
     def _folded_steeply(self, o: Observation, hold: np.ndarray) -> bool:
@@ -761,7 +761,7 @@ class Predictive(Trajectory):
         l1, l2 = 2 * rho1, 2 * rho2
         q = np.asarray(o.q, dtype=float)
         elbow = np.array([rho0 + l1 * math.cos(q[3]), l1 * math.sin(q[3]), 0.0])  # in the servicer's frame
-        r, e = float(np.linalg.norm(hold)), float(np.linalg.norm(elbow))
+        r, e = norm3(hold), norm3(elbow)
         c = (r * r - e * e - l2 * l2) / (2 * l2 * e)  # cos of link 2's angle from the elbow's direction
         if abs(c) > 1.0:
             return None
@@ -777,17 +777,17 @@ class Predictive(Trajectory):
         steep for one on the line (:meth:`_first_hold`), on the side of ``ee`` (both from the
         centre): the least turn from the line that keeps the whole arm ``hold_distance`` from
         the target and the hold out of the steep cone (:meth:`_steep`)."""
-        dist = float(np.linalg.norm(rt))
+        dist = norm3(rt)
         u = rt / dist
         side = ee - (ee @ u) * u
-        v = side / float(np.linalg.norm(side)) if float(np.linalg.norm(side)) > 1e-6 else _perpendicular(u)
+        v = side / norm3(side) if norm3(side) > 1e-6 else _perpendicular(u)
         rho0 = float(self._model.params.rho[0])
-        turned = math.acos(max(-1.0, min(1.0, float(ee @ u) / max(float(np.linalg.norm(ee)), 1e-9))))
+        turned = math.acos(max(-1.0, min(1.0, float(ee @ u) / max(norm3(ee), 1e-9))))
 
         def fits(theta: float) -> bool:
             d = math.cos(theta) * u + math.sin(theta) * v
             nearest = min(self.r_max, max(rho0, dist * math.cos(theta)))  # the ray's stretch [rho0, r_max]
-            return float(np.linalg.norm(nearest * d - rt)) >= self.hold_distance and not self._steep(d)
+            return norm3(nearest * d - rt) >= self.hold_distance and not self._steep(d)
 
         thetas = [float(x) for x in np.radians(np.arange(0.0, 181.0, 1.0))]  # at 180 degrees the arm points away
         theta = next((x for x in thetas if fits(x)), math.pi)
@@ -811,11 +811,11 @@ class Predictive(Trajectory):
         u = min(1.0, max(0.0, -float(a @ d) / float(d @ d))) if float(d @ d) > 0 else 0.0
         turn = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
         steep = self._steep(a + np.linspace(0.0, 1.0, 17)[:, None] * d).any()
-        if float(np.linalg.norm(a + u * d)) >= self.keep_out and turn >= 0.0 and not steep:
+        if norm3(a + u * d) >= self.keep_out and turn >= 0.0 and not steep:
             return Blend(Fixed(x0), Fixed(self.hold), t, self._straight_time(o, d))
         # about the yaw joint's axis, unless an end lies near it (then the shortest way on spheres)
         axis = np.array([0.0, 0.0, 1.0])
-        near_axis = min(float(np.linalg.norm(cross3(a, axis))), float(np.linalg.norm(cross3(b, axis)))) < 0.1
+        near_axis = min(norm3(cross3(a, axis)), norm3(cross3(b, axis))) < 0.1
         turn_axis = None if near_axis else axis
         way = ArcBlend(Fixed(x0), Fixed(self.hold), t, 1.0, pivot=centre, axis=turn_axis).length()
         duration = max(self.hold_time, way / self.transfer_speed)
@@ -842,19 +842,19 @@ class Predictive(Trajectory):
         m = self._model.model
         joint = m.joint("arm_joint1")
         axis = quat_to_matrix(m.body_quat[joint.bodyid[0]]) @ np.asarray(joint.axis, dtype=float)
-        return euler321_to_matrix(np.asarray(o.q, dtype=float)[:3]) @ (axis / float(np.linalg.norm(axis)))
+        return euler321_to_matrix(np.asarray(o.q, dtype=float)[:3]) @ (axis / norm3(axis))
 
     def _hold_within_reach(self, hold: np.ndarray) -> np.ndarray:
         """A hold point [m] no farther from the servicer centre than :attr:`r_max` (a target
         beyond the reach plus ``hold_distance`` is held at the margin, on the line to it)."""
-        r = float(np.linalg.norm(hold))
+        r = norm3(hold)
         return hold if r <= self.r_max else hold * self.r_max / r  # the withdrawal's arithmetic, as it was
 
     def _within_reach(self, x, v, a) -> Reference:
         """Keep the reference inside the reach margin: a retreat while the face turns away can
         carry the standoff point out of reach, where J is singular. Beyond the margin the
         point is projected onto it and the radial rates dropped."""
-        r = float(np.linalg.norm(x))
+        r = norm3(x)
         if r <= self.r_max:
             return x, v, a
         u = x / r

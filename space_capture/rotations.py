@@ -6,6 +6,8 @@ to the inertial frame N, with Euler angles ordered ``[phi, theta, psi]`` (eq. 9)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -74,6 +76,14 @@ def euler321_rate_matrix(phi, theta):
             [cphi * cth, -sphi, zero],  # paper: cos(phi) alone -- typo, see docstring
         ]
     )
+
+
+def norm3(v) -> float:
+    """``float(np.linalg.norm(v))`` bit for bit, for a real vector (or array: its Frobenius
+    norm), at a fraction of its overhead: numpy's norm is ``sqrt(x.dot(x))`` of ``x`` raveled
+    in memory order, which this computes with the same ``dot``."""
+    x = np.asarray(v, dtype=float).ravel(order="K")
+    return math.sqrt(float(x.dot(x)))
 
 
 def cross3(a, b) -> np.ndarray:

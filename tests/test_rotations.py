@@ -3,7 +3,14 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from space_capture.rotations import cross3, euler321_rate_matrix, euler321_to_matrix, euler321_to_quat, quat_to_matrix
+from space_capture.rotations import (
+    cross3,
+    euler321_rate_matrix,
+    euler321_to_matrix,
+    euler321_to_quat,
+    norm3,
+    quat_to_matrix,
+)
 
 
 def test_euler_quaternion_and_matrix_agree_with_scipy(rng):
@@ -23,6 +30,20 @@ def test_rate_matrix_maps_euler_rates_to_body_rates(rng):
     np.testing.assert_allclose(euler321_rate_matrix(e[0], e[1]) @ rates[::-1], omega, atol=1e-8)
 
 
-def test_cross3_equals_numpy_cross(rng):
-    a, b = rng.normal(size=3), rng.normal(size=3)
-    np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
+def test_cross3_equals_numpy_cross_bit_for_bit(rng):
+    """The hot paths (the predictive trajectory's docking poses) use cross3 in place of
+    np.cross: the same products and differences, so the same bits."""
+    for scale in (1e-6, 1.0, 1e6):
+        for _ in range(200):
+            a, b = scale * rng.normal(size=3), rng.normal(size=3)
+            np.testing.assert_array_equal(cross3(a, b), np.cross(a, b))
+
+
+def test_norm3_equals_numpy_norm_bit_for_bit(rng):
+    """norm3 replaces float(np.linalg.norm(x)) in the hot paths: vectors of any length,
+    strided views, a matrix (its Frobenius norm), integers and lists give numpy's bits."""
+    cases = [rng.normal(size=n) * 10.0 ** rng.integers(-8, 8) for n in (1, 2, 3, 5, 17) for _ in range(50)]
+    cases += [rng.normal(size=(6, 3))[:, 1], rng.normal(size=(3, 3)), rng.normal(size=(4, 5)).T]
+    cases += [[3, 4], (1.0, 2.0, 2.0), np.arange(7), np.zeros(3)]
+    for x in cases:
+        assert norm3(x) == float(np.linalg.norm(x)), x
