@@ -2,9 +2,10 @@
 
 Euler's equations ``I omega_dot = (I omega) x omega`` with the attitude kinematics
 ``q_dot = 1/2 q (0, omega)`` (body rates, quaternion (w, x, y, z)), integrated by classic
-RK4 in plain floats: a 30 s horizon at 0.1 s costs about a millisecond, cheap enough to
-re-plan whenever the prediction drifts. The principal moments are the controller's own
-model of the target (:class:`~space_capture.controllers.kinematics.OwnModel`), so its
+RK4 in plain floats (:func:`_propagate`, compiled by numba where it is on, to 1e-12 of
+its plain Python): a 30 s horizon at 0.1 s takes a millisecond or two in Python and far
+less compiled, cheap enough to re-plan whenever the prediction drifts. The principal
+moments are the controller's own model of the target (:class:`~space_capture.controllers.kinematics.OwnModel`), so its
 ``model_error`` reaches the prediction too.
 """
 
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from space_capture.controllers import fis_jit
 from space_capture.errors import ControllerError
 
 
@@ -42,8 +44,8 @@ class TumblePrediction:
         return self.quat[k]
 
 
-def _rhs(y, a, b, c):
-    w0, w1, w2, qw, qx, qy, qz = y
+def _rhs(w0, w1, w2, qw, qx, qy, qz, a, b, c):
+    """Euler's equations and the quaternion kinematics: the rates of (omega, quat)."""
     return (
         a * w1 * w2,
         b * w2 * w0,
@@ -53,6 +55,38 @@ def _rhs(y, a, b, c):
         0.5 * (qw * w1 + qz * w0 - qx * w2),
         0.5 * (qw * w2 + qx * w1 - qy * w0),
     )
+
+
+def _propagate(out, w0, w1, w2, qw, qx, qy, qz, a, b, c, h):
+    """Classic RK4 steps of ``h`` [s] from ``(omega, quat)`` into the rows of ``out`` (n+1,
+    7) after its first, the quaternion renormalised after each step. Plain floats: numba
+    compiles it where it is on (:mod:`~space_capture.controllers.fis_jit`), the same
+    arithmetic bit for bit."""
+    h2 = 0.5 * h
+    for k in range(1, out.shape[0]):
+        p = _rhs(w0, w1, w2, qw, qx, qy, qz, a, b, c)
+        q = _rhs(w0 + h2 * p[0], w1 + h2 * p[1], w2 + h2 * p[2], qw + h2 * p[3], qx + h2 * p[4], qy + h2 * p[5],
+                 qz + h2 * p[6], a, b, c)  # fmt: skip
+        r = _rhs(w0 + h2 * q[0], w1 + h2 * q[1], w2 + h2 * q[2], qw + h2 * q[3], qx + h2 * q[4], qy + h2 * q[5],
+                 qz + h2 * q[6], a, b, c)  # fmt: skip
+        s = _rhs(w0 + h * r[0], w1 + h * r[1], w2 + h * r[2], qw + h * r[3], qx + h * r[4], qy + h * r[5],
+                 qz + h * r[6], a, b, c)  # fmt: skip
+        w0 = w0 + h / 6.0 * (p[0] + 2 * q[0] + 2 * r[0] + s[0])
+        w1 = w1 + h / 6.0 * (p[1] + 2 * q[1] + 2 * r[1] + s[1])
+        w2 = w2 + h / 6.0 * (p[2] + 2 * q[2] + 2 * r[2] + s[2])
+        qw = qw + h / 6.0 * (p[3] + 2 * q[3] + 2 * r[3] + s[3])
+        qx = qx + h / 6.0 * (p[4] + 2 * q[4] + 2 * r[4] + s[4])
+        qy = qy + h / 6.0 * (p[5] + 2 * q[5] + 2 * r[5] + s[5])
+        qz = qz + h / 6.0 * (p[6] + 2 * q[6] + 2 * r[6] + s[6])
+        norm = math.sqrt(qw**2 + qx**2 + qy**2 + qz**2)
+        qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+        out[k, 0], out[k, 1], out[k, 2] = w0, w1, w2
+        out[k, 3], out[k, 4], out[k, 5], out[k, 6] = qw, qx, qy, qz
+
+
+if fis_jit.ENABLED:
+    _rhs = fis_jit.jit(_rhs)
+    _propagate = fis_jit.jit(_propagate)
 
 
 def predict_tumble(quat, omega, inertia, dt: float, n_steps: int, t0: float = 0.0) -> TumblePrediction:
@@ -74,16 +108,7 @@ def predict_tumble(quat, omega, inertia, dt: float, n_steps: int, t0: float = 0.
     y[3:] = [v / norm for v in y[3:]]
     out = np.empty((n_steps + 1, 7))
     out[0] = y
-    h, h2 = dt, 0.5 * dt
-    for k in range(1, n_steps + 1):
-        k1 = _rhs(y, a, b, c)
-        k2 = _rhs([yi + h2 * ki for yi, ki in zip(y, k1, strict=True)], a, b, c)
-        k3 = _rhs([yi + h2 * ki for yi, ki in zip(y, k2, strict=True)], a, b, c)
-        k4 = _rhs([yi + h * ki for yi, ki in zip(y, k3, strict=True)], a, b, c)
-        y = [yi + h / 6.0 * (p + 2 * q + 2 * r + s) for yi, p, q, r, s in zip(y, k1, k2, k3, k4, strict=True)]
-        norm = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
-        y[3:] = [v / norm for v in y[3:]]
-        out[k] = y
+    _propagate(out, y[0], y[1], y[2], y[3], y[4], y[5], y[6], a, b, c, float(dt))
     return TumblePrediction(t0=float(t0), dt=float(dt), quat=out[:, 3:], omega=out[:, :3])
 
 

@@ -52,3 +52,27 @@ def test_degenerate_inputs_are_rejected_with_the_project_error():
         predict_tumble([0, 0, 0, 0], [0.1, 0, 0], [18, 18, 18], 0.1, 10)
     with pytest.raises(ControllerError, match="inertia"):
         predict_tumble([1, 0, 0, 0], [0.1, 0, 0], [0, 18, 18], 0.1, 10)
+
+
+def test_the_compiled_propagation_equals_its_plain_python_source():
+    """With numba on, the RK4 loop runs compiled; its source, run as plain Python (the
+    default install's path), agrees to 1e-12 (numba's x**2 is x*x, libm's pow can differ
+    by an ulp)."""
+    import pytest
+
+    from space_capture.controllers import fis_jit, tumble
+
+    if not fis_jit.ENABLED:
+        pytest.skip("needs numba (installed, and SPACE_CAPTURE_NUMBA not 0)")
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        y = [*(rng.normal(size=3) * rng.uniform(0.01, 2.0)), *(q := rng.normal(size=4)) / np.linalg.norm(q)]
+        ix, iy, iz = rng.uniform(0.5, 5.0, 3)
+        a, b, c = (iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz
+        compiled, plain = np.empty((300, 7)), np.empty((300, 7))
+        compiled[0] = plain[0] = y
+        w0, w1, w2, qw, qx, qy, qz = map(float, y)
+        tumble._propagate(compiled, w0, w1, w2, qw, qx, qy, qz, a, b, c, 0.1)
+        source = getattr(tumble._propagate, "py_func", tumble._propagate)  # the kernel's plain Python
+        source(plain, w0, w1, w2, qw, qx, qy, qz, a, b, c, 0.1)
+        np.testing.assert_allclose(compiled, plain, rtol=1e-12, atol=1e-12)
