@@ -60,8 +60,8 @@ def _rhs(w0, w1, w2, qw, qx, qy, qz, a, b, c):
 def _propagate(out, w0, w1, w2, qw, qx, qy, qz, a, b, c, h):
     """Classic RK4 steps of ``h`` [s] from ``(omega, quat)`` into the rows of ``out`` (n+1,
     7) after its first, the quaternion renormalised after each step. Plain floats: numba
-    compiles it where it is on (:mod:`~space_capture.controllers.fis_jit`), the same
-    arithmetic bit for bit."""
+    compiles it where it is on (:mod:`~space_capture.controllers.fis_jit`), to 1e-12 of the
+    plain Python (numba's ``x**2`` is ``x*x``; libm's ``pow`` can differ by an ulp)."""
     h2 = 0.5 * h
     for k in range(1, out.shape[0]):
         p = _rhs(w0, w1, w2, qw, qx, qy, qz, a, b, c)

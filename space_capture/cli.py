@@ -588,13 +588,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    """The ``space-capture`` command: :func:`main`, then the exit with its status. After an
-    interrupted command (status 130) a further Ctrl-C is ignored while the interpreter shuts
-    down: Python puts SIGINT back to the system's default late in its shutdown, and a Ctrl-C
-    then killed the process instead of letting it exit with 130."""
-    code = main()
-    if code == 130:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """The ``space-capture`` command: :func:`main`, then the exit with its status. A Ctrl-C
+    while the parser loads the package is the one-line interruption (status 130), and once
+    the command is done a further Ctrl-C is ignored while the interpreter shuts down: Python
+    puts SIGINT back to the system's default late in its shutdown, and a Ctrl-C then killed
+    the process (status -2) instead of letting it exit with its own status."""
+    try:
+        code = main()
+    except KeyboardInterrupt:  # before main's own handling (the parser's imports)
+        print("space-capture: interrupted", file=sys.stderr)
+        code = 130
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     sys.exit(code)
 
 

@@ -547,20 +547,27 @@ def test_render_refuses_frames_that_would_not_fit_in_memory_before_rendering_any
     assert not (tmp_path / "x.mp4").exists()
 
 
-@pytest.mark.parametrize("code", [0, 2, 130])
-def test_the_command_exits_with_mains_status_and_ignores_ctrl_c_after_an_interrupt(monkeypatch, code):
-    """``space-capture`` is :func:`run`: main's status, and after an interrupted command a
-    further Ctrl-C cannot kill the shutting-down interpreter (it would exit -SIGINT, not 130)."""
+@pytest.mark.parametrize("code", [0, 2, 130, "interrupt"])
+def test_the_command_exits_with_mains_status_and_ignores_ctrl_c_in_its_shutdown(monkeypatch, capsys, code):
+    """``space-capture`` is :func:`run`: main's status (130 and one line for a Ctrl-C that
+    beats main's own handling, in the parser's imports), and once the command is done a
+    further Ctrl-C cannot kill the shutting-down interpreter (it would exit -SIGINT)."""
     import signal
 
     from space_capture import cli
 
-    monkeypatch.setattr(cli, "main", lambda: code)
+    def fake_main():
+        if code == "interrupt":
+            raise KeyboardInterrupt
+        return code
+
+    monkeypatch.setattr(cli, "main", fake_main)
     before = signal.getsignal(signal.SIGINT)
     try:
         with pytest.raises(SystemExit) as exit_:
             cli.run()
-        assert exit_.value.code == code
-        assert (signal.getsignal(signal.SIGINT) == signal.SIG_IGN) == (code == 130)
+        assert exit_.value.code == (130 if code == "interrupt" else code)
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        assert capsys.readouterr().err == ("space-capture: interrupted\n" if code == "interrupt" else "")
     finally:
         signal.signal(signal.SIGINT, before)

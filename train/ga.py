@@ -345,30 +345,50 @@ class TrainResult:
     interrupted: bool = False
 
 
-@contextlib.contextmanager
-def _saving_after_ctrl_c():
-    """While an interrupted run saves itself (its checkpoint, the workers stopped, best.json,
-    history.csv, the fitness plot): the next Ctrl-C only says so, since a KeyboardInterrupt
-    inside a write or an import (matplotlib's) left the outputs half done, or turned into an
-    ImportError, exit status 1; a third one quits at once with status 130 (the checkpoint is
-    written atomically, and the workers end with their parent). Main thread only."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    presses = 0
+class _CtrlC:
+    """Ctrl-C (SIGINT) while a trainer runs, installed over Python's own handler in the main
+    thread (else nothing changes). While the GA runs, the first press raises
+    ``KeyboardInterrupt`` and sets :attr:`latched`, which the trainer also checks at each
+    evaluation and generation (a ``KeyboardInterrupt`` that a finaliser swallows is only
+    printed; under load one of the tests' was lost and the run went on). Once the GA has
+    stopped, the run saves itself (its checkpoint, the workers stopped, best.json,
+    history.csv, the fitness plot) and no press raises any more: the next one only says
+    so, the one after quits at once with status 130 (the checkpoint is written atomically,
+    the workers end with their parent). A ``KeyboardInterrupt`` there hung the pool's
+    shutdown on a lock it held, or left the outputs half done, or turned into an
+    ``ImportError`` inside matplotlib's import."""
 
-    def on_sigint(signum, frame):
-        nonlocal presses
-        presses += 1
-        if presses > 1:
+    NOTICE = b"space-capture train: saving the run; Ctrl-C again to quit without it\n"
+
+    def __init__(self):
+        self.latched = False
+        self._saving = False
+        self._deferred = 0
+        self._previous = None
+
+    def __enter__(self) -> _CtrlC:
+        if threading.current_thread() is threading.main_thread() and (
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        ):
+            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+    def saving(self) -> None:
+        """The GA has stopped: from now on a press does not raise."""
+        self._saving = True
+
+    def _on_sigint(self, signum, frame) -> None:
+        if not self._saving:
+            self.latched = self._saving = True
+            raise KeyboardInterrupt
+        self._deferred += 1
+        if self._deferred > 1:
             os._exit(130)
-        os.write(2, b"space-capture train: saving the interrupted run; Ctrl-C again to quit without it\n")
-
-    previous = signal.signal(signal.SIGINT, on_sigint)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+        os.write(2, self.NOTICE)
 
 
 class Trainer:
@@ -507,8 +527,7 @@ class Trainer:
             ga.generations_completed = self.generation
         self._last_ga_state: dict | None = None
         interrupted = False
-        saving = contextlib.ExitStack()  # after a Ctrl-C: further Ctrl-C deferred until the run is saved
-        with saving:
+        with _CtrlC() as self._ctrl_c:
             with (
                 CheckpointWriter() as self._writer,
                 make_backend(
@@ -534,12 +553,12 @@ class Trainer:
                 self._gen_start = time.perf_counter()
                 self._gen_evals = 0
                 try:
-                    with self._ctrl_c_latch():
-                        ga.run()
-                        self._writer.flush()  # the last checkpoint, within reach of Ctrl-C's handling
+                    ga.run()
+                    self._writer.flush()  # the last checkpoint, within reach of Ctrl-C's handling
+                    self._ctrl_c.saving()
                 except KeyboardInterrupt:
                     interrupted = True
-                    saving.enter_context(_saving_after_ctrl_c())
+                    self._ctrl_c.saving()
                     self._checkpoint(self._last_ga_state)  # keep the evaluations already done
                     self._writer.flush()
                     if (self.out / CHECKPOINT).exists():
@@ -551,32 +570,9 @@ class Trainer:
             self._bar.close()
             return self._finish(start, interrupted)
 
-    @contextlib.contextmanager
-    def _ctrl_c_latch(self):
-        """While the GA runs, Ctrl-C (SIGINT) also sets a latch that :meth:`_fitness` and
-        :meth:`_on_generation` check, so that the run stops at the next generation boundary
-        even where the ``KeyboardInterrupt`` is raised somewhere that swallows it (a
-        finaliser's, which Python only prints; under load one Ctrl-C of the tests' was lost
-        and the run went on). Installed only over Python's own handler, in the main thread."""
-        self._ctrl_c = False
-        if threading.current_thread() is not threading.main_thread() or (
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-        ):
-            yield
-            return
-
-        def on_sigint(signum, frame):
-            self._ctrl_c = True
-            raise KeyboardInterrupt
-
-        signal.signal(signal.SIGINT, on_sigint)
-        try:
-            yield
-        finally:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-
     def _stop_if_interrupted(self) -> None:
-        if getattr(self, "_ctrl_c", False):
+        ctrl_c = getattr(self, "_ctrl_c", None)
+        if ctrl_c is not None and ctrl_c.latched:
             raise KeyboardInterrupt
 
     def _fitness(self, ga, solutions, indices):
