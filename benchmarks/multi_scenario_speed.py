@@ -30,13 +30,13 @@ from pathlib import Path
 import numpy as np
 
 import space_capture  # noqa: F401
-from space_capture.envs.envelope import envelope_suite, oracle
 from space_capture.envs.scenario import load_scenario
 from space_capture.train import PoolBackend
 from space_capture.train.fitness import Evaluation, evaluate_batch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from revision import baseline_tree, run_script  # benchmarks/revision.py
+from robust_training import clear_tumbles  # benchmarks/robust_training.py
 from train_speed import random_lambdas  # benchmarks/train_speed.py
 
 #: the fitness before one batch of all scenarios and the narrowing of ended rows
@@ -45,26 +45,14 @@ BASELINE = "cdbae0a"
 
 def per_scenario(batch, problem, scenarios, penalty, trajectory, until_capture) -> list[Evaluation]:
     """The path replaced: one lockstep batch per scenario, their J summed in scenario order."""
+    from space_capture.train.fitness import combine  # this tree's (the baseline runs only the one batch)
+
     parts = [evaluate_batch(batch, problem, s, penalty, trajectory, until_capture) for s in scenarios]
-    out = []
-    for runs in zip(*parts, strict=True):
-        bad = [r for r in runs if r.penalised]
-        effort = float(sum(r.effort for r in runs))
-        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0].failure if bad else None))
-    return out
+    return [combine(list(runs), penalty) for runs in zip(*parts, strict=True)]
 
 
 class PerScenarioPool(PoolBackend):
     evaluator = staticmethod(per_scenario)
-
-
-def tumbles(n: int, seed: int = 100) -> list:
-    """The first ``n`` clear-window envelope tumbles of ``seed`` (robust_training.py's set)."""
-    picked, k = [], 0
-    while len(picked) < n:
-        k += 4 * n
-        picked = [s for s in envelope_suite(k, seed) if oracle(s).label == "clear"][:n]
-    return picked
 
 
 def _generation(pool, genes) -> tuple[float, list]:
@@ -74,7 +62,7 @@ def _generation(pool, genes) -> tuple[float, list]:
 
 
 def _setup(a) -> tuple:
-    scenarios = (load_scenario("training"), *tumbles(a.n_train))
+    scenarios = (load_scenario("training"), *clear_tumbles(a.n_train, seed=100))  # robust_training.py's set
     return ("fis-clik", scenarios, 1e9), {"workers": a.workers, "trajectory": "predictive", "until_capture": True}
 
 

@@ -39,12 +39,18 @@ def run(cmd: list[str]) -> float:
     return time.perf_counter() - t0
 
 
-def training_tumbles(out: Path, n: int, seed: int) -> list[Path]:
-    """The first ``n`` clear-window tumbles of envelope seed ``seed``, written as TOML."""
+def clear_tumbles(n: int, seed: int) -> list:
+    """The first ``n`` clear-window tumbles of envelope seed ``seed``."""
     picked, k = [], 0
     while len(picked) < n:
         k += 4 * n
         picked = [s for s in envelope_suite(k, seed) if oracle(s).label == "clear"][:n]
+    return picked
+
+
+def training_tumbles(out: Path, n: int, seed: int) -> list[Path]:
+    """The first ``n`` clear-window tumbles of envelope seed ``seed``, written as TOML."""
+    picked = clear_tumbles(n, seed)
     folder = out / "scenarios"
     folder.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -333,8 +333,9 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     lo, hi = torque_ranges([e.model for e in envs], envs[0].idx.actuator)
     normalized = venv.envs[0].normalize_actions
     held = np.arange(n)  # the rows the controller holds, in its order
+    narrowable = isinstance(controller, (list, tuple)) or hasattr(controller, "narrowed")
     while active.any():
-        if len(held) > active.sum() and (isinstance(controller, (list, tuple)) or hasattr(controller, "narrowed")):
+        if narrowable and len(held) > active.sum():
             keep = np.flatnonzero(active[held])  # drop the ended rows
             controller = _narrowed(controller, keep)
             held = held[keep]

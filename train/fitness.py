@@ -108,18 +108,29 @@ def evaluate_batch(
         raise ScenarioError(f"scenario={short_repr(scenario)}: name at least one scenario")
     scenarios = [load_scenario(s) for s in scenario] if several else [load_scenario(scenario)]
     genes = np.array([np.asarray(g, dtype=float) for g in batch])
-    per: list = [None] * len(scenarios)  # per scenario: (effort, failed, failure) per gene vector
+    per: list = [None] * len(scenarios)  # per scenario: one Evaluation per gene vector
     for group in _groups(scenarios):
-        runs_of_group = _runs(genes, problem_name, group, trajectory, until_capture)
+        runs_of_group = _runs(genes, problem_name, group, penalty, trajectory, until_capture)
         for (i, _), runs in zip(group, runs_of_group, strict=True):
             per[i] = runs
-    out = []
-    for g in range(len(batch)):
-        runs = [p[g] for p in per]
-        bad = [failure for _, failed, failure in runs if failed]
-        effort = float(sum(e for e, _, _ in runs))  # in scenario order, as a sum of separate runs
-        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0] if bad else None))
-    return out
+    return [combine([p[g] for p in per], penalty) for g in range(len(batch))]
+
+
+def combine(parts: list[Evaluation], penalty: float = PENALTY) -> Evaluation:
+    """One gene vector's fitness on several scenarios from its :class:`Evaluation` on each:
+    the sum of their efforts in scenario order, penalised once if any failed, with the
+    first failure's text (one part: that part)."""
+    bad = [p for p in parts if p.penalised]
+    effort = float(sum(p.effort for p in parts))
+    return Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0].failure if bad else None)
+
+
+def _evaluation(J: float, failed: bool, failure: str | None, penalty: float) -> Evaluation:
+    """One episode's :class:`Evaluation`: a non-finite J counts as a failure of effort 0."""
+    finite = bool(np.isfinite(J))
+    effort = float(J) if finite else 0.0
+    failed = bool(failed) or not finite
+    return Evaluation(effort + (penalty if failed else 0.0), effort, failed, failure)
 
 
 def _groups(scenarios: list) -> list[list[tuple[int, object]]]:
@@ -131,10 +142,11 @@ def _groups(scenarios: list) -> list[list[tuple[int, object]]]:
     return list(groups.values())
 
 
-def _runs(genes: np.ndarray, problem_name: str, group: list, trajectory: str, until_capture: bool) -> list:
+def _runs(
+    genes: np.ndarray, problem_name: str, group: list, penalty: float, trajectory: str, until_capture: bool
+) -> list:
     """Every gene vector on every scenario of ``group`` (:func:`_groups`) as one lockstep
-    batch, scenario-major: for each scenario, one ``(effort, failed, failure)`` per gene
-    vector."""
+    batch, scenario-major: for each scenario, one :class:`Evaluation` per gene vector."""
     from space_capture.rollout import rollout_batch
 
     n, scenarios = len(genes), [s for _, s in group]
@@ -142,16 +154,11 @@ def _runs(genes: np.ndarray, problem_name: str, group: list, trajectory: str, un
     problem.apply(ctrl, np.tile(genes, (len(scenarios), 1)))  # one row per (scenario, gene vector)
     # The episodes themselves never raise: a controller or env failure is a penalised outcome.
     r = rollout_batch(venv, ctrl, [s for s in scenarios for _ in range(n)], stop_on_failure=True)
-    runs = []
-    for k in range(len(scenarios)):
-        rows = []
-        for i in range(k * n, (k + 1) * n):
-            if r.failure[i]:
-                log.info("rollout failed: %s", r.failure[i])
-            finite = bool(np.isfinite(r.J[i]))
-            rows.append((float(r.J[i]) if finite else 0.0, bool(r.failed[i]) or not finite, r.failure[i]))
-        runs.append(rows)
-    return runs
+    for failure in r.failure:
+        if failure:
+            log.info("rollout failed: %s", failure)
+    rows = [_evaluation(r.J[i], r.failed[i], r.failure[i], penalty) for i in range(n * len(scenarios))]
+    return [rows[k * n : (k + 1) * n] for k in range(len(scenarios))]
 
 
 def evaluate_episodes(
@@ -180,7 +187,5 @@ def evaluate_episodes(
     for genes in batch:
         problem.apply(ctrl, genes)
         runs = [rollout(env, ctrl, stop_on_failure=True, catch_errors=True) for env in envs]
-        bad = [r for r in runs if r.failed or not np.isfinite(r.J)]
-        effort = float(sum(r.J for r in runs if np.isfinite(r.J)))
-        out.append(Evaluation(effort + (penalty if bad else 0.0), effort, bool(bad), bad[0].failure if bad else None))
+        out.append(combine([_evaluation(r.J, r.failed, r.failure, penalty) for r in runs], penalty))
     return out
