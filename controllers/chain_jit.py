@@ -36,8 +36,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from space_capture.controllers.fis_jit import _c, jit, numba
 from space_capture.errors import ControllerError
+from space_capture.jit import _c, jit, numba
 
 #: whether the kernels are the compiled ones (and :class:`RowModels` uses them)
 ENABLED = numba is not None

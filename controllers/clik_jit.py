@@ -28,8 +28,8 @@ import math
 import numpy as np
 
 from space_capture.controllers.chain_jit import _dcm, _mat
-from space_capture.controllers.fis_jit import _c, jit, numba
 from space_capture.controllers.objectives import N_NEAREST, Proximity, alignment_arrays
+from space_capture.jit import _c, jit, numba
 
 #: whether the kernels are the compiled ones (and the controllers use them)
 ENABLED = numba is not None

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from space_capture.controllers import fis_jit
 from space_capture.errors import ControllerError
+from space_capture.jit import jit, numba
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ def _rhs(w0, w1, w2, qw, qx, qy, qz, a, b, c):
 def _propagate(out, w0, w1, w2, qw, qx, qy, qz, a, b, c, h):
     """Classic RK4 steps of ``h`` [s] from ``(omega, quat)`` into the rows of ``out`` (n+1,
     7) after its first, the quaternion renormalised after each step. Plain floats: numba
-    compiles it where it is on (:mod:`~space_capture.controllers.fis_jit`), to 1e-12 of the
+    compiles it where it is on (:mod:`~space_capture.jit`), to 1e-12 of the
     plain Python (numba's ``x**2`` is ``x*x``; libm's ``pow`` can differ by an ulp)."""
     h2 = 0.5 * h
     for k in range(1, out.shape[0]):
@@ -84,9 +84,9 @@ def _propagate(out, w0, w1, w2, qw, qx, qy, qz, a, b, c, h):
         out[k, 3], out[k, 4], out[k, 5], out[k, 6] = qw, qx, qy, qz
 
 
-if fis_jit.ENABLED:
-    _rhs = fis_jit.jit(_rhs)
-    _propagate = fis_jit.jit(_propagate)
+if numba is not None:
+    _rhs = jit(_rhs)
+    _propagate = jit(_propagate)
 
 
 def predict_tumble(quat, omega, inertia, dt: float, n_steps: int, t0: float = 0.0) -> TumblePrediction:

@@ -220,27 +220,3 @@ def test_a_read_only_observation_takes_the_same_path(kernels):
     obs = _observations(n_scenarios=1, steps=2)
     obs.setflags(write=False)
     _assert_agree(*_both(CLIK, obs))
-
-
-def test_the_kernels_compile_without_a_writable_cache(tmp_path):
-    """numba refuses ``cache=True`` where it finds no place for its cache: compiled uncached."""
-    from unittest import mock
-
-    from space_capture.controllers import fis_jit
-
-    if fis_jit.numba is None:
-        pytest.skip("needs numba (installed, and SPACE_CAPTURE_NUMBA not 0)")
-
-    def twice(x):
-        return 2.0 * x
-
-    real = fis_jit.numba.njit
-
-    def refusing(*args, cache=False, **kwargs):
-        if cache:
-            raise RuntimeError("cannot cache function 'twice': no locator available")
-        return real(*args, cache=cache, **kwargs)
-
-    with mock.patch.object(fis_jit.numba, "njit", refusing):
-        f = fis_jit.jit(twice)
-    assert f(1.5) == 3.0
