@@ -29,7 +29,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from space_capture.envs import floating
+from space_capture.envs import core_jit, floating
 from space_capture.envs.capture import CaptureMonitor
 from space_capture.envs.model import COLLISION_GROUP, CONSTRAINED_JOINTS, PAPER_JOINTS, Indices
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES
@@ -54,6 +54,8 @@ _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 _END = _STATE | _CONTROL
 #: the arrays of an ``MjData`` that the lockstep reads each step, fetched once per data (:func:`_views`)
 _QACC, _XMAT, _XPOS, _SITE_XPOS, _SENSORDATA = range(5)
+#: the clock's column in a FULLPHYSICS state vector
+_TIME = 0
 
 
 @dataclass(frozen=True)
@@ -439,7 +441,6 @@ class Lockstep:
         self._states = np.empty((self.n, self.frame_skip, self.nstate))
         self._sensor = np.empty((self.n, self.frame_skip, m0.nsensordata))
         # positions of time, qpos and qvel inside a FULLPHYSICS state vector
-        self._time_col = 0
         self._qpos = slice(1, 1 + m0.nq)
         self._qvel = slice(1 + m0.nq, 1 + m0.nq + m0.nv)
         # a row runs away past these bounds of |qpos| [m, rad] and |qvel| [rad/s] at an interval's end
@@ -510,20 +511,12 @@ class Lockstep:
         if self._pool is None:  # closed
             raise EnvError("the lockstep is closed")
         self._pool.rollout(models, self._scratch, state0, ctrl, state=states, sensordata=sensors, **self._rollout_args)
-        # every check at once, on the recorded states (N, frame_skip, nstate); NaN compares
-        # False, and a non-finite state is caught by `finite`
-        expected = state0[:, self._time_col, None] + self._advance_s[rows]
-        # MuJoCo resets a bad state (to qpos0, clock 0) and warns; the clock shows it
-        reset = (np.abs(states[:, :, self._time_col] - expected) > self._clock_tol[rows]).any(axis=1)
-        x = states[:, :, self._qpos.start : self._qvel.stop]  # qpos then qvel
-        finite = np.isfinite(x).reshape(k, -1).all(axis=1)
-        runaway = (np.abs(x[:, -1]) > self._runaway).any(axis=1)
-        lim = x[:, :, self.limit_adr]
-        violated = ((lim <= self.limit_lo) | (lim >= self.limit_hi)).reshape(k, -1).any(axis=1)
-        diverged = reset | ~finite | runaway
-        violated &= ~diverged
-        inner = sensors[:, 1:, self.sensors].reshape(k, -1)
-        clearance = inner.min(axis=1) if inner.shape[1] else np.full(k, np.inf)
+        checks = core_jit.interval if core_jit.ENABLED else interval_checks
+        clearance, violated, diverged = checks(
+            states, sensors, np.asarray(rows, dtype=np.int64), state0[:, _TIME], self._advance_s, self._clock_tol,
+            slice(self._qpos.start, self._qvel.stop), self._runaway, self.limit_adr, self.limit_lo, self.limit_hi,
+            self.sensors,
+        )  # fmt: skip
         self._write_back(rows, ctrl[:, -1], diverged)
         # sensors read the state at the start of each step: the end state is read here
         if k == 1:  # one row (the single env): the same values without the batch's overhead
@@ -565,7 +558,7 @@ class Lockstep:
 
     def clock(self, k: int) -> np.ndarray:
         """The clock [s] of the states the last :meth:`advance` wrote back into its k rows."""
-        return self._end[:k, self._time_col].copy()
+        return self._end[:k, _TIME].copy()
 
     def clearance(self, row: int) -> float:
         """Row ``row``'s clearance [m] at its current, forwarded state (the sensors' least)."""
@@ -575,6 +568,52 @@ class Lockstep:
         """Row ``row``'s sensors' clearances [m], in :data:`CLEARANCE_SENSORS`' order (a copy:
         an index array copies)."""
         return self._views[row][_SENSORDATA][self.sensors]
+
+
+def interval_checks(
+    states: np.ndarray,
+    sensors: np.ndarray,
+    rows: np.ndarray,
+    state0_time: np.ndarray,
+    advance_s: np.ndarray,
+    clock_tol: np.ndarray,
+    qpos_qvel: slice,
+    runaway: np.ndarray,
+    limit_adr: np.ndarray,
+    limit_lo: np.ndarray,
+    limit_hi: np.ndarray,
+    sensor_adr: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checks of k rows' interval (step 2 of the module docstring), on its recorded
+    physics states ``states`` (k, frame_skip, nstate) (FULLPHYSICS vectors, the clock first)
+    and the ``sensors`` (k, frame_skip, nsensordata) each state's step read.
+
+    ``rows`` are the rows' lockstep indices into the per-row ``advance_s`` (n, frame_skip),
+    the clock's advance at each state [s], and ``clock_tol`` (n, 1) [s]; ``state0_time`` (k,)
+    the clocks before the interval [s]; ``qpos_qvel`` the columns of qpos then qvel;
+    ``runaway`` their bounds at the interval's end [m, rad, rad/s]; ``limit_adr`` the eq. 35
+    joints' qpos addresses and ``limit_lo``, ``limit_hi`` their ranges; ``sensor_adr`` the
+    clearance sensors' addresses. Returns ``(clearance, violated, diverged)`` (k,): the least
+    clearance [m] over the inner states (the sensors of the first state read the state before
+    the interval; ``inf`` when there is none), whether a state left an eq. 35 range, and
+    whether the row diverged -- a non-finite state, a runaway at the end, or a clock that
+    MuJoCo reset (it resets a bad state to qpos0, clock 0, and warns) -- which overrides
+    ``violated``. NaN compares False, and a non-finite state is caught as such.
+    :func:`~space_capture.envs.core_jit.interval` is its compiled twin.
+    """
+    k = len(states)
+    expected = state0_time[:, None] + advance_s[rows]
+    reset = (np.abs(states[:, :, _TIME] - expected) > clock_tol[rows]).any(axis=1)
+    x = states[:, :, qpos_qvel]  # qpos then qvel
+    finite = np.isfinite(x).reshape(k, -1).all(axis=1)
+    runaway_ = (np.abs(x[:, -1]) > runaway).any(axis=1)
+    lim = x[:, :, limit_adr]
+    violated = ((lim <= limit_lo) | (lim >= limit_hi)).reshape(k, -1).any(axis=1)
+    diverged = reset | ~finite | runaway_
+    violated &= ~diverged
+    inner = sensors[:, 1:, sensor_adr].reshape(k, -1)
+    clearance = inner.min(axis=1) if inner.shape[1] else np.full(k, np.inf)
+    return clearance, violated, diverged
 
 
 def _views(d: mujoco.MjData) -> tuple:
