@@ -352,10 +352,32 @@ def _observed_views(idx: Indices, qpos, qvel, views: list, p, jacs, base_idx) ->
 def _observation(idx: Indices, qpos, qvel, wdot, R, centre, sites, p, jacs, base_idx) -> np.ndarray:
     """The observations (k, dim) from k rows' ``qpos``, ``qvel``, the target's angular
     acceleration ``wdot`` (its ``qacc``), attitude ``R`` and centre, the ``site_xpos``, the
-    capture point ``p`` in the target frame and the end-effector Jacobians ``jacs``."""
+    capture point ``p`` in the target frame and the end-effector Jacobians ``jacs``: by the
+    compiled kernel (:func:`~space_capture.envs.core_jit.observation`) where numba is on,
+    else by :func:`_observation_numpy`, the reference."""
+    if not core_jit.ENABLED:
+        return _observation_numpy(idx, qpos, qvel, wdot, R, centre, sites, p, jacs, base_idx)
+    obs = core_jit.observation(idx, qpos, qvel, wdot, R, centre, sites, p, jacs, _dim(base_idx))
+    if base_idx is not None:
+        _base_fields(obs, qpos, qvel, base_idx)
+    return obs
+
+
+def _dim(base_idx) -> int:
+    return OBS_DIM if base_idx is None else OBS_DIM_FLOATING
+
+
+def _base_fields(obs: np.ndarray, qpos, qvel, base_idx) -> None:
+    """The free-floating base's fields of the observations (:data:`~space_capture.envs.observation.FLOATING_FIELDS`)."""
+    obs[:, SLICES["base_pos"]] = qpos[:, base_idx.qpos]
+    obs[:, SLICES["base_vel"]] = qvel[:, base_idx.dof]
+
+
+def _observation_numpy(idx: Indices, qpos, qvel, wdot, R, centre, sites, p, jacs, base_idx) -> np.ndarray:
+    """:func:`_observation` in numpy: the reference (and the path without numba)."""
     k = len(qpos)
     tq, td = idx.target_qpos, idx.target_dof
-    obs = np.empty((k, OBS_DIM if base_idx is None else OBS_DIM_FLOATING))
+    obs = np.empty((k, _dim(base_idx)))
     w = qvel[:, td : td + 3]
     obs[:, SLICES["q"]] = qpos[:, idx.qpos]
     obs[:, SLICES["qdot"]] = qvel[:, idx.dof]
@@ -367,8 +389,7 @@ def _observation(idx: Indices, qpos, qvel, wdot, R, centre, sites, p, jacs, base
     obs[:, SLICES["ee_pos"]] = sites[:, idx.ee_site]
     obs[:, SLICES["ee_vel"]] = (jacs[0] @ qvel[0])[None] if k == 1 else _mv(jacs[:k], qvel)
     if base_idx is not None:
-        obs[:, SLICES["base_pos"]] = qpos[:, base_idx.qpos]
-        obs[:, SLICES["base_vel"]] = qvel[:, base_idx.dof]
+        _base_fields(obs, qpos, qvel, base_idx)
     return obs
 
 

@@ -1,12 +1,16 @@
-"""Optional numba kernel of the lockstep's checks (issue 8, item 5).
+"""Optional numba kernels of the env's step (issue 8, item 5), one row at a time in compiled
+loops: one call instead of tens of numpy operations on small arrays, whose fixed costs
+dominated a single env's step beside its physics.
 
-:func:`interval` is :func:`~space_capture.envs.core.interval_checks` -- the clearance,
-eq. 35 limit and divergence checks over every physics state of an interval -- one row at a
-time in compiled loops: one call instead of about twenty numpy operations on small arrays,
-whose fixed costs dominated a single env's step beside its physics. Used when numba is on
-(:mod:`space_capture.jit`); ``interval_checks`` stays the reference and the fallback, and
-the tests check that both give the same flags and clearances on every install (without
-numba, :func:`interval` runs as plain Python).
+* :func:`interval` is :func:`~space_capture.envs.core.interval_checks`: the clearance,
+  eq. 35 limit and divergence checks over every physics state of an interval;
+* :func:`observation` is :func:`~space_capture.envs.core._observation_numpy`: the
+  observation vectors (:mod:`~space_capture.envs.observation`) of forwarded rows.
+
+Used when numba is on (:mod:`space_capture.jit`); the numpy functions stay the reference
+and the fallback. The tests check on every install (without numba these kernels run as
+plain Python) that both give the same flags and clearances, and observations to 1e-12 (a
+sum of products may round in another order).
 """
 
 from __future__ import annotations
@@ -15,7 +19,15 @@ import math
 
 import numpy as np
 
+from space_capture.envs.observation import FIELDS, SLICES
 from space_capture.jit import jit, numba
+
+#: the observation's fixed-base fields in the order :func:`_observation` writes them, and
+#: their first columns
+_KERNEL_FIELDS = ("q", "qdot", "target_quat", "target_omega", "target_position", "capture_pos", "capture_vel",
+                  "capture_acc", "ee_pos", "ee_vel")  # fmt: skip
+assert set(_KERNEL_FIELDS) == {f[0] for f in FIELDS}, "a field of the observation that the kernel does not write"
+_FIELD_STARTS = np.array([SLICES[name].start for name in _KERNEL_FIELDS], dtype=np.int64)
 
 #: whether :func:`interval` is the compiled kernel (and the lockstep uses it)
 ENABLED = numba is not None
@@ -68,3 +80,59 @@ def interval(states, sensors, rows, state0_time, advance_s, clock_tol, qpos_qvel
     _interval(states, sensors, rows, state0_time, advance_s, clock_tol, qa, qb, runaway, limit_adr, lo, hi, sens, out,
               flags)  # fmt: skip
     return out, flags[:, 0], flags[:, 1]
+
+
+def _cross(a, b, out):
+    """``a x b`` into ``out``, component i ``a_{i+1} b_{i+2} - a_{i+2} b_{i+1}`` (as
+    :func:`~space_capture.rotations.cross3`)."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+def _observation(qpos, qvel, wdot, R, centre, sites, p, jacs, qidx, didx, tq, td, cap, ee, start, obs):
+    """Rows of ``obs`` from the forwarded rows' arrays, the fields at ``start`` (their first
+    columns, in :data:`_KERNEL_FIELDS`' order)."""
+    t = np.empty((4, 3))
+    wxp, a, b, w = t[0], t[1], t[2], t[3]
+    for j in range(qpos.shape[0]):
+        o = obs[j]
+        for i in range(qidx.shape[0]):
+            o[start[0] + i] = qpos[j, qidx[i]]
+            o[start[1] + i] = qvel[j, didx[i]]
+        for i in range(4):
+            o[start[2] + i] = qpos[j, tq + i]
+        for i in range(3):
+            w[i] = qvel[j, td + i]
+            o[start[3] + i] = w[i]
+            o[start[4] + i] = centre[j, i]
+            o[start[5] + i] = sites[j, cap, i]
+            o[start[8] + i] = sites[j, ee, i]
+        _cross(w, p[j], wxp)
+        _cross(wdot[j], p[j], a)
+        _cross(w, wxp, b)
+        for i in range(3):
+            a[i] += b[i]
+        for i in range(3):
+            o[start[6] + i] = R[j, i, 0] * wxp[0] + R[j, i, 1] * wxp[1] + R[j, i, 2] * wxp[2]
+            o[start[7] + i] = R[j, i, 0] * a[0] + R[j, i, 1] * a[1] + R[j, i, 2] * a[2]
+            acc = 0.0
+            for c in range(qvel.shape[1]):
+                acc += jacs[j, i, c] * qvel[j, c]
+            o[start[9] + i] = acc
+
+
+if numba is not None:  # ENABLED
+    _cross = jit(_cross)
+    _observation = jit(_observation)
+
+
+def observation(idx, qpos, qvel, wdot, R, centre, sites, p, jacs, dim: int) -> np.ndarray:
+    """:func:`~space_capture.envs.core._observation_numpy`' first
+    :data:`~space_capture.envs.observation.OBS_DIM` columns (the fixed-base fields) of k
+    rows, by the kernel, in an array (k, ``dim``)."""
+    k = len(qpos)
+    obs = np.empty((k, dim))
+    _observation(qpos, qvel, wdot, R, centre, sites, p, jacs[:k], idx.qpos, idx.dof, idx.target_qpos,
+                 idx.target_dof, idx.capture_site, idx.ee_site, _FIELD_STARTS, obs)  # fmt: skip
+    return obs

@@ -183,8 +183,15 @@ def _reference_observation(m, d, idx):
     return obs
 
 
-def test_batched_observations_equal_the_row_by_row_reference_bit_for_bit(rng):
+@pytest.mark.parametrize("kernel", [False, True])
+def test_batched_observations_equal_the_row_by_row_reference_bit_for_bit(rng, monkeypatch, kernel):
+    """On the numpy path bit for bit; through the kernel (envs/core_jit.py; plain Python
+    without numba) to 1e-12 of the numpy reference, and each row bit for bit its single
+    observation."""
+    from space_capture.envs import core_jit
     from space_capture.envs.model import Indices
+
+    monkeypatch.setattr(core_jit, "ENABLED", kernel)
 
     m = load_model()
     idx = Indices.from_model(m)
@@ -198,7 +205,10 @@ def test_batched_observations_equal_the_row_by_row_reference_bit_for_bit(rng):
         datas.append(d)
     obs = core.observe_rows([m] * 7, datas, idx, np.zeros((7, 3, m.nv)))
     for j, d in enumerate(datas):
-        np.testing.assert_array_equal(obs[j], _reference_observation(m, d, idx))
+        if kernel:
+            np.testing.assert_allclose(obs[j], _reference_observation(m, d, idx), rtol=1e-12, atol=1e-14)
+        else:
+            np.testing.assert_array_equal(obs[j], _reference_observation(m, d, idx))
         np.testing.assert_array_equal(obs[j], core.observe(m, d, idx, np.zeros((3, m.nv))))
 
 
