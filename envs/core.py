@@ -676,14 +676,10 @@ def outcome_rows(
     is truncated at it (the vector env); else a ``TimeLimit`` wrapper does that (the single
     env). :func:`outcome` is its k = 1 case."""
     k = len(episodes)
-    applied = np.minimum(np.maximum(tau, lo), hi)  # np.clip's values, at a fraction of its overhead
     diverged, violated = np.asarray(diverged, dtype=bool), np.asarray(violated, dtype=bool)
-    effort = _dots(applied) * dt
-    if diverged.any():
-        effort = np.where(diverged, 0.0, effort)
     clearance = np.asarray(clearance, dtype=float)
-    collided = (clearance < sem.collision_margin) & ~diverged
-    error, speed = capture_errors_rows(obs)
+    terms = core_jit.step_terms if core_jit.ENABLED else step_terms
+    effort, error, speed, collided, saturated = terms(sem, obs, tau, lo, hi, dt, clearance, diverged)
     bad = collided | violated | diverged
     J, steps = np.empty(k), np.empty(k, dtype=int)
     captured = np.empty(k, dtype=bool)
@@ -717,7 +713,7 @@ def outcome_rows(
         "collided": collided,
         "joint_limit_violated": violated.copy(),
         "diverged": diverged.copy(),
-        "saturated": (applied != tau).any(axis=1),
+        "saturated": saturated,
         "time": np.asarray(times, dtype=float),
         "captured": captured,
         "capture_time_s": capture_time,
@@ -732,6 +728,32 @@ def outcome_rows(
     # as Gymnasium's TimeLimit: truncated at the limit, whether or not the step also terminated
     truncated = steps >= horizons if truncate else np.zeros(k, dtype=bool)
     return reward, terminated, truncated, info
+
+
+def step_terms(
+    sem: Semantics,
+    obs: np.ndarray,
+    tau: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    dt: np.ndarray,
+    clearance: np.ndarray,
+    diverged: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The per-row numbers of :func:`outcome_rows`: ``(effort, error, speed, collided,
+    saturated)`` (k,) each. ``effort`` is ``tau^T tau dt`` of the applied torques (``tau``
+    clipped to ``[lo, hi]``) [N^2 m^2 s], 0 where the row diverged (its step never happened);
+    ``error`` and ``speed`` the capture test's ``|x_C - x_e|`` [m] and ``|v_C - v_e|`` [m/s] of
+    the observations ``obs``; ``collided`` a clearance [m] below ``collision_margin`` of a row
+    that did not diverge; ``saturated`` whether a torque was clipped. The numpy reference;
+    :func:`~space_capture.envs.core_jit.step_terms` is its compiled twin."""
+    applied = np.minimum(np.maximum(tau, lo), hi)  # np.clip's values, at a fraction of its overhead
+    effort = _dots(applied) * dt
+    if diverged.any():
+        effort = np.where(diverged, 0.0, effort)
+    collided = (clearance < sem.collision_margin) & ~diverged
+    error, speed = capture_errors_rows(obs)
+    return effort, error, speed, collided, (applied != tau).any(axis=1)
 
 
 def row_info(info: dict, j: int) -> dict:

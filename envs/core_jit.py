@@ -5,12 +5,14 @@ dominated a single env's step beside its physics.
 * :func:`interval` is :func:`~space_capture.envs.core.interval_checks`: the clearance,
   eq. 35 limit and divergence checks over every physics state of an interval;
 * :func:`observation` is :func:`~space_capture.envs.core._observation_numpy`: the
-  observation vectors (:mod:`~space_capture.envs.observation`) of forwarded rows.
+  observation vectors (:mod:`~space_capture.envs.observation`) of forwarded rows;
+* :func:`step_terms` is :func:`~space_capture.envs.core.step_terms`: a step's effort, the
+  capture test's distance and speed, collision and saturation.
 
 Used when numba is on (:mod:`space_capture.jit`); the numpy functions stay the reference
 and the fallback. The tests check on every install (without numba these kernels run as
-plain Python) that both give the same flags and clearances, and observations to 1e-12 (a
-sum of products may round in another order).
+plain Python) that both give the same flags and clearances, and observations and efforts
+to 1e-12 (a sum of products may round in another order).
 """
 
 from __future__ import annotations
@@ -136,3 +138,40 @@ def observation(idx, qpos, qvel, wdot, R, centre, sites, p, jacs, dim: int) -> n
     _observation(qpos, qvel, wdot, R, centre, sites, p, jacs[:k], idx.qpos, idx.dof, idx.target_qpos,
                  idx.target_dof, idx.capture_site, idx.ee_site, _FIELD_STARTS, obs)  # fmt: skip
     return obs
+
+
+def _terms(obs, tau, lo, hi, dt, clearance, diverged, starts, margin, f, b):
+    """Rows of ``f`` (3, k): effort, error, speed; of ``b`` (2, k): collided, saturated."""
+    pos, ee, vel, ee_vel = starts[0], starts[1], starts[2], starts[3]
+    for j in range(tau.shape[0]):
+        effort, saturated = 0.0, False
+        for i in range(tau.shape[1]):
+            a = min(max(tau[j, i], lo[j, i]), hi[j, i])
+            saturated = saturated or a != tau[j, i]
+            effort += a * a
+        f[0, j] = 0.0 if diverged[j] else effort * dt[j]
+        e2, s2 = 0.0, 0.0
+        for i in range(3):
+            e = obs[j, pos + i] - obs[j, ee + i]
+            s = obs[j, vel + i] - obs[j, ee_vel + i]
+            e2 += e * e
+            s2 += s * s
+        f[1, j], f[2, j] = math.sqrt(e2), math.sqrt(s2)
+        b[0, j] = clearance[j] < margin and not diverged[j]
+        b[1, j] = saturated
+
+
+if numba is not None:  # ENABLED
+    _terms = jit(_terms)
+
+#: the capture test's columns of the observation: capture point, end effector, their velocities
+_CAPTURE_STARTS = np.array([SLICES[n].start for n in ("capture_pos", "ee_pos", "capture_vel", "ee_vel")])
+
+
+def step_terms(sem, obs, tau, lo, hi, dt, clearance, diverged) -> tuple:
+    """:func:`~space_capture.envs.core.step_terms` by the kernel."""
+    k = len(obs)
+    f, b = np.empty((3, k)), np.empty((2, k), dtype=np.bool_)
+    _terms(obs, np.asarray(tau, dtype=np.float64), lo, hi, np.asarray(dt, dtype=np.float64), clearance, diverged,
+           _CAPTURE_STARTS, float(sem.collision_margin), f, b)  # fmt: skip
+    return f[0], f[1], f[2], b[0], b[1]

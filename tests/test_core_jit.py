@@ -168,3 +168,39 @@ def test_an_env_step_checks_through_the_kernel_where_it_is_enabled(monkeypatch, 
     env.step(np.zeros(5))
     env.close()
     assert calls == ["kernel" if enabled else "numpy"]
+
+
+def _terms_case(rng, k: int) -> tuple:
+    from space_capture.envs.core import Semantics
+    from space_capture.envs.observation import OBS_DIM
+
+    sem = Semantics(frame_skip=10, divergence_speed=100.0, collision_margin=0.01, tracking_weight=1.0,
+                    effort_weight=1e-6, violation_penalty=1e3, terminate_on_violation=True,
+                    terminate_on_capture=False)  # fmt: skip
+    lo, hi = np.full((k, 5), -50.0), np.full((k, 5), 50.0)
+    tau = rng.uniform(-80.0, 80.0, (k, 5))  # some clipped
+    tau[0] = rng.uniform(-40.0, 40.0, 5)  # within the range: not saturated
+    clearance = rng.choice([0.005, 0.01, 0.5, -0.1], k)
+    diverged = rng.random(k) < 0.3
+    obs = rng.normal(size=(k, OBS_DIM))
+    return sem, obs, tau, lo, hi, rng.uniform(0.01, 0.2, k), clearance, diverged
+
+
+@pytest.mark.parametrize("k", [1, 2, 9])
+def test_step_terms_kernel_agrees_with_the_numpy_reference(k):
+    rng = np.random.default_rng(k)
+    for _ in range(20):
+        args = _terms_case(rng, k)
+        ref = core.step_terms(*args)
+        for got in (core_jit.step_terms(*args),):
+            for name, a, b in zip(("effort", "error", "speed", "collided", "saturated"), ref, got, strict=True):
+                assert a.shape == b.shape == (k,), name
+                if a.dtype == bool:
+                    np.testing.assert_array_equal(a, b, err_msg=name)
+                else:
+                    np.testing.assert_allclose(a, b, rtol=1e-13, atol=0.0, err_msg=name)
+        effort, _, _, collided, saturated = ref
+        diverged, clearance = args[7], args[6]
+        assert (effort[diverged] == 0.0).all() and (effort[~diverged] > 0.0).all()
+        assert np.array_equal(collided, (clearance < 0.01) & ~diverged)
+        assert not saturated[0]
