@@ -73,6 +73,63 @@ class Chain:
         return bodies, self.body_end, jtype, joints, self.cols, gravity, np.array(model.site_pos[self.site])
 
 
+class ConstantsReader:
+    """:meth:`Chain.constants` of ``model`` at each call, re-read from the model's arrays
+    (an edit is honoured) into buffers made once, by a compiled gather where numba is on:
+    the numpy gather's dozen small copies cost a tenth of a single row's control step. The
+    arrays it returns are overwritten by its next call. Its copies (pickle, deepcopy) read
+    the copy's model."""
+
+    def __init__(self, chain: Chain, model: mujoco.MjModel):
+        self.chain, self.model = chain, model
+        self._bodies, self._joints = np.empty((len(chain.bodies), 18)), np.empty((len(chain.joints), 7))
+        self._jtype = model.jnt_type[chain.joints].astype(np.int64)  # a joint's type cannot change
+        self._gravity = np.empty(3)
+        self._sources()
+
+    def _sources(self) -> None:
+        m = self.model
+        # views of the model's own arrays, fetched once
+        self._src = (m.body_pos, m.body_quat, m.body_ipos, m.body_iquat, m.body_mass, m.body_inertia, m.jnt_pos,
+                     m.jnt_axis, m.qpos0, m.jnt_qposadr, m.site_pos[self.chain.site], m.opt)  # fmt: skip
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_src"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._sources()
+
+    def __call__(self) -> tuple:
+        c = self.chain
+        *arrays, site_pos, opt = self._src
+        _gather(*arrays, c.bodies, c.joints, self._bodies, self._joints)
+        self._gravity[:] = 0.0 if opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY else opt.gravity
+        return self._bodies, c.body_end, self._jtype, self._joints, c.cols, self._gravity, site_pos.copy()
+
+
+def _gather(body_pos, body_quat, body_ipos, body_iquat, body_mass, body_inertia, jnt_pos, jnt_axis, qpos0, qposadr,
+            b, j, bodies, joints):  # fmt: skip
+    """:meth:`Chain.constants`' ``bodies`` (nb, 18) and ``joints`` (nj, 7) of the chain's
+    bodies ``b`` and joints ``j``, from the model's arrays."""
+    for k in range(b.shape[0]):
+        i = b[k]
+        for c in range(3):
+            bodies[k, c] = body_pos[i, c]
+            bodies[k, 7 + c] = body_ipos[i, c]
+            bodies[k, 15 + c] = body_inertia[i, c]
+        for c in range(4):
+            bodies[k, 3 + c] = body_quat[i, c]
+            bodies[k, 10 + c] = body_iquat[i, c]
+        bodies[k, 14] = body_mass[i]
+    for k in range(j.shape[0]):
+        i = j[k]
+        for c in range(3):
+            joints[k, c] = jnt_pos[i, c]
+            joints[k, 3 + c] = jnt_axis[i, c]
+        joints[k, 6] = qpos0[qposadr[i]]
+
+
 def chain_of(model: mujoco.MjModel, tip: int, site: int, dofs) -> Chain | None:
     """The :class:`Chain` from the world to body ``tip`` whose dofs are the paper
     coordinates ``dofs`` (MuJoCo dof ids in paper order), or None where the kernels do not
@@ -370,6 +427,7 @@ if numba is not None:  # ENABLED
     _cross, _mat, _axis_angle, _joint_rates = _jit(_cross), _jit(_mat), _jit(_axis_angle), _jit(_joint_rates)
     _forward, _point_jacobian, _point_jacobian_dot = _jit(_forward), _jit(_point_jacobian), _jit(_point_jacobian_dot)
     _tip_frame, _dynamics, _states, _frames = _jit(_tip_frame), _jit(_dynamics), _jit(_states), _jit(_frames)
+    _gather = _jit(_gather)
 
 
 def _rows(x, consts: tuple) -> np.ndarray:

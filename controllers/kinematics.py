@@ -276,7 +276,8 @@ class RowModels:
         use = chain_jit.ENABLED if compiled is None else bool(compiled)
         chain = chain_jit.chain_of(own.model, own.link2, own.idx.ee_site, own.idx.dof) if use else None
         self._chain = chain if own.base == "fixed" else None
-        self._consts = None if self._chain is None else self._chain.constants(own.model)
+        self._reader = None if self._chain is None else chain_jit.ConstantsReader(self._chain, own.model)
+        self._consts = None if self._reader is None else self._reader()
 
     def _rows(self, n: int) -> list:
         while len(self.datas) < n:
@@ -302,8 +303,8 @@ class RowModels:
         self._q, self._qdot, self._observe = q, qdot, observe
         if self.own.base != "fixed":
             return self._states_generic(q, qdot, observe)
-        if self._chain is not None:
-            self._consts = self._chain.constants(self.own.model)  # the model's values now (an edit is honoured)
+        if self._reader is not None:
+            self._consts = self._reader()  # the model's values now (an edit is honoured)
             ee, J, Jdot, *frame, self._H, self._bias = chain_jit.states(self._consts, q, qdot)
             return RowKinematics(ee, J, Jdot, Link2Frames(*frame))
         own, m = self.own, self.own.model

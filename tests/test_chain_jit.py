@@ -228,3 +228,33 @@ def test_rows_of_the_wrong_shape_are_refused_naming_it():
     with pytest.raises(ControllerError, match=r"rows of shape \(4, 3\)"):
         chain_jit.frames(consts, np.zeros((4, 3)))
     assert chain_jit.frames(consts, [[0.0] * 5])[0].shape == (1, 3)  # a list is rows too
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["arm", "general-chain"])
+def test_the_constants_reader_equals_the_numpy_gather_after_edits_and_copies(which):
+    import copy
+    import pickle
+
+    m, tip, site, dofs = _models()[which]
+    chain = chain_jit.chain_of(m, tip, site, dofs)
+    reader = chain_jit.ConstantsReader(chain, m)
+
+    def same(r, model):
+        for a, b in zip(r(), chain.constants(model), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+    same(reader, m)
+    m.body_mass[chain.bodies[-1]] *= 3.0
+    m.body_quat[chain.bodies[0]] = [0.0, 1.0, 0.0, 0.0]
+    m.jnt_axis[chain.joints[-1]] = [0.0, 1.0, 0.0]
+    m.qpos0[m.jnt_qposadr[chain.joints[0]]] = 0.25
+    m.site_pos[site] += 0.1
+    m.opt.gravity[:] = [0.0, 0.0, -9.81]
+    same(reader, m)
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    same(reader, m)
+    assert not reader()[5].any()
+    for twin in (pickle.loads(pickle.dumps(reader)), copy.deepcopy(reader)):
+        twin.model.body_mass[chain.bodies[-1]] = 7.0  # the copy's model, not the original's
+        same(twin, twin.model)
+        assert twin()[0][-1, 14] == 7.0 and reader()[0][-1, 14] != 7.0
