@@ -14,13 +14,14 @@ Prints:
   * a single episode (env + controller, as above) against the single path of a baseline
     revision (default: main just before the batched controllers were merged, so the env is
     the same), each in a fresh process on a copy of that revision, alternated so that both
-    see the same load; and this tree with numba turned off (``SPACE_CAPTURE_NUMBA=0``).
+    see the same load, and this tree with numba turned off (``SPACE_CAPTURE_NUMBA=0``): the
+    best time of each and the median over ``--rounds`` rounds of each round's ratio.
 
 The numba lines appear where numba is installed (``pip install -e ".[numba]"``): the
 compiled control law and FIS (controllers.clik_jit, controllers.fis_jit) beside the numpy
 path. Their warm-up, the first control step of a process, is reported on its own.
 
-Usage: python benchmarks/controller_speed.py [--repeat N] [--baseline REV]
+Usage: python benchmarks/controller_speed.py [--repeat N] [--rounds N] [--baseline REV]
 """
 
 from __future__ import annotations
@@ -61,10 +62,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--baseline", default=BASELINE, help="git revision of the single path to compare with")
+    ap.add_argument("--rounds", type=int, default=5, help="alternated fresh-process rounds of the single episodes")
     ap.add_argument("--single-episode", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.repeat < 1:
         ap.error(f"--repeat={args.repeat} must be >= 1")
+    if args.rounds < 1:
+        ap.error(f"--rounds={args.rounds} must be >= 1")
     if args.single_episode:  # child mode: one line of episode times [ms]
         gym_env = gym.make("SpaceCapture-v0", scenario="training")
         times = [best_of(lambda c=c: rollout(gym_env, c), args.repeat) for c in (CLIK(), FISCLIK())]
@@ -158,7 +162,7 @@ def main() -> None:
 
     print(warm_up)
     batched(env, t_bare, args.repeat)
-    single_against_baseline(args.baseline, args.repeat)
+    single_against_baseline(args.baseline, args.repeat, args.rounds)
 
 
 def jit_warm_up() -> str:
@@ -259,19 +263,28 @@ def _child(script: Path, pythonpath: str | None, repeat: int, numba: bool = True
     return [float(x) for x in out.split()]
 
 
-def single_against_baseline(rev: str, repeat: int) -> None:
-    """The single episode (env + controller) now against ``rev``'s single path."""
+def single_against_baseline(rev: str, repeat: int, rounds: int) -> None:
+    """The single episode (env + controller) now against ``rev``'s single path: ``rounds``
+    rounds of fresh processes (``rev``, this tree, this tree without numba) back to back;
+    the best time of each path and the median over the rounds of each round's ratio (the
+    host's speed drifts between rounds, so a ratio of two bests can pair a fast moment with
+    a slow one)."""
+    import statistics
+
     with tempfile.TemporaryDirectory() as tmp:
         old_path, script = str(baseline_tree(rev, Path(tmp))), Path(__file__).resolve()
-        old = new = plain = [float("inf")] * 2
-        for _ in range(3):  # alternated fresh processes, best of each
-            old = [min(a, b) for a, b in zip(old, _child(script, old_path, repeat), strict=True)]
-            new = [min(a, b) for a, b in zip(new, _child(script, None, repeat), strict=True)]
-            plain = [min(a, b) for a, b in zip(plain, _child(script, None, repeat, False), strict=True)]
-    for name, t_old, t_new, t_plain in zip(("clik", "fis-clik"), old, new, plain, strict=True):
+        runs = []  # per round: (old, new, plain), each [clik, fis-clik]
+        for _ in range(rounds):
+            runs.append(
+                (_child(script, old_path, repeat), _child(script, None, repeat), _child(script, None, repeat, False))
+            )
+    for c, name in enumerate(("clik", "fis-clik")):
+        best = [min(r[p][c] for r in runs) for p in range(3)]
+        ratio = [statistics.median(r[p][c] / r[0][c] for r in runs) for p in (1, 2)]
         print(
-            f"{name:>9} single episode (env + controller), this tree / {rev}: {t_new:6.1f} / {t_old:6.1f} ms "
-            f"= {t_new / t_old:4.2f} x (with SPACE_CAPTURE_NUMBA=0: {t_plain:6.1f} ms = {t_plain / t_old:4.2f} x)"
+            f"{name:>9} single episode (env + controller), this tree / {rev}: {best[1]:6.1f} / {best[0]:6.1f} ms, "
+            f"median ratio {ratio[0]:4.2f} x (with SPACE_CAPTURE_NUMBA=0: {best[2]:6.1f} ms, {ratio[1]:4.2f} x; "
+            f"{rounds} rounds)"
         )
 
 
