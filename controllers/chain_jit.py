@@ -91,21 +91,21 @@ class ConstantsReader:
         m = self.model
         # views of the model's own arrays, fetched once
         self._src = (m.body_pos, m.body_quat, m.body_ipos, m.body_iquat, m.body_mass, m.body_inertia, m.jnt_pos,
-                     m.jnt_axis, m.qpos0, m.jnt_qposadr, m.site_pos[self.chain.site], m.opt)  # fmt: skip
+                     m.jnt_axis, m.qpos0, m.jnt_qposadr)  # fmt: skip
+        self._site_pos, self._opt = m.site_pos[self.chain.site], m.opt
 
     def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k != "_src"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_src", "_site_pos", "_opt")}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._sources()
 
     def __call__(self) -> tuple:
-        c = self.chain
-        *arrays, site_pos, opt = self._src
-        _gather(*arrays, c.bodies, c.joints, self._bodies, self._joints)
+        c, opt = self.chain, self._opt
+        _gather(*self._src, c.bodies, c.joints, self._bodies, self._joints)
         self._gravity[:] = 0.0 if opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY else opt.gravity
-        return self._bodies, c.body_end, self._jtype, self._joints, c.cols, self._gravity, site_pos.copy()
+        return self._bodies, c.body_end, self._jtype, self._joints, c.cols, self._gravity, self._site_pos.copy()
 
 
 def _gather(body_pos, body_quat, body_ipos, body_iquat, body_mass, body_inertia, jnt_pos, jnt_axis, qpos0, qposadr,

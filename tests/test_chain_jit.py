@@ -237,6 +237,7 @@ def test_the_constants_reader_equals_the_numpy_gather_after_edits_and_copies(whi
 
     m, tip, site, dofs = _models()[which]
     chain = chain_jit.chain_of(m, tip, site, dofs)
+    assert chain is not None
     reader = chain_jit.ConstantsReader(chain, m)
 
     def same(r, model):
