@@ -107,12 +107,15 @@ class FISBank:
     _consequent: np.ndarray = field(init=False, repr=False, compare=False)
 
     _output: tuple = field(init=False, repr=False, compare=False)
+    #: the rule table as the compiled kernels take it, (R, 9) int64
+    kernel_rules: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         # _consequent[r, 0, rule, k]: whether rule (a, b) of system r concludes k
         object.__setattr__(self, "_consequent", (self.rules.reshape(-1, 1, 9, 1) == np.arange(3)).astype(float))
         # the output MFs' kink constants (R, 1, ...), which depend on Lambda only
         object.__setattr__(self, "_output", _output_knots(self.params[:, None, 4], self.params[:, None, 5]))
+        object.__setattr__(self, "kernel_rules", np.ascontiguousarray(self.rules.reshape(-1, 9), dtype=np.int64))
 
     @classmethod
     def stack(cls, systems) -> FISBank:
@@ -138,7 +141,7 @@ class FISBank:
         if x1.ndim != 2 or len(self) not in (1, x1.shape[0]):
             raise FISError(f"{self.name}: inputs of shape {x1.shape} need (n, k) with n = {len(self)}")
         if fis_jit.ENABLED:
-            return fis_jit.infer(x1, x2, self.params, self.rules)
+            return fis_jit.infer(x1, x2, self.params, self.kernel_rules)
         return self.infer_numpy(x1, x2)
 
     def infer_numpy(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:

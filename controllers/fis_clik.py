@@ -25,6 +25,7 @@ from typing import cast
 import numpy as np
 
 from space_capture.assets import LAMBDA_DIR
+from space_capture.controllers import fis_jit
 from space_capture.controllers import genes as G
 from space_capture.controllers.clik import CLIK
 from space_capture.controllers.fis import FISBank, infer_together, systems_from_lambda
@@ -148,6 +149,12 @@ class FISCLIK(CLIK):
         if len(self.fis1) not in (1, n):
             raise ControllerError(f"{self.name}: {len(self.fis1)} Lambda rows for {n} observation rows")
         obj = self.objectives
+        if fis_jit.ENABLED and not single and len(self.fis2) in (1, n):  # the compiled twin of what follows
+            scales = np.array([self.rate_scale, self.safe_distance, self.velocity_scale])
+            dist, rate = np.reshape(prox.distance, (n, -1)), np.reshape(prox.rate, (n, -1))
+            p, w = fis_jit.weights(q, qdot, obj.q_mid, obj.q_span, dist, rate, scales, self.fis1, self.fis2,
+                                   self.p, self.w.reshape(-1))  # fmt: skip
+            return p, w.reshape(n, 3, 2)
         offset = q - obj.q_mid
         angle = 2.0 * np.abs(offset) / obj.q_span
         rate = 0.5 + 0.5 * qdot * np.sign(offset) / self.rate_scale

@@ -111,3 +111,68 @@ def test_the_default_fis_clik_uses_the_shipped_default_lambda():
     paper = make_controller("fis-clik", lambda_path="paper_protocol")
     assert isinstance(paper, FISCLIK)
     np.testing.assert_array_equal(paper.lam, G.load_lambda("paper_protocol")[0])
+
+
+def _rows_case(rng, n: int):
+    """n observation rows and their CP-OP proximity: inputs at rest, moving, on the range's
+    edges, and one row spoiled by a NaN distance (a CP on an OP)."""
+    from types import SimpleNamespace
+
+    ctrl = FISCLIK()
+    mid, half = ctrl.objectives.q_mid, ctrl.objectives.q_span / 2
+    q = mid + rng.uniform(-1.1, 1.1, (n, 5)) * half
+    q[0] = mid  # sign(0): no rate input
+    qdot = rng.normal(0.0, 0.6, (n, 5))
+    o = SimpleNamespace(q=q, qdot=qdot)
+    distance, rate = rng.uniform(0.0, 0.8, (n, 3, 2)), rng.normal(0.0, 0.5, (n, 3, 2))
+    distance[-1, 1, 0] = np.nan
+    return o, SimpleNamespace(distance=distance, rate=rate)
+
+
+def _random_lambda(rng) -> np.ndarray:
+    lam = G.LOWER + rng.random(G.N_GENES) * (G.UPPER - G.LOWER)
+    lam[G.INTEGER] = np.round(lam[G.INTEGER])
+    return lam
+
+
+@pytest.mark.parametrize("per_row", [False, True])
+def test_the_compiled_weights_equal_the_bank_by_bank_path_and_the_numpy_one(monkeypatch, per_row):
+    """The fused kernel (fis_jit.weights; plain Python without numba) against eqs. 32-33 from
+    the numpy inputs and the FIS kernel bank by bank (bit for bit), and against the numpy
+    FIS (1e-12); a Lambda per row or one for all; a NaN row is NaN on every path."""
+    from space_capture.controllers import fis_jit
+
+    rng = np.random.default_rng(4)
+    n = 7
+    ctrl = FISCLIK(np.array([_random_lambda(rng) for _ in range(n)]) if per_row else _random_lambda(rng))
+    o, prox = _rows_case(rng, n)
+    monkeypatch.setattr(fis_jit, "ENABLED", True)
+    p, w = ctrl.weights(o, prox)
+    monkeypatch.setattr(fis_jit, "ENABLED", False)
+    p_np, w_np = ctrl.weights(o, prox)
+    # bank by bank: the numpy path's inputs, each bank through the FIS kernel
+    obj = ctrl.objectives
+    offset = o.q - obj.q_mid
+    angle, rate = 2.0 * np.abs(offset) / obj.q_span, 0.5 + 0.5 * o.qdot * np.sign(offset) / ctrl.rate_scale
+    dist = prox.distance.reshape(n, -1) / ctrl.safe_distance
+    vel = 0.5 - 0.5 * prox.rate.reshape(n, -1) / ctrl.velocity_scale
+    ok = slice(0, n - 1)  # the NaN row left out (its inputs are not FIS inputs)
+    y1 = fis_jit.infer(
+        angle[ok],
+        rate[ok],
+        ctrl.fis1.params[ok] if per_row else ctrl.fis1.params,
+        ctrl.fis1.kernel_rules[ok] if per_row else ctrl.fis1.kernel_rules,
+    )
+    y2 = fis_jit.infer(
+        dist[ok],
+        vel[ok],
+        ctrl.fis2.params[ok] if per_row else ctrl.fis2.params,
+        ctrl.fis2.kernel_rules[ok] if per_row else ctrl.fis2.kernel_rules,
+    )
+    np.testing.assert_array_equal(p[ok], ctrl.p * (y1 + 0.5))
+    np.testing.assert_array_equal(w[ok], ctrl.w * (y2.reshape(-1, 3, 2) + 0.5))
+    assert p.shape == (n, 5) and w.shape == (n, 3, 2)
+    assert np.isnan(p[-1]).all() and np.isnan(w[-1]).all() and np.isnan(p_np[-1]).all() and np.isnan(w_np[-1]).all()
+    np.testing.assert_allclose(p[ok], p_np[ok], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(w[ok], w_np[ok], rtol=1e-12, atol=1e-15)
+    assert len(np.unique(p[ok, 3])) > 1  # the rows differ: a real test of per-row inputs
