@@ -17,7 +17,10 @@ One control step of ``SpaceCapture-v0`` (and of each sub-env of its native vecto
 
 :class:`~space_capture.envs.capture_env.SpaceCaptureEnv` is the N = 1 case and
 :class:`~space_capture.envs.vector_env.SpaceCaptureVectorEnv` the N-row case of exactly
-these functions.
+these functions. Where numba is on, three of them run as compiled twins
+(:mod:`~space_capture.envs.core_jit`): :func:`interval_checks`, the observation
+(:func:`_observation_numpy`) and :func:`step_terms`; the numpy functions here are the
+definition and the reference the tests hold the twins to.
 """
 
 from __future__ import annotations
