@@ -13,7 +13,8 @@ the commit before the one batch, whose per-scenario batches also kept computing 
 that had ended) times each round's generation on that revision too, in a fresh process of
 its own (warmed up the same way) between this tree's rounds. The best time of each path
 and the median of the rounds' ratios are printed, and every path must give the same J bit
-for bit.
+for bit -- but with numba, the baseline revision's to 1e-9 relative: the compiled kernels
+added since it (the env's step, FIS+CLIK's weights) round some sums in another order.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 import space_capture  # noqa: F401
+from space_capture.controllers import fis_jit
 from space_capture.envs.scenario import load_scenario
 from space_capture.train import PoolBackend
 from space_capture.train.fitness import Evaluation, evaluate_batch
@@ -99,6 +101,8 @@ def main() -> None:
     args, kw = _setup(a)
     warm = random_lambdas(a.genes, seed=1)
     times: dict = {"one batch": [], "per scenario": []}
+    drift: dict = {}  # per path: the largest relative difference of its J from the one batch's
+    numba = fis_jit.ENABLED
     if a.baseline:
         times[a.baseline] = []
     with contextlib.ExitStack() as stack:
@@ -118,14 +122,18 @@ def main() -> None:
                 runs[a.baseline] = _baseline_round(a, tree, r)
             j = runs["one batch"][1]
             for name, (t, jj) in runs.items():
-                if jj != j:
-                    raise SystemExit(f"round {r}: {name}'s J differ from the one batch's: {jj} vs {j}")
+                drift[name] = max(drift.get(name, 0.0), _check_j(r, name, jj, j, exact=name != a.baseline or not numba))
                 times[name].append(t)
     episodes = a.genes * len(args[1])
+    same = "the same J bit for bit on every path"
+    if a.baseline and drift[a.baseline]:
+        same = (
+            f"the same J bit for bit on this tree's paths, {a.baseline}'s to {drift[a.baseline]:.1e} "
+            "(numba: the compiled kernels added since round differently in the last bits)"
+        )
     print(
         f"{a.genes} Lambdas x {len(args[1])} scenarios = {episodes} episodes per generation "
-        f"(fis-clik, predictive, until capture), {a.workers} workers, {a.rounds} rounds; "
-        f"the same J bit for bit on every path"
+        f"(fis-clik, predictive, until capture), {a.workers} workers, {a.rounds} rounds; {same}"
     )
     print(f"{'path':<28}{'best [s]':>10}{'episodes/s':>12}{'one batch is':>14}")
     for name, ts in times.items():
@@ -138,6 +146,15 @@ def main() -> None:
         ratios = [o / n for n, o in zip(times["one batch"], times[name], strict=True)]
         print(f"one batch against {name}, median of the rounds' ratios: {statistics.median(ratios):.2f}x")
     print(f"penalised in the last round: {int(np.sum(np.asarray(j) >= 1e9))} of {a.genes}")
+
+
+def _check_j(r: int, name: str, jj: list, j: list, exact: bool) -> float:
+    """The largest relative difference of the J ``jj`` from ``j``; they must be equal (or,
+    not ``exact``, within 1e-9 relative: the same episodes, rounded apart)."""
+    rel = float(np.max(np.abs(np.subtract(jj, j)) / np.abs(j))) if len(j) == len(jj) else np.inf
+    if (jj != j) if exact else not rel <= 1e-9:
+        raise SystemExit(f"round {r}: {name}'s J differ from the one batch's: {jj} vs {j}")
+    return rel
 
 
 if __name__ == "__main__":
