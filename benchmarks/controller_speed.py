@@ -11,11 +11,12 @@ Prints:
     (FIS+CLIK with a Lambda per row, as a GA population, and CLIK: the N-row controller
     over the episode's observations, divided by N, plus the bare physics of one episode)
     as a ratio to bare physics, and the same 20 rows by 20 single calls;
-  * a single episode (env + controller, as above) against the single path of a baseline
-    revision (default: main just before the batched controllers were merged, so the env is
-    the same), each in a fresh process on a copy of that revision, alternated so that both
-    see the same load, and this tree with numba turned off (``SPACE_CAPTURE_NUMBA=0``): the
-    best time of each and the median over ``--rounds`` rounds of each round's ratio.
+  * a single episode (env + controller, as above, and the env alone with zero torques)
+    against the single path of a baseline revision (default: main just before the batched
+    controllers were merged, so the env is the same), each in a fresh process on a copy of
+    that revision, alternated so that both see the same load, and this tree with numba
+    turned off (``SPACE_CAPTURE_NUMBA=0``): the best time of each and the median over
+    ``--rounds`` rounds of each round's ratio.
 
 The numba lines appear where numba is installed (``pip install -e ".[numba]"``): the
 compiled control law and FIS (controllers.clik_jit, controllers.fis_jit) beside the numpy
@@ -71,7 +72,7 @@ def main() -> None:
         ap.error(f"--rounds={args.rounds} must be >= 1")
     if args.single_episode:  # child mode: one line of episode times [ms]
         gym_env = gym.make("SpaceCapture-v0", scenario="training")
-        times = [best_of(lambda c=c: rollout(gym_env, c), args.repeat) for c in (CLIK(), FISCLIK())]
+        times = [best_of(lambda c=c: rollout(gym_env, c), args.repeat) for c in (_ZeroCached(), CLIK(), FISCLIK())]
         print(" ".join(f"{t * 1e3:.4f}" for t in times))
         return
 
@@ -97,13 +98,20 @@ def main() -> None:
     from space_capture.controllers import fis_jit
 
     jit = fis_jit.ENABLED
-    for ctrl in (CLIK(), FISCLIK()):
-        t = best_of(lambda ctrl=ctrl: [ctrl(obs) for _ in range(50)], args.repeat) / 50
+    ctrls = (CLIK(), FISCLIK())
+    step = {(c.name, on): float("inf") for c in ctrls for on in (True, False)}
+    for _ in range(args.repeat):  # the controllers and paths interleaved: the host's drift hits them alike
+        for ctrl in ctrls:
+            for on in (True, False) if jit else (False,):
+                _numba(on)
+                t = best_of(lambda ctrl=ctrl: [ctrl(obs) for _ in range(50)], 1) / 50
+                step[ctrl.name, on] = min(step[ctrl.name, on], t)
+    _numba(jit)
+    for ctrl in ctrls:
+        t = step[ctrl.name, jit]
         plain = ""
         if jit:  # the numpy path beside it
-            _numba(False)
-            t_np = best_of(lambda ctrl=ctrl: [ctrl(obs) for _ in range(50)], args.repeat) / 50
-            _numba(True)
+            t_np = step[ctrl.name, False]
             plain = f" (numpy path {t_np * 1e6:.0f} us: numba {t_np / t:.2f} x faster)"
         print(
             f"{ctrl.name:>9} control step: {t * 1e6:7.0f} us = {t / t_bare_step:5.2f} x bare "
@@ -273,12 +281,12 @@ def single_against_baseline(rev: str, repeat: int, rounds: int) -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         old_path, script = str(baseline_tree(rev, Path(tmp))), Path(__file__).resolve()
-        runs = []  # per round: (old, new, plain), each [clik, fis-clik]
+        runs = []  # per round: (old, new, plain), each [zero, clik, fis-clik]
         for _ in range(rounds):
             runs.append(
                 (_child(script, old_path, repeat), _child(script, None, repeat), _child(script, None, repeat, False))
             )
-    for c, name in enumerate(("clik", "fis-clik")):
+    for c, name in enumerate(("zero", "clik", "fis-clik")):
         best = [min(r[p][c] for r in runs) for p in range(3)]
         ratio = [statistics.median(r[p][c] / r[0][c] for r in runs) for p in (1, 2)]
         print(
