@@ -410,12 +410,15 @@ class CLIK(Controller):
         if good.any():
             trajectories = self._trajectories(len(arr))
             sub = o if good.all() else o.map(lambda a: a[good])
+            # the good rows' own Lambda and weights where they are per row
+            ctrl = self if good.all() else self.narrowed(np.flatnonzero(good))
             # a row's NaN (a CP on an OP, a runaway state) is that row's error, not the batch's
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                qdd_p, qdd_s, diag, errs = self._accelerations_rows(
+                qdd_p, qdd_s, diag, errs = ctrl._accelerations_rows(
                     sub, [t for t, g in zip(trajectories, good, strict=True) if g]
                 )
-                tau_good = self._models.inverse_dynamics(qdd_p + qdd_s)
+                tau_good = ctrl._models.inverse_dynamics(qdd_p + qdd_s)
+            self._steps = ctrl._steps
             finite = np.isfinite(tau_good).all(axis=1)
             singular = (self.own.singular_error or SingularJacobianError).__name__
             for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):

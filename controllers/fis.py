@@ -20,6 +20,7 @@ are clipped to it; a NaN input raises :class:`~space_capture.errors.FISError`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -107,15 +108,17 @@ class FISBank:
     _consequent: np.ndarray = field(init=False, repr=False, compare=False)
 
     _output: tuple = field(init=False, repr=False, compare=False)
-    #: the rule table as the compiled kernels take it, (R, 9) int64
-    kernel_rules: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         # _consequent[r, 0, rule, k]: whether rule (a, b) of system r concludes k
         object.__setattr__(self, "_consequent", (self.rules.reshape(-1, 1, 9, 1) == np.arange(3)).astype(float))
         # the output MFs' kink constants (R, 1, ...), which depend on Lambda only
         object.__setattr__(self, "_output", _output_knots(self.params[:, None, 4], self.params[:, None, 5]))
-        object.__setattr__(self, "kernel_rules", np.ascontiguousarray(self.rules.reshape(-1, 9), dtype=np.int64))
+
+    @cached_property
+    def kernel_rules(self) -> np.ndarray:
+        """The rule table as the compiled kernels take it, (R, 9) int64, made once."""
+        return np.ascontiguousarray(self.rules.reshape(-1, 9), dtype=np.int64)
 
     @classmethod
     def stack(cls, systems) -> FISBank:

@@ -292,6 +292,8 @@ class RowModels:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._views = [_views(d) for d in self.datas]
+        if "_reader" not in state:  # pickled before the reader existed
+            self._reader = None if self._chain is None else chain_jit.ConstantsReader(self._chain, self.own.model)
 
     def states(self, q: np.ndarray, qdot: np.ndarray, observe=None) -> RowKinematics:
         """Write n states (n, 5) (paper order) and read the kinematics of each.
@@ -304,6 +306,8 @@ class RowModels:
         if self.own.base != "fixed":
             return self._states_generic(q, qdot, observe)
         if self._reader is not None:
+            if self._reader.model is not self.own.model:  # the own model's MjModel was replaced
+                self._reader = chain_jit.ConstantsReader(self._reader.chain, self.own.model)
             self._consts = self._reader()  # the model's values now (an edit is honoured)
             ee, J, Jdot, *frame, self._H, self._bias = chain_jit.states(self._consts, q, qdot)
             return RowKinematics(ee, J, Jdot, Link2Frames(*frame))

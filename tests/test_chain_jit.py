@@ -259,3 +259,19 @@ def test_the_constants_reader_equals_the_numpy_gather_after_edits_and_copies(whi
         twin.model.body_mass[chain.bodies[-1]] = 7.0  # the copy's model, not the original's
         same(twin, twin.model)
         assert twin()[0][-1, 14] == 7.0 and reader()[0][-1, 14] != 7.0
+
+
+def test_row_models_read_a_replaced_own_model(kernels, rng):
+    """``own.model`` replaced by an edited copy after the rows were made: the compiled rows
+    read the new model, as MuJoCo's row by row do."""
+    import copy
+
+    own = OwnModel()
+    ref, new = RowModels(own, compiled=False), RowModels(own, compiled=True)
+    q, qd, qdd = _states(rng, 3, 5)
+    new.states(q, qd)
+    edited = copy.deepcopy(own.model)
+    edited.body_mass[own.link2] *= 2.0
+    own.model = edited
+    ref.states(q, qd), new.states(q, qd)
+    _close(new.inverse_dynamics(qdd), ref.inverse_dynamics(qdd), "tau")

@@ -176,3 +176,53 @@ def test_the_compiled_weights_equal_the_bank_by_bank_path_and_the_numpy_one(monk
     np.testing.assert_allclose(p[ok], p_np[ok], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(w[ok], w_np[ok], rtol=1e-12, atol=1e-15)
     assert len(np.unique(p[ok, 3])) > 1  # the rows differ: a real test of per-row inputs
+
+
+@pytest.mark.parametrize("which", ["p", "w", "both"])
+def test_per_row_base_gains_take_the_numpy_weights_path_and_agree(monkeypatch, which):
+    """Base gains given per row (p (n, 5), w (n, 3, 2), as CLIK takes them) are outside the
+    fused kernel: both switch positions give the same torques, none raises."""
+    from space_capture.controllers import fis_jit
+    from space_capture.envs import load_scenario
+
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="training"))
+    obs, _ = env.reset(seed=0)
+    n, rng = 3, np.random.default_rng(0)
+    batch = np.tile(obs, (n, 1))
+    p, w = rng.uniform(0.5, 2.0, (n, 5)), rng.uniform(0.01, 0.1, (n, 3, 2))
+    out = []
+    for enabled in (True, False):
+        monkeypatch.setattr(fis_jit, "ENABLED", enabled)
+        c = FISCLIK()
+        c.reset([load_scenario("training")] * n)
+        if which in ("p", "both"):
+            c.p = p
+        if which in ("w", "both"):
+            c.w = w
+        out.append(c(batch))
+        assert c.row_errors == [None] * n
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-9, atol=1e-9)
+    assert len(np.unique(out[0][:, 3])) == n  # the rows' gains differ, so do their torques
+
+
+def test_a_nan_row_beside_per_row_lambdas_is_that_rows_error():
+    """A batch with one Lambda per row and one bad observation: the bad row's error, the
+    others' torques as each row alone (before, the whole batch raised: the Lambda rows no
+    longer matched the good rows)."""
+    from space_capture.envs import load_scenario
+
+    env = unwrapped(gym.make("SpaceCapture-v0", scenario="training"))
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(5)
+    lams = np.array([_random_lambda(rng) for _ in range(3)])
+    batch = np.tile(obs, (3, 1))
+    batch[1, 7] = np.nan
+    c = FISCLIK(lams)
+    c.reset([load_scenario("training")] * 3)
+    tau = c(batch)
+    assert c.row_errors[1] and "qdot" in c.row_errors[1] and c.row_errors[0] is None is c.row_errors[2]
+    assert np.isnan(tau[1]).all()
+    for i in (0, 2):
+        alone = FISCLIK(lams[i])
+        alone.reset(load_scenario("training"))
+        np.testing.assert_allclose(tau[i], alone(obs), rtol=1e-12, atol=1e-9)

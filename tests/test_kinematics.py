@@ -167,3 +167,20 @@ def test_aligned_poses_out_of_reach_or_along_the_centre_line_are_none():
 def test_own_model_refuses_a_model_error_or_seed_of_the_wrong_kind(kwargs, field):
     with pytest.raises(ControllerError, match=rf"^{field}="):
         OwnModel(**kwargs)
+
+
+def test_row_models_pickled_before_the_constants_reader_still_step():
+    """A RowModels whose pickled state predates ``_reader`` (8c43b88's) builds it on load."""
+    import pickle
+
+    from space_capture.controllers.kinematics import OwnModel, RowModels
+
+    rows = RowModels(OwnModel(), compiled=True)
+    state = rows.__getstate__()
+    state.pop("_reader", None)
+    old = RowModels.__new__(RowModels)
+    old.__setstate__(pickle.loads(pickle.dumps(state)))
+    q, qd = np.full((2, 5), 0.1), np.full((2, 5), 0.2)
+    a, b = old.states(q, qd), rows.states(q, qd)
+    np.testing.assert_array_equal(a.J, b.J)
+    np.testing.assert_array_equal(old.inverse_dynamics(qd), rows.inverse_dynamics(qd))
