@@ -203,6 +203,8 @@ class SpaceCaptureVectorEnv(VectorEnv):
         (:func:`~space_capture.envs.core.outcome_rows`)."""
         rows = [int(i) for i in rows]
         k = len(rows)
+        if not k:
+            raise EnvError("step_batch: rows=[] names no sub-env (step_rows([]) steps none and returns [])")
         envs = [self.envs[i] for i in rows]
         lo, hi = self._lo[rows], self._hi[rows]
         taus = self._torques(envs, rows, actions, lo, hi)
