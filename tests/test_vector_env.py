@@ -245,7 +245,9 @@ def test_a_vector_env_refused_half_way_through_its_construction_closes_without_a
 def test_step_batch_of_no_rows_is_a_clear_error_on_every_path():
     env = gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point")
     env.reset(seed=0)
+    venv = env.unwrapped
+    assert isinstance(venv, SpaceCaptureVectorEnv)
     with pytest.raises(EnvError, match=r"rows=\[\] names no sub-env"):
-        env.unwrapped.step_batch([], np.zeros((0, 5)))
-    assert env.unwrapped.step_rows([], np.zeros((0, 5))) == []
+        venv.step_batch([], np.zeros((0, 5)))
+    assert venv.step_rows([], np.zeros((0, 5))) == []
     env.close()
