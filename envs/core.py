@@ -464,9 +464,10 @@ class Lockstep:
         self._control = np.zeros((self.n, self.frame_skip, self.nu + self.nv))
         self._states = np.empty((self.n, self.frame_skip, self.nstate))
         self._sensor = np.empty((self.n, self.frame_skip, m0.nsensordata))
-        # positions of time, qpos and qvel inside a FULLPHYSICS state vector
+        # positions of qpos and qvel inside a FULLPHYSICS state vector (the clock is at _TIME)
         self._qpos = slice(1, 1 + m0.nq)
         self._qvel = slice(1 + m0.nq, 1 + m0.nq + m0.nv)
+        self._qpos_qvel = slice(self._qpos.start, self._qvel.stop)
         # a row runs away past these bounds of |qpos| [m, rad] and |qvel| [rad/s] at an interval's end
         self._runaway = np.concatenate([np.full(m0.nq, OBS_BOUND), np.full(m0.nv, self.divergence_speed)])
         # every buffer is allocated here with the shapes the rollout needs, so its argument
@@ -538,8 +539,7 @@ class Lockstep:
         checks = core_jit.interval if core_jit.ENABLED else interval_checks
         clearance, violated, diverged = checks(
             states, sensors, np.asarray(rows, dtype=np.int64), state0[:, _TIME], self._advance_s, self._clock_tol,
-            slice(self._qpos.start, self._qvel.stop), self._runaway, self.limit_adr, self.limit_lo, self.limit_hi,
-            self.sensors,
+            self._qpos_qvel, self._runaway, self.limit_adr, self.limit_lo, self.limit_hi, self.sensors,
         )  # fmt: skip
         self._write_back(rows, ctrl[:, -1], diverged)
         # sensors read the state at the start of each step: the end state is read here
