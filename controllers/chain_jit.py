@@ -38,6 +38,7 @@ import numpy as np
 
 from space_capture.errors import ControllerError
 from space_capture.jit import _c, jit, numba
+from space_capture.jit import cross as _cross
 
 #: whether the kernels are the compiled ones (and :class:`RowModels` uses them)
 ENABLED = numba is not None
@@ -175,12 +176,6 @@ def _dcm(quat, R):
     R[0, 0], R[0, 1], R[0, 2] = 2.0 * x * x + c, 2.0 * x * y - 2.0 * w * z, 2.0 * x * z + 2.0 * w * y
     R[1, 0], R[1, 1], R[1, 2] = 2.0 * y * x + 2.0 * w * z, 2.0 * y * y + c, 2.0 * y * z - 2.0 * w * x
     R[2, 0], R[2, 1], R[2, 2] = 2.0 * z * x - 2.0 * w * y, 2.0 * z * y + 2.0 * w * x, 2.0 * z * z + c
-
-
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
 
 
 def _mat(A, B, out):
@@ -424,7 +419,7 @@ if numba is not None:  # ENABLED
         return jit(fn, error_model="numpy")  # IEEE results (inf, NaN), as numpy's, not ZeroDivisionError
 
     _dcm = _jit(_dcm)
-    _cross, _mat, _axis_angle, _joint_rates = _jit(_cross), _jit(_mat), _jit(_axis_angle), _jit(_joint_rates)
+    _mat, _axis_angle, _joint_rates = _jit(_mat), _jit(_axis_angle), _jit(_joint_rates)
     _forward, _point_jacobian, _point_jacobian_dot = _jit(_forward), _jit(_point_jacobian), _jit(_point_jacobian_dot)
     _tip_frame, _dynamics, _states, _frames = _jit(_tip_frame), _jit(_dynamics), _jit(_states), _jit(_frames)
     _gather = _jit(_gather)

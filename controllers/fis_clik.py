@@ -149,8 +149,9 @@ class FISCLIK(CLIK):
         if len(self.fis1) not in (1, n):
             raise ControllerError(f"{self.name}: {len(self.fis1)} Lambda rows for {n} observation rows")
         obj = self.objectives
-        fused = fis_jit.ENABLED and not single and len(self.fis2) in (1, n)
-        if fused and np.ndim(self.p) == 1 and np.ndim(self.w) == 2:  # the compiled twin of what follows
+        # the compiled twin of what follows, for 2-D rows and shared base gains (per-row ones: numpy)
+        shared_gains = np.ndim(self.p) == 1 and np.ndim(self.w) == 2
+        if fis_jit.ENABLED and not single and len(self.fis2) in (1, n) and shared_gains:
             scales = np.array([self.rate_scale, self.safe_distance, self.velocity_scale])
             dist, rate = np.reshape(prox.distance, (n, -1)), np.reshape(prox.rate, (n, -1))
             p, w = fis_jit.weights(q, qdot, obj.q_mid, obj.q_span, dist, rate, scales, self.fis1, self.fis2,

@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from space_capture.envs.observation import FIELDS, SLICES
-from space_capture.jit import jit, numba
+from space_capture.jit import cross, jit, numba
 
 #: the observation's fixed-base fields in the order :func:`_observation` writes them, and
 #: their first columns
@@ -84,14 +84,6 @@ def interval(states, sensors, rows, state0_time, advance_s, clock_tol, qpos_qvel
     return out, flags[:, 0], flags[:, 1]
 
 
-def _cross(a, b, out):
-    """``a x b`` into ``out``, component i ``a_{i+1} b_{i+2} - a_{i+2} b_{i+1}`` (as
-    :func:`~space_capture.rotations.cross3`)."""
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-
-
 def _observation(qpos, qvel, wdot, R, centre, sites, p, jacs, qidx, didx, tq, td, cap, ee, start, obs):
     """Rows of ``obs`` from the forwarded rows' arrays, the fields at ``start`` (their first
     columns, in :data:`_KERNEL_FIELDS`' order)."""
@@ -110,9 +102,9 @@ def _observation(qpos, qvel, wdot, R, centre, sites, p, jacs, qidx, didx, tq, td
             o[start[4] + i] = centre[j, i]
             o[start[5] + i] = sites[j, cap, i]
             o[start[8] + i] = sites[j, ee, i]
-        _cross(w, p[j], wxp)
-        _cross(wdot[j], p[j], a)
-        _cross(w, wxp, b)
+        cross(w, p[j], wxp)
+        cross(wdot[j], p[j], a)
+        cross(w, wxp, b)
         for i in range(3):
             a[i] += b[i]
         for i in range(3):
@@ -125,7 +117,6 @@ def _observation(qpos, qvel, wdot, R, centre, sites, p, jacs, qidx, didx, tq, td
 
 
 if numba is not None:  # ENABLED
-    _cross = jit(_cross)
     _observation = jit(_observation)
 
 

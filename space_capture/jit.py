@@ -51,3 +51,16 @@ def _c(a) -> np.ndarray:
             return np.ascontiguousarray(a)  # a copy: writable
         return a if a.flags.writeable else a.copy()
     return np.require(a, np.float64, ("C", "W"))
+
+
+def cross(a, b, out):
+    """``a x b`` into ``out`` (3,), component i ``a_{i+1} b_{i+2} - a_{i+2} b_{i+1}`` (the
+    arithmetic of :func:`~space_capture.rotations.cross3`): the one cross product of the
+    compiled kernels (compiled where numba is on)."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+if numba is not None:
+    cross = jit(cross)
