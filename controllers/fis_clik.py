@@ -28,7 +28,7 @@ from space_capture.assets import LAMBDA_DIR
 from space_capture.controllers import fis_jit
 from space_capture.controllers import genes as G
 from space_capture.controllers.clik import CLIK
-from space_capture.controllers.fis import FISBank, infer_together, systems_from_lambda
+from space_capture.controllers.fis import banks_from_lambdas, infer_together
 from space_capture.controllers.objectives import Proximity
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
@@ -116,12 +116,11 @@ class FISCLIK(CLIK):
         if np.ndim(arr) == 2:
             if len(arr) == 0:
                 raise ControllerError("set_lambda: lam of shape (0, 30) holds no Lambda")
-            self.lam = np.stack([G.validate_lambda(row, f"lam[{i}]") for i, row in enumerate(arr)])
-            systems = [systems_from_lambda(row) for row in self.lam]
+            self.lam = G.validate_gene_rows(arr, G.GENES, lambda i: f"lam[{i}]")
+            self.fis1, self.fis2 = banks_from_lambdas(self.lam)
         else:
             self.lam = G.validate_lambda(lam)
-            systems = [systems_from_lambda(self.lam)]
-        self.fis1, self.fis2 = (FISBank.stack(s[k] for s in systems) for k in range(2))
+            self.fis1, self.fis2 = banks_from_lambdas(self.lam[None])
 
     def narrowed(self, rows) -> FISCLIK:
         """:meth:`CLIK.narrowed`, with the rows' Lambda where Lambda is per row."""

@@ -16,6 +16,7 @@ three triangles.
 
 from __future__ import annotations
 
+import functools
 import json
 import numbers
 import os
@@ -124,6 +125,32 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
         if g.integer and v != round(v):
             raise LambdaError(f"{where} must be an integer (a rule consequent 0=S, 1=M, 2=L)")
     return x
+
+
+def validate_gene_rows(values, table: tuple[Gene, ...], source) -> np.ndarray:
+    """:func:`validate_genes` of each row of a real array (n, k), checked together: the
+    same array (n, k) of floats, or the first bad row's own error, with ``source(i)`` the
+    source text of row i (as a population's rows are checked once per GA chunk)."""
+    x = np.asarray(values, dtype=float)
+    lo, hi, integer = _limits(table)
+    if x.ndim == 2 and x.shape[1] == len(table):
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(x) & (x >= lo) & (x <= hi) & (~integer | (x == np.round(x)))
+        if ok.all():
+            return x
+    for i, row in enumerate(x if x.ndim == 2 else ()):  # the first bad row raises its own message
+        validate_genes(row, table, source(i))
+    raise LambdaError(f"{source(0)}: must hold {len(table)} genes per row, got shape {x.shape}")
+
+
+@functools.cache
+def _limits(table: tuple[Gene, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A gene table's lower and upper bounds and integer mask, as arrays (made once)."""
+    return (
+        np.array([g.low for g in table], dtype=float),
+        np.array([g.high for g in table], dtype=float),
+        np.array([g.integer for g in table], dtype=bool),
+    )
 
 
 #: The shipped Lambda files (``assets/lambdas``, package data) by name. ``default`` is

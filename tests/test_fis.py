@@ -1,5 +1,7 @@
 """The vectorised Mamdani FIS equals scikit-fuzzy and is always defined."""
 
+import re
+
 import numpy as np
 import pytest
 from skfuzzy import control as ctrl
@@ -89,3 +91,27 @@ def test_a_bank_taken_to_some_rows_gives_those_rows_outputs(rng):
     rows = [4, 1, 1]
     np.testing.assert_array_equal(bank.take(rows)(x1[rows], x2[rows]), bank(x1, x2)[rows])
     assert len(bank.take(rows)) == 3 and len(bank) == 5
+
+
+def test_banks_built_from_lambda_rows_equal_the_stacked_systems_of_each_row(rng):
+    from space_capture.controllers.fis import FISBank, banks_from_lambdas
+
+    lams = np.stack([random_lambda(rng) for _ in range(6)])
+    for k, bank in enumerate(banks_from_lambdas(lams)):
+        ref = FISBank.stack(systems_from_lambda(lam)[k] for lam in lams)
+        assert bank.name == ref.name
+        assert bank.params.dtype == ref.params.dtype and np.array_equal(bank.params, ref.params)
+        assert bank.rules.dtype == ref.rules.dtype and np.array_equal(bank.rules, ref.rules)
+        x1, x2 = rng.uniform(-1, 2, (6, 5)), rng.uniform(-1, 2, (6, 5))
+        assert np.array_equal(bank(x1, x2), ref(x1, x2))
+
+
+def test_a_lambda_row_that_makes_no_system_raises_as_the_row_alone_would(rng):
+    from space_capture.controllers.fis import banks_from_lambdas
+
+    lams = np.stack([random_lambda(rng) for _ in range(3)])
+    lams[1, G.FIS2_MF[1]] = 0.0  # a spread of 0: no M triangle (outside the gene bounds too)
+    with pytest.raises(Exception) as alone:
+        systems_from_lambda(lams[1])
+    with pytest.raises(type(alone.value), match=re.escape(str(alone.value))):
+        banks_from_lambdas(lams)

@@ -300,3 +300,46 @@ def test_a_path_the_os_cannot_take_is_a_one_line_lambda_error(name):
     with pytest.raises(LambdaError, match="not a usable path") as err:
         G.load_lambda(name)
     assert "\n" not in str(err.value) and len(str(err.value)) < 400
+
+
+def _random_rows(rng, n):
+    lam = G.LOWER + rng.random((n, G.N_GENES)) * (G.UPPER - G.LOWER)
+    lam[:, G.INTEGER] = np.round(lam[:, G.INTEGER])
+    return lam
+
+
+def test_gene_rows_checked_together_equal_each_row_checked_alone(rng):
+    lam = _random_rows(rng, 7)
+    lam[0] = G.LOWER  # the bounds themselves are inside
+    lam[1] = G.UPPER
+    out = G.validate_gene_rows(lam, G.GENES, lambda i: f"lam[{i}]")
+    assert out.dtype == np.float64 and np.array_equal(out, np.stack([G.validate_lambda(r) for r in lam]))
+
+
+@pytest.mark.parametrize(
+    "defect",
+    [
+        lambda x: x.__setitem__((2, 0), np.nan),
+        lambda x: x.__setitem__((2, 4), np.inf),
+        lambda x: x.__setitem__((2, 1), G.UPPER[1] + 1e-9),
+        lambda x: x.__setitem__((2, 29), G.LOWER[29] - 1.0),
+        lambda x: x.__setitem__((2, 6), 0.5),  # a rule consequent that is no integer
+    ],
+)
+def test_a_bad_row_among_gene_rows_raises_that_rows_own_message(rng, defect):
+    lam = _random_rows(rng, 4)
+    lam[3, 0] = np.nan  # a later bad row: the first one is reported
+    defect(lam)
+    with pytest.raises(LambdaError) as alone:
+        G.validate_lambda(lam[2], "lam[2]")
+    with pytest.raises(LambdaError) as together:
+        G.validate_gene_rows(lam, G.GENES, lambda i: f"lam[{i}]")
+    assert str(together.value) == str(alone.value)
+
+
+def test_gene_rows_of_the_wrong_width_are_refused_naming_the_shape(rng):
+    with pytest.raises(LambdaError, match=r"lam\[0\]: must hold 30 genes, got shape \(29,\)"):
+        G.validate_gene_rows(_random_rows(rng, 3)[:, :29], G.GENES, lambda i: f"lam[{i}]")
+    assert G.validate_gene_rows(np.empty((0, 30)), G.GENES, lambda i: f"lam[{i}]").shape == (0, 30)  # no bad row
+    with pytest.raises(LambdaError, match=r"lam\[0\]: must hold 30 genes per row, got shape \(30,\)"):
+        G.validate_gene_rows(np.zeros(30) + 0.5, G.GENES, lambda i: f"lam[{i}]")

@@ -68,7 +68,10 @@ class Problem:
         one gene vector (k,) for every row, or one per row (n, k) for a batched controller
         (each row validated with the same messages)."""
         arr = np.asarray(values, dtype=float) if self._ndim(values) == 2 else None
-        x = np.stack([self.validate(row) for row in arr]) if arr is not None and len(arr) else self.validate(values)
+        if arr is not None and len(arr):  # each row validated with the same messages, all rows at once
+            x = G.validate_gene_rows(arr, self.genes, lambda i: "genes")
+        else:
+            x = self.validate(values)
         if self.name == "fis-clik":
             controller.set_lambda(x)
         else:
