@@ -7,7 +7,7 @@ import pytest
 
 from space_capture.errors import CheckpointError
 from space_capture.fileio import write_atomic
-from space_capture.train.checkpoint import CheckpointWriter, load_checkpoint, save_checkpoint
+from space_capture.train.checkpoint import CheckpointWriter, EncodedMapping, load_checkpoint, save_checkpoint
 
 STATE = {
     "settings": {"population": 2},
@@ -156,3 +156,32 @@ def test_a_failed_background_write_raises_at_the_next_flush(tmp_path):
     writer.submit(tmp_path / "checkpoint.json", STATE)  # the writer goes on after a failure
     writer.close()
     assert load_checkpoint(tmp_path / "checkpoint.json")["generation"] == 1
+
+
+def test_an_encoded_cache_writes_the_same_file_as_the_cache_itself_generation_after_generation(tmp_path):
+    encoded, cache = EncodedMapping(), {}
+    for gen, new in enumerate(({"a": 1.5, 'q"uote\\': -0.1}, {}, {"\u00e9": 1e300, "z": 14695.799678382768})):
+        cache.update(new)
+        plain, fast = tmp_path / f"plain{gen}.json", tmp_path / f"fast{gen}.json"
+        save_checkpoint(plain, dict(STATE, generation=gen, cache=dict(cache)))
+        save_checkpoint(fast, dict(STATE, generation=gen, cache=encoded.snapshot(cache)))
+        assert fast.read_bytes() == plain.read_bytes()
+        assert load_checkpoint(fast)["cache"] == cache
+
+
+def test_an_encoded_value_whose_slot_text_occurs_elsewhere_is_still_written_right(tmp_path):
+    from space_capture.train.checkpoint import _SLOT
+
+    cache = {"k": 2.0}
+    state = dict(STATE, best={"cache": _SLOT}, cache=cache)
+    plain, fast = tmp_path / "plain.json", tmp_path / "fast.json"
+    save_checkpoint(plain, state)
+    save_checkpoint(fast, dict(state, cache=EncodedMapping().snapshot(cache)))
+    assert fast.read_bytes() == plain.read_bytes()
+
+
+def test_an_encoded_mapping_refuses_a_mapping_that_shrank():
+    encoded = EncodedMapping()
+    encoded.snapshot({"a": 1.0, "b": 2.0})
+    with pytest.raises(CheckpointError, match="shrank from 2 to 1"):
+        encoded.snapshot({"a": 1.0})

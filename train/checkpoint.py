@@ -12,8 +12,10 @@ from which ``--resume`` gives the same run.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,12 +51,71 @@ def _digest(payload: dict[str, Any], sort_keys: bool = False) -> str:
     return json_digest({k: v for k, v in payload.items() if k != "digest"}, sort_keys)
 
 
+class EncodedMapping:
+    """A growing ``str`` -> number mapping (the trainer's evaluation cache) kept as the
+    JSON text of its entries, so that each checkpoint encodes only the entries added
+    since the one before instead of every evaluation so far again.
+
+    :meth:`snapshot` takes a mapping that holds every key seen before, in the same order
+    and with the same value (a dict that only grows), and returns its encoded copy for
+    :func:`save_checkpoint`, whose text is ``json.dumps(mapping)``'s."""
+
+    def __init__(self) -> None:
+        self._parts: list[str] = []
+
+    def snapshot(self, mapping: dict[str, Any]) -> EncodedJSON:
+        if len(mapping) < len(self._parts):
+            raise CheckpointError(
+                f"EncodedMapping: the mapping shrank from {len(self._parts)} to {len(mapping)} entries"
+            )
+        new = itertools.islice(mapping.items(), len(self._parts), None)
+        self._parts.extend(f"{json.dumps(k)}: {json.dumps(v)}" for k, v in new)
+        return EncodedJSON(tuple(self._parts))
+
+
+@dataclass(frozen=True)
+class EncodedJSON:
+    """A JSON object given as the encoded text of its entries (:class:`EncodedMapping`)."""
+
+    parts: tuple[str, ...]
+
+    def text(self) -> str:
+        return "{" + ", ".join(self.parts) + "}"
+
+
+#: what :func:`save_checkpoint` encodes in place of an :class:`EncodedJSON` value, then
+#: replaces by its text (json writes the NULs as ``\u0000``: no other text of a state holds it)
+_SLOT = "\x00encoded\x00"
+
+
+def _encode(state: dict[str, Any]) -> str:
+    """``json.dumps({"format", "version", **state})``, its :class:`EncodedJSON` values
+    spliced in as their text."""
+    encoded = {k: v for k, v in state.items() if isinstance(v, EncodedJSON)}
+    body = json.dumps(
+        {"format": FORMAT, "version": VERSION, **{k: _SLOT if k in encoded else v for k, v in state.items()}}
+    )
+    for key, value in encoded.items():
+        slot = f"{json.dumps(key)}: {json.dumps(_SLOT)}"
+        if body.count(slot) != 1:  # the slot's text met elsewhere: encode the state whole
+            return json.dumps(
+                {
+                    "format": FORMAT,
+                    "version": VERSION,
+                    **{k: json.loads(v.text()) if k in encoded else v for k, v in state.items()},
+                }
+            )
+        body = body.replace(slot, f"{json.dumps(key)}: {value.text()}", 1)
+    return body
+
+
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
     """Write the state with a SHA-256 digest of its contents, so that an edited checkpoint
-    (a changed seed or scenario, say) is refused instead of misreported."""
+    (a changed seed or scenario, say) is refused instead of misreported. A value may be an
+    :class:`EncodedJSON` (the evaluation cache): the file is the same as for the mapping."""
     # the digest is taken of the file's own text, so the state (which holds every
     # evaluation so far, growing each generation) is encoded once
-    body = json.dumps({"format": FORMAT, "version": VERSION, **state})
+    body = _encode(state)
     digest = hashlib.sha256(body.encode()).hexdigest()
     write_atomic(path, f'{body[:-1]}, "digest": "{digest}"}}', "checkpoint")
 

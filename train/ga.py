@@ -59,7 +59,7 @@ from space_capture.envs.vector_env import MAX_NUM_ENVS
 from space_capture.errors import CheckpointError, LambdaError, ScenarioError, SpaceCaptureError
 from space_capture.fileio import ensure_writable_dir, write_atomic
 from space_capture.train.backends import DASK_TIMEOUT_S, make_backend
-from space_capture.train.checkpoint import CheckpointWriter, json_digest, load_checkpoint
+from space_capture.train.checkpoint import CheckpointWriter, EncodedMapping, json_digest, load_checkpoint
 from space_capture.train.fitness import PENALTY
 from space_capture.train.problems import get_problem
 
@@ -415,6 +415,7 @@ class Trainer:
         self.workers, self.dask, self.dask_timeout = workers, dask, dask_timeout
         self.progress, self.video, self.stream = progress, video, stream
         self.cache: dict[str, float] = {}
+        self._cache_json = EncodedMapping()  # the cache's JSON, entry by entry as it grows
         self.history: list[dict] = []
         self.best: dict = {"J": float("inf"), "genes": None}
         self.generation = 0
@@ -582,7 +583,7 @@ class Trainer:
         if todo:
             results = self._backend.map([sols[i] for i in todo])
             for i, r in zip(todo, results, strict=True):
-                self.cache[_key(sols[i])] = float(r.J)
+                self.cache.setdefault(_key(sols[i]), float(r.J))  # a key written once: the cache only grows
                 self.evaluations += 1
                 self._gen_evals += 1
                 if r.J < self.best["J"]:
@@ -635,7 +636,7 @@ class Trainer:
                 "python_rng": ga_state["python_rng"],
                 "best": self.best,
                 "history": list(self.history),
-                "cache": dict(self.cache),
+                "cache": self._cache_json.snapshot(self.cache),  # only the new entries encoded
                 "evaluations": self.evaluations,
                 "scenario_digests": self._digests,
             },
