@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from space_capture.checks import is_real, short_repr
-from space_capture.controllers import clik_jit
+from space_capture.controllers import clik_jit, step_jit
 from space_capture.controllers.base import Controller
 from space_capture.controllers.kinematics import Link2Frames, OwnModel, RowModels
 from space_capture.controllers.objectives import Objectives, Proximity
@@ -295,7 +295,43 @@ class CLIK(Controller):
         return qdd_p, qdd_s
 
     def _accelerations_rows(self, o: Observation, trajectories: list):
-        """The control law for n rows at once: ``(qdd_P, qdd_S, diagnostics, errors)``."""
+        """The control law for n rows at once: ``(qdd_P, qdd_S, diagnostics, errors)``;
+        compiled as one call (:mod:`~space_capture.controllers.step_jit`) where it applies."""
+        fused = self._fused_step(o)
+        return self._diagnosed(fused if fused is not None else self._law_rows(o, trajectories), trajectories)
+
+    def _fused_step(self, o: Observation) -> tuple | None:
+        """:meth:`_law_rows`' values from the one compiled step, or None where it does not
+        apply (no numba, a free-floating base, the predictive trajectory, weights it does
+        not take: :meth:`_fused_weights`)."""
+        if not (step_jit.active() and isinstance(self.trajectory, Direct) and self.own.base == "fixed"):
+            return None
+        weights = self._fused_weights(len(o.q))
+        if weights is None:
+            return None
+        chain = self._models.constants()
+        if chain is None:
+            return None
+        _, _, _, H, bias, _, prox, p, w, out = step_jit.step(self, o, chain, weights)
+        self._models.keep(o.q, o.qdot, H, bias)  # for inverse_dynamics
+        self._steps = getattr(self, "_steps", 0) + 1
+        return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4, 0].copy(), Proximity(*prox), p, w, o.capture_pos
+
+    def _fused_weights(self, n: int) -> tuple | None:
+        """The weights as :func:`~space_capture.controllers.step_jit.step` takes them,
+        ``(fuzzy, fis, p0, w0)``: CLIK's constant ones (given once or per row), or None
+        where a subclass computes its own (FIS+CLIK: its override) or their shapes are
+        wrong (the general path then names them)."""
+        if type(self).weights is not CLIK.weights:
+            return None
+        p, w = np.asarray(self.p, dtype=float), np.asarray(self.w, dtype=float)
+        if p.shape not in ((5,), (n, 5)) or w.shape not in ((3, 2), (n, 3, 2)):
+            return None
+        return False, step_jit.NO_FIS, np.ascontiguousarray(p.reshape(-1, 5)), np.ascontiguousarray(w.reshape(-1, 6))
+
+    def _law_rows(self, o: Observation, trajectories: list) -> tuple:
+        """The law kernel by kernel (compiled) or in numpy: ``(qdd_P, qdd_S, lambda,
+        lambda_dot, smallest singular values, proximity, p, w, x_d)`` of the n rows."""
         own, obj, rows = self.own, self.objectives, self._models
         n = len(o.q)
         q, qdot = o.q, o.qdot
@@ -360,6 +396,12 @@ class CLIK(Controller):
             N = np.eye(5) - pinv @ J
             err_n = _mv(N, lam - qdot)
             qdd_s = _mv(N, lam_dot + self.kn * err_n) - _mv((pinv @ Jdot @ pinv + pinv_dot) @ J, lam - qdot)
+        return qdd_p, qdd_s, lam, lam_dot, smin, prox, p, w, x_d
+
+    def _diagnosed(self, law: tuple, trajectories: list) -> tuple:
+        """``(qdd_P, qdd_S, diagnostics, errors)`` of the law's values (:meth:`_law_rows`)."""
+        qdd_p, qdd_s, lam, lam_dot, smin, prox, p, w, x_d = law
+        n = len(qdd_p)
         infos = [tr.info for tr in trajectories]
         diag = {
             "cp_op_distances": prox.distance,
@@ -421,13 +463,16 @@ class CLIK(Controller):
             self._steps = ctrl._steps
             finite = np.isfinite(tau_good).all(axis=1)
             singular = (self.own.singular_error or SingularJacobianError).__name__
-            for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):
-                if msg is not None:
-                    msg = f"{singular}: {msg}"
-                elif not ok:
-                    msg = f"ControllerError: {self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
-                errors[i] = msg
-                tau[i] = np.nan if msg else t
+            if finite.all() and all(msg is None for msg in errs):  # the common case: every good row's torques
+                tau[good] = tau_good
+            else:
+                for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):
+                    if msg is not None:
+                        msg = f"{singular}: {msg}"
+                    elif not ok:
+                        msg = f"ControllerError: {self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
+                    errors[i] = msg
+                    tau[i] = np.nan if msg else t
             self.diagnostics = lambda: _scatter(diag, good)
         else:
             self.diagnostics = {}

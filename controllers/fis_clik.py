@@ -32,6 +32,7 @@ from space_capture.controllers.fis import banks_from_lambdas, infer_together
 from space_capture.controllers.objectives import Proximity
 from space_capture.envs.observation import Observation
 from space_capture.errors import ControllerError
+from space_capture.jit import _c
 
 #: FIS+CLIK's default Lambda: ``multi_scenario.json`` (:data:`~space_capture.controllers.genes.SHIPPED_LAMBDAS`)
 DEFAULT_LAMBDA_FILE = LAMBDA_DIR / G.SHIPPED_LAMBDAS["default"]
@@ -138,6 +139,27 @@ class FISCLIK(CLIK):
         ctrl = cls(lam, **kwargs)
         ctrl.meta = meta
         return ctrl
+
+    def _fused_weights(self, n: int) -> tuple | None:
+        """:meth:`CLIK._fused_weights` of FIS+CLIK: the banks and the inputs' constants as
+        :func:`~space_capture.controllers.fis_jit.weights` takes them, for shared base gains
+        and one Lambda or n (else None: :meth:`weights` takes the case)."""
+        if type(self).weights is not FISCLIK.weights:
+            return None
+        shared_gains = np.ndim(self.p) == 1 and np.ndim(self.w) == 2
+        if not (shared_gains and len(self.fis1) in (1, n) and len(self.fis2) in (1, n)):
+            return None
+        obj = self.objectives
+        fis = (
+            _c(obj.q_mid),
+            _c(obj.q_span),
+            np.array([self.rate_scale, self.safe_distance, self.velocity_scale]),
+            _c(self.fis1.params),
+            self.fis1.kernel_rules,
+            _c(self.fis2.params),
+            self.fis2.kernel_rules,
+        )
+        return True, fis, _c(np.reshape(self.p, (1, -1))), _c(np.reshape(self.w, (1, -1)))
 
     def weights(self, o: Observation, prox: Proximity) -> tuple[np.ndarray, np.ndarray]:
         """``(p, w)`` of eqs. 32-33 from FIS1 and FIS2: (5,), (3, 2) for one observation,

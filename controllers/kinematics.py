@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -278,6 +279,7 @@ class RowModels:
         self._chain = chain if own.base == "fixed" else None
         self._reader = None if self._chain is None else chain_jit.ConstantsReader(self._chain, own.model)
         self._consts = None if self._reader is None else self._reader()
+        self._observe: Any = None  # row i's observation, for a model that needs more than q (states)
 
     def _rows(self, n: int) -> list:
         while len(self.datas) < n:
@@ -295,6 +297,23 @@ class RowModels:
         if "_reader" not in state:  # pickled before the reader existed
             self._reader = None if self._chain is None else chain_jit.ConstantsReader(self._chain, self.own.model)
 
+    def constants(self) -> tuple | None:
+        """The compiled chain kernels' model constants, read now (an edit to the model, or a
+        replaced ``own.model``, is honoured), or None where the rows go through MuJoCo (no
+        numba, or a free-floating base)."""
+        if self._reader is None:
+            return None
+        if self._reader.model is not self.own.model:  # the own model's MjModel was replaced
+            self._reader = chain_jit.ConstantsReader(self._reader.chain, self.own.model)
+        self._consts = self._reader()
+        return self._consts
+
+    def keep(self, q: np.ndarray, qdot: np.ndarray, H: np.ndarray, bias: np.ndarray) -> None:
+        """Take the n states (n, 5) and their eq. 10 ``H``, ``C qdot`` that a compiled
+        control step (:mod:`~space_capture.controllers.step_jit`) computed, as
+        :meth:`states` keeps its own, for :meth:`inverse_dynamics` and :meth:`link2_frames`."""
+        self._q, self._qdot, self._observe, self._H, self._bias = q, qdot, None, H, bias
+
     def states(self, q: np.ndarray, qdot: np.ndarray, observe=None) -> RowKinematics:
         """Write n states (n, 5) (paper order) and read the kinematics of each.
 
@@ -305,11 +324,9 @@ class RowModels:
         self._q, self._qdot, self._observe = q, qdot, observe
         if self.own.base != "fixed":
             return self._states_generic(q, qdot, observe)
-        if self._reader is not None:
-            if self._reader.model is not self.own.model:  # the own model's MjModel was replaced
-                self._reader = chain_jit.ConstantsReader(self._reader.chain, self.own.model)
-            self._consts = self._reader()  # the model's values now (an edit is honoured)
-            ee, J, Jdot, *frame, self._H, self._bias = chain_jit.states(self._consts, q, qdot)
+        consts = self.constants()
+        if consts is not None:
+            ee, J, Jdot, *frame, self._H, self._bias = chain_jit.states(consts, q, qdot)
             return RowKinematics(ee, J, Jdot, Link2Frames(*frame))
         own, m = self.own, self.own.model
         n = len(q)

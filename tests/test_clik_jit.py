@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from space_capture.controllers import CLIK, FISCLIK, clik_jit, make_controller
+from space_capture.controllers import CLIK, FISCLIK, clik_jit, make_controller, step_jit
 from space_capture.controllers import genes as G
 from space_capture.envs import load_scenario, random_suite
 
@@ -23,8 +23,10 @@ KEYS = ("cp_op_distances", "cp_op_rates", "lambda", "lambda_dot", "qdd_primary")
 
 @pytest.fixture(params=MODES)
 def kernels(request, monkeypatch):
-    """The kernels on: compiled, or their plain Python."""
+    """The kernels on: compiled, or their plain Python; called one by one (the one-call
+    step, controllers.step_jit, calls the compiled ones: tests/test_step_jit.py)."""
     monkeypatch.setattr(clik_jit, "ENABLED", True)
+    monkeypatch.setattr(step_jit, "ENABLED", False)
     if request.param == "python":
         for name in ("_proximity", "_law"):
             f = getattr(clik_jit, name)
