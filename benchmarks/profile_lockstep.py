@@ -7,7 +7,9 @@ the total time spent in the physics (``mujoco.rollout``), the controller (and, w
 the own model's kinematics and inverse dynamics, the FIS weights and the compiled or numpy
 control law), and the env's work around the physics. With numba the own model's
 kinematics and dynamics are the compiled chain kernels (``controllers/chain_jit.py``), else
-MuJoCo's calls row by row. cProfile's own cost inflates the Python parts, so the shares
+MuJoCo's calls row by row; with numba these fixed-base, direct-trajectory rows run all the
+kernels from the one-call step (``controllers/step_jit.py``), and the lines of the kernels
+called one by one then read 0. cProfile's own cost inflates the Python parts, so the shares
 bound what compiling them could save; they are not timings.
 
 Usage: python benchmarks/profile_lockstep.py [--rows 9] [--batches 10]
@@ -31,6 +33,7 @@ from space_capture.train.fitness import evaluate_batch
 PARTS = (
     ("physics (mujoco.rollout)", "~", "<built-in method mujoco._rollout.rollout>"),
     ("controller call", "controllers/clik.py", "__call__"),
+    ("  the one-call step, compiled (step_jit.step)", "controllers/step_jit.py", "step"),
     ("  kinematics, H and C qdot (RowModels.states)", "controllers/kinematics.py", "states"),
     ("  link 2 at q +- h qdot (RowModels.link2_frames)", "controllers/kinematics.py", "link2_frames"),
     ("  inverse dynamics (RowModels.inverse_dynamics)", "controllers/kinematics.py", "inverse_dynamics"),

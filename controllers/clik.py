@@ -41,7 +41,7 @@ from space_capture.checks import is_real, short_repr
 from space_capture.controllers import clik_jit, step_jit
 from space_capture.controllers.base import Controller
 from space_capture.controllers.kinematics import Link2Frames, OwnModel, RowModels
-from space_capture.controllers.objectives import Objectives, Proximity
+from space_capture.controllers.objectives import N_NEAREST, Objectives, Proximity
 from space_capture.controllers.trajectory import Direct, make_trajectory
 from space_capture.envs.observation import OBS_BOUND, OBS_DIM, OBS_DIM_FLOATING, SLICES, Observation
 from space_capture.envs.scenario import Scenario
@@ -306,8 +306,11 @@ class CLIK(Controller):
         not take: :meth:`_fused_weights`)."""
         if not (step_jit.active() and isinstance(self.trajectory, Direct) and self.own.base == "fixed"):
             return None
+        if o.q.dtype != np.float64 or o.qdot.dtype != np.float64:  # q +- h qdot rounded in another type
+            return None
         weights = self._fused_weights(len(o.q))
-        if weights is None:
+        # weights of another shape than the CP-OP pairs': the general path's arithmetic or error
+        if weights is None or len(self.objectives.cp_local) * N_NEAREST != weights[3].shape[1]:
             return None
         chain = self._models.constants()
         if chain is None:
@@ -322,7 +325,7 @@ class CLIK(Controller):
         ``(fuzzy, fis, p0, w0)``: CLIK's constant ones (given once or per row), or None
         where a subclass computes its own (FIS+CLIK: its override) or their shapes are
         wrong (the general path then names them)."""
-        if type(self).weights is not CLIK.weights:
+        if getattr(self.weights, "__func__", None) is not CLIK.weights:  # a subclass's or an instance's own
             return None
         p, w = np.asarray(self.p, dtype=float), np.asarray(self.w, dtype=float)
         if p.shape not in ((5,), (n, 5)) or w.shape not in ((3, 2), (n, 3, 2)):

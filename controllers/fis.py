@@ -321,15 +321,16 @@ def systems_from_lambda(lam) -> tuple[MamdaniFIS, MamdaniFIS]:
 
 
 def banks_from_lambdas(lam: np.ndarray) -> tuple[FISBank, FISBank]:
-    """FIS1's and FIS2's banks of n validated Lambdas (n, 30): the banks that stacking
-    :func:`systems_from_lambda` of each row gives, built in one pass; a row that makes no
-    valid system raises as :func:`systems_from_lambda` does."""
-    lam = np.asarray(lam, dtype=float)
+    """FIS1's and FIS2's banks of n Lambdas (n, 30): the banks that stacking
+    :func:`systems_from_lambda` of each row gives, built in one pass; a bad row raises as
+    :func:`systems_from_lambda` does."""
+    lam = G.validate_gene_rows(lam, G.GENES, lambda i: "Lambda")  # systems_from_lambda's check and message
     lo, hi = UNIVERSE
     banks = []
     for mf_idx, rule_idx, name in ((G.FIS1_MF, G.FIS1_RULES, "FIS1"), (G.FIS2_MF, G.FIS2_RULES, "FIS2")):
-        params = lam[:, mf_idx]  # (c1, s1, c2, s2, c_out, s_out), as _fis_from_genes' MFSets hold them
-        rules = lam[:, rule_idx].round().astype(int).reshape(-1, 3, 3)
+        # (c1, s1, c2, s2, c_out, s_out), as _fis_from_genes' MFSets hold them
+        params = np.ascontiguousarray(lam[:, mf_idx])
+        rules = np.ascontiguousarray(lam[:, rule_idx].round().astype(int).reshape(-1, 3, 3))
         centre, spread = params[:, 0::2], params[:, 1::2]
         valid = (lo < centre) & (centre < hi) & (spread > 0) & np.isfinite(spread)
         if not (valid.all() and np.isin(rules, (0, 1, 2)).all()):

@@ -144,7 +144,7 @@ class FISCLIK(CLIK):
         """:meth:`CLIK._fused_weights` of FIS+CLIK: the banks and the inputs' constants as
         :func:`~space_capture.controllers.fis_jit.weights` takes them, for shared base gains
         and one Lambda or n (else None: :meth:`weights` takes the case)."""
-        if type(self).weights is not FISCLIK.weights:
+        if getattr(self.weights, "__func__", None) is not FISCLIK.weights:  # a subclass's or an instance's own
             return None
         shared_gains = np.ndim(self.p) == 1 and np.ndim(self.w) == 2
         if not (shared_gains and len(self.fis1) in (1, n) and len(self.fis2) in (1, n)):
@@ -176,7 +176,7 @@ class FISCLIK(CLIK):
             scales = np.array([self.rate_scale, self.safe_distance, self.velocity_scale])
             dist, rate = np.reshape(prox.distance, (n, -1)), np.reshape(prox.rate, (n, -1))
             p, w = fis_jit.weights(q, qdot, obj.q_mid, obj.q_span, dist, rate, scales, self.fis1, self.fis2,
-                                   self.p, self.w.reshape(-1))  # fmt: skip
+                                   np.asarray(self.p, dtype=float), np.reshape(self.w, -1).astype(float))  # fmt: skip
             return p, w.reshape(n, 3, 2)
         offset = q - obj.q_mid
         angle = 2.0 * np.abs(offset) / obj.q_span

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from space_capture.errors import ControllerError
 from space_capture.jit import _c, jit, numba
 
 LO, HI = -0.5, 1.5
@@ -148,6 +149,11 @@ def weights(q, qdot, q_mid, q_span, distance, rate, scales, bank1, bank2, p0, w0
     ``distance`` and ``rate`` (n, 6) the CP-OP pairs' ``d_jk`` and its rate, ``bank1`` and
     ``bank2`` the :class:`~space_capture.controllers.fis.FISBank` of FIS1 and FIS2."""
     n = len(q)
+    if np.shape(distance)[1:] != (len(w0),) or np.shape(q)[1:] != (len(p0),):  # the kernel would write past p, w
+        raise ControllerError(
+            f"FIS+CLIK weights: {np.shape(distance)[1]} CP-OP pairs and {np.shape(q)[1]} joints for base weights w "
+            f"of {len(w0)} and p of {len(p0)} entries"
+        )
     p, w = np.empty((n, len(p0))), np.empty((n, len(w0)))
     _weights(_c(q), _c(qdot), _c(q_mid), _c(q_span), _c(distance), _c(rate), scales, _c(bank1.params),
              bank1.kernel_rules, _c(bank2.params), bank2.kernel_rules, _c(p0), _c(w0), p, w)  # fmt: skip

@@ -128,10 +128,19 @@ def validate_genes(values, table: tuple[Gene, ...], source: str = "genes") -> np
 
 
 def validate_gene_rows(values, table: tuple[Gene, ...], source) -> np.ndarray:
-    """:func:`validate_genes` of each row of a real array (n, k), checked together: the
-    same array (n, k) of floats, or the first bad row's own error, with ``source(i)`` the
-    source text of row i (as a population's rows are checked once per GA chunk)."""
-    x = np.asarray(values, dtype=float)
+    """:func:`validate_genes` of each row of a real array (n, k), checked together: a new
+    array (n, k) of floats, or the first bad row's own error, with ``source(i)`` the source
+    text of row i (as a population's rows are checked once per GA chunk). Anything but a
+    real array (lists, other dtypes) is checked row by row, with the same messages."""
+    if not (isinstance(values, np.ndarray) and values.dtype.kind in "iuf"):  # lists, other types: row by row
+        try:
+            rows = np.ndim(values)
+        except ValueError:  # a ragged nesting
+            rows = -1
+        if rows != 2:
+            raise LambdaError(f"{source(0)}: must hold {len(table)} genes per row, got {short_repr(values)}")
+        return np.array([validate_genes(row, table, source(i)) for i, row in enumerate(values)], dtype=float)
+    x = np.array(values, dtype=float)  # a copy: the caller may go on changing its array
     lo, hi, integer = _limits(table)
     if x.ndim == 2 and x.shape[1] == len(table):
         with np.errstate(invalid="ignore"):

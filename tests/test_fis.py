@@ -115,3 +115,17 @@ def test_a_lambda_row_that_makes_no_system_raises_as_the_row_alone_would(rng):
         systems_from_lambda(lams[1])
     with pytest.raises(type(alone.value), match=re.escape(str(alone.value))):
         banks_from_lambdas(lams)
+
+
+def test_banks_refuse_a_lambda_outside_the_gene_bounds_as_systems_from_lambda_does(rng):
+    from space_capture.controllers.fis import banks_from_lambdas
+    from space_capture.errors import LambdaError
+
+    lams = np.stack([random_lambda(rng) for _ in range(2)])
+    lams[1, G.FIS1_MF[0]] = 0.0  # a valid MF centre, but outside the gene's bounds
+    with pytest.raises(LambdaError) as alone:
+        systems_from_lambda(lams[1])
+    with pytest.raises(LambdaError, match=re.escape(str(alone.value))):
+        banks_from_lambdas(lams)
+    banks = banks_from_lambdas(lams[:1])
+    assert all(b.params.flags.c_contiguous and b.rules.flags.c_contiguous for b in banks)

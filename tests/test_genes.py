@@ -1,6 +1,7 @@
 """The Lambda gene table is the single source of the 30-gene layout; files are validated."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -343,3 +344,18 @@ def test_gene_rows_of_the_wrong_width_are_refused_naming_the_shape(rng):
     assert G.validate_gene_rows(np.empty((0, 30)), G.GENES, lambda i: f"lam[{i}]").shape == (0, 30)  # no bad row
     with pytest.raises(LambdaError, match=r"lam\[0\]: must hold 30 genes per row, got shape \(30,\)"):
         G.validate_gene_rows(np.zeros(30) + 0.5, G.GENES, lambda i: f"lam[{i}]")
+
+
+def test_gene_rows_are_a_copy_and_lists_are_checked_as_validate_genes_checks_them(rng):
+    lam = _random_rows(rng, 2)
+    out = G.validate_gene_rows(lam, G.GENES, lambda i: f"lam[{i}]")
+    lam[0, 0] = np.nan
+    assert np.isfinite(out).all()
+    listed = _random_rows(rng, 2).tolist()
+    listed[1][3] = True
+    with pytest.raises(LambdaError) as alone:
+        G.validate_genes(listed[1], G.GENES, "lam[1]")
+    with pytest.raises(LambdaError, match=re.escape(str(alone.value))):
+        G.validate_gene_rows(listed, G.GENES, lambda i: f"lam[{i}]")
+    with pytest.raises(LambdaError, match="must hold 30 genes per row"):
+        G.validate_gene_rows([[0.5] * 30, [0.5] * 29], G.GENES, lambda i: f"lam[{i}]")

@@ -46,3 +46,42 @@ def test_c_returns_a_contiguous_writable_float64_array_copying_only_when_needed(
 def test_numba_is_off_when_space_capture_numba_is_0(monkeypatch):
     monkeypatch.setenv("SPACE_CAPTURE_NUMBA", "0")
     assert jit._load_numba() is None
+
+
+def test_every_module_that_compiles_kernels_is_in_the_cache_stamp():
+    import re
+
+    files = jit.kernel_files()
+    assert len(files) == len(jit.KERNEL_MODULES)  # each found where this install keeps it
+    roots = {f.parent for f in files}
+    compiling = {
+        p.resolve()
+        for root in roots
+        for p in root.glob("*.py")
+        if re.search(r"from space_capture\.jit import [^\n]*\bjit\b", p.read_text()) or p.name == "jit.py"
+    }
+    assert compiling <= {f.resolve() for f in files}
+
+
+@pytest.mark.skipif(jit.numba is None, reason="needs numba")
+def test_a_kernels_disk_cache_is_stamped_with_every_kernel_module_and_other_functions_keep_numbas(
+    tmp_path, monkeypatch
+):
+    import importlib.util
+
+    from space_capture.controllers import clik_jit, step_jit
+
+    kernels: list = [step_jit._step, clik_jit._law]
+    for kernel in kernels:
+        locator = kernel._cache._impl._locator
+        assert type(locator).__name__.startswith("SpaceCapture")
+        assert locator.get_source_stamp()[1] == jit.kernels_digest()
+    monkeypatch.setattr(jit, "kernels_digest", lambda: "edited")  # a callee's module changed
+    assert kernels[0]._cache._impl._locator.get_source_stamp()[1] == "edited"
+    other = tmp_path / "other_numba_module.py"
+    other.write_text("import numba\n\n@numba.njit(cache=True)\ndef f(x):\n    return x + 1\n")
+    spec = importlib.util.spec_from_file_location("other_numba_module", other)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.f(1) == 2 and not type(module.f._cache._impl._locator).__name__.startswith("SpaceCapture")

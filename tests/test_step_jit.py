@@ -176,3 +176,49 @@ def test_the_steps_arithmetic_equals_the_numpy_path_on_every_install(make, monke
     np.testing.assert_allclose(out[:, 3], lam_dot, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(out[:, 1], qdd_s, rtol=0, atol=1e-12 * scale)
     assert ctrl._singular(out[:, 4, 0]) is None and ctrl._singular(smin) is None
+
+
+@needs_numba
+def test_a_weights_function_set_on_the_instance_is_honoured(monkeypatch):
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset(seed=0)
+    for make in (CLIK, lambda: FISCLIK.from_lambda("paper_protocol")):
+        ctrl = make()
+
+        def halved(o, prox, c=ctrl):
+            return 0.5 * np.asarray(c.p), 0.5 * np.asarray(c.w)
+
+        ctrl.weights = halved  # type: ignore[method-assign]
+        ctrl(obs)
+        np.testing.assert_array_equal(ctrl.diagnostics["p"], 0.5 * np.asarray(make().p))
+
+
+@needs_numba
+def test_float32_fields_and_listed_weights_give_what_the_kernels_one_by_one_give(monkeypatch):
+    from space_capture.controllers.clik import parse_rows
+
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset(seed=0)
+    o32 = parse_rows(obs[None].astype(np.float32))[0].map(lambda a: a.astype(np.float32))
+    for make in (CLIK, lambda: FISCLIK.from_lambda("paper_protocol")):
+        got = []
+        for on in (True, False):
+            monkeypatch.setattr(step_jit, "ENABLED", on)
+            ctrl = make()
+            ctrl.w = np.asarray(ctrl.w).tolist()  # a nested list, as a user may set it
+            got.append((ctrl.accelerations(o32), ctrl(obs)))
+        for a, b in zip(*got, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+@needs_numba
+@pytest.mark.parametrize("ncp", [2, 4])
+def test_another_number_of_cps_than_the_weights_take_is_an_error_not_a_write_past_the_buffer(ncp, monkeypatch):
+    from space_capture.errors import ControllerError
+
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset(seed=0)
+    ctrl = FISCLIK.from_lambda("paper_protocol")
+    ctrl.objectives.cp_local = np.linspace(0.1, 0.5, ncp)
+    with pytest.raises(ControllerError, match=f"{2 * ncp} CP-OP pairs .* base weights w of 6"):
+        ctrl(np.stack([obs, obs]))
