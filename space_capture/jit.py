@@ -54,7 +54,7 @@ def kernel_files() -> list[Path]:
     out = []
     for name in KERNEL_MODULES:
         top, rest = name.split("/", 1)
-        for path in (here / rest, here.parent / name) if top != "space_capture" else (here / rest,):
+        for path in (here / name, here.parent / name) if top != "space_capture" else (here / rest,):
             if path.is_file():
                 out.append(path)
                 break
