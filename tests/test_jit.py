@@ -85,3 +85,14 @@ def test_a_kernels_disk_cache_is_stamped_with_every_kernel_module_and_other_func
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert module.f(1) == 2 and not type(module.f._cache._impl._locator).__name__.startswith("SpaceCapture")
+
+
+@pytest.mark.parametrize("layout", ["wheel", "source tree"])
+def test_the_kernel_modules_are_found_in_a_wheel_and_in_the_source_tree(tmp_path, monkeypatch, layout):
+    for name in jit.KERNEL_MODULES:
+        top = "space_capture/" if layout == "wheel" and not name.startswith("space_capture/") else ""
+        path = tmp_path / top / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("")
+    monkeypatch.setattr(jit, "__file__", str(tmp_path / "space_capture" / "jit.py"))
+    assert len(jit.kernel_files()) == len(jit.KERNEL_MODULES)
