@@ -315,7 +315,7 @@ class CLIK(Controller):
         chain = self._models.constants()
         if chain is None:
             return None
-        _, _, _, H, bias, _, prox, p, w, out = step_jit.step(self, o, chain, weights)
+        H, bias, prox, p, w, out = step_jit.step(self, o, chain, weights)
         self._models.keep(o.q, o.qdot, H, bias)  # for inverse_dynamics
         self._steps = getattr(self, "_steps", 0) + 1
         return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4, 0].copy(), Proximity(*prox), p, w, o.capture_pos

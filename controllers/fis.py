@@ -324,18 +324,14 @@ def banks_from_lambdas(lam: np.ndarray) -> tuple[FISBank, FISBank]:
     """FIS1's and FIS2's banks of n Lambdas (n, 30): the banks that stacking
     :func:`systems_from_lambda` of each row gives, built in one pass; a bad row raises as
     :func:`systems_from_lambda` does."""
-    lam = G.validate_gene_rows(lam, G.GENES, lambda i: "Lambda")  # systems_from_lambda's check and message
-    lo, hi = UNIVERSE
+    # systems_from_lambda's check and message; Lambdas within the gene bounds make valid
+    # systems (module docstring), so MFSet's and MamdaniFIS's own checks cannot fail after it
+    lam = G.validate_gene_rows(lam, G.GENES, lambda i: "Lambda")
     banks = []
     for mf_idx, rule_idx, name in ((G.FIS1_MF, G.FIS1_RULES, "FIS1"), (G.FIS2_MF, G.FIS2_RULES, "FIS2")):
         # (c1, s1, c2, s2, c_out, s_out), as _fis_from_genes' MFSets hold them
         params = np.ascontiguousarray(lam[:, mf_idx])
         rules = np.ascontiguousarray(lam[:, rule_idx].round().astype(int).reshape(-1, 3, 3))
-        centre, spread = params[:, 0::2], params[:, 1::2]
-        valid = (lo < centre) & (centre < hi) & (spread > 0) & np.isfinite(spread)
-        if not (valid.all() and np.isin(rules, (0, 1, 2)).all()):
-            for row in lam:  # the first bad row raises MFSet's or MamdaniFIS's own error
-                systems_from_lambda(row)
         banks.append(FISBank(params, rules, name))
     return banks[0], banks[1]
 

@@ -146,20 +146,29 @@ class FISCLIK(CLIK):
         and one Lambda or n (else None: :meth:`weights` takes the case)."""
         if getattr(self.weights, "__func__", None) is not FISCLIK.weights:  # a subclass's or an instance's own
             return None
-        shared_gains = np.ndim(self.p) == 1 and np.ndim(self.w) == 2
-        if not (shared_gains and len(self.fis1) in (1, n) and len(self.fis2) in (1, n)):
+        if not self._kernel_weights(n):
             return None
         obj = self.objectives
         fis = (
             _c(obj.q_mid),
             _c(obj.q_span),
-            np.array([self.rate_scale, self.safe_distance, self.velocity_scale]),
+            self._scales(),
             _c(self.fis1.params),
             self.fis1.kernel_rules,
             _c(self.fis2.params),
             self.fis2.kernel_rules,
         )
         return True, fis, _c(np.reshape(self.p, (1, -1))), _c(np.reshape(self.w, (1, -1)))
+
+    def _kernel_weights(self, n: int) -> bool:
+        """Whether the compiled weights (:func:`~space_capture.controllers.fis_jit.weights`)
+        take n rows: shared base gains (per-row ones take numpy), one Lambda or n."""
+        shared_gains = np.ndim(self.p) == 1 and np.ndim(self.w) == 2
+        return shared_gains and len(self.fis1) in (1, n) and len(self.fis2) in (1, n)
+
+    def _scales(self) -> np.ndarray:
+        """The FIS inputs' scales as the kernels take them: rate_scale, safe_distance, velocity_scale."""
+        return np.array([self.rate_scale, self.safe_distance, self.velocity_scale])
 
     def weights(self, o: Observation, prox: Proximity) -> tuple[np.ndarray, np.ndarray]:
         """``(p, w)`` of eqs. 32-33 from FIS1 and FIS2: (5,), (3, 2) for one observation,
@@ -170,12 +179,10 @@ class FISCLIK(CLIK):
         if len(self.fis1) not in (1, n):
             raise ControllerError(f"{self.name}: {len(self.fis1)} Lambda rows for {n} observation rows")
         obj = self.objectives
-        # the compiled twin of what follows, for 2-D rows and shared base gains (per-row ones: numpy)
-        shared_gains = np.ndim(self.p) == 1 and np.ndim(self.w) == 2
-        if fis_jit.ENABLED and not single and len(self.fis2) in (1, n) and shared_gains:
-            scales = np.array([self.rate_scale, self.safe_distance, self.velocity_scale])
+        # the compiled twin of what follows, for 2-D rows
+        if fis_jit.ENABLED and not single and self._kernel_weights(n):
             dist, rate = np.reshape(prox.distance, (n, -1)), np.reshape(prox.rate, (n, -1))
-            p, w = fis_jit.weights(q, qdot, obj.q_mid, obj.q_span, dist, rate, scales, self.fis1, self.fis2,
+            p, w = fis_jit.weights(q, qdot, obj.q_mid, obj.q_span, dist, rate, self._scales(), self.fis1, self.fis2,
                                    np.asarray(self.p, dtype=float), np.reshape(self.w, -1).astype(float))  # fmt: skip
             return p, w.reshape(n, 3, 2)
         offset = q - obj.q_mid

@@ -39,9 +39,9 @@ def _step(q, qdot, tpos, tquat, tomega, x_d, xdot_d, xddot_d, chain, cp_local, o
     is :meth:`~space_capture.controllers.kinematics.RowModels.constants`; ``fis`` holds
     FIS+CLIK's ``(q_mid, q_span, scales, params1, rules1, params2, rules2)``; ``p0``, ``w0``
     the base gains (1, 5) and (1, 6) where ``fuzzy``, else CLIK's weights (1 or n rows).
-    Returns ``(ee, J, Jdot, H, bias, frames, proximity, p, w, law)``: link 2's frames at
-    ``q``, ``q + h qdot`` and ``q - h qdot`` (3n rows), the seven proximity arrays and the
-    law's ``out`` (n, 5, nv) (:func:`~space_capture.controllers.clik_jit._law`)."""
+    Returns ``(H, bias, proximity, p, w, law)``: eq. 10's ``H`` and ``C qdot``, the seven
+    proximity arrays, the weights (n, 5) and (n, ncp, 2) and the law's ``out`` (n, 5, nv)
+    (:func:`~space_capture.controllers.clik_jit._law`)."""
     bodies, body_end, jtype, joints, cols, gravity, site_pos = chain
     n, nv = q.shape
     ncp = cp_local.shape[0]
@@ -77,7 +77,7 @@ def _step(q, qdot, tpos, tquat, tomega, x_d, xdot_d, xddot_d, chain, cp_local, o
     w3 = w.reshape(n, ncp, N_NEAREST)
     clik_jit._law(q, qdot, x_d, xdot_d, xddot_d, ee, J, Jdot, (origin, laxis, jp, jr), op, op_vel, p, w3,
                   np.zeros((3 * n, 3)), np.zeros(3 * n), np.zeros((3 * n, nv)), cfg, barrier, gains, out)  # fmt: skip
-    return ee, J, Jdot, H, bias, (origin, laxis, jp, jr), (cps, cp_jac, op, op_vel, index, dist, rate), p, w3, out
+    return H, bias, (cps, cp_jac, op, op_vel, index, dist, rate), p, w3, out
 
 
 if numba is not None and ENABLED:

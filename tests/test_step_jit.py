@@ -169,7 +169,7 @@ def test_the_steps_arithmetic_equals_the_numpy_path_on_every_install(make, monke
             monkeypatch.setattr(mod, name, getattr(fn, "py_func", fn))
     weights = ctrl._fused_weights(len(obs))
     assert chain is not None and weights is not None
-    *_, prox_s, p_s, w_s, out = step_jit.step(ctrl, o, chain, weights)
+    _, _, prox_s, p_s, w_s, out = step_jit.step(ctrl, o, chain, weights)
     for got, want in ((out[:, 0], qdd_p), (out[:, 2], lam), (p_s, p), (w_s, w), (prox_s[5], prox.distance)):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.max(np.abs(want)))
     scale = max(np.max(np.abs(lam_dot)), np.max(np.abs(lam)) / (2 * ctrl.fd_step))
