@@ -40,6 +40,7 @@ from train_speed import parallel_floor  # benchmarks/train_speed.py
 
 from space_capture.train import GASettings, PoolBackend, Trainer, checkpoint
 from space_capture.train import ga as ga_module
+from space_capture.train.backends import _chunks
 from space_capture.train.fitness import evaluate_batch
 
 
@@ -62,15 +63,7 @@ class StampedPool(PoolBackend):
 
     def map(self, genes):
         submit = time.perf_counter()
-        chunks = [np.asarray(g, float) for g in genes]
-        n = self.workers
-        k, r = divmod(len(chunks), n)
-        parts, at = [], 0
-        for i in range(n):
-            stop = at + k + (i < r)
-            if stop > at:
-                parts.append(chunks[at:stop])
-            at = stop
+        parts = _chunks([np.asarray(g, float) for g in genes], self.workers)  # as PoolBackend.map splits them
         futures = [self._pool.submit(self.evaluator, c, *self.args) for c in parts]
         results = [f.result() for f in futures]
         self.maps.append((submit, time.perf_counter(), [(s, e, pid, len(o)) for s, e, pid, o in results]))

@@ -92,19 +92,15 @@ def _encode(state: dict[str, Any]) -> str:
     """``json.dumps({"format", "version", **state})``, its :class:`EncodedJSON` values
     spliced in as their text."""
     encoded = {k: v for k, v in state.items() if isinstance(v, EncodedJSON)}
-    body = json.dumps(
-        {"format": FORMAT, "version": VERSION, **{k: _SLOT if k in encoded else v for k, v in state.items()}}
-    )
+
+    def dumps(value_of) -> str:
+        return json.dumps({"format": FORMAT, "version": VERSION, **{k: value_of(k, v) for k, v in state.items()}})
+
+    body = dumps(lambda k, v: _SLOT if k in encoded else v)
     for key, value in encoded.items():
         slot = f"{json.dumps(key)}: {json.dumps(_SLOT)}"
         if body.count(slot) != 1:  # the slot's text met elsewhere: encode the state whole
-            return json.dumps(
-                {
-                    "format": FORMAT,
-                    "version": VERSION,
-                    **{k: json.loads(v.text()) if k in encoded else v for k, v in state.items()},
-                }
-            )
+            return dumps(lambda k, v: json.loads(v.text()) if k in encoded else v)
         body = body.replace(slot, f"{json.dumps(key)}: {value.text()}", 1)
     return body
 
