@@ -26,7 +26,7 @@ definition and the reference the tests hold the twins to.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import mujoco.rollout
@@ -419,6 +419,17 @@ def tracking_error(data, idx: Indices) -> float:
 
 
 # -- physics ----------------------------------------------------------------------------------
+class _RowSet(NamedTuple):
+    """What :class:`Lockstep` reads per row of a set of rows, fetched once: the rows' models,
+    datas and :func:`_views`, their indices, and the rollout's chunk of rows per task."""
+
+    models: list
+    datas: list
+    views: list
+    index: np.ndarray
+    chunk: int | None
+
+
 class Lockstep:
     """One control interval of N rows (models and datas, one each) through ``mujoco.rollout``.
 
@@ -453,6 +464,7 @@ class Lockstep:
         self._good = np.empty((self.n, self.nstate))  # each row's last finite state
         self._end = np.zeros((self.n, self.nstate + self.nu + self.nv))  # _END vectors written back
         self._views = [_views(d) for d in self.datas]
+        self._rowsets: dict[tuple, _RowSet] = {}  # per set of rows stepped together (_rowset)
         self._step_index = np.arange(1, self.frame_skip + 1)
         # per row, read at its reset (mark_good): the clock's expected advance over an
         # interval [s] and the tolerance of that test, and the capture point in the target frame [m]
@@ -528,56 +540,81 @@ class Lockstep:
         rows = list(rows)
         k = len(rows)
         ctrl = self.controls(rows, tau, disturbances)
-        models = [self.models[r] for r in rows]
+        rs = self._rowset(rows)
         state0 = self._state0[:k]
-        for j, r in enumerate(rows):
-            mujoco.mj_getState(models[j], self.datas[r], state0[j], _STATE)
+        for m, d, s0 in zip(rs.models, rs.datas, state0, strict=True):
+            mujoco.mj_getState(m, d, s0, _STATE)
         states, sensors = self._states[:k], self._sensor[:k]
         if self._pool is None:  # closed
             raise EnvError("the lockstep is closed")
-        self._pool.rollout(models, self._scratch, state0, ctrl, state=states, sensordata=sensors, **self._rollout_args)
+        self._pool.rollout(
+            rs.models, self._scratch, state0, ctrl, state=states, sensordata=sensors, chunk_size=rs.chunk,
+            **self._rollout_args,
+        )  # fmt: skip
         checks = core_jit.interval if core_jit.ENABLED else interval_checks
         clearance, violated, diverged = checks(
-            states, sensors, np.asarray(rows, dtype=np.int64), state0[:, _TIME], self._advance_s, self._clock_tol,
+            states, sensors, rs.index, state0[:, _TIME], self._advance_s, self._clock_tol,
             self._qpos_qvel, self._runaway, self.limit_adr, self.limit_lo, self.limit_hi, self.sensors,
         )  # fmt: skip
-        self._write_back(rows, ctrl[:, -1], diverged)
+        self._write_back(rs, ctrl[:, -1], diverged)
         # sensors read the state at the start of each step: the end state is read here
         if k == 1:  # one row (the single env): the same values without the batch's overhead
             end1 = self.clearance(rows[0])
             clearance[0] = end1 if diverged[0] else min(clearance[0], end1)
             return clearance, violated, diverged
-        end = np.array([self._views[r][_SENSORDATA] for r in rows])[:, self.sensors].min(axis=1)
+        end = np.array([v[_SENSORDATA] for v in rs.views])[:, self.sensors].min(axis=1)
         return np.where(diverged, end, np.minimum(clearance, end)), violated, diverged
 
-    def _write_back(self, rows: list, last_control: np.ndarray, diverged: np.ndarray) -> None:
+    def _rowset(self, rows: list) -> _RowSet:
+        """The :class:`_RowSet` of ``rows``, built once per set of rows (an episode's rows
+        step as the same set until one ends)."""
+        key = tuple(rows)
+        rs = self._rowsets.get(key)
+        if rs is None:
+            if len(self._rowsets) >= 64:  # row sets of ended episodes are not kept forever
+                self._rowsets.clear()
+            k = len(rows)
+            rs = self._rowsets[key] = _RowSet(
+                [self.models[r] for r in rows],
+                [self.datas[r] for r in rows],
+                [self._views[r] for r in rows],
+                np.asarray(rows, dtype=np.int64),
+                # MuJoCo's default, ten tasks a thread, pays its pool's dispatch per task: one task
+                # a thread (the rows step one model, so their steps cost alike); None on the
+                # calling thread, where there is no pool
+                -(-k // self.nthread) if self.nthread > 0 else None,
+            )
+        return rs
+
+    def _write_back(self, rs: _RowSet, last_control: np.ndarray, diverged: np.ndarray) -> None:
         """Write each row's interval end into its data and forward it: the end state and the
         controls held over the interval (``last_control``, ``ctrl`` then ``qfrc_applied``),
         or, diverged, the last finite state and no controls, so that obs and info never
         hold NaN. One ``mj_setState`` per row (:data:`_END`)."""
-        ns, index = self.nstate, np.asarray(rows)
-        end = self._end[: len(rows)]
-        end[:, :ns] = self._states[: len(rows), -1]
+        ns, index, k = self.nstate, rs.index, len(rs.index)
+        end = self._end[:k]
+        end[:, :ns] = self._states[:k, -1]
         end[:, ns:] = last_control
         if diverged.any():
             bad = np.flatnonzero(diverged)
             end[bad, :ns] = self._good[index[bad]]
             end[bad, ns:] = 0.0
-        ok = np.flatnonzero(~diverged)
-        self._good[index[ok]] = end[ok, :ns]
-        for j, r in enumerate(rows):
-            m, d = self.models[r], self.datas[r]
-            mujoco.mj_setState(m, d, end[j], _END)
+            ok = np.flatnonzero(~diverged)
+            self._good[index[ok]] = end[ok, :ns]
+        else:
+            self._good[index] = end[:, :ns]
+        for m, d, e in zip(rs.models, rs.datas, end, strict=True):
+            mujoco.mj_setState(m, d, e, _END)
             mujoco.mj_forward(m, d)
 
     def observe(self, rows, jacs: np.ndarray, base_idx=None) -> np.ndarray:
         """The observations of ``rows`` after :meth:`advance`: :func:`observe_rows`' values,
         read through each data's arrays fetched once and the end states just written back."""
-        _ee_jacobians([self.models[r] for r in rows], [self.datas[r] for r in rows], self.idx, jacs)
+        rs = self._rowset(rows)
+        _ee_jacobians(rs.models, rs.datas, self.idx, jacs)
         end = self._end[: len(rows)]
-        views = [self._views[r] for r in rows]
         return _observed_views(
-            self.idx, end[:, self._qpos], end[:, self._qvel], views, self._capture_local[rows], jacs, base_idx
+            self.idx, end[:, self._qpos], end[:, self._qvel], rs.views, self._capture_local[rs.index], jacs, base_idx
         )
 
     def clock(self, k: int) -> np.ndarray:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -70,6 +70,19 @@ def _kind_of(columns: list) -> type:
 MAX_NUM_ENVS = 16_384
 #: The most physics threads (each holds a scratch ``MjData``).
 MAX_THREADS = 512
+
+
+class _RowsConsts(NamedTuple):
+    """What :meth:`SpaceCaptureVectorEnv.step_batch` reads per sub-env of a set of rows,
+    constant from their resets on: the sub-envs, the motors' range [N m], the control steps
+    [s], the time limits [steps] and the disturbances."""
+
+    envs: list
+    lo: np.ndarray
+    hi: np.ndarray
+    dt: np.ndarray
+    horizon: np.ndarray
+    disturbances: list
 
 
 class SpaceCaptureVectorEnv(VectorEnv):
@@ -132,6 +145,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self._dt = np.zeros(self.num_envs)
         self._horizon = np.zeros(self.num_envs, dtype=int)
         self._disturbances: list = [None] * self.num_envs
+        self._consts: dict[tuple, _RowsConsts] = {}  # per set of rows stepped together
 
     # -- Gymnasium vector API -------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
@@ -201,21 +215,35 @@ class SpaceCaptureVectorEnv(VectorEnv):
         autoreset: ``(obs, reward, terminated, truncated, info)``, each an array over the
         rows (``info`` one array per key), with the single env's values
         (:func:`~space_capture.envs.core.outcome_rows`)."""
-        rows = [int(i) for i in rows]
+        rows = rows.astype(np.int64, copy=False).tolist() if isinstance(rows, np.ndarray) else [int(i) for i in rows]
         k = len(rows)
         if not k:
             raise EnvError("step_batch: rows=[] names no sub-env (step_rows([]) steps none and returns [])")
-        envs = [self.envs[i] for i in rows]
-        lo, hi = self._lo[rows], self._hi[rows]
-        taus = self._torques(envs, rows, actions, lo, hi)
+        c = self._rows_consts(rows)
+        taus = self._torques(c.envs, rows, actions, c.lo, c.hi)
         lockstep, first = self.lockstep, self.envs[0]
-        clearance, violated, diverged = lockstep.advance(rows, taus, [self._disturbances[i] for i in rows])
+        clearance, violated, diverged = lockstep.advance(rows, taus, c.disturbances)
         obs = lockstep.observe(rows, self._jacs[:k], first.base_idx)
         reward, terminated, truncated, info = core.outcome_rows(
-            first.semantics, [e._episode for e in envs], obs, lockstep.clock(k), taus, lo, hi, self._dt[rows],
-            clearance, violated, diverged, self._horizon[rows], truncate=True,
+            first.semantics, [e._episode for e in c.envs], obs, lockstep.clock(k), taus, c.lo, c.hi, c.dt,
+            clearance, violated, diverged, c.horizon, truncate=True,
         )  # fmt: skip
         return obs, reward, terminated, truncated, info
+
+    def _rows_consts(self, rows: list) -> _RowsConsts:
+        """The :class:`_RowsConsts` of sub-envs ``rows``, gathered once per set of rows
+        until one of them resets (:meth:`_reset_sub` forgets them all)."""
+        key = tuple(rows)
+        c = self._consts.get(key)
+        if c is None:
+            if len(self._consts) >= 64:  # the sets of rows of ended episodes
+                self._consts.clear()
+            envs = [self.envs[i] for i in rows]
+            c = self._consts[key] = _RowsConsts(
+                envs, self._lo[rows], self._hi[rows], self._dt[rows], self._horizon[rows],
+                [self._disturbances[i] for i in rows],
+            )  # fmt: skip
+        return c
 
     def step_rows(self, rows, actions) -> list[tuple]:
         """:meth:`step_batch` as one ``(obs, reward, terminated, truncated, info)`` per row,
@@ -296,6 +324,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         self.lockstep.mark_good(i)
         (self._lo[i], self._hi[i]), self._dt[i] = env.torque_bounds, env.dt
         self._horizon[i], self._disturbances[i] = env.horizon, env._disturbance()
+        self._consts.clear()  # row i's constants and episode are new
         self._obs[i] = obs
         self._needs_reset[i] = False
         return info
