@@ -450,25 +450,31 @@ class CLIK(Controller):
                 raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q[0]!r}")
             return tau
         o, errors = parse_rows(arr)
-        good = np.array([e is None for e in errors])
-        tau = np.full((len(arr), 5), np.nan)
+        every = not any(errors)  # the common case: every row's observation is good
+        good = np.ones(len(arr), dtype=bool) if every else np.array([e is None for e in errors])
+        tau = None if every else np.full((len(arr), 5), np.nan)
         if good.any():
             trajectories = self._trajectories(len(arr))
-            sub = o if good.all() else o.map(lambda a: a[good])
+            sub = o if every else o.map(lambda a: a[good])
             # the good rows' own Lambda and weights where they are per row
-            ctrl = self if good.all() else self.narrowed(np.flatnonzero(good))
+            ctrl = self if every else self.narrowed(np.flatnonzero(good))
             # a row's NaN (a CP on an OP, a runaway state) is that row's error, not the batch's
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 qdd_p, qdd_s, diag, errs = ctrl._accelerations_rows(
-                    sub, [t for t, g in zip(trajectories, good, strict=True) if g]
+                    sub, trajectories if every else [t for t, g in zip(trajectories, good, strict=True) if g]
                 )
                 tau_good = ctrl._models.inverse_dynamics(qdd_p + qdd_s)
             self._steps = ctrl._steps
             finite = np.isfinite(tau_good).all(axis=1)
             singular = (self.own.singular_error or SingularJacobianError).__name__
-            if finite.all() and all(msg is None for msg in errs):  # the common case: every good row's torques
-                tau[good] = tau_good
+            if finite.all() and not any(errs):  # the common case: every good row's torques
+                if every:  # a new array (inverse_dynamics'), the batch's torques as they are
+                    tau = tau_good
+                else:
+                    tau[good] = tau_good
             else:
+                if tau is None:
+                    tau = np.full((len(arr), 5), np.nan)
                 for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):
                     if msg is not None:
                         msg = f"{singular}: {msg}"

@@ -357,12 +357,14 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
         if not len(live):
             break
         t = np.asarray(tau, dtype=np.float64)[live].reshape(-1, 5)
-        actions = action_of_torque(t, lo[live], hi[live]) if normalized else t
+        lo_live, hi_live = lo[live], hi[live]
+        actions = action_of_torque(t, lo_live, hi_live) if normalized else t
         o, _, term, trunc, info = venv.step_batch(live, actions)
-        if steps[live].max() >= applied.shape[1]:
+        at = steps[live]
+        if at.max() >= applied.shape[1]:
             applied = np.concatenate([applied, np.empty_like(applied)], axis=1)
-        applied[live, steps[live]] = np.minimum(np.maximum(t, lo[live]), hi[live])  # np.clip's values
-        steps[live] += 1
+        applied[live, at] = np.minimum(np.maximum(t, lo_live), hi_live)  # np.clip's values
+        steps[live] = at + 1
         obs[live] = o
         collided[live] |= info["collided"]
         violated[live] |= info["joint_limit_violated"]
