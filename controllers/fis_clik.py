@@ -25,6 +25,7 @@ from typing import cast
 import numpy as np
 
 from space_capture.assets import LAMBDA_DIR
+from space_capture.checks import is_real, short_repr
 from space_capture.controllers import fis_jit
 from space_capture.controllers import genes as G
 from space_capture.controllers.clik import CLIK
@@ -99,8 +100,8 @@ class FISCLIK(CLIK):
             ("safe_distance", safe_distance),
             ("velocity_scale", velocity_scale),
         ):
-            if not (np.isfinite(v) and v > 0):
-                raise ControllerError(f"{key}={v!r} must be finite and > 0")
+            if not (is_real(v) and v > 0):
+                raise ControllerError(f"{key}={short_repr(v)} must be a finite number > 0")
         self.set_lambda(default_lambda() if lam is None else lam)
         self.rate_scale = float(rate_scale)
         self.safe_distance = float(safe_distance)
@@ -113,11 +114,14 @@ class FISCLIK(CLIK):
         ``lam`` is one Lambda (30,) for every row, or one per row (n, 30) for observations
         (n, 35) (the GA's population); ``fis1`` and ``fis2`` are then banks of n systems.
         """
-        arr = np.asarray(lam, dtype=float) if not isinstance(lam, (str, bytes)) else lam
-        if np.ndim(arr) == 2:
-            if len(arr) == 0:
+        try:
+            ndim = np.ndim(lam)  # nothing converted yet: the gene checks name a bad value
+        except ValueError:  # a ragged nesting: named by validate_lambda
+            ndim = -1
+        if ndim == 2:
+            if len(lam) == 0:
                 raise ControllerError("set_lambda: lam of shape (0, 30) holds no Lambda")
-            self.lam = G.validate_gene_rows(arr, G.GENES, lambda i: f"lam[{i}]")
+            self.lam = G.validate_gene_rows(lam, G.GENES, lambda i: f"lam[{i}]")
             self.fis1, self.fis2 = banks_from_lambdas(self.lam)
         else:
             self.lam = G.validate_lambda(lam)

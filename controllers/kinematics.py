@@ -24,6 +24,9 @@ from space_capture.rotations import cross3, norm3
 
 #: Bodies whose mass and inertia ``model_error`` perturbs.
 PERTURBED_BODIES = ("servicer", *ARM_BODIES)
+#: the explicit ``mass_scale`` factors taken [-]: a model a million times off is no model of the
+#: arm (a factor of 1e300 made MuJoCo warn of a singular inertia and the torques 1e301)
+MASS_SCALE_RANGE = (1e-3, 1e3)
 
 
 class OwnModel:
@@ -61,8 +64,8 @@ class OwnModel:
             # drawn after the SMS factors, so that those stay as they were before the target's
             self.target_scale = np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0)
         if mass_scale is not None:
-            self._perturb(mass_scale)
-        self.mass_scale = tuple(float(x) for x in (mass_scale or (1.0, 1.0, 1.0)))
+            mass_scale = self._perturb(mass_scale)
+        self.mass_scale = (1.0, 1.0, 1.0) if mass_scale is None else mass_scale
         self.link2 = self.model.body("link2").id
         nv = self.model.nv
         self._jacp = np.zeros((3, nv))
@@ -71,15 +74,20 @@ class OwnModel:
         self._acc = np.zeros(nv)
         self._tau = np.zeros(nv)
 
-    def _perturb(self, scale) -> None:
-        scale = np.asarray(scale, dtype=float)
-        if scale.shape != (3,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise ControllerError(f"mass_scale={tuple(scale)!r} must be 3 positive factors")
-        for name, k in zip(PERTURBED_BODIES, scale, strict=True):
+    def _perturb(self, scale) -> tuple[float, float, float]:
+        """Scale the masses and inertias of :data:`PERTURBED_BODIES` by ``scale`` (3,), each
+        factor in [:data:`MASS_SCALE_RANGE`]; returns the factors as floats."""
+        lo, hi = MASS_SCALE_RANGE
+        items = list(scale) if isinstance(scale, (list, tuple, np.ndarray)) and np.ndim(scale) == 1 else None
+        if items is None or len(items) != 3 or not all(is_real(k) and lo <= k <= hi for k in items):
+            raise ControllerError(f"mass_scale={short_repr(scale)} must be 3 factors in [{lo:g}, {hi:g}]")
+        factors = (float(items[0]), float(items[1]), float(items[2]))
+        for name, k in zip(PERTURBED_BODIES, factors, strict=True):
             b = self.model.body(name).id
             self.model.body_mass[b] *= k
             self.model.body_inertia[b] *= k
         mujoco.mj_setConst(self.model, self.data)
+        return factors
 
     def target_inertia(self, scenario=None) -> np.ndarray:
         """The controller's model of the target's principal moments [kg m^2]: the scenario's

@@ -3,13 +3,13 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import unwrapped
+from conftest import one_line_error, unwrapped
 
 from space_capture.controllers import FISCLIK, hand_designed_lambda
 from space_capture.controllers import genes as G
 from space_capture.controllers.objectives import Proximity
 from space_capture.envs.observation import Observation
-from space_capture.errors import ControllerError
+from space_capture.errors import ControllerError, LambdaError
 
 
 def _prox(distance, rate):
@@ -60,6 +60,29 @@ def test_from_lambda_loads_a_file_and_keeps_its_meta(tmp_path):
 def test_bad_normalisations_are_rejected():
     with pytest.raises(ControllerError, match="safe_distance"):
         FISCLIK(safe_distance=0.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"rate_scale": "a"}, {"safe_distance": None}, {"rate_scale": [1, 2]}, {"velocity_scale": float("inf")}]
+)
+def test_normalisations_of_the_wrong_kind_are_controller_errors_naming_them(kwargs):
+    ((key, value),) = kwargs.items()
+    message = one_line_error(lambda: FISCLIK(**kwargs), ControllerError)
+    assert message.startswith(f"{key}={value!r}")
+
+
+@pytest.mark.parametrize(
+    "lam, named",
+    [
+        (["a"] * 30, "gene 1 (fis1.angle.centre) = 'a'"),
+        ({"a": 1}, "{'a': 1}"),
+        ([["a"] * 30] * 2, "lam[0]: gene 1"),
+        ([[0.5] * 30, [0.5] * 3], "gene 1"),
+    ],
+)
+def test_lambdas_that_are_no_numbers_are_lambda_errors_naming_the_gene(lam, named):
+    assert named in one_line_error(lambda: FISCLIK(lam), LambdaError)
+    assert named in one_line_error(lambda: FISCLIK().set_lambda(lam), LambdaError)
 
 
 def test_shipped_paper_protocol_lambda_is_the_papers_ga_run_and_reproduces_its_j():

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import one_line_error
 
 from space_capture.controllers.kinematics import OwnModel
 from space_capture.envs.paper_dynamics import PaperDynamics
@@ -88,6 +89,17 @@ def test_bad_model_error_is_rejected():
         OwnModel(model_error=-0.1)
     with pytest.raises(ControllerError, match="mass_scale"):
         OwnModel(mass_scale=(1.0, -1.0, 1.0))
+
+
+@pytest.mark.parametrize("scale", [5, float("nan"), "abc", (1.0, 1.0), [1.0, 1.0, 1e300], [True, 1.0, 1.0]])
+def test_mass_scales_that_are_not_three_factors_in_range_are_controller_errors_naming_them(scale):
+    message = one_line_error(lambda: OwnModel(mass_scale=scale), ControllerError)
+    assert message.startswith("mass_scale=") and "3 factors in [0.001, 1000]" in message
+
+
+def test_mass_scale_as_an_array_is_taken_as_floats():
+    own = OwnModel(mass_scale=np.array([1.0, 2.0, 0.5]))
+    assert own.mass_scale == (1.0, 2.0, 0.5) and all(type(k) is float for k in own.mass_scale)
 
 
 def test_row_models_equal_the_single_model_row_by_row(rng):
