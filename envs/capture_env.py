@@ -19,7 +19,7 @@ from space_capture.envs import core, floating
 from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, check_public_names
 from space_capture.envs.observation import OBS_BOUND, obs_dim
 from space_capture.envs.scenario import MAX_CONTROL_STEPS, Scenario, load_scenario
-from space_capture.errors import ActionError, EnvError, ScenarioError
+from space_capture.errors import ActionError, EnvError, ResetNeededError, ScenarioError
 
 #: ``render_quality``: "fast" renders without shadows and reflections (the default, for
 #: RL and quick looks), "high" with the MJCF's shadows and reflections (the CLI's videos).
@@ -399,11 +399,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self._base_explicit = base is not None
         self.base = floating.check_base(base) if base is not None else self.scenario.base
         if not (is_real(physics_dt) and physics_dt > 0):
-            raise ScenarioError(f"physics_dt={physics_dt!r} must be a finite positive number")
+            raise EnvError(f"physics_dt={physics_dt!r} must be a finite positive number")
         if not isinstance(integrator, str) or integrator not in _INTEGRATORS:
-            raise ScenarioError(f"integrator={integrator!r} must be one of {sorted(_INTEGRATORS)}")
+            raise EnvError(f"integrator={integrator!r} must be one of {sorted(_INTEGRATORS)}")
         weights = (("tracking_weight", tracking_weight), ("effort_weight", effort_weight))
-        require_non_negative((*weights, ("violation_penalty", violation_penalty)), ScenarioError)
+        require_non_negative((*weights, ("violation_penalty", violation_penalty)), EnvError)
         self._physics_dt = float(physics_dt)
         self._integrator = integrator
         steps = self._frame_skip_for(self.scenario)
@@ -604,7 +604,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     def step(self, action):
         self._check_open()
         if self._reset_needed:
-            raise EnvError("step() before reset(): call reset() first")
+            raise ResetNeededError("step() before reset(): call reset() first")
         tau = self._torques(action)
         (clearance,), (violated,), (diverged,) = self._lockstep.advance([0], tau[None], [self._disturbance()])
         out = self._outcome(tau, clearance, violated, diverged, truncate=False)  # TimeLimit truncates

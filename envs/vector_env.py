@@ -31,7 +31,7 @@ from space_capture.envs import core
 from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed, torque_of_action
 from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import MAX_CONTROL_STEPS, load_scenario
-from space_capture.errors import ActionError, EnvError
+from space_capture.errors import ActionError, EnvError, ResetNeededError
 
 _TYPES: dict[type, tuple] = {bool: (bool, np.bool_), float: (int, float, np.number)}
 
@@ -167,13 +167,15 @@ class SpaceCaptureVectorEnv(VectorEnv):
     def step(self, actions):
         self._check_open()
         if not self._started:
-            raise EnvError("step() before reset(): call reset() first")
+            raise ResetNeededError("step() before reset(): call reset() first")
+        given = actions
         try:
             actions = np.asarray(actions)
         except (TypeError, ValueError, OverflowError):
-            raise ActionError(f"actions must be an array ({self.num_envs}, 5), got {short_repr(actions)}") from None
+            raise ActionError(f"actions must be an array ({self.num_envs}, 5), got {short_repr(given)}") from None
         if actions.shape[:1] != (self.num_envs,):
-            raise EnvError(f"actions must have shape ({self.num_envs}, 5), got {actions.shape}")
+            got = f"shape {actions.shape}" if actions.ndim else short_repr(given)
+            raise ActionError(f"actions must have shape ({self.num_envs}, 5) [N m, paper order], got {got}")
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)

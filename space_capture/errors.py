@@ -7,6 +7,8 @@ keep working.
 
 from __future__ import annotations
 
+from gymnasium.error import ResetNeeded
+
 
 class SpaceCaptureError(Exception):
     """Base class of every error raised by space-capture."""
@@ -22,6 +24,12 @@ class ScenarioError(SpaceCaptureError, ValueError):
 
 class EnvError(SpaceCaptureError, ValueError):
     """An environment was constructed with an invalid or contradictory argument."""
+
+
+class ResetNeededError(EnvError, ResetNeeded):
+    """``step()`` before the first ``reset()``: an :class:`EnvError` that is also Gymnasium's
+    ``ResetNeeded``, which its order-enforcing wrapper raises first on a ``gym.make`` env, so
+    that ``except gymnasium.error.ResetNeeded`` catches both."""
 
 
 class ActionError(SpaceCaptureError, ValueError):

@@ -361,6 +361,37 @@ def test_reward_weights_whose_failure_penalty_would_overflow_are_refused_naming_
     assert f"{key}={value!r}" in message and "overflow" in message
 
 
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"tracking_weight": float("nan")},
+        {"effort_weight": -1.0},
+        {"violation_penalty": "1"},
+        {"physics_dt": -0.01},
+        {"integrator": "leapfrog"},
+    ],
+)
+def test_physics_and_reward_keywords_of_a_bad_value_are_env_errors_naming_them(kwargs):
+    ((key, value),) = kwargs.items()
+    message = one_line_error(lambda: gym.make("SpaceCapture-v0", **kwargs), EnvError)
+    assert f"{key}={value!r}" in message
+
+
+@pytest.mark.parametrize("make", ["gym.make", "bare", "vector"])
+def test_step_before_reset_is_gymnasiums_reset_needed_on_every_path(make):
+    if make == "vector":
+        env = gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point")
+        action = np.zeros((2, 5))
+    else:
+        env = gym.make("SpaceCapture-v0") if make == "gym.make" else SpaceCaptureEnv()
+        action = np.zeros(5)
+    with pytest.raises(gym.error.ResetNeeded) as info:
+        env.step(action)
+    # the package's own env raises its EnvError, which Gymnasium's handlers catch too
+    assert make == "gym.make" or isinstance(info.value, EnvError)
+    env.close()
+
+
 @pytest.mark.parametrize("make", ["single", "vector"])
 def test_a_normalised_action_of_any_size_saturates_without_overflow(make):
     if make == "single":

@@ -93,7 +93,7 @@ def test_seeds_and_scenarios_per_sub_env():
         venv.reset(options={"scenario": ["training"] * 3})
     with pytest.raises(EnvError, match="num_envs"):
         SpaceCaptureVectorEnv(0)
-    with pytest.raises(EnvError, match="actions must have shape"):
+    with pytest.raises(ActionError, match="actions must have shape"):
         venv.step(np.zeros((3, 5)))
 
 
