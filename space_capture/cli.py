@@ -324,11 +324,12 @@ def cmd_train(args) -> int:
     import logging
 
     from space_capture.train import GASettings, Trainer
+    from space_capture.train.ga import MAX_WORKERS
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     log = _log(args)
-    if args.workers < 1:
-        raise SpaceCaptureError(f"--workers {args.workers} must be at least 1 (1 = serial)")
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise SpaceCaptureError(f"--workers {args.workers} must be in [1, {MAX_WORKERS}] (1 = serial)")
     if not (math.isfinite(args.dask_timeout) and args.dask_timeout > 0):
         raise SpaceCaptureError(f"--dask-timeout {args.dask_timeout} must be a positive number of seconds")
     common = dict(

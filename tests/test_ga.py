@@ -18,6 +18,7 @@ from space_capture.controllers import FISCLIK
 from space_capture.controllers import genes as G
 from space_capture.errors import CheckpointError, SpaceCaptureError
 from space_capture.train import GASettings, Trainer
+from space_capture.train.ga import MAX_WORKERS
 
 SMOKE = GASettings(population=6, generations=2, elitism=1, tournament_size=2, seed=3)
 
@@ -304,12 +305,12 @@ def _one_line(err) -> str:
     return msg
 
 
-@pytest.mark.parametrize("workers", ["x", 2.5, 0, -3, True, False, None, np.float64(2.0)])
-def test_trainer_refuses_workers_that_are_not_an_integer_of_at_least_one_at_construction(tmp_path, workers):
+@pytest.mark.parametrize("workers", ["x", 2.5, 0, -3, True, False, None, np.float64(2.0), 513, 100_000])
+def test_trainer_refuses_workers_that_are_not_an_integer_from_one_to_the_cap_at_construction(tmp_path, workers):
     with pytest.raises(SpaceCaptureError) as err:
         Trainer(SMOKE, tmp_path / "run", workers=workers, progress=False, video=False)
     msg = _one_line(err)
-    assert f"workers={workers!r}" in msg and "must be an integer >= 1" in msg
+    assert f"workers={workers!r}" in msg and f"must be an integer in [1, {MAX_WORKERS}]" in msg
     assert not (tmp_path / "run").exists()  # refused before any folder is made
 
 

@@ -298,6 +298,11 @@ def _check_settings_arg(name: str, settings) -> None:
         raise SpaceCaptureError(f"Trainer {name}={short_repr(settings)} must be a GASettings")
 
 
+#: The most pool workers, each a process of its own (one per chunk of a generation: a pool
+#: never starts more than the population's size).
+MAX_WORKERS = 512
+
+
 def _check_out_dir(out_dir) -> None:
     """``out_dir`` must be a path (whether it can be written is probed by the run)."""
     if not isinstance(out_dir, (str, os.PathLike)):
@@ -310,8 +315,10 @@ def _check_trainer_args(settings, out_dir, workers, dask, dask_timeout) -> None:
     address or None, ``dask_timeout`` a finite number of seconds > 0."""
     _check_settings_arg("settings", settings)
     _check_out_dir(out_dir)
-    if not (is_count(workers) and workers >= 1):
-        raise SpaceCaptureError(f"Trainer workers={short_repr(workers)} must be an integer >= 1 (1 = serial)")
+    if not (is_count(workers) and 1 <= workers <= MAX_WORKERS):
+        raise SpaceCaptureError(
+            f"Trainer workers={short_repr(workers)} must be an integer in [1, {MAX_WORKERS}] (1 = serial)"
+        )
     if not (dask is None or isinstance(dask, str)):
         raise SpaceCaptureError(f"Trainer dask={short_repr(dask)} must be a scheduler address, 'local' or None")
     if not (is_real(dask_timeout) and dask_timeout > 0):
