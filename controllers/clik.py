@@ -452,7 +452,7 @@ class CLIK(Controller):
         o, errors = parse_rows(arr)
         every = not any(errors)  # the common case: every row's observation is good
         good = np.ones(len(arr), dtype=bool) if every else np.array([e is None for e in errors])
-        tau = None if every else np.full((len(arr), 5), np.nan)
+        tau = np.empty((0, 5)) if every else np.full((len(arr), 5), np.nan)  # every row: the kernel's own
         if good.any():
             trajectories = self._trajectories(len(arr))
             sub = o if every else o.map(lambda a: a[good])
@@ -473,7 +473,7 @@ class CLIK(Controller):
                 else:
                     tau[good] = tau_good
             else:
-                if tau is None:
+                if every:
                     tau = np.full((len(arr), 5), np.nan)
                 for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):
                     if msg is not None:

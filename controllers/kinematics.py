@@ -9,6 +9,7 @@ errors the paper mentions.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -47,7 +48,10 @@ class OwnModel:
     singular_error: type | None = None
 
     def __init__(
-        self, model_error: float = 0.0, model_error_seed: int = 0, mass_scale: tuple[float, float, float] | None = None
+        self,
+        model_error: float = 0.0,
+        model_error_seed: int = 0,
+        mass_scale: Sequence[float] | np.ndarray | None = None,
     ):
         if not (is_real(model_error) and 0 <= model_error < 0.5):
             raise ControllerError(f"model_error={short_repr(model_error)} must be a number in [0, 0.5)")
@@ -63,9 +67,8 @@ class OwnModel:
             mass_scale = tuple(np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0))
             # drawn after the SMS factors, so that those stay as they were before the target's
             self.target_scale = np.clip(1 + model_error * rng.standard_normal(3), 0.2, 5.0)
-        if mass_scale is not None:
-            mass_scale = self._perturb(mass_scale)
-        self.mass_scale = (1.0, 1.0, 1.0) if mass_scale is None else mass_scale
+        #: the factors applied ``(servicer, link1, link2)`` [-]
+        self.mass_scale = (1.0, 1.0, 1.0) if mass_scale is None else self._perturb(mass_scale)
         self.link2 = self.model.body("link2").id
         nv = self.model.nv
         self._jacp = np.zeros((3, nv))

@@ -426,7 +426,7 @@ class _RowSet(NamedTuple):
     models: list
     datas: list
     views: list
-    index: np.ndarray
+    ids: np.ndarray
     chunk: int | None
 
 
@@ -553,7 +553,7 @@ class Lockstep:
         )  # fmt: skip
         checks = core_jit.interval if core_jit.ENABLED else interval_checks
         clearance, violated, diverged = checks(
-            states, sensors, rs.index, state0[:, _TIME], self._advance_s, self._clock_tol,
+            states, sensors, rs.ids, state0[:, _TIME], self._advance_s, self._clock_tol,
             self._qpos_qvel, self._runaway, self.limit_adr, self.limit_lo, self.limit_hi, self.sensors,
         )  # fmt: skip
         self._write_back(rs, ctrl[:, -1], diverged)
@@ -591,7 +591,7 @@ class Lockstep:
         controls held over the interval (``last_control``, ``ctrl`` then ``qfrc_applied``),
         or, diverged, the last finite state and no controls, so that obs and info never
         hold NaN. One ``mj_setState`` per row (:data:`_END`)."""
-        ns, index, k = self.nstate, rs.index, len(rs.index)
+        ns, index, k = self.nstate, rs.ids, len(rs.ids)
         end = self._end[:k]
         end[:, :ns] = self._states[:k, -1]
         end[:, ns:] = last_control
@@ -614,7 +614,7 @@ class Lockstep:
         _ee_jacobians(rs.models, rs.datas, self.idx, jacs)
         end = self._end[: len(rows)]
         return _observed_views(
-            self.idx, end[:, self._qpos], end[:, self._qvel], rs.views, self._capture_local[rs.index], jacs, base_idx
+            self.idx, end[:, self._qpos], end[:, self._qvel], rs.views, self._capture_local[rs.ids], jacs, base_idx
         )
 
     def clock(self, k: int) -> np.ndarray:

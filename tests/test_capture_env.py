@@ -379,6 +379,8 @@ def test_physics_and_reward_keywords_of_a_bad_value_are_env_errors_naming_them(k
 
 @pytest.mark.parametrize("make", ["gym.make", "bare", "vector"])
 def test_step_before_reset_is_gymnasiums_reset_needed_on_every_path(make):
+    env: Any
+    action: np.ndarray
     if make == "vector":
         env = gym.make_vec("SpaceCapture-v0", num_envs=2, vectorization_mode="vector_entry_point")
         action = np.zeros((2, 5))
