@@ -421,13 +421,12 @@ def tracking_error(data, idx: Indices) -> float:
 # -- physics ----------------------------------------------------------------------------------
 class _RowSet(NamedTuple):
     """What :class:`Lockstep` reads per row of a set of rows, fetched once: the rows' models,
-    datas and :func:`_views`, their indices, and the rollout's chunk of rows per task."""
+    datas and :func:`_views`, and their indices."""
 
     models: list
     datas: list
     views: list
     ids: np.ndarray
-    chunk: int | None
 
 
 class Lockstep:
@@ -548,9 +547,8 @@ class Lockstep:
         if self._pool is None:  # closed
             raise EnvError("the lockstep is closed")
         self._pool.rollout(
-            rs.models, self._scratch, state0, ctrl, state=states, sensordata=sensors, chunk_size=rs.chunk,
-            **self._rollout_args,
-        )  # fmt: skip
+            rs.models, self._scratch, state0, ctrl, state=states, sensordata=sensors, **self._rollout_args
+        )
         checks = core_jit.interval if core_jit.ENABLED else interval_checks
         clearance, violated, diverged = checks(
             states, sensors, rs.ids, state0[:, _TIME], self._advance_s, self._clock_tol,
@@ -573,16 +571,11 @@ class Lockstep:
         if rs is None:
             if len(self._rowsets) >= 64:  # row sets of ended episodes are not kept forever
                 self._rowsets.clear()
-            k = len(rows)
             rs = self._rowsets[key] = _RowSet(
                 [self.models[r] for r in rows],
                 [self.datas[r] for r in rows],
                 [self._views[r] for r in rows],
                 np.asarray(rows, dtype=np.int64),
-                # MuJoCo's default, ten tasks a thread, pays its pool's dispatch per task: one task
-                # a thread (the rows step one model, so their steps cost alike); None on the
-                # calling thread, where there is no pool
-                -(-k // self.nthread) if self.nthread > 0 else None,
             )
         return rs
 
