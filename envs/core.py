@@ -419,6 +419,11 @@ def tracking_error(data, idx: Indices) -> float:
 
 
 # -- physics ----------------------------------------------------------------------------------
+#: The most sets of rows whose look-ups a lockstep or a vector env keeps (:class:`_RowSet`):
+#: an episode's rows step as one set until one ends, so a batch meets a few sets, not many.
+MAX_ROW_SETS = 64
+
+
 class _RowSet(NamedTuple):
     """What :class:`Lockstep` reads per row of a set of rows, fetched once: the rows' models,
     datas and :func:`_views`, and their indices."""
@@ -569,7 +574,7 @@ class Lockstep:
         key = tuple(rows)
         rs = self._rowsets.get(key)
         if rs is None:
-            if len(self._rowsets) >= 64:  # row sets of ended episodes are not kept forever
+            if len(self._rowsets) >= MAX_ROW_SETS:  # row sets of ended episodes are not kept forever
                 self._rowsets.clear()
             rs = self._rowsets[key] = _RowSet(
                 [self.models[r] for r in rows],

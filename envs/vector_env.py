@@ -238,7 +238,7 @@ class SpaceCaptureVectorEnv(VectorEnv):
         key = tuple(rows)
         c = self._consts.get(key)
         if c is None:
-            if len(self._consts) >= 64:  # the sets of rows of ended episodes
+            if len(self._consts) >= core.MAX_ROW_SETS:  # the sets of rows of ended episodes
                 self._consts.clear()
             envs = [self.envs[i] for i in rows]
             c = self._consts[key] = _RowsConsts(
@@ -275,6 +275,12 @@ class SpaceCaptureVectorEnv(VectorEnv):
         if not fast:
             if a is not None and a.dtype != object and a.shape != (len(envs), 5):
                 raise ActionError(f"actions must have shape ({len(envs)}, 5) [N m, paper order], got shape {a.shape}")
+            try:
+                given = len(actions)
+            except TypeError:  # a scalar, None
+                given = None
+            if given != len(envs):
+                raise ActionError(f"actions must hold one action per row ({len(envs)}), got {short_repr(actions)}")
             out = []
             for r, e, x in zip(rows, envs, actions, strict=True):
                 try:  # the first bad row named, with the single env's message and kind

@@ -229,6 +229,35 @@ def test_vector_action_errors_name_the_shape_and_the_bad_sub_env():
         venv.step(actions)
 
 
+def test_step_batch_refuses_a_list_of_actions_of_another_length_naming_it():
+    venv = SpaceCaptureVectorEnv(3, nthread=0)
+    venv.reset(seed=0)
+    for actions in ([[0.0] * 5] * 2, 5.0, None):
+        with pytest.raises(ActionError, match=r"^actions must hold one action per row \(3\), got "):
+            venv.step_batch([0, 1, 2], actions)
+
+
+def test_a_sub_env_reset_between_batch_steps_steps_with_its_new_scenario_limits_and_horizon():
+    from space_capture.envs.capture_env import SpaceCaptureEnv
+    from space_capture.envs.scenario import load_scenario
+
+    venv = SpaceCaptureVectorEnv(2, nthread=0, torque_limit=[500.0, 500.0, 500.0, 400.0, 400.0])
+    venv.reset(seed=0)
+    tau = np.full((2, 5), 450.0)  # beyond the two arm motors' range: the limits enter J
+    for _ in range(3):  # rows {0, 1} step as one set: their look-ups are kept
+        venv.step_batch([0, 1], tau)
+    short = load_scenario("testing").with_(name="short", duration=1.0)  # 10 control steps
+    venv.reset_rows([1], [short])
+    single = SpaceCaptureEnv(scenario=short, torque_limit=[500.0, 500.0, 500.0, 400.0, 400.0])
+    single.reset(seed=0)
+    for step in range(1, 11):
+        obs, reward, _, truncated, info = venv.step_batch([0, 1], tau)
+        obs1, reward1, _, _, info1 = single.step(tau[1])
+        np.testing.assert_array_equal(obs[1], obs1)
+        assert reward[1] == reward1 and info["J"][1] == info1["J"]
+        assert truncated[1] == (step == single.episode_steps), step  # the new scenario's horizon
+
+
 def test_a_vector_env_refused_half_way_through_its_construction_closes_without_an_error():
     import gc
     import warnings
