@@ -450,7 +450,7 @@ class CLIK(Controller):
                 raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q[0]!r}")
             return tau
         o, errors = parse_rows(arr)
-        every = not any(errors)  # the common case: every row's observation is good
+        every = all(e is None for e in errors)  # the common case: every row's observation is good
         good = np.ones(len(arr), dtype=bool) if every else np.array([e is None for e in errors])
         tau = np.empty((0, 5)) if every else np.full((len(arr), 5), np.nan)  # every row: the kernel's own
         if good.any():

@@ -116,8 +116,11 @@ class FISCLIK(CLIK):
         """
         try:
             ndim = np.ndim(lam)  # nothing converted yet: the gene checks name a bad value
-        except ValueError:  # a ragged nesting: named by validate_lambda
+        except ValueError:  # a ragged nesting: rows of other lengths named row by row
             ndim = -1
+            if isinstance(lam, (list, tuple)) and all(isinstance(r, (list, tuple, np.ndarray)) for r in lam):
+                for i, row in enumerate(lam):
+                    G.validate_genes(row, G.GENES, f"lam[{i}]")
         if ndim == 2:
             if len(lam) == 0:
                 raise ControllerError("set_lambda: lam of shape (0, 30) holds no Lambda")

@@ -81,7 +81,10 @@ class OwnModel:
         """Scale the masses and inertias of :data:`PERTURBED_BODIES` by ``scale`` (3,), each
         factor in [:data:`MASS_SCALE_RANGE`]; returns the factors as floats."""
         lo, hi = MASS_SCALE_RANGE
-        items = list(scale) if isinstance(scale, (list, tuple, np.ndarray)) and np.ndim(scale) == 1 else None
+        try:  # any sequence of 3 numbers (a list, a tuple, an array, a range); nothing nested
+            items = None if isinstance(scale, (str, bytes, dict)) else list(scale)
+        except TypeError:  # a scalar
+            items = None
         if items is None or len(items) != 3 or not all(is_real(k) and lo <= k <= hi for k in items):
             raise ControllerError(f"mass_scale={short_repr(scale)} must be 3 factors in [{lo:g}, {hi:g}]")
         factors = (float(items[0]), float(items[1]), float(items[2]))

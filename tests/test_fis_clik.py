@@ -77,7 +77,7 @@ def test_normalisations_of_the_wrong_kind_are_controller_errors_naming_them(kwar
         (["a"] * 30, "gene 1 (fis1.angle.centre) = 'a'"),
         ({"a": 1}, "{'a': 1}"),
         ([["a"] * 30] * 2, "lam[0]: gene 1"),
-        ([[0.5] * 30, [0.5] * 3], "gene 1"),
+        ([list(hand_designed_lambda()), [0.5] * 3], "lam[1]: must hold 30 genes, got shape (3,)"),
     ],
 )
 def test_lambdas_that_are_no_numbers_are_lambda_errors_naming_the_gene(lam, named):

@@ -91,14 +91,17 @@ def test_bad_model_error_is_rejected():
         OwnModel(mass_scale=(1.0, -1.0, 1.0))
 
 
-@pytest.mark.parametrize("scale", [5, float("nan"), "abc", (1.0, 1.0), [1.0, 1.0, 1e300], [True, 1.0, 1.0]])
+@pytest.mark.parametrize(
+    "scale", [5, float("nan"), "abc", (1.0, 1.0), [1.0, 1.0, 1e300], [True, 1.0, 1.0], [1.0, [1.0], 1.0], {"a": 1}]
+)
 def test_mass_scales_that_are_not_three_factors_in_range_are_controller_errors_naming_them(scale):
     message = one_line_error(lambda: OwnModel(mass_scale=scale), ControllerError)
     assert message.startswith("mass_scale=") and "3 factors in [0.001, 1000]" in message
 
 
-def test_mass_scale_as_an_array_is_taken_as_floats():
-    own = OwnModel(mass_scale=np.array([1.0, 2.0, 0.5]))
+@pytest.mark.parametrize("scale", [np.array([1.0, 2.0, 0.5]), (1, 2, 0.5), [np.float32(1), 2, 0.5]])
+def test_mass_scale_as_any_sequence_of_three_numbers_is_taken_as_floats(scale):
+    own = OwnModel(mass_scale=scale)
     assert own.mass_scale == (1.0, 2.0, 0.5) and all(type(k) is float for k in own.mass_scale)
 
 

@@ -78,6 +78,9 @@ CROSSOVERS = ("scattered", "single_point", "two_points", "uniform")
 #: row are written per generation. Table 4's run is 20 x 100.
 MAX_POPULATION = MAX_NUM_ENVS
 MAX_GENERATIONS = 1_000_000
+#: The most pool workers, each a process of its own (one per chunk of a generation: a pool
+#: never starts more than the population's size).
+MAX_WORKERS = 512
 
 
 @dataclass(frozen=True)
@@ -296,11 +299,6 @@ def _check_settings_arg(name: str, settings) -> None:
     """``settings`` (the argument ``name``) must be a :class:`GASettings`."""
     if not isinstance(settings, GASettings):
         raise SpaceCaptureError(f"Trainer {name}={short_repr(settings)} must be a GASettings")
-
-
-#: The most pool workers, each a process of its own (one per chunk of a generation: a pool
-#: never starts more than the population's size).
-MAX_WORKERS = 512
 
 
 def _check_out_dir(out_dir) -> None:
