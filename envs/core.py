@@ -25,6 +25,7 @@ definition and the reference the tests hold the twins to.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -424,6 +425,19 @@ def tracking_error(data, idx: Indices) -> float:
 MAX_ROW_SETS = 64
 
 
+def per_row_set(cache: dict, rows: list, build: Callable[[], Any]) -> Any:
+    """``cache``'s entry for the set of rows ``rows``, made by ``build()`` once per set (an
+    episode's rows step as the same set until one ends); the cache is emptied once it holds
+    :data:`MAX_ROW_SETS` sets, most of them of ended episodes."""
+    key = tuple(rows)
+    value = cache.get(key)
+    if value is None:
+        if len(cache) >= MAX_ROW_SETS:
+            cache.clear()
+        value = cache[key] = build()
+    return value
+
+
 class _RowSet(NamedTuple):
     """What :class:`Lockstep` reads per row of a set of rows, fetched once: the rows' models,
     datas and :func:`_views`, and their indices."""
@@ -569,20 +583,17 @@ class Lockstep:
         return np.where(diverged, end, np.minimum(clearance, end)), violated, diverged
 
     def _rowset(self, rows: list) -> _RowSet:
-        """The :class:`_RowSet` of ``rows``, built once per set of rows (an episode's rows
-        step as the same set until one ends)."""
-        key = tuple(rows)
-        rs = self._rowsets.get(key)
-        if rs is None:
-            if len(self._rowsets) >= MAX_ROW_SETS:  # row sets of ended episodes are not kept forever
-                self._rowsets.clear()
-            rs = self._rowsets[key] = _RowSet(
+        """The :class:`_RowSet` of ``rows`` (:func:`per_row_set`)."""
+        return per_row_set(
+            self._rowsets,
+            rows,
+            lambda: _RowSet(
                 [self.models[r] for r in rows],
                 [self.datas[r] for r in rows],
                 [self._views[r] for r in rows],
                 np.asarray(rows, dtype=np.int64),
-            )
-        return rs
+            ),
+        )
 
     def _write_back(self, rs: _RowSet, last_control: np.ndarray, diverged: np.ndarray) -> None:
         """Write each row's interval end into its data and forward it: the end state and the

@@ -233,19 +233,14 @@ class SpaceCaptureVectorEnv(VectorEnv):
         return obs, reward, terminated, truncated, info
 
     def _rows_consts(self, rows: list) -> _RowsConsts:
-        """The :class:`_RowsConsts` of sub-envs ``rows``, gathered once per set of rows
-        until one of them resets (:meth:`_reset_sub` forgets them all)."""
-        key = tuple(rows)
-        c = self._consts.get(key)
-        if c is None:
-            if len(self._consts) >= core.MAX_ROW_SETS:  # the sets of rows of ended episodes
-                self._consts.clear()
-            envs = [self.envs[i] for i in rows]
-            c = self._consts[key] = _RowsConsts(
-                envs, self._lo[rows], self._hi[rows], self._dt[rows], self._horizon[rows],
-                [self._disturbances[i] for i in rows],
-            )  # fmt: skip
-        return c
+        """The :class:`_RowsConsts` of sub-envs ``rows`` (:func:`~space_capture.envs.core.per_row_set`),
+        gathered until one of them resets (:meth:`_reset_sub` forgets them all)."""
+
+        def build() -> _RowsConsts:
+            envs, disturbances = [self.envs[i] for i in rows], [self._disturbances[i] for i in rows]
+            return _RowsConsts(envs, self._lo[rows], self._hi[rows], self._dt[rows], self._horizon[rows], disturbances)
+
+        return core.per_row_set(self._consts, rows, build)
 
     def step_rows(self, rows, actions) -> list[tuple]:
         """:meth:`step_batch` as one ``(obs, reward, terminated, truncated, info)`` per row,
