@@ -452,7 +452,7 @@ class CLIK(Controller):
         o, errors = parse_rows(arr)
         every = all(e is None for e in errors)  # the common case: every row's observation is good
         good = np.ones(len(arr), dtype=bool) if every else np.array([e is None for e in errors])
-        tau = np.empty((0, 5)) if every else np.full((len(arr), 5), np.nan)  # every row: the kernel's own
+        tau = np.full((len(arr), 5), np.nan)
         if good.any():
             trajectories = self._trajectories(len(arr))
             sub = o if every else o.map(lambda a: a[good])
@@ -468,13 +468,8 @@ class CLIK(Controller):
             finite = np.isfinite(tau_good).all(axis=1)
             singular = (self.own.singular_error or SingularJacobianError).__name__
             if finite.all() and not any(errs):  # the common case: every good row's torques
-                if every:  # a new array (inverse_dynamics'), the batch's torques as they are
-                    tau = tau_good
-                else:
-                    tau[good] = tau_good
+                tau[good] = tau_good
             else:
-                if every:
-                    tau = np.full((len(arr), 5), np.nan)
                 for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):
                     if msg is not None:
                         msg = f"{singular}: {msg}"
