@@ -433,12 +433,20 @@ class Predictive(Trajectory):
             return
         self.aim_pose = self._docking_pose(o, normals[self._grid_index(self.window.dock)])
         if self.aim_pose is None:
-            poses = [self._docking_pose(o, n) for n in normals]
-            mask = [pose is not None for pose in poses]
-            w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=mask, start_mask=clear)
+            # the docking poses computed as the window asks for them, not on the whole grid:
+            # the same window, with 7x fewer poses in an envelope training generation
+            poses: dict[int, np.ndarray | None] = {}
+
+            def dockable(i: int) -> bool:
+                if i not in poses:
+                    poses[i] = self._docking_pose(o, normals[i])
+                return poses[i] is not None
+
+            w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=dockable, start_mask=clear)
             sp = self.spec
             if w is not None and w.dock + sp.dock_time + sp.track_time + self.aim_margin <= w.close + 1e-9:
-                self.window, self.aim_pose = w, poses[self._grid_index(w.dock)]
+                i = self._grid_index(w.dock)  # the admitted index, asked already
+                self.window, self.aim_pose = w, poses[i] if dockable(i) else None
         sp, ts = self.spec, self.window.start
         t_dock = self.window.dock
         self._transfer = t_dock - ts

@@ -103,6 +103,20 @@ def _mask(name: str, value, shape: tuple) -> np.ndarray:
     return mask
 
 
+def _first_admitted(hits: np.ndarray, ends: np.ndarray, admits) -> np.ndarray:
+    """The first of ``hits`` whose docking index ``ends[hit]`` ``admits`` (a function of a
+    grid index), asked in order and once per index; empty if none."""
+    refused: set[int] = set()
+    for h in hits.tolist():
+        k = int(ends[h])
+        if k in refused:
+            continue
+        if admits(k):
+            return np.array([h])
+        refused.add(k)
+    return hits[:0]
+
+
 def find_window(
     times,
     distance,
@@ -120,7 +134,10 @@ def find_window(
     ``transfer_time`` [s], one value per grid time, replaces ``spec.transfer_time`` for an
     approach starting then (a planner that knows how far its arm must travel);
     ``dock_mask``, one bool per grid time, admits only those docking times (a planner that
-    knows where its arm can dock), and ``start_mask`` only approaches starting then (one
+    knows where its arm can dock; or a function of a grid index returning that bool, asked
+    about the candidates' docking indices in their order, once each, until one is admitted:
+    the window of the mask of its answers, for a mask costly to compute in full), and
+    ``start_mask`` only approaches starting then (one
     that knows which of its transfers keep clear of an obstacle). Returns ``None`` when no
     approach fits on the track.
     """
@@ -154,11 +171,13 @@ def find_window(
     ends = starts + n1[starts]
     # samples [i, i + n1] for the transfer and [i + n1, i + n1 + n2] for docking + tracking
     fine = ((bad_t[ends + 1] - bad_t[starts]) == 0) & ((bad_d[ends + n2 + 1] - bad_d[ends]) == 0)
-    if dock_mask is not None:
+    if dock_mask is not None and not callable(dock_mask):
         fine &= _mask("dock_mask", dock_mask, t.shape)[ends]
     if start_mask is not None:
         fine &= _mask("start_mask", start_mask, t.shape)[starts]
     hits = np.flatnonzero(fine)
+    if callable(dock_mask):
+        hits = _first_admitted(hits, ends, dock_mask)
     if len(hits) == 0:
         return None
     i = int(starts[hits[0]])

@@ -48,6 +48,42 @@ def test_a_dock_mask_moves_the_docking_to_the_first_admitted_time():
         find_window(*args, dock_mask=np.ones(3, dtype=bool))
 
 
+def _dock_predicate_case(seed: int) -> tuple[tuple, dict, np.ndarray]:
+    """A random track with windows of seconds, transfers, start and dock masks."""
+    rng = np.random.default_rng(seed)
+    spec = WindowSpec(transfer_time=1.0, dock_time=0.5, track_time=1.0)
+    t = np.round(np.arange(0, 20.01, 0.1), 10)
+    facing = np.where(rng.random(len(t)) < 0.985, 0.1, 2.0)
+    kw = {
+        "t_from": float(rng.uniform(0, 5)),
+        "transfer_time": rng.uniform(1.0, 3.0, len(t)),
+        "start_mask": rng.random(len(t)) < 0.8,
+    }
+    return (t, np.full_like(t, 2.0), facing, 2.5, spec), kw, rng.random(len(t)) < rng.uniform(0.0, 0.3)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_dock_predicate_gives_the_window_of_its_answers_asking_each_index_once_in_order(seed):
+    args, kw, mask = _dock_predicate_case(seed)
+    asked: list[int] = []
+
+    def dockable(i):
+        asked.append(i)
+        return bool(mask[i])
+
+    expected = find_window(*args, dock_mask=mask, **kw)
+    assert find_window(*args, dock_mask=dockable, **kw) == expected
+    assert len(asked) == len(set(asked))  # each index at most once
+    assert not any(mask[i] for i in asked[:-1])  # it stops at the first admitted index
+    if expected is not None:
+        assert args[0][asked[-1]] == expected.dock
+
+
+def test_the_dock_predicate_cases_find_windows_and_none():
+    found = [find_window(*a, dock_mask=m, **kw) is not None for a, kw, m in map(_dock_predicate_case, range(12))]
+    assert any(found) and not all(found)
+
+
 def test_a_start_mask_moves_the_approach_to_the_first_admitted_start():
     spec = WindowSpec(transfer_time=1.0, dock_time=0.5, track_time=1.0)
     t = np.round(np.arange(0, 10.01, 0.1), 10)
