@@ -7,6 +7,8 @@ See the README section "Scenario format" for the file layout.
 
 from __future__ import annotations
 
+import functools
+
 import math
 import os
 import tomllib
@@ -135,7 +137,13 @@ class Disturbance:
 
     def __call__(self, t) -> np.ndarray:
         """``d(t)`` [N m] at a time ``t`` [s] (shape (5,)), or at a column of times (n, 1)."""
-        return np.asarray(self.amplitude) * np.sin(np.asarray(self.frequency) * t + np.asarray(self.phase))
+        amplitude, frequency, phase = self._arrays
+        return amplitude * np.sin(frequency * t + phase)
+
+    @functools.cached_property
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """amplitude, frequency and phase as arrays, made once (the env asks every control step)."""
+        return np.asarray(self.amplitude), np.asarray(self.frequency), np.asarray(self.phase)
 
     def at(self, times) -> np.ndarray:
         """``d(t)`` at each of ``times`` [s]: shape (len(times), 5), row i equal to ``self(times[i])``."""

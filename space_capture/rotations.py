@@ -50,7 +50,8 @@ def euler321_to_quat(euler) -> np.ndarray:
 
 def quat_to_matrix(quat) -> np.ndarray:
     """DCM of a quaternion (w, x, y, z); the quaternion need not be normalised."""
-    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    # Python floats: the same IEEE operations as numpy's scalars, at a fraction of their cost
+    w, x, y, z = (np.asarray(quat, dtype=float) / np.linalg.norm(quat)).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -88,8 +89,9 @@ def norm3(v) -> float:
 
 def cross3(a, b) -> np.ndarray:
     """Cross product of two 3-vectors (much faster than ``np.cross`` for single vectors)."""
-    a0, a1, a2 = a
-    b0, b1, b2 = b
+    # float64 arrays as Python floats: the same IEEE operations as numpy's scalars, faster
+    a0, a1, a2 = a.tolist() if type(a) is np.ndarray and a.dtype == np.float64 else a
+    b0, b1, b2 = b.tolist() if type(b) is np.ndarray and b.dtype == np.float64 else b
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 

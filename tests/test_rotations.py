@@ -37,6 +37,30 @@ def test_cross3_equals_numpy_cross_bit_for_bit(rng):
         for _ in range(200):
             a, b = scale * rng.normal(size=3), rng.normal(size=3)
             np.testing.assert_array_equal(cross3(a, b), np.cross(a, b))
+            np.testing.assert_array_equal(cross3(a.tolist(), b), np.cross(a, b))  # a list, an array
+    a32, b32 = rng.normal(size=3).astype(np.float32), rng.normal(size=3).astype(np.float32)
+    assert cross3(a32, b32).dtype == np.float32  # other dtypes keep numpy's arithmetic
+    np.testing.assert_array_equal(cross3(a32, b32), np.cross(a32, b32))
+
+
+def _quat_to_matrix_numpy(quat):
+    """quat_to_matrix's formula on numpy's scalars (as it was computed before Python floats)."""
+    w, x, y, z = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def test_quat_to_matrix_on_python_floats_keeps_numpys_bits(rng):
+    for scale in (1e-3, 1.0, 1e3):
+        for _ in range(200):
+            q = scale * rng.normal(size=4)
+            for given in (q, q.tolist(), q.astype(np.float32)):
+                np.testing.assert_array_equal(quat_to_matrix(given), _quat_to_matrix_numpy(given))
 
 
 def test_norm3_equals_numpy_norm_bit_for_bit(rng):

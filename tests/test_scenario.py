@@ -309,3 +309,15 @@ def test_a_scenario_path_the_os_cannot_take_is_a_one_line_scenario_error(name):
     with pytest.raises(ScenarioError, match="not a usable scenario path") as err:
         load_scenario(name)
     assert "\n" not in str(err.value) and len(str(err.value)) < 400
+
+
+def test_a_disturbance_is_amplitude_sin_frequency_t_plus_phase_at_a_time_and_a_column(rng):
+    from space_capture.envs.scenario import Disturbance
+
+    a, f, ph = (tuple(rng.normal(size=5).tolist()) for _ in range(3))
+    d = Disturbance(a, f, ph)
+    t = rng.uniform(0, 30, 10)
+    for _ in range(2):  # the arrays made at the first call serve the next
+        np.testing.assert_array_equal(d(1.25), np.array(a) * np.sin(np.array(f) * 1.25 + np.array(ph)))
+        np.testing.assert_array_equal(d.at(t), np.array([d(x) for x in t]))
+    assert d == Disturbance(a, f, ph) and hash(d) == hash(Disturbance(a, f, ph))  # the cache is no field
