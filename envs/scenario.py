@@ -8,7 +8,6 @@ See the README section "Scenario format" for the file layout.
 from __future__ import annotations
 
 import functools
-
 import math
 import os
 import tomllib

@@ -1,6 +1,7 @@
 """Capture windows (envs/window.py) and the envelope oracle (envs/envelope.py)."""
 
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -48,8 +49,11 @@ def test_a_dock_mask_moves_the_docking_to_the_first_admitted_time():
         find_window(*args, dock_mask=np.ones(3, dtype=bool))
 
 
-def _dock_predicate_case(seed: int) -> tuple[tuple, dict, np.ndarray]:
-    """A random track with windows of seconds, transfers, start and dock masks."""
+_Track = tuple[np.ndarray, np.ndarray, np.ndarray, float, WindowSpec]
+
+
+def _dock_predicate_case(seed: int) -> tuple[_Track, dict[str, Any], np.ndarray]:
+    """A random track with windows of seconds, its transfers and start mask, and a dock mask."""
     rng = np.random.default_rng(seed)
     spec = WindowSpec(transfer_time=1.0, dock_time=0.5, track_time=1.0)
     t = np.round(np.arange(0, 20.01, 0.1), 10)
@@ -64,23 +68,23 @@ def _dock_predicate_case(seed: int) -> tuple[tuple, dict, np.ndarray]:
 
 @pytest.mark.parametrize("seed", range(12))
 def test_a_dock_predicate_gives_the_window_of_its_answers_asking_each_index_once_in_order(seed):
-    args, kw, mask = _dock_predicate_case(seed)
+    track, kw, mask = _dock_predicate_case(seed)
     asked: list[int] = []
 
     def dockable(i):
         asked.append(i)
         return bool(mask[i])
 
-    expected = find_window(*args, dock_mask=mask, **kw)
-    assert find_window(*args, dock_mask=dockable, **kw) == expected
+    expected = find_window(*track, dock_mask=mask, **kw)
+    assert find_window(*track, dock_mask=dockable, **kw) == expected
     assert len(asked) == len(set(asked))  # each index at most once
     assert not any(mask[i] for i in asked[:-1])  # it stops at the first admitted index
     if expected is not None:
-        assert args[0][asked[-1]] == expected.dock
+        assert track[0][asked[-1]] == expected.dock
 
 
 def test_the_dock_predicate_cases_find_windows_and_none():
-    found = [find_window(*a, dock_mask=m, **kw) is not None for a, kw, m in map(_dock_predicate_case, range(12))]
+    found = [find_window(*tr, dock_mask=m, **kw) is not None for tr, kw, m in map(_dock_predicate_case, range(12))]
     assert any(found) and not all(found)
 
 
