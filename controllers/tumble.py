@@ -114,6 +114,6 @@ def predict_tumble(quat, omega, inertia, dt: float, n_steps: int, t0: float = 0.
 
 def euler_acceleration(omega, inertia) -> np.ndarray:
     """``omega_dot`` of the torque-free body (eq. 20) [rad/s^2]."""
-    w0, w1, w2 = (float(v) for v in omega)
-    ix, iy, iz = (float(v) for v in inertia)
+    w0, w1, w2 = np.asarray(omega, dtype=float).tolist()
+    ix, iy, iz = np.asarray(inertia, dtype=float).tolist()
     return np.array([(iy - iz) / ix * w1 * w2, (iz - ix) / iy * w2 * w0, (ix - iy) / iz * w0 * w1])

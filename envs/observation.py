@@ -8,7 +8,6 @@ The observation holds what the servicer knows under the paper's assumptions (sec
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -76,11 +75,8 @@ class Observation:
 
     def map(self, fn) -> Observation:
         """The observation with ``fn`` applied to each field present (rows of a batch, ...)."""
-        mapped: dict[str, Any] = {}
-        for f in self.__dataclass_fields__:
-            v = getattr(self, f)
-            mapped[f] = None if v is None else fn(v)
-        return Observation(**mapped)
+        fields = (getattr(self, f) for f in self.__dataclass_fields__)  # in their order
+        return Observation(*[None if v is None else fn(v) for v in fields])  # type: ignore[arg-type]
 
     @classmethod
     def parse(cls, obs) -> Observation:

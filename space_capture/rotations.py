@@ -50,8 +50,12 @@ def euler321_to_quat(euler) -> np.ndarray:
 
 def quat_to_matrix(quat) -> np.ndarray:
     """DCM of a quaternion (w, x, y, z); the quaternion need not be normalised."""
+    raw = np.asarray(quat)
+    q = raw.astype(float, copy=False)
+    # numpy's norm of another float type is computed in that type; norm3 equals its float64 bits
+    size = np.linalg.norm(raw) if raw.dtype.kind == "f" and raw.dtype != np.float64 else norm3(q)
     # Python floats: the same IEEE operations as numpy's scalars, at a fraction of their cost
-    w, x, y, z = (np.asarray(quat, dtype=float) / np.linalg.norm(quat)).tolist()
+    w, x, y, z = (q / size).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],

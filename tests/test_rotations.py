@@ -59,7 +59,7 @@ def test_quat_to_matrix_on_python_floats_keeps_numpys_bits(rng):
     for scale in (1e-3, 1.0, 1e3):
         for _ in range(200):
             q = scale * rng.normal(size=4)
-            for given in (q, q.tolist(), q.astype(np.float32)):
+            for given in (q, q.tolist(), q.astype(np.float32), np.rint(q).astype(int) + 1):
                 np.testing.assert_array_equal(quat_to_matrix(given), _quat_to_matrix_numpy(given))
 
 
