@@ -58,19 +58,44 @@ def make_controller(
         if value is not None and not isinstance(value, (str, os.PathLike)):
             raise ControllerError(f"{key}={short_repr(value)} must be a file path or a shipped name")
     if name == "zero":
+        from space_capture.envs.floating import BASES
+
+        if base not in BASES or jacobian not in JACOBIANS:
+            raise ControllerError(
+                f"base={base!r}, jacobian={jacobian!r}: choose base from {list(BASES)}, jacobian from {list(JACOBIANS)}"
+            )
+        if kwargs:
+            raise ControllerError(f"controller 'zero' takes no options, got {sorted(kwargs)}")
         return Zero()
+    _check_options(name, kwargs)
     kwargs["trajectory"] = trajectory
     if base != "fixed" or jacobian != "generalized":  # the paper's calls stay as they were
         kwargs["base"], kwargs["jacobian"] = base, jacobian
     if name == "clik":
         return _ablation_name(CLIK(**kwargs), base, jacobian)
     if name == "clik-tuned":
-        ctrl = CLIK.from_weights(weights_path or "clik_tuned", **kwargs)
+        ctrl = CLIK.from_weights("clik_tuned" if weights_path is None else weights_path, **kwargs)
         return _ablation_name(ctrl, base, jacobian)
     if name == "fis-clik":
-        ctrl = FISCLIK.from_lambda(lambda_path, **kwargs) if lambda_path else FISCLIK(**kwargs)
+        if lambda_path is not None and "lam" in kwargs:
+            raise ControllerError("fis-clik: give lambda_path or lam, not both")
+        ctrl = FISCLIK.from_lambda(lambda_path, **kwargs) if lambda_path is not None else FISCLIK(**kwargs)
         return _ablation_name(ctrl, base, jacobian)
     raise ControllerError(f"controller={name!r}: unknown, choose one of {list(CONTROLLERS)}")
+
+
+def _check_options(name: str, kwargs: dict) -> None:
+    """``kwargs`` are options of the controller ``name``'s constructor (one line naming the
+    unknown ones, instead of Python's ``TypeError``)."""
+    import inspect
+
+    classes = {"clik": (CLIK,), "clik-tuned": (CLIK,), "fis-clik": (FISCLIK, CLIK)}.get(name)
+    if classes is None:
+        return  # an unknown name: refused below, by name
+    known = {p for c in classes for p in inspect.signature(c.__init__).parameters} - {"self", "kwargs"}
+    unknown = sorted(set(kwargs) - known)
+    if unknown:
+        raise ControllerError(f"controller {name!r}: unknown option(s) {unknown}; its options: {sorted(known)}")
 
 
 def _ablation_name(ctrl: Controller, base: str, jacobian: str) -> Controller:

@@ -197,12 +197,17 @@ def _resolve(name_or_path: str | Path, shipped: dict[str, str], what: str) -> Pa
     text = str(name_or_path)
     if text in shipped:
         return LAMBDA_DIR / shipped[text]
+    if not text.strip():
+        names = ", ".join(sorted(shipped))
+        raise LambdaError(f"{what} {text!r}: an empty name; give a shipped name ({names}) or a path")
     path = Path(name_or_path)
     try:
         exists = path.exists()
     except (OSError, ValueError) as exc:  # a name the OS cannot take (too long, a NUL byte)
         reason = exc.strerror if isinstance(exc, OSError) else str(exc)
         raise LambdaError(f"{what} {short_repr(text)}: not a usable path ({reason})") from None
+    if exists and not path.is_file() and not path.is_dir():  # a FIFO, a device: reading it may never end
+        raise LambdaError(f"{what} {text!r}: not a regular file")
     if not exists and path.suffix == "" and len(path.parts) == 1:
         raise LambdaError(f"{what} {text!r}: no such shipped name or file; shipped names: {', '.join(sorted(shipped))}")
     return path

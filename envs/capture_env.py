@@ -20,6 +20,7 @@ from space_capture.envs.model import CONSTRAINED_JOINTS, PAPER_JOINTS, Indices, 
 from space_capture.envs.observation import OBS_BOUND, obs_dim
 from space_capture.envs.scenario import MAX_CONTROL_STEPS, Scenario, load_scenario
 from space_capture.errors import ActionError, EnvError, ResetNeededError, ScenarioError
+from space_capture.fileio import usable_path
 
 #: ``render_quality``: "fast" renders without shadows and reflections (the default, for
 #: RL and quick looks), "high" with the MJCF's shadows and reflections (the CLI's videos).
@@ -105,6 +106,11 @@ def check_seed(seed, name: str = "seed") -> int | None:
     return int(seed)
 
 
+#: the most geoms a render scene may hold (``max_geom``; MuJoCo allocates them at once, and
+#: 10**8 failed to allocate at the first render); the shipped scene draws 15
+MAX_GEOM = 100_000
+
+
 def _check_kinds(args: dict) -> None:
     """The constructor's flags, sizes, names and option dicts of their kind, or an
     :class:`EnvError` naming the keyword and the value (before MuJoCo or Gymnasium sees
@@ -119,6 +125,8 @@ def _check_kinds(args: dict) -> None:
     for key in ("width", "height"):
         if args[key] > MAX_PIXELS:
             raise EnvError(f"{key}={args[key]!r} must be at most {MAX_PIXELS} pixels (an offscreen framebuffer's size)")
+    if args["max_geom"] > MAX_GEOM:
+        raise EnvError(f"max_geom={args['max_geom']!r} must be at most {MAX_GEOM} (the scene's geoms, kept in memory)")
     modes = SpaceCaptureEnv.metadata["render_modes"]
     if args["render_mode"] is not None and args["render_mode"] not in modes:
         raise EnvError(f"render_mode={args['render_mode']!r} must be None or one of {modes}")
@@ -393,8 +401,8 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             raise EnvError(f"collision_margin={collision_margin!r} must be a finite number >= 0 [m]")
         if not (is_real(divergence_speed) and divergence_speed > 0):  # inf would never diverge
             raise EnvError(f"divergence_speed={divergence_speed!r} must be a finite number > 0 [rad/s]")
-        if not (isinstance(reset_noise_scale, (int, float)) and 0 <= reset_noise_scale < 1):
-            raise EnvError(f"reset_noise_scale={reset_noise_scale!r} must be in [0, 1) [rad, rad/s]")
+        if not (is_real(reset_noise_scale) and 0 <= reset_noise_scale < 1):  # numpy's floats too
+            raise EnvError(f"reset_noise_scale={reset_noise_scale!r} must be a number in [0, 1) [rad, rad/s]")
         self.scenario = load_scenario(scenario)
         self._base_explicit = base is not None
         self.base = floating.check_base(base) if base is not None else self.scenario.base
@@ -425,7 +433,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
         self.terminate_on_violation = bool(terminate_on_violation)
         self.terminate_on_capture = bool(terminate_on_capture)
         self.reset_noise_scale = float(reset_noise_scale)
-        path = str(Path(model_path).resolve()) if model_path else str(SCENE_XML)
+        path = str(usable_path(model_path, "model_path", EnvError).resolve()) if model_path else str(SCENE_XML)
         if not Path(path).is_file():
             raise EnvError(f"model_path={str(model_path)!r}: no such MJCF file ({path})")
         if camera_name not in (None, DEFAULT_CAMERA) and camera_id is not None:

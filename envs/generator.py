@@ -131,11 +131,16 @@ def _check_spread(where: str, inertia_spread) -> None:
         raise ScenarioError(f"{where}: inertia_spread={_shown(inertia_spread)} must be < 1")
 
 
+#: the most scenarios a suite may draw (each is drawn, checked and kept in memory before the
+#: first episode: about 17 ms each, so this many take half an hour)
+MAX_SUITE = 100_000
+
+
 def _check_suite(where: str, n, seed, draw, kwargs) -> None:
-    """``n`` an integer >= 1, ``seed`` an integer >= 0, ``kwargs`` keywords of ``draw`` (not
+    """``n`` an integer in [1, :data:`MAX_SUITE`], ``seed`` an integer >= 0, ``kwargs`` keywords of ``draw`` (not
     ``rng`` nor ``name``, which the suite sets)."""
-    if not is_count(n) or n < 1:
-        raise ScenarioError(f"{where}: n={_shown(n)} must be an integer >= 1")
+    if not is_count(n) or not 1 <= n <= MAX_SUITE:
+        raise ScenarioError(f"{where}: n={_shown(n)} must be an integer in [1, {MAX_SUITE}]")
     if not is_count(seed):
         raise ScenarioError(f"{where}: seed={_shown(seed)} must be an integer >= 0")
     allowed = [key for key in inspect.signature(draw).parameters if key not in ("rng", "name")]

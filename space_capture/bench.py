@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -198,8 +199,17 @@ def envelope_table(results: list[RolloutResult], labels: dict[str, str], markdow
     return _format(head, rows, markdown)
 
 
+#: the longest part of an output file name taken from a name as it is [characters]
+MAX_NAME = 80
+
+
 def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+    """``name`` for a file name: letters, digits, ``-`` and ``_``; a longer one cut to
+    :data:`MAX_NAME` characters and told apart by a digest of the whole name."""
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+    if len(safe) <= MAX_NAME:
+        return safe
+    return f"{safe[:MAX_NAME]}-{hashlib.sha1(name.encode('utf-8', 'surrogatepass')).hexdigest()[:10]}"
 
 
 def table(results: list[RolloutResult], markdown: bool = False) -> str:

@@ -1,7 +1,8 @@
 """The ``space-capture`` command line: ``render``, ``bench``, ``fis-plot`` and ``train``.
 
 Every subcommand accepts ``--json FILE`` (``-`` for stdout): then stdout holds only JSON,
-and tables and progress go to stderr.
+and tables and progress go to stderr. A command whose stdout is closed early (``| head``)
+stops quietly with status 141 (128 + SIGPIPE), as Unix tools do.
 """
 
 from __future__ import annotations
@@ -14,11 +15,12 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from space_capture.envs.generator import MAX_SUITE  # the most scenarios ``--n`` may draw
 from space_capture.errors import OutputError, SpaceCaptureError
-from space_capture.fileio import atomic_path, ensure_writable_dir, ensure_writable_file, write_atomic
+from space_capture.fileio import atomic_path, ensure_writable_dir, ensure_writable_file, usable_path, write_atomic
 
-#: the most scenarios ``--n`` may draw (a suite is drawn before the first episode)
-MAX_SUITE = 100_000
+#: bench's controllers when no ``--controller`` is given
+DEFAULT_CONTROLLERS = ("clik", "fis-clik")
 
 
 def _emit_text(text: str, dest: str | None, what: str) -> None:
@@ -27,6 +29,7 @@ def _emit_text(text: str, dest: str | None, what: str) -> None:
         return
     if dest == "-":
         sys.stdout.write(text + "\n")
+        sys.stdout.flush()  # a closed pipe shows here, inside main (BrokenPipeError), not at exit
     else:
         write_atomic(dest, text + "\n", what)
 
@@ -48,10 +51,23 @@ def _check_suite_flags(args, needs: str) -> None:
         raise SpaceCaptureError(f"{flags} {verb} the drawn scenarios: give {needs} too")
 
 
-def _check_stdout_outputs(args) -> None:
-    """At most one output may go to stdout (``-``)."""
-    if getattr(args, "json", None) == "-" and getattr(args, "markdown", None) == "-":
-        raise SpaceCaptureError("--json - and --markdown - both write to stdout: give one of them a file")
+def _check_distinct_outputs(args, *flags: str) -> None:
+    """The output files of ``flags`` (``"json"``, ...) are distinct: at most one goes to
+    stdout (``-``), and no two name one file (the second write would replace the first)."""
+    import os
+
+    seen: dict[str, str] = {}
+    for flag in flags:
+        value = getattr(args, flag, None)
+        if value is None:
+            continue
+        key = "-" if value == "-" else os.path.realpath(usable_path(value, f"--{flag}"))
+        if key in seen:
+            first = f"--{seen[key]}"
+            if key == "-":
+                raise SpaceCaptureError(f"{first} - and --{flag} - both write to stdout: give one of them a file")
+            raise SpaceCaptureError(f"{first} and --{flag} both write {value!r}: give them different files")
+        seen[key] = flag
 
 
 def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
@@ -59,7 +75,7 @@ def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
     folder that cannot be made or written in (read-only, full, not a folder)."""
     if path is None or path == "-":
         return
-    p = Path(path)
+    p = usable_path(path, what)
     if p.is_dir():
         raise SpaceCaptureError(f"{what} {str(p)!r} is a directory; give a file name")
     if suffixes and p.suffix.lower() not in suffixes:
@@ -102,8 +118,20 @@ def _log(args) -> Callable[..., None]:
     return lambda *a: print(*a, file=stream)
 
 
-#: The most memory ``render``'s frames may take [bytes] (they are kept for the snapshot).
+#: The most memory one episode's frames may take [bytes] (``render`` keeps them for the
+#: snapshot, ``bench --video`` until the episode's MP4 is written).
 MAX_FRAME_BYTES = 4 * 2**30
+
+
+def _check_frames(width: int, height: int, scenario) -> None:
+    """An episode's frames of ``width`` x ``height`` pixels fit in :data:`MAX_FRAME_BYTES`."""
+    frames, size = scenario.n_steps + 1, width * height * 3
+    if size * frames > MAX_FRAME_BYTES:
+        raise SpaceCaptureError(
+            f"--width {width} --height {height}: {frames} frames of the scenario {scenario.name!r} "
+            f"would take {size * frames / 2**30:.1f} GiB of memory, at most {MAX_FRAME_BYTES / 2**30:.0f}; "
+            "render smaller frames or a shorter scenario"
+        )
 
 
 def cmd_render(args) -> int:
@@ -111,24 +139,22 @@ def cmd_render(args) -> int:
 
     from space_capture.controllers import make_controller
     from space_capture.rollout import rollout
-    from space_capture.video import write_mp4
+    from space_capture.video import encoded_size, write_mp4
 
     _check_size(args.width, args.height)
     _check_output(args.out, "--out", (".mp4",))
     _check_output(args.snapshot, "--snapshot", (".png", ".jpg", ".jpeg"))
     _check_output(args.json, "--json")
+    _check_distinct_outputs(args, "out", "snapshot", "json")
     if not (math.isfinite(args.snapshot_at) and 0.0 <= args.snapshot_at <= 1.0):
         raise SpaceCaptureError(f"--snapshot-at {args.snapshot_at} must be in [0, 1]")
+    if args.snapshot is None and args.snapshot_at != args.parser.get_default("snapshot_at"):
+        raise SpaceCaptureError("--snapshot-at places the snapshot: give --snapshot FILE too")
+    _check_lambda_files(args, [args.controller])
     from space_capture.envs import load_scenario
 
     scenario = load_scenario(args.scenario)
-    frames, size = scenario.n_steps + 1, args.width * args.height * 3
-    if size * frames > MAX_FRAME_BYTES:  # the frames stay in memory for the snapshot
-        raise SpaceCaptureError(
-            f"--width {args.width} --height {args.height}: {frames} frames of the scenario {scenario.name!r} "
-            f"would take {size * frames / 2**30:.1f} GiB of memory, at most {MAX_FRAME_BYTES / 2**30:.0f}; "
-            "render smaller frames or a shorter scenario"
-        )
+    _check_frames(args.width, args.height, scenario)  # the frames stay in memory for the snapshot
     env = gym.make(
         "SpaceCapture-v0",
         scenario=scenario,
@@ -159,22 +185,38 @@ def cmd_render(args) -> int:
         with atomic_path(args.snapshot, "snapshot") as tmp:
             imageio.imwrite(tmp, result.frames[k])
     log = _log(args)
+    w, h = encoded_size(args.width, args.height)
+    size = f"{w}x{h}" if (w, h) == (args.width, args.height) else f"{args.width}x{args.height} padded to {w}x{h}"
     log(
-        f"wrote {path} ({len(result.frames)} frames, {args.width}x{args.height}); "
+        f"wrote {path} ({len(result.frames)} frames, {size}); "
         f"J = {result.J:.4f}, final error = {result.final_error_m:.4f} m"
     )
     _emit_json(dict(result.summary(), video=str(path), frames=len(result.frames)), args.json)
     return 0
 
 
-def _check_lambda_files(args) -> None:
-    """Load ``--lambda`` and ``--clik-weights`` (files or shipped names) before any episode."""
+def _check_lambda_files(args, controllers: list[str]) -> None:
+    """Load ``--lambda`` and ``--clik-weights`` (files or shipped names) before any episode,
+    and refuse one that none of ``controllers`` would read (fis-clik's and clik-tuned's)."""
     from space_capture.controllers.genes import load_clik_weights, load_lambda
 
-    if args.lambda_path is not None:
-        load_lambda(args.lambda_path)
-    if args.clik_weights is not None:
-        load_clik_weights(args.clik_weights)
+    for flag, key, owner, load in (
+        ("--lambda", "lambda_path", "fis-clik", load_lambda),
+        ("--clik-weights", "clik_weights", "clik-tuned", load_clik_weights),
+    ):
+        value = getattr(args, key, None)
+        if value is None:
+            continue
+        if owner not in controllers:
+            raise SpaceCaptureError(f"{flag} {value!r} is read by {owner} only: add --controller {owner}")
+        load(value)
+
+
+def _check_controllers(names: list[str]) -> None:
+    """Each controller once (a repeated one would run its episodes twice)."""
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise SpaceCaptureError(f"--controller {', '.join(repeated)} given more than once")
 
 
 def cmd_bench(args) -> int:
@@ -182,7 +224,7 @@ def cmd_bench(args) -> int:
     from space_capture.envs.envelope import envelope_suite, oracle
     from space_capture.envs.generator import random_suite
 
-    _check_stdout_outputs(args)
+    _check_distinct_outputs(args, "json", "markdown")
     _check_suite_flags(args, "--suite")
     log = _log(args)
     _check_size(args.width, args.height)
@@ -190,7 +232,8 @@ def cmd_bench(args) -> int:
     _check_output(args.json, "--json")
     _check_output_dir(args.plots, "--plots")
     _check_output_dir(args.video, "--video")
-    _check_lambda_files(args)
+    _check_controllers(args.controller or [])
+    _check_lambda_files(args, args.controller or list(DEFAULT_CONTROLLERS))
     scenarios = list(args.scenario or [])
     if args.suite == "random":
         scenarios += random_suite(args.n, args.seed)
@@ -200,6 +243,11 @@ def cmd_bench(args) -> int:
         raise SpaceCaptureError(f"--suite {args.suite!r}: choose 'random' or 'envelope'")
     if not scenarios:
         scenarios = ["training", "testing"]
+    if args.video is not None:  # one episode's frames are kept until its MP4 is written
+        from space_capture.envs import load_scenario
+
+        for s in scenarios:
+            _check_frames(args.width, args.height, load_scenario(s))
     config = BenchConfig(
         lambda_path=args.lambda_path,
         weights_path=args.clik_weights,
@@ -217,7 +265,7 @@ def cmd_bench(args) -> int:
     failed: list[str] = []  # figures and videos that could not be written: reported at the end
     results = run_bench(
         scenarios,
-        args.controller or ["clik", "fis-clik"],
+        args.controller or list(DEFAULT_CONTROLLERS),
         config,
         progress=not args.no_progress,
         stream=sys.stderr,
@@ -267,7 +315,9 @@ def cmd_fis_plot(args) -> int:
     from space_capture.plots import plot_fis
 
     _check_output(args.out, "--out", (".png", ".pdf", ".svg", ".jpg"))
-    lam = load_lambda(args.lambda_file)[0] if args.lambda_file else default_lambda()
+    _check_output(args.json, "--json")
+    _check_distinct_outputs(args, "out", "json")
+    lam = load_lambda(args.lambda_file)[0] if args.lambda_file is not None else default_lambda()
     path = plot_fis(lam, Path(args.out))
     _log(args)(f"wrote {path}")
     _emit_json({"figure": str(path)}, args.json)
@@ -369,7 +419,7 @@ def cmd_train(args) -> int:
             base=args.base or "fixed",
             until_capture=args.until_capture,
         )
-        if (Path(args.out) / "checkpoint.json").exists():
+        if (usable_path(args.out, "--out") / "checkpoint.json").exists():
             raise SpaceCaptureError(f"{args.out} already holds a checkpoint: use --resume {args.out} or another --out")
         trainer = Trainer(settings, args.out, **common)
     result = trainer.run()
@@ -407,7 +457,7 @@ def cmd_scenarios(args) -> int:
         log("shipped scenarios: " + ", ".join(shipped_scenarios()))
         _emit_json({"shipped": shipped_scenarios()}, args.json)
         return 0
-    out = Path(args.out)
+    out = usable_path(args.out, "--out")
     if out.exists() and not out.is_dir():
         raise SpaceCaptureError(f"--out {str(out)!r} is a file; scenarios writes into a folder")
     try:
@@ -487,7 +537,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
     r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
     r.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
-    r.set_defaults(func=cmd_render)
+    r.set_defaults(func=cmd_render, parser=r)
 
     b = sub.add_parser("bench", help="compare controllers on scenarios (the paper's benchmark)")
     b.add_argument("--scenario", action="append", help="shipped name or TOML path (repeatable)")
@@ -586,6 +636,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"space-capture {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout left (``| head``): stop quietly, as Unix tools do
+        _detach_stdout()
+        return 128 + signal.SIGPIPE
+
+
+def _detach_stdout() -> None:
+    """Point stdout at the null device, so that the interpreter's last flush of what is
+    left in its buffer meets no closed pipe (which Python reports as an ignored error)."""
+    import os
+
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (OSError, ValueError):  # no stdout file descriptor to replace
+        pass
 
 
 def run() -> None:

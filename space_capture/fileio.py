@@ -33,6 +33,22 @@ def _reason(exc: OSError, folder: Path | None = None) -> str:
     return text
 
 
+def usable_path(path, what: str = "output", error: type[Exception] = OutputError) -> Path:
+    """``path`` as a :class:`~pathlib.Path`, or ``error`` (one line, naming ``what`` and the
+    path) where the system cannot take it at all: a NUL byte, a name too long, a loop of
+    links. A path that merely does not exist yet, or that cannot be read, passes."""
+    try:
+        p = Path(path)
+        os.stat(p)
+    except (FileNotFoundError, NotADirectoryError, PermissionError):
+        return p
+    except OSError as exc:
+        raise error(f"{what} {short_repr(str(path))}: not a usable path ({_reason(exc)})") from None
+    except (TypeError, ValueError) as exc:
+        raise error(f"{what} {short_repr(str(path))}: not a usable path ({exc})") from None
+    return p
+
+
 def _special(path: Path) -> bool:
     """An existing path that is not a regular file (``/dev/null``, a FIFO): written in place,
     never replaced by a rename."""
@@ -42,7 +58,7 @@ def _special(path: Path) -> bool:
 def ensure_writable_file(path: str | Path, what: str = "output") -> Path:
     """Probe, before any work, that the file ``path`` can be written: its folder is made and
     accepts a new file, or ``path`` is a writable device such as ``/dev/null``."""
-    path = Path(path)
+    path = usable_path(path, what)
     if _special(path):
         if not os.access(path, os.W_OK):
             raise OutputError(f"{what} {str(path)!r}: cannot write there (Permission denied)")
@@ -54,7 +70,7 @@ def ensure_writable_file(path: str | Path, what: str = "output") -> Path:
 def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:
     """Make the folder ``path`` (with its parents) and probe that a file can be created in
     it, before any work is done; :class:`OutputError` with the path and the reason if not."""
-    path = Path(path)
+    path = usable_path(path, what)
     if path.exists() and not path.is_dir():
         raise OutputError(f"{what} {str(path)!r} is a file, not a folder")
     try:
@@ -71,7 +87,7 @@ def atomic_path(path: str | Path, what: str = "output") -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (same suffix, so writers that pick a format by
     extension still work); on success rename it over ``path``, on any failure remove it.
     An ``OSError`` of the write becomes :class:`OutputError` naming ``path``."""
-    path = Path(path)
+    path = usable_path(path, what)
     if _special(path):
         try:
             yield path

@@ -150,7 +150,7 @@ def rollout(
         raise SpaceCaptureError(f"settle_time={settle_time!r} must be a finite number >= 0 [s]")
     if not callable(controller):
         raise SpaceCaptureError(f"controller={short_repr(controller, 80)} must be callable (observation -> torques)")
-    base = env.unwrapped
+    base: Any = getattr(env, "unwrapped", None)
     if not hasattr(base, "action_from_torque") or getattr(base, "num_envs", None) is not None:
         raise SpaceCaptureError(
             f"env={short_repr(env, 80)} must be one SpaceCapture env (gym.make); "
@@ -313,6 +313,8 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
     ``diagnostics`` are those of its last step, before the first row ended); any other
     batched controller keeps seeing the ended rows' last observations.
     """
+    if not hasattr(venv, "reset_rows") or not isinstance(getattr(venv, "num_envs", None), int):
+        raise SpaceCaptureError(f"venv={short_repr(venv, 80)} must be a SpaceCaptureVectorEnv (its rows step together)")
     n = len(scenarios)
     if not 1 <= n <= venv.num_envs:
         raise SpaceCaptureError(f"rollout_batch: {len(scenarios)} scenarios for {venv.num_envs} sub-envs")

@@ -7,20 +7,34 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 
+#: H.264's macroblock [pixels]: a frame's sides are padded up to multiples of it
+BLOCK = 16
+
+
+def encoded_size(width: int, height: int) -> tuple[int, int]:
+    """The size [pixels] of the MP4 that :func:`write_mp4` writes from frames of ``width`` x ``height``."""
+    return -(-width // BLOCK) * BLOCK, -(-height // BLOCK) * BLOCK
+
 
 def write_mp4(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
-    """Write RGB frames (H, W, 3) uint8 to an H.264 MP4; returns the path."""
+    """Write RGB frames (H, W, 3) uint8 to an H.264 MP4; returns the path. Sides that are no
+    multiple of 16 pixels are padded with their edge pixels (:func:`encoded_size`), not
+    stretched."""
     from space_capture.fileio import atomic_path
 
     path = Path(path)
     # ffmpeg writes beside it, quietly (a failure is one OutputError); renamed when complete
     with atomic_path(path, "video") as tmp:
         writer = imageio.get_writer(
-            tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="quiet"
+            tmp, fps=fps, codec="libx264", quality=7, macro_block_size=BLOCK, ffmpeg_log_level="quiet"
         )
         with writer:  # (its __enter__ is typed as the base class, without append_data)
             for frame in frames:
-                writer.append_data(np.asarray(frame, dtype=np.uint8))
+                f = np.asarray(frame, dtype=np.uint8)
+                w, h = encoded_size(f.shape[1], f.shape[0])
+                if (h, w) != f.shape[:2]:
+                    f = np.pad(f, ((0, h - f.shape[0]), (0, w - f.shape[1]), (0, 0)), mode="edge")
+                writer.append_data(f)
     return path
 
 

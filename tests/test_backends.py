@@ -172,3 +172,35 @@ def test_train_with_an_unreachable_dask_exits_2_with_one_line_and_no_result(tmp_
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "no Dask scheduler answered" in err
     assert not (out / "best.json").exists() and not (out / "checkpoint.json").exists()
+
+
+def test_a_server_that_is_not_dask_is_a_project_error_not_a_crash():
+    """An HTTP server on the port: Dask's reader read a length from its reply and tried to
+    allocate exabytes; the trainer says what answered is no scheduler."""
+    import socket
+    import threading
+
+    from space_capture.errors import SpaceCaptureError
+    from space_capture.train.backends import DaskBackend
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(10.0)
+
+    def answer() -> None:
+        try:
+            while True:
+                conn, _ = server.accept()
+                with conn:
+                    conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: 5\r\n\r\nhello" * 10)
+        except OSError:  # closed, or no client within the timeout
+            pass
+
+    threading.Thread(target=answer, daemon=True).start()
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    try:
+        with pytest.raises(SpaceCaptureError, match="what answered is not a Dask scheduler"):
+            DaskBackend("fis-clik", "training", 1e9, address, timeout=5.0)
+    finally:
+        server.close()

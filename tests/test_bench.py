@@ -207,3 +207,12 @@ def test_markdown_cells_escape_pipes_and_line_breaks(text, cell):
     assert _cell(text) == cell
     row = _format(["name"], [[text]], markdown=True).splitlines()[-1]
     assert row == f"| {cell} |"
+
+
+def test_a_long_scenario_name_makes_a_short_file_name_told_apart_by_a_digest():
+    from space_capture.bench import MAX_NAME, _safe
+
+    assert _safe("training") == "training" and _safe("a/b c") == "a_b_c"
+    a, b = _safe("n" * 300), _safe("n" * 299 + "m")
+    assert len(a) <= MAX_NAME + 11 and a.startswith("n" * MAX_NAME) and a != b
+    assert _safe("n" * MAX_NAME) == "n" * MAX_NAME  # a name within the limit is kept as it is

@@ -859,3 +859,21 @@ def test_a_refused_reset_leaves_nothing_to_step_on_the_single_and_the_vector_env
         venv.step(np.zeros((3, 5)))
     obs, _ = venv.reset(seed=0)  # a good reset makes it steppable again
     assert np.isfinite(venv.step(np.zeros((3, 5)))[0]).all() and np.isfinite(obs).all()
+
+
+def test_max_geom_past_its_bound_is_refused_at_construction_not_at_the_first_render():
+    from space_capture.envs.capture_env import MAX_GEOM
+
+    with pytest.raises(EnvError, match=f"max_geom={10**8} must be at most {MAX_GEOM}"):
+        SpaceCaptureEnv(max_geom=10**8, render_mode="rgb_array")
+    assert SpaceCaptureEnv(max_geom=MAX_GEOM).unwrapped is not None
+
+
+@pytest.mark.parametrize("scale", [np.float32(0.25), np.float64(0.25), 0.25, 0])
+def test_reset_noise_scale_takes_numpys_numbers_too(scale):
+    env = SpaceCaptureEnv(reset_noise_scale=scale)
+    assert env.reset_noise_scale == float(scale)
+    bad_values: tuple[Any, ...] = (np.float32(1.5), float("nan"), "0.1", True)
+    for bad in bad_values:
+        with pytest.raises(EnvError, match="reset_noise_scale="):
+            SpaceCaptureEnv(reset_noise_scale=bad)

@@ -2,6 +2,9 @@
 
 import json
 import os
+import shlex
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -526,6 +529,12 @@ def test_render_and_bench_videos_keep_the_high_quality_by_default():
         (["scenarios", "--suite", "envelope"], "--suite chooses the scenarios to write: give --out DIR too"),
         (["bench", "--json", "-", "--markdown", "-"], "--json - and --markdown - both write to stdout"),
         (["train", "--resume", "/nonexistent/a", "--out", "/nonexistent/b"], "a resumed run writes into its own"),
+        (["render", "--snapshot-at", "0.5"], "--snapshot-at places the snapshot: give --snapshot FILE too"),
+        (["render", "--lambda", "paper_protocol"], "--lambda 'paper_protocol' is read by fis-clik only"),
+        (["bench", "--clik-weights", "clik_tuned"], "--clik-weights 'clik_tuned' is read by clik-tuned only"),
+        (["bench", "--controller", "clik", "--controller", "clik"], "--controller clik given more than once"),
+        (["train", "--dask", "", "--out", "/nonexistent/x"], "dask='' must be a scheduler address"),
+        (["train", "--seed", str(2**32), "--out", "/nonexistent/x"], "seed=4294967296 is invalid"),
     ],
 )
 def test_flags_that_would_be_ignored_or_hang_are_one_line_errors(argv, message, capsys):
@@ -572,3 +581,70 @@ def test_the_command_exits_with_mains_status_and_ignores_ctrl_c_in_its_shutdown(
         assert capsys.readouterr().err == ("space-capture: interrupted\n" if code == "interrupt" else "")
     finally:
         signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["bench", "--json", "{f}.json", "--markdown", "{f}.json"],
+        ["fis-plot", "--out", "{f}.png", "--json", "{f}.png"],
+        ["render", "--out", "{f}.mp4", "--json", "{f}.mp4"],
+    ],
+)
+def test_two_outputs_naming_one_file_are_refused_before_any_work(tmp_path, capsys, argv):
+    f = str(tmp_path / "same")
+    args = [a.format(f=f) for a in argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "both write" in err and "give them different files" in err and "\n" not in err
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["bench", "--scenario", "training", "--controller", "zero", "--json", "{p}.json"],
+        ["bench", "--scenario", "training", "--controller", "zero", "--markdown", "{p}.md"],
+        ["bench", "--scenario", "training", "--controller", "zero", "--plots", "{p}"],
+        ["render", "--out", "{p}.mp4"],
+        ["render", "--snapshot", "{p}.png"],
+        ["fis-plot", "--out", "{p}.png"],
+        ["train", "--out", "{p}"],
+        ["train", "--resume", "{p}"],
+        ["scenarios", "--out", "{p}"],
+    ],
+)
+def test_a_path_the_system_cannot_take_is_a_one_line_error_naming_the_flag(tmp_path, capsys, argv):
+    p = str(tmp_path / ("z" * 300))  # a name longer than any file system's 255 bytes
+    args = [a.format(p=p) for a in argv]
+    assert main([*args, "--no-progress"] if args[0] == "bench" else args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not a usable path" in err and "\n" not in err
+    assert f"{args[-2]} " in err or "checkpoint" in err
+
+
+def test_a_fifo_as_lambda_file_is_refused_not_read_forever(tmp_path, capsys):
+    fifo = tmp_path / "lambda.json"
+    os.mkfifo(fifo)
+    assert main(["fis-plot", str(fifo), "--out", str(tmp_path / "x.png")]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+
+
+def test_a_closed_stdout_ends_the_command_quietly_with_sigpipes_status(tmp_path):
+    cmd = [sys.executable, "-m", "space_capture.cli", "fis-plot", "--out", str(tmp_path / "f.png"), "--json", "-"]
+    # a reader that leaves at once; the JSON is written after the figure, into the closed pipe
+    proc = subprocess.run(
+        f"{shlex.join(cmd)} | true; echo \"status ${{PIPESTATUS[0]}}\"",
+        shell=True, executable="/bin/bash", capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.stdout.strip().endswith("status 141"), proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr and "BrokenPipeError" not in proc.stderr
+
+
+def test_an_odd_frame_size_is_padded_and_the_message_says_so(tmp_path, capsys):
+    from space_capture.video import read_mp4
+
+    out = tmp_path / "odd.mp4"
+    assert main(["render", "--width", "63", "--height", "47", "--out", str(out)]) == 0
+    assert "63x47 padded to 64x48" in capsys.readouterr().out
+    assert read_mp4(out).shape[1:] == (48, 64, 3)

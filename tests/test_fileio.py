@@ -112,3 +112,20 @@ def test_ensure_writable_file_probes_the_folder(tmp_path, monkeypatch):
     monkeypatch.setattr("space_capture.fileio.tempfile.TemporaryFile", _raise(errno.ENOSPC))
     with pytest.raises(OutputError, match=r"--json .*: its folder .*No space left on device"):
         ensure_writable_file(tmp_path / "y.json", "--json")
+
+
+@pytest.mark.parametrize(("name", "reason"), [("z" * 300, "File name too long"), ("a\0b", "embedded null byte")])
+def test_a_path_the_system_cannot_take_is_one_output_error_everywhere(tmp_path, name, reason):
+    from space_capture.fileio import usable_path
+
+    bad = tmp_path / name if "\0" not in name else str(tmp_path) + "/" + name
+    for call in (
+        lambda: usable_path(bad, "--json"),
+        lambda: ensure_writable_file(bad, "--json"),
+        lambda: ensure_writable_dir(bad, "--json"),
+        lambda: write_atomic(bad, "x", "--json"),
+    ):
+        with pytest.raises(OutputError, match=f"--json .*: not a usable path \\({reason}\\)") as err:
+            call()
+        assert "\n" not in str(err.value)
+    assert usable_path(tmp_path / "new" / "file.json") == tmp_path / "new" / "file.json"  # not there yet: fine

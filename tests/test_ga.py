@@ -326,7 +326,9 @@ def test_trainer_accepts_the_workers_train_accepts(tmp_path, workers):
         ({"out_dir": 3}, "out_dir=3 must be a folder path"),
         ({"out_dir": None}, "out_dir=None must be a folder path"),
         ({"dask": 8786}, "dask=8786 must be a scheduler address"),
-        ({"dask_timeout": 0}, "dask_timeout=0 must be a finite number of seconds > 0"),
+        ({"dask_timeout": 0}, "dask_timeout=0 must be a number of seconds in (0, 3600]"),
+        ({"dask_timeout": 1e9}, "dask_timeout=1000000000.0 must be a number of seconds in (0, 3600]"),
+        ({"dask": ""}, "dask='' must be a scheduler address"),
         ({"dask_timeout": float("nan")}, "dask_timeout=nan must be"),
         ({"dask_timeout": True}, "dask_timeout=True must be"),
     ],
@@ -390,7 +392,7 @@ def test_a_scenario_that_does_not_load_is_refused_at_construction_naming_its_set
         ({"penalty": 0.0}, "penalty=0.0 is invalid: must be a finite number > 0"),
         ({"trajectory": "curved"}, "trajectory='curved' is invalid: must be one of direct, predictive"),
         ({"base": "orbit"}, "base='orbit' is invalid: must be one of fixed, free-floating"),
-        ({"seed": -1}, "seed=-1 is invalid: must be a Python int >= 0"),
+        ({"seed": -1}, "seed=-1 is invalid: must be a Python int in [0, 2**32 - 1 = 4294967295]"),
         ({"population": np.arange(4)}, "population=array([0, 1, 2, 3]) is invalid: must be an integer"),
     ],
 )
@@ -418,13 +420,29 @@ def _crafted_checkpoint(out, settings: dict, **changes) -> None:
         "fitness": [0.0] * 6,
         "numpy_rng": numpy_rng,
         "python_rng": python_rng,
-        "best": {"J": 1.0, "genes": None},
+        "best": {"J": 1.0, "genes": G.load_lambda("default")[0].tolist()},
         "history": [],
         "cache": {},
         **changes,
     }
     out.mkdir(exist_ok=True)
     (out / "checkpoint.json").write_text(json.dumps(state))
+
+
+@pytest.mark.parametrize(
+    ("changes", "fragment"),
+    [
+        ({"best": {"J": -5.0, "genes": None}}, "best = {'J': -5.0, 'genes': None} must hold a J >= 0"),
+        ({"best": {"J": 3.0, "genes": None}}, "must hold a J >= 0 with its genes, or J inf and no genes"),
+        ({"fitness": [1.0] * 6}, "fitness must hold real numbers <= 0"),
+        ({"cache": {"k": -1.0}}, "cache must map gene keys to real numbers >= 0"),
+    ],
+)
+def test_a_crafted_checkpoint_with_impossible_scores_is_refused(tmp_path, changes, fragment):
+    _crafted_checkpoint(tmp_path, asdict(SMOKE), **changes)
+    with pytest.raises(CheckpointError) as err:
+        Trainer.resume(tmp_path, workers=1)
+    assert fragment in _one_line(err)
 
 
 def test_a_crafted_checkpoint_resumes(tmp_path):

@@ -38,6 +38,10 @@ def test_bad_generator_arguments_raise():
         random_suite(3, seed=0, max_rate=-1.0)
     with pytest.raises(ScenarioError, match="n=0"):
         random_suite(0, seed=0)
+    from space_capture.envs.generator import MAX_SUITE
+
+    with pytest.raises(ScenarioError, match=f"n={10**9} must be an integer in \\[1, {MAX_SUITE}\\]"):
+        random_suite(10**9, seed=0)  # refused at once, not drawn for months
 
 
 def test_feasible_suite_keeps_the_capture_face_reachable_and_unfiltered_draws_do_not():
@@ -66,7 +70,7 @@ def _one_line_error(call) -> str:
 @pytest.mark.parametrize("n", [2.5, "3", None, True, False, 0, -1, np.float64(2.0)])
 def test_random_suite_refuses_a_count_that_is_not_a_positive_integer(n):
     msg = _one_line_error(lambda: random_suite(n, 0))
-    assert msg.startswith("random_suite: n=") and "integer >= 1" in msg
+    assert msg.startswith("random_suite: n=") and "must be an integer in [1, 100000]" in msg
 
 
 @pytest.mark.parametrize("seed", [-1, 1.5, "0", None, True])

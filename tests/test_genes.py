@@ -359,3 +359,19 @@ def test_gene_rows_are_a_copy_and_lists_are_checked_as_validate_genes_checks_the
         G.validate_gene_rows(listed, G.GENES, lambda i: f"lam[{i}]")
     with pytest.raises(LambdaError, match="must hold 30 genes per row"):
         G.validate_gene_rows([[0.5] * 30, [0.5] * 29], G.GENES, lambda i: f"lam[{i}]")
+
+
+def test_an_empty_name_and_a_fifo_are_refused_as_lambda_files(tmp_path):
+    import os
+
+    from space_capture.controllers import make_controller
+
+    for call in (lambda: G.load_lambda(""), lambda: make_controller("fis-clik", lambda_path="")):
+        with pytest.raises(LambdaError, match="Lambda '': an empty name; give a shipped name"):
+            call()
+    with pytest.raises(LambdaError, match="CLIK weights '': an empty name"):
+        make_controller("clik-tuned", weights_path="")
+    fifo = tmp_path / "lambda.json"
+    os.mkfifo(fifo)
+    with pytest.raises(LambdaError, match="not a regular file"):
+        G.load_lambda(fifo)  # refused, not read (a FIFO with no writer blocks forever)

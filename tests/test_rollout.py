@@ -63,6 +63,16 @@ def test_bad_rollout_arguments_are_one_line_errors_naming_them(kwargs, name):
         rollout(env, None)
 
 
+@pytest.mark.parametrize("env", [None, "training", 3])
+def test_an_env_of_the_wrong_kind_is_a_one_line_error_naming_it(env):
+    from space_capture.rollout import rollout_batch
+
+    with pytest.raises(SpaceCaptureError, match=f"env={env!r} must be one SpaceCapture env"):
+        rollout(env, CLIK())
+    with pytest.raises(SpaceCaptureError, match=f"venv={env!r} must be a SpaceCaptureVectorEnv"):
+        rollout_batch(env, CLIK(), ["training"])
+
+
 def test_a_plain_callable_is_a_policy_and_settle_time_0_judges_the_last_sample():
     env = gym.make("SpaceCapture-v0", scenario="training")
     idle = rollout(env, lambda obs: np.zeros(5))

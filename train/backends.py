@@ -207,6 +207,12 @@ def _connect(client_cls, address: str, timeout: float):
         ) from None
     except (ValueError, TypeError) as exc:  # a malformed address
         raise SpaceCaptureError(f"--dask {address!r}: not a scheduler address ({exc})") from None
+    # something else answered there (a web server): Dask's reader fails in any way (it tried
+    # to allocate exabytes for a length read from an HTTP reply)
+    except Exception as exc:  # noqa: BLE001
+        raise SpaceCaptureError(
+            f"--dask {address!r}: what answered is not a Dask scheduler ({type(exc).__name__})"
+        ) from None
 
 
 def make_backend(

@@ -21,7 +21,7 @@ from typing import Any
 
 from space_capture.checks import is_count, short_repr
 from space_capture.errors import CheckpointError
-from space_capture.fileio import read_json, write_atomic
+from space_capture.fileio import read_json, usable_path, write_atomic
 
 FORMAT = "space-capture-ga-checkpoint"
 VERSION = 1
@@ -154,7 +154,7 @@ class CheckpointWriter:
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
-    path = Path(path)
+    path = usable_path(path, "checkpoint", CheckpointError)
     if not path.is_file():
         raise CheckpointError(f"{path}: no checkpoint to resume from")
     state = read_json(path, CheckpointError, "checkpoint")

@@ -81,6 +81,10 @@ MAX_GENERATIONS = 1_000_000
 #: The most pool workers, each a process of its own (one per chunk of a generation: a pool
 #: never starts more than the population's size).
 MAX_WORKERS = 512
+#: the largest GA seed (``random_seed`` of pygad, a 32-bit numpy seed)
+MAX_SEED = 2**32 - 1
+#: the longest a trainer may wait for a Dask scheduler (``--dask-timeout``) [s]
+MAX_DASK_TIMEOUT_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -136,9 +140,9 @@ class GASettings:
             "penalty": (bool(np.isfinite(self.penalty) and self.penalty > 0), "must be a finite number > 0"),
             "trajectory": (self.trajectory in TRAJECTORIES, f"must be one of {', '.join(TRAJECTORIES)}"),
             "base": (self.base in BASES, f"must be one of {', '.join(BASES)}"),
-            "seed": (
-                isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
-                "must be a Python int >= 0",
+            "seed": (  # pygad's (numpy's) seeds are 32-bit
+                isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed <= MAX_SEED,
+                f"must be a Python int in [0, 2**32 - 1 = {MAX_SEED}]",
             ),
         }
 
@@ -252,6 +256,9 @@ def _check_state(state: dict, settings: GASettings, problem, where: str) -> None
     best = state["best"]
     if set(best) != {"J", "genes"} or not (is_real(best["J"]) or best["J"] == float("inf")):
         bad("best", f"= {str(best)[:80]} must hold a J and genes")
+    # J (eq. 34) is an effort, >= 0; none yet (inf) exactly when no genes were scored
+    if not (best["J"] >= 0 and (best["genes"] is None) == (best["J"] == float("inf"))):
+        bad("best", f"= {str(best)[:80]} must hold a J >= 0 with its genes, or J inf and no genes")
     try:
         for i, row in enumerate(state["population"]):
             problem.validate(row, source=f"{where}: population[{i}]")
@@ -259,13 +266,13 @@ def _check_state(state: dict, settings: GASettings, problem, where: str) -> None
             problem.validate(best["genes"], source=f"{where}: best genes")
     except LambdaError as exc:
         raise CheckpointError(str(exc)) from None
-    if not all(is_real(f) for f in state["fitness"]):
-        bad("fitness", "must hold real numbers")
+    if not all(is_real(f) and f <= 0 for f in state["fitness"]):
+        bad("fitness", "must hold real numbers <= 0 (pygad's fitness is -J)")
     digests = state.get("scenario_digests", [])  # checkpoints before 0.3 do not keep them
     if not (isinstance(digests, list) and all(isinstance(d, str) for d in digests)):
         bad("scenario_digests", f"= {str(digests)[:80]} must be a list of the scenarios' SHA-256 digests")
-    if not all(isinstance(k, str) and is_real(v) for k, v in state["cache"].items()):
-        bad("cache", "must map gene keys to real numbers")
+    if not all(isinstance(k, str) and is_real(v) and v >= 0 for k, v in state["cache"].items()):
+        bad("cache", "must map gene keys to real numbers >= 0 (J)")
     if not all(
         isinstance(h, dict) and tuple(h) == HISTORY_FIELDS and all(is_real(v) for v in h.values())
         for h in state["history"]
@@ -317,11 +324,12 @@ def _check_trainer_args(settings, out_dir, workers, dask, dask_timeout) -> None:
         raise SpaceCaptureError(
             f"Trainer workers={short_repr(workers)} must be an integer in [1, {MAX_WORKERS}] (1 = serial)"
         )
-    if not (dask is None or isinstance(dask, str)):
+    if not (dask is None or (isinstance(dask, str) and dask.strip())):
         raise SpaceCaptureError(f"Trainer dask={short_repr(dask)} must be a scheduler address, 'local' or None")
-    if not (is_real(dask_timeout) and dask_timeout > 0):
+    if not (is_real(dask_timeout) and 0 < dask_timeout <= MAX_DASK_TIMEOUT_S):
         raise SpaceCaptureError(
-            f"Trainer dask_timeout={short_repr(dask_timeout)} must be a finite number of seconds > 0"
+            f"Trainer dask_timeout={short_repr(dask_timeout)} must be a number of seconds "
+            f"in (0, {MAX_DASK_TIMEOUT_S:g}]"
         )
 
 
