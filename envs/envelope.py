@@ -30,9 +30,9 @@ from space_capture.envs.generator import (
     _check_bounds,
     _check_rng,
     _check_spread,
-    _check_suite,
     _params,
     capture_point_track,
+    iter_suite,
     random_disturbance,
     random_inertia,
 )
@@ -119,9 +119,7 @@ def envelope_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
     ``n`` an integer >= 1, ``seed`` an integer >= 0 (not bools), ``kwargs`` those of
     :func:`envelope_scenario` but ``name``.
     """
-    _check_suite("envelope_suite", n, seed, envelope_scenario, kwargs)
-    rng = np.random.default_rng(seed)
-    return [envelope_scenario(rng, name=f"envelope-{seed}-{i:03d}", **kwargs) for i in range(n)]
+    return list(iter_suite("envelope_suite", envelope_scenario, "envelope", n, seed, kwargs))
 
 
 @dataclass(frozen=True)

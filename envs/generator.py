@@ -24,6 +24,7 @@ where no controller can succeed; those are redrawn.
 from __future__ import annotations
 
 import inspect
+from collections.abc import Iterator
 from functools import lru_cache
 
 import numpy as np
@@ -246,6 +247,19 @@ def random_suite(n: int, seed: int, **kwargs) -> list[Scenario]:
     ``n`` an integer >= 1, ``seed`` an integer >= 0 (not bools), ``kwargs`` those of
     :func:`random_scenario` but ``name``.
     """
-    _check_suite("random_suite", n, seed, random_scenario, kwargs)
+    return list(iter_suite("random_suite", random_scenario, "random", n, seed, kwargs))
+
+
+def iter_suite(where: str, draw, prefix: str, n, seed, kwargs: dict) -> Iterator[Scenario]:
+    """The scenarios of a suite one by one, as they are drawn (``n``, ``seed`` and ``kwargs``
+    checked first, before any): ``draw(rng, name=<prefix>-<seed>-<i>, **kwargs)`` in turn on
+    one generator seeded with ``seed``, so the first k of n are the suite of k. A suite is
+    the list of them; ``space-capture scenarios`` writes each as it comes."""
+    _check_suite(where, n, seed, draw, kwargs)
+    return _draws(draw, prefix, n, seed, kwargs)
+
+
+def _draws(draw, prefix: str, n: int, seed: int, kwargs: dict) -> Iterator[Scenario]:
     rng = np.random.default_rng(seed)
-    return [random_scenario(rng, name=f"random-{seed}-{i:03d}", **kwargs) for i in range(n)]
+    for i in range(n):
+        yield draw(rng, name=f"{prefix}-{seed}-{i:03d}", **kwargs)

@@ -445,8 +445,8 @@ def cmd_train(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from space_capture.envs.envelope import envelope_suite
-    from space_capture.envs.generator import random_suite
+    from space_capture.envs.envelope import envelope_scenario
+    from space_capture.envs.generator import iter_suite, random_scenario
     from space_capture.envs.scenario import shipped_scenarios
 
     log = _log(args)
@@ -465,9 +465,15 @@ def cmd_scenarios(args) -> int:
     except OSError as exc:
         raise SpaceCaptureError(f"--out {str(out)!r}: cannot create the folder ({exc.strerror})") from None
     ensure_writable_dir(out, "--out")
+    from tqdm.auto import tqdm
+
+    envelope = args.suite == "envelope"
+    draw = envelope_scenario if envelope else random_scenario
+    drawn = iter_suite(f"{args.suite}_suite", draw, args.suite, args.n, args.seed, {})
     paths = []
-    suite = envelope_suite if args.suite == "envelope" else random_suite
-    for s in suite(args.n, args.seed):
+    # each file written as its scenario is drawn: an interrupted run keeps those before
+    progress = tqdm(drawn, total=args.n, desc="scenarios", unit="scenario", file=sys.stderr, disable=args.n < 100)
+    for s in progress:
         path = out / f"{s.name}.toml"
         write_atomic(path, s.to_toml(), "scenario file")
         paths.append(str(path))

@@ -129,3 +129,35 @@ def test_random_scenario_names_its_parameters_when_no_draw_is_feasible(monkeypat
     monkeypatch.setattr(generator, "MAX_ATTEMPTS", 2)
     msg = _one_line_error(lambda: generator.random_scenario(np.random.default_rng(0), reach=np.float64(0.5)))
     assert "no feasible scenario in 2 draws" in msg and "reach=0.5" in msg and "max_rate=0.4" in msg
+
+
+def test_a_suite_is_its_draws_in_turn_and_bad_arguments_fail_before_the_first():
+    from space_capture.envs.envelope import envelope_scenario, envelope_suite
+    from space_capture.envs.generator import iter_suite, random_scenario
+
+    for suite, draw, prefix in (
+        (random_suite, random_scenario, "random"),
+        (envelope_suite, envelope_scenario, "envelope"),
+    ):
+        drawn = iter_suite(f"{prefix}_suite", draw, prefix, 6, 4, {})
+        assert list(drawn) == suite(6, 4)
+        assert suite(6, 4)[:3] == suite(3, 4)  # the first k of n are the suite of k
+    with pytest.raises(ScenarioError, match="n=0"):
+        iter_suite("random_suite", random_scenario, "random", 0, 4, {})  # at the call, not at the first next()
+
+
+def test_scenarios_writes_each_file_as_its_scenario_is_drawn(tmp_path, monkeypatch):
+    from space_capture.cli import main
+    from space_capture.fileio import write_atomic
+
+    written: list[str] = []
+
+    def counting(path, text, what="output"):
+        written.append(str(path))
+        if len(written) == 3:
+            raise KeyboardInterrupt  # a Ctrl-C after the third file
+        return write_atomic(path, text, what)
+
+    monkeypatch.setattr("space_capture.cli.write_atomic", counting)
+    assert main(["scenarios", "--n", "10", "--seed", "1", "--out", str(tmp_path)]) == 130
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["random-1-000.toml", "random-1-001.toml"]
