@@ -13,6 +13,7 @@ from space_capture.controllers.generalized import (
     JACOBIANS,
     DynamicSingularityError,
     FloatingOwnModel,
+    check_model_choice,
     make_own_model,
 )
 from space_capture.controllers.genes import (
@@ -58,12 +59,7 @@ def make_controller(
         if value is not None and not isinstance(value, (str, os.PathLike)):
             raise ControllerError(f"{key}={short_repr(value)} must be a file path or a shipped name")
     if name == "zero":
-        from space_capture.envs.floating import BASES
-
-        if base not in BASES or jacobian not in JACOBIANS:
-            raise ControllerError(
-                f"base={base!r}, jacobian={jacobian!r}: choose base from {list(BASES)}, jacobian from {list(JACOBIANS)}"
-            )
+        check_model_choice(base, jacobian)  # the CLIK family's check, though Zero uses neither
         if kwargs:
             raise ControllerError(f"controller 'zero' takes no options, got {sorted(kwargs)}")
         return Zero()

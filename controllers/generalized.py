@@ -174,16 +174,21 @@ class FloatingOwnModel(OwnModel):
         return self._base_acc.copy()
 
 
+def check_model_choice(base: str, jacobian: str) -> None:
+    """``base`` a base and ``jacobian`` one of :data:`JACOBIANS`, else one line naming it."""
+    check_base(base, "controller base")
+    if jacobian not in JACOBIANS:
+        raise ControllerError(f"jacobian={jacobian!r}: choose one of {list(JACOBIANS)}")
+
+
 def make_own_model(base: str = "fixed", jacobian: str = "generalized", **kwargs) -> OwnModel:
     """The controller's model for a base: :class:`OwnModel` (fixed, the paper) or
     :class:`FloatingOwnModel` with the Generalized (``jacobian="generalized"``) or the
     fixed-base Jacobian (``"fixed"``, the ablation)."""
-    check_base(base, "controller base")
-    if jacobian not in JACOBIANS:
-        raise ControllerError(f"jacobian={jacobian!r}: choose one of {list(JACOBIANS)}")
+    check_model_choice(base, jacobian)
     if base == "fixed":
         return OwnModel(**kwargs)
     return FloatingOwnModel(generalized=jacobian == "generalized", **kwargs)
 
 
-__all__ = ["BASES", "JACOBIANS", "DynamicSingularityError", "FloatingOwnModel", "make_own_model"]
+__all__ = ["BASES", "JACOBIANS", "DynamicSingularityError", "FloatingOwnModel", "check_model_choice", "make_own_model"]

@@ -445,8 +445,7 @@ class Predictive(Trajectory):
             w = find_window(*args, t_from=self.t, transfer_time=transfer, dock_mask=dockable, start_mask=clear)
             sp = self.spec
             if w is not None and w.dock + sp.dock_time + sp.track_time + self.aim_margin <= w.close + 1e-9:
-                i = self._grid_index(w.dock)  # the admitted index, asked already
-                self.window, self.aim_pose = w, poses[i] if dockable(i) else None
+                self.window, self.aim_pose = w, poses[self._grid_index(w.dock)]  # admitted, so computed
         sp, ts = self.spec, self.window.start
         t_dock = self.window.dock
         self._transfer = t_dock - ts

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -54,8 +55,6 @@ def _check_suite_flags(args, needs: str) -> None:
 def _check_distinct_outputs(args, *flags: str) -> None:
     """The output files of ``flags`` (``"json"``, ...) are distinct: at most one goes to
     stdout (``-``), and no two name one file (the second write would replace the first)."""
-    import os
-
     seen: dict[str, str] = {}
     for flag in flags:
         value = getattr(args, flag, None)
@@ -650,8 +649,6 @@ def main(argv: list[str] | None = None) -> int:
 def _detach_stdout() -> None:
     """Point stdout at the null device, so that the interpreter's last flush of what is
     left in its buffer meets no closed pipe (which Python reports as an ignored error)."""
-    import os
-
     try:
         null = os.open(os.devnull, os.O_WRONLY)
         os.dup2(null, sys.stdout.fileno())

@@ -180,6 +180,29 @@ def test_make_controller_refuses_a_file_argument_that_is_no_path(key):
         make_controller("clik", **{key: 3})  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize(
+    ("name", "kwargs", "fragment"),
+    [
+        ("clik", {"foo": 1}, "controller 'clik': unknown option(s) ['foo']; its options: ['base', "),
+        ("clik", {"rate_scale": 0.4}, "controller 'clik': unknown option(s) ['rate_scale']"),
+        ("fis-clik", {"foo": 1}, "controller 'fis-clik': unknown option(s) ['foo']"),
+        ("zero", {"kp": 1.0}, "controller 'zero' takes no options, got ['kp']"),
+        ("zero", {"base": "bogus"}, "controller base='bogus': unknown base"),
+        ("zero", {"jacobian": "bogus"}, "jacobian='bogus': choose one of ['generalized', 'fixed']"),
+        ("fis-clik", {"lambda_path": "paper_protocol", "lam": None}, "give lambda_path or lam, not both"),
+    ],
+)
+def test_make_controller_names_an_option_its_controller_does_not_take(name, kwargs, fragment):
+    from space_capture.controllers import make_controller
+    from space_capture.errors import SpaceCaptureError
+
+    with pytest.raises(SpaceCaptureError) as err:
+        make_controller(name, **kwargs)
+    assert fragment in str(err.value) and "\n" not in str(err.value)
+    fis = make_controller("fis-clik", rate_scale=0.4)
+    assert isinstance(fis, FISCLIK) and fis.rate_scale == 0.4  # FIS+CLIK's own options pass
+
+
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
 def test_a_used_controller_copied_controls_as_the_original(how):
     import copy
