@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -204,3 +205,55 @@ def test_a_server_that_is_not_dask_is_a_project_error_not_a_crash():
             DaskBackend("fis-clik", "training", 1e9, address, timeout=5.0)
     finally:
         server.close()
+
+
+def _genes(n=4):
+    from space_capture.controllers import hand_designed_lambda
+    from space_capture.train.problems import get_problem
+
+    base = np.asarray(hand_designed_lambda(), dtype=float)
+    real = np.array([not g.integer for g in get_problem("fis-clik").genes])
+    return [np.where(real, base * (1.0 + 0.02 * k), base) for k in range(n)]
+
+
+_FORKED = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+from test_backends import _children, _genes
+from space_capture.train.backends import PoolBackend, SerialBackend
+
+genes = _genes()
+with PoolBackend("fis-clik", "training", 1e9, workers=2) as pool:
+    started = len(_children(os.getpid()))  # started at construction, before any map
+    print(pool.start_method, started, pool.map(genes) == SerialBackend("fis-clik", "training", 1e9).map(genes))
+"""
+
+
+@linux_only
+def test_a_pool_started_with_no_other_thread_forks_workers_that_score_as_the_serial_backend():
+    # a fresh process: the test session's own threads (Dask's, earlier tests') would make it spawn
+    out = subprocess.run(
+        [sys.executable, "-c", _FORKED, os.path.dirname(__file__)], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    method, started, agree = out.stdout.split()
+    assert (method, agree) == ("fork", "True") and int(started) >= 2
+
+
+def test_a_pool_started_while_another_thread_runs_spawns_workers_that_score_alike():
+    import threading
+
+    from space_capture.train.backends import PoolBackend, SerialBackend
+
+    genes = _genes()
+    release = threading.Event()
+    other = threading.Thread(target=release.wait, daemon=True)
+    other.start()
+    try:
+        with PoolBackend("fis-clik", "training", 1e9, workers=2) as pool:
+            assert pool.start_method == "spawn"
+            spawned = pool.map(genes)
+    finally:
+        release.set()
+        other.join()
+    assert spawned == SerialBackend("fis-clik", "training", 1e9).map(genes)

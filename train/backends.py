@@ -99,6 +99,25 @@ def _worker_init(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
 
 
+def start_method() -> str:
+    """How the pool starts its workers: ``"fork"`` on Linux while this process runs no
+    thread but its main one, else ``"spawn"``.
+
+    Forked workers start with the trainer's modules already imported (a spawned worker
+    imports numpy, MuJoCo, numba and the package again: 0.65 s of the paper GA's 11 s here,
+    ``benchmarks/ga_budget.py``). Both are the trainer's own children, which die with it
+    (:func:`_worker_init`); no forkserver is left to outlive it. Forking a process that runs
+    other Python threads can deadlock the child (a lock held by a thread the fork did not
+    copy), so such a process spawns; the native threads of numpy's BLAS and MuJoCo's
+    rollout pools are fork-safe or unused by the workers."""
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() and threading.active_count() == 1:
+        return "fork"
+    return "spawn"
+
+
 class PoolBackend(Backend):
     """A persistent local process pool (``--workers N``), started once per run."""
 
@@ -114,13 +133,18 @@ class PoolBackend(Backend):
         if workers < 2:
             raise SpaceCaptureError(f"workers={workers!r}: a pool needs at least 2 workers")
         self.workers = workers
-        # spawn: the workers are the trainer's own children (no forkserver to outlive it)
         import os
 
-        ctx = mp.get_context("spawn")
+        self.start_method = start_method()
         self._pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+            max_workers=workers,
+            mp_context=mp.get_context(self.start_method),
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
         )
+        # start every worker now, before the trainer starts any thread of its own (the
+        # checkpoint writer, the progress bar's monitor): a fork then copies one thread
+        self._pool.submit(os.getpid).result()
 
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
