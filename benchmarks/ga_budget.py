@@ -8,8 +8,10 @@ Linux), and one checkpoint writer that times its encoding and writing, then runs
 floor (the GA's evaluations as bare episodes on 2 warmed worker processes,
 :func:`train_speed.parallel_floor`). It prints:
 
-  * the first generation's map: the workers' start (spawn, imports) and their first
-    chunk (building the envs, loading the compiled kernels), against a warm chunk;
+  * the pool's start (its workers forked, or spawned and importing everything: see
+    :func:`space_capture.train.backends.start_method`), and the first generation's map: the
+    workers' start where it falls in the map, and their first chunk (building the envs,
+    loading the compiled kernels), against a warm chunk;
   * the other generations: the slower worker's evaluation time summed over the maps,
     what the faster one waited for it (the imbalance), and the messages around them;
   * the main process between the maps: pygad's operators, the callbacks, the outputs;
@@ -58,7 +60,9 @@ class StampedPool(PoolBackend):
     evaluator = staticmethod(stamped_evaluate)
 
     def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+        start = time.perf_counter()
+        super().__init__(*args, **kwargs)  # starts the workers
+        self.started_s = time.perf_counter() - start
         self.maps: list[tuple[float, float, list]] = []
 
     def map(self, genes):
@@ -108,6 +112,7 @@ def main() -> None:
 
     (s0, e0, first), rest = maps[0], maps[1:]
     warm = np.median([(e - s) / n for _, _, chunks in rest for s, e, _, n in chunks])  # per row
+    line(f"the pool's start ({pools[0].start_method}: the workers up, before the first map)", pools[0].started_s)
     line("first map (generation 0)", e0 - s0)
     line("  of which the workers' start before their first chunk", max(s for s, *_ in first) - s0)
     warm_up = max(e - s - n * warm for s, e, _, n in first)
@@ -118,7 +123,8 @@ def main() -> None:
     line("  the slower worker's chunk, summed", slow)
     line("    of which the faster worker waited for it (imbalance)", slow - fast)
     line("  messages and the results' return", sum(e - s for s, e, _ in rest) - slow)
-    line("the main process between the maps (pygad, callbacks, outputs)", total - sum(e - s for s, e, _ in maps))
+    between = total - sum(e - s for s, e, _ in maps) - pools[0].started_s
+    line("the main process between the maps (pygad, callbacks, outputs)", between)
     wall, cpu = (sum(x) for x in zip(*saves, strict=True)) if saves else (0.0, 0.0)
     line(f"checkpoint thread ({len(saves)} writes, overlapping the maps): wall", wall)
     line("  its CPU time, taken from the workers' two cores", cpu)

@@ -62,8 +62,31 @@ def write_fitness_plot(path: Path, history: list[dict], settings) -> Path:
         ylabel="J (eq. 34, with penalty)",
         title=f"GA on {settings.scenario}: {settings.problem}, population {settings.population}",
     )
+    for axis, formatter in ((ax.yaxis.set_major_formatter, True), (ax.yaxis.set_minor_formatter, False)):
+        axis(_plain_log_formatter(labelOnlyBase=formatter))
     ax.legend()
     return _save(fig, path)
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def _plain_log_formatter(labelOnlyBase: bool):
+    """matplotlib's log-axis tick labels (the same ticks labelled) as plain text, ``10\u2074``
+    and ``2\u00d710\u2074``, instead of mathtext: parsing the first mathtext label costs the
+    process about 0.2 s, a tenth of what the paper GA spends outside its evaluations."""
+    import math
+
+    import matplotlib.ticker as mticker
+
+    class Formatter(mticker.LogFormatter):
+        def _num_to_string(self, x, vmin, vmax):
+            exponent = math.floor(math.log10(x) + 1e-9)
+            coeff = round(x / 10.0**exponent)
+            power = f"10{str(exponent).translate(_SUPERSCRIPT)}"
+            return power if coeff == 1 else f"{coeff}\u00d7{power}"
+
+    return Formatter(labelOnlyBase=labelOnlyBase)
 
 
 def write_video(
