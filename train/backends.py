@@ -142,9 +142,12 @@ class PoolBackend(Backend):
             initializer=_worker_init,
             initargs=(os.getpid(),),
         )
-        # start every worker now, before the trainer starts any thread of its own (the
-        # checkpoint writer, the progress bar's monitor): a fork then copies one thread
-        self._pool.submit(os.getpid).result()
+        # start every worker now: forked, they are all made within the first submit, before
+        # the trainer starts any thread of its own (the checkpoint writer, the progress
+        # bar's monitor), so each fork copies one thread; spawned, they boot together
+        # while the trainer sets up, instead of one at construction and the rest at the first map
+        for _ in range(workers):
+            self._pool.submit(os.getpid)
 
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
