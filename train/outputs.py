@@ -73,8 +73,8 @@ _SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u207
 
 def _plain_log_formatter(labelOnlyBase: bool):
     """matplotlib's log-axis tick labels (the same ticks labelled) as plain text, ``10\u2074``
-    and ``2\u00d710\u2074``, instead of mathtext: parsing the first mathtext label costs the
-    process about 0.2 s, a tenth of what the paper GA spends outside its evaluations."""
+    and ``2\u00d710\u2074``, instead of mathtext, whose first parse (building its grammar)
+    is a fixed cost of every training run's outputs."""
     import math
 
     import matplotlib.ticker as mticker
