@@ -217,27 +217,33 @@ def _genes(n=4):
 
 
 _FORKED = """
-import os, sys
+import os, signal, sys, time
 sys.path.insert(0, sys.argv[1])
-from test_backends import _children, _genes
+from test_backends import _alive, _children, _genes
 from space_capture.train.backends import PoolBackend, SerialBackend
 
+signal.signal(signal.SIGTERM, lambda *_: None)  # a handler of the trainer's that forked workers inherit
 genes = _genes()
 with PoolBackend("fis-clik", "training", 1e9, workers=2) as pool:
-    started = len(_children(os.getpid()))  # started at construction, before any map
-    print(pool.start_method, started, pool.map(genes) == SerialBackend("fis-clik", "training", 1e9).map(genes))
+    kids = _children(os.getpid())  # started at construction, before any map
+    agree = pool.map(genes) == SerialBackend("fis-clik", "training", 1e9).map(genes)
+    pool._pool.submit(time.sleep, 30)  # a worker busy when the pool closes
+    time.sleep(0.5)
+    closing = time.monotonic()
+quick = time.monotonic() - closing < 10 and not any(_alive(k) for k in kids)
+print(pool.start_method, len(kids), agree, quick)
 """
 
 
 @linux_only
-def test_a_pool_started_with_no_other_thread_forks_workers_that_score_as_the_serial_backend():
+def test_a_pool_started_with_no_other_thread_forks_workers_that_score_as_the_serial_backend_and_end_at_close():
     # a fresh process: the test session's own threads (Dask's, earlier tests') would make it spawn
     out = subprocess.run(
         [sys.executable, "-c", _FORKED, os.path.dirname(__file__)], capture_output=True, text=True, timeout=120
     )
     assert out.returncode == 0, out.stderr
-    method, started, agree = out.stdout.split()
-    assert (method, agree) == ("fork", "True") and int(started) >= 2
+    method, started, agree, ended = out.stdout.split()
+    assert (method, agree, ended) == ("fork", "True", "True") and int(started) >= 2
 
 
 def test_a_pool_started_while_another_thread_runs_spawns_workers_that_score_alike():

@@ -83,9 +83,12 @@ def _worker_init(parent: int) -> None:
     import time
 
     _ignore_sigint()
+    import signal
+
+    # a forked worker inherits the trainer's handlers: the pool's close() ends it by SIGTERM
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
         import ctypes
-        import signal
 
         with contextlib.suppress(OSError):  # an exotic libc: no parent-death signal
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
