@@ -263,3 +263,20 @@ def test_a_pool_started_while_another_thread_runs_spawns_workers_that_score_alik
         release.set()
         other.join()
     assert spawned == SerialBackend("fis-clik", "training", 1e9).map(genes)
+
+
+def test_the_start_method_variable_overrides_the_choice(monkeypatch):
+    from space_capture.train.backends import START_METHOD_ENV, start_method
+
+    monkeypatch.setenv(START_METHOD_ENV, "spawn")
+    assert start_method() == "spawn"
+
+
+@pytest.mark.parametrize("value", ["", "threads", "FORK"])
+def test_an_unknown_start_method_is_one_error_naming_the_variable(monkeypatch, value):
+    from space_capture.errors import SpaceCaptureError
+    from space_capture.train.backends import START_METHOD_ENV, PoolBackend
+
+    monkeypatch.setenv(START_METHOD_ENV, value)
+    with pytest.raises(SpaceCaptureError, match=f"{START_METHOD_ENV}={value!r}: not a start method"):
+        PoolBackend("fis-clik", "training", 1e9, workers=2)

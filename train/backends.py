@@ -102,9 +102,15 @@ def _worker_init(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
 
 
+#: the environment variable that names the pool's start method, overriding :func:`start_method`'s choice
+START_METHOD_ENV = "SPACE_CAPTURE_START_METHOD"
+
+
 def start_method() -> str:
     """How the pool starts its workers: ``"fork"`` on Linux while this process runs no
-    thread but its main one, else ``"spawn"``.
+    thread but its main one, else ``"spawn"``; or what ``SPACE_CAPTURE_START_METHOD``
+    names (``fork``, ``spawn``, ``forkserver``: one this platform has), for a process
+    whose native threads should not be forked.
 
     Forked workers start with the trainer's modules already imported (a spawned worker
     imports numpy, MuJoCo, numba and the package again: 0.65 s of the paper GA's 11 s here,
@@ -113,9 +119,18 @@ def start_method() -> str:
     other Python threads can deadlock the child (a lock held by a thread the fork did not
     copy), so such a process spawns; the native threads of numpy's BLAS and MuJoCo's
     rollout pools are fork-safe or unused by the workers."""
+    import os
     import sys
     import threading
 
+    chosen = os.environ.get(START_METHOD_ENV)
+    if chosen is not None:
+        if chosen not in mp.get_all_start_methods():
+            raise SpaceCaptureError(
+                f"{START_METHOD_ENV}={chosen!r}: not a start method of this platform "
+                f"({', '.join(mp.get_all_start_methods())})"
+            )
+        return chosen
     if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() and threading.active_count() == 1:
         return "fork"
     return "spawn"
