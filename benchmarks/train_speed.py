@@ -37,6 +37,7 @@ import space_capture  # noqa: F401
 from space_capture.controllers import genes as G
 from space_capture.train import GASettings, PoolBackend, Trainer
 from space_capture.train import ga as ga_module
+from space_capture.train.backends import _worker_init
 from space_capture.train.fitness import evaluate_batch, evaluate_episodes
 
 
@@ -121,7 +122,9 @@ def parallel_floor(evaluations: int, workers: int) -> float:
     from concurrent.futures import ProcessPoolExecutor
 
     shares = [evaluations // workers + (i < evaluations % workers) for i in range(workers)]
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+    # the trainer's worker set-up: Ctrl-C left to this process, and the workers die with it
+    init = {"initializer": _worker_init, "initargs": (os.getpid(),)}
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), **init) as pool:
         list(pool.map(_bare_episodes, [1] * workers))  # start and import in every worker
         start = time.perf_counter()
         list(pool.map(_bare_episodes, shares))

@@ -222,7 +222,12 @@ sys.path.insert(0, sys.argv[1])
 from test_backends import _alive, _children, _genes
 from space_capture.train.backends import PoolBackend, SerialBackend
 
+import threading
+from tqdm.auto import tqdm
+
 signal.signal(signal.SIGTERM, lambda *_: None)  # a handler of the trainer's that forked workers inherit
+tqdm(total=1, disable=True).close()  # a bar, as a trainer run before leaves: tqdm's monitor thread lives on
+monitor = any(t.name == "tqdm_monitor" for t in threading.enumerate())
 genes = _genes()
 with PoolBackend("fis-clik", "training", 1e9, workers=2) as pool:
     kids = _children(os.getpid())  # started at construction, before any map
@@ -231,19 +236,19 @@ with PoolBackend("fis-clik", "training", 1e9, workers=2) as pool:
     time.sleep(0.5)
     closing = time.monotonic()
 quick = time.monotonic() - closing < 10 and not any(_alive(k) for k in kids)
-print(pool.start_method, len(kids), agree, quick)
+print(pool.start_method, len(kids), agree, quick, monitor)
 """
 
 
 @linux_only
-def test_a_pool_started_with_no_other_thread_forks_workers_that_score_as_the_serial_backend_and_end_at_close():
+def test_a_pool_started_with_no_other_thread_but_tqdms_monitor_forks_workers_that_score_as_serial_and_end_at_close():
     # a fresh process: the test session's own threads (Dask's, earlier tests') would make it spawn
     out = subprocess.run(
         [sys.executable, "-c", _FORKED, os.path.dirname(__file__)], capture_output=True, text=True, timeout=120
     )
     assert out.returncode == 0, out.stderr
-    method, started, agree, ended = out.stdout.split()
-    assert (method, agree, ended) == ("fork", "True", "True") and int(started) >= 2
+    method, started, agree, ended, monitor = out.stdout.split()
+    assert (method, agree, ended, monitor) == ("fork", "True", "True", "True") and int(started) >= 2
 
 
 def test_a_pool_started_while_another_thread_runs_spawns_workers_that_score_alike():
@@ -272,11 +277,11 @@ def test_the_start_method_variable_overrides_the_choice(monkeypatch):
     assert start_method() == "spawn"
 
 
-@pytest.mark.parametrize("value", ["", "threads", "FORK"])
+@pytest.mark.parametrize("value", ["", "threads", "FORK", " spawn", "forkserver"])
 def test_an_unknown_start_method_is_one_error_naming_the_variable(monkeypatch, value):
     from space_capture.errors import SpaceCaptureError
     from space_capture.train.backends import START_METHOD_ENV, PoolBackend
 
     monkeypatch.setenv(START_METHOD_ENV, value)
-    with pytest.raises(SpaceCaptureError, match=f"{START_METHOD_ENV}={value!r}: not a start method"):
+    with pytest.raises(SpaceCaptureError, match=f"{START_METHOD_ENV}={value!r}: not a start method the pool takes"):
         PoolBackend("fis-clik", "training", 1e9, workers=2)

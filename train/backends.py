@@ -104,36 +104,48 @@ def _worker_init(parent: int) -> None:
 
 #: the environment variable that names the pool's start method, overriding :func:`start_method`'s choice
 START_METHOD_ENV = "SPACE_CAPTURE_START_METHOD"
+#: the start methods it may name: a forkserver's workers are its children, not the trainer's
+#: (:func:`_worker_init` ties them to the trainer)
+START_METHODS = ("fork", "spawn")
 
 
 def start_method() -> str:
     """How the pool starts its workers: ``"fork"`` on Linux while this process runs no
-    thread but its main one, else ``"spawn"``; or what ``SPACE_CAPTURE_START_METHOD``
-    names (``fork``, ``spawn``, ``forkserver``: one this platform has), for a process
-    whose native threads should not be forked.
+    thread but its main one (and tqdm's monitor: :func:`_other_threads`), else ``"spawn"``;
+    or what ``SPACE_CAPTURE_START_METHOD`` names (``fork`` or ``spawn``, one this platform
+    has), for a process whose native threads should not be forked.
 
     Forked workers start with the trainer's modules already imported (a spawned worker
-    imports numpy, MuJoCo, numba and the package again: 0.65 s of the paper GA's 11 s here,
-    ``benchmarks/ga_budget.py``). Both are the trainer's own children, which die with it
-    (:func:`_worker_init`); no forkserver is left to outlive it. Forking a process that runs
-    other Python threads can deadlock the child (a lock held by a thread the fork did not
-    copy), so such a process spawns; the native threads of numpy's BLAS and MuJoCo's
-    rollout pools are fork-safe or unused by the workers."""
+    imports numpy, MuJoCo, numba and the package again: ``benchmarks/pool_start.py``). Both
+    are the trainer's own children, which die with it (:func:`_worker_init`); no
+    forkserver is left to outlive it. Forking a process that runs other Python threads can
+    deadlock the child (a lock held by a thread the fork did not copy), so such a process
+    spawns; the native threads of numpy's BLAS and MuJoCo's rollout pools are fork-safe or
+    unused by the workers."""
     import os
     import sys
-    import threading
 
     chosen = os.environ.get(START_METHOD_ENV)
     if chosen is not None:
-        if chosen not in mp.get_all_start_methods():
+        allowed = [m for m in START_METHODS if m in mp.get_all_start_methods()]
+        if chosen not in allowed:
             raise SpaceCaptureError(
-                f"{START_METHOD_ENV}={chosen!r}: not a start method of this platform "
-                f"({', '.join(mp.get_all_start_methods())})"
+                f"{START_METHOD_ENV}={chosen!r}: not a start method the pool takes here ({', '.join(allowed)})"
             )
         return chosen
-    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() and threading.active_count() == 1:
+    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() and not _other_threads():
         return "fork"
     return "spawn"
+
+
+def _other_threads() -> list:
+    """This process's Python threads but the main one and tqdm's monitor, which lives as
+    long as the process once a bar has been made (even a disabled one) and only sleeps and
+    reads the bars' clocks under tqdm's lock: a worker never touches tqdm."""
+    import threading
+
+    main = threading.main_thread()
+    return [t for t in threading.enumerate() if t is not main and type(t).__module__ != "tqdm._monitor"]
 
 
 class PoolBackend(Backend):
