@@ -61,4 +61,14 @@ def run_script(script: Path, argv: list[str], pythonpath: str | None = None, env
         capture_output=True,
         text=True,
         env=environ,
+        preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
     ).stdout
+
+
+def _die_with_parent() -> None:
+    """In the child, before it runs: the kernel kills it when this benchmark dies, however
+    it ends (the parent-death signal; a benchmark's run never outlives it)."""
+    import ctypes
+    import signal
+
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
