@@ -285,3 +285,23 @@ def test_an_unknown_start_method_is_one_error_naming_the_variable(monkeypatch, v
     monkeypatch.setenv(START_METHOD_ENV, value)
     with pytest.raises(SpaceCaptureError, match=f"{START_METHOD_ENV}={value!r}: not a start method the pool takes"):
         PoolBackend("fis-clik", "training", 1e9, workers=2)
+
+
+def _dies(*_):
+    os._exit(3)  # a worker killed (out of memory, a crash in native code)
+
+
+@pytest.mark.parametrize("method", ["fork", "spawn"] if sys.platform.startswith("linux") else ["spawn"])
+def test_a_worker_that_dies_stops_the_run_with_one_project_error(monkeypatch, method):
+    from space_capture.errors import SpaceCaptureError
+    from space_capture.train.backends import START_METHOD_ENV, PoolBackend
+
+    class DyingPool(PoolBackend):
+        evaluator = staticmethod(_dies)
+
+    monkeypatch.setenv(START_METHOD_ENV, method)
+    dead = f"a pool worker \\({method}ed\\) died or could not start"
+    with DyingPool("fis-clik", "training", 1e9, workers=2) as pool, pytest.raises(SpaceCaptureError, match=dead) as err:
+        pool.map(_genes(2))
+    # spawned workers re-import the trainer's script: the usual cause, named
+    assert ('if __name__ == "__main__":' in str(err.value)) == (method == "spawn")

@@ -12,6 +12,7 @@ import abc
 import contextlib
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
@@ -182,8 +183,22 @@ class PoolBackend(Backend):
     def map(self, genes):
         # one contiguous chunk per worker: few messages, deterministic order
         chunks = _chunks([np.asarray(g, float) for g in genes], self.workers)
-        futures = [self._pool.submit(self.evaluator, c, *self.args) for c in chunks]
-        return [e for f in futures for e in f.result()]
+        try:
+            futures = [self._pool.submit(self.evaluator, c, *self.args) for c in chunks]
+            return [e for f in futures for e in f.result()]
+        except BrokenProcessPool:
+            raise SpaceCaptureError(self._broken()) from None
+
+    def _broken(self) -> str:
+        """Why the pool broke, as far as the trainer can tell: a worker died (killed, out of
+        memory, a crash in native code), or, spawned, could not start."""
+        hint = (
+            "; spawned workers re-import the script that started the trainer, so a script "
+            'calling Trainer.run needs it under `if __name__ == "__main__":`'
+            if self.start_method == "spawn"
+            else ""
+        )
+        return f"a pool worker ({self.start_method}ed) died or could not start: the run stops{hint}"
 
     def close(self):
         # the workers' half-done evaluations are worthless once the run stops: end them now,
