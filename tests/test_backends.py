@@ -287,7 +287,7 @@ def test_an_unknown_start_method_is_one_error_naming_the_variable(monkeypatch, v
         PoolBackend("fis-clik", "training", 1e9, workers=2)
 
 
-def _dies(*_):
+def _dies(batch: list, problem_name: str, scenario, penalty: float = 0.0, trajectory: str = "", until_capture=False):
     os._exit(3)  # a worker killed (out of memory, a crash in native code)
 
 
