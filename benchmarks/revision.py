@@ -13,6 +13,8 @@ import tempfile
 from io import BytesIO
 from pathlib import Path
 
+from space_capture.train.backends import die_with_parent
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIRS = ("envs", "controllers", "train", "assets")
 
@@ -61,14 +63,5 @@ def run_script(script: Path, argv: list[str], pythonpath: str | None = None, env
         capture_output=True,
         text=True,
         env=environ,
-        preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+        preexec_fn=die_with_parent,  # a benchmark's run never outlives it
     ).stdout
-
-
-def _die_with_parent() -> None:
-    """In the child, before it runs: the kernel kills it when this benchmark dies, however
-    it ends (the parent-death signal; a benchmark's run never outlives it)."""
-    import ctypes
-    import signal
-
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG

@@ -75,11 +75,23 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def die_with_parent() -> None:
+    """Have the kernel kill this process when its parent dies, however it ends (Linux's
+    parent-death signal); nothing elsewhere or with an exotic libc."""
+    import sys
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        with contextlib.suppress(OSError):  # an exotic libc: no parent-death signal
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
 def _worker_init(parent: int) -> None:
     """Ignore Ctrl-C, and die with the trainer whatever signal ended it: the kernel's
     parent-death signal on Linux, and everywhere a watchdog that polls the parent."""
     import os
-    import sys
     import threading
     import time
 
@@ -88,11 +100,7 @@ def _worker_init(parent: int) -> None:
 
     # a forked worker inherits the trainer's handlers: the pool's close() ends it by SIGTERM
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        with contextlib.suppress(OSError):  # an exotic libc: no parent-death signal
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    die_with_parent()
 
     def watch() -> None:
         while True:

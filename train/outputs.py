@@ -62,8 +62,8 @@ def write_fitness_plot(path: Path, history: list[dict], settings) -> Path:
         ylabel="J (eq. 34, with penalty)",
         title=f"GA on {settings.scenario}: {settings.problem}, population {settings.population}",
     )
-    for axis, formatter in ((ax.yaxis.set_major_formatter, True), (ax.yaxis.set_minor_formatter, False)):
-        axis(_plain_log_formatter(labelOnlyBase=formatter))
+    ax.yaxis.set_major_formatter(_plain_log_formatter(labelOnlyBase=True))
+    ax.yaxis.set_minor_formatter(_plain_log_formatter(labelOnlyBase=False))
     ax.legend()
     return _save(fig, path)
 
