@@ -291,12 +291,13 @@ class CLIK(Controller):
         qdd_p, qdd_s, diag, errors = self._accelerations_rows(rows, self._trajectories(1))
         if errors[0]:
             raise (self.own.singular_error or SingularJacobianError)(errors[0])
-        self.diagnostics = _first_row(diag)
+        self.diagnostics = lambda: _first_row(diag())
         return qdd_p, qdd_s
 
     def _accelerations_rows(self, o: Observation, trajectories: list):
-        """The control law for n rows at once: ``(qdd_P, qdd_S, diagnostics, errors)``;
-        compiled as one call (:mod:`~space_capture.controllers.step_jit`) where it applies."""
+        """The control law for n rows at once: ``(qdd_P, qdd_S, diagnostics, errors)``, the
+        diagnostics as a function that gathers them (:meth:`_diagnosed`); compiled as one
+        call (:mod:`~space_capture.controllers.step_jit`) where it applies."""
         fused = self._fused_step(o)
         return self._diagnosed(fused if fused is not None else self._law_rows(o, trajectories), trajectories)
 
@@ -402,24 +403,29 @@ class CLIK(Controller):
         return qdd_p, qdd_s, lam, lam_dot, smin, prox, p, w, x_d
 
     def _diagnosed(self, law: tuple, trajectories: list) -> tuple:
-        """``(qdd_P, qdd_S, diagnostics, errors)`` of the law's values (:meth:`_law_rows`)."""
+        """``(qdd_P, qdd_S, diagnostics, errors)`` of the law's values (:meth:`_law_rows`),
+        the diagnostics as a function that gathers their dict when it is read (a training
+        rollout never reads them); what may change after the step is taken now."""
         qdd_p, qdd_s, lam, lam_dot, smin, prox, p, w, x_d = law
-        n = len(qdd_p)
-        infos = [tr.info for tr in trajectories]
-        diag = {
-            "cp_op_distances": prox.distance,
-            "cp_op_rates": prox.rate,
-            "op_index": prox.op_index,
-            "p": np.array(p),
-            "w": np.array(w),
-            "lambda": lam,
-            "lambda_dot": lam_dot,
-            "qdd_primary": qdd_p,
-            "qdd_secondary": qdd_s,
-            "x_d": x_d,
-            **{k: [info[k] for info in infos] for k in infos[0]},
-        }
-        return qdd_p, qdd_s, diag, self._singular(smin) or [None] * n
+        infos = _infos(trajectories)  # the planners' state moves on
+        p, w = np.array(p), np.array(w)  # the weights may be the controller's own arrays
+
+        def gather() -> dict:
+            return {
+                "cp_op_distances": prox.distance,
+                "cp_op_rates": prox.rate,
+                "op_index": prox.op_index,
+                "p": p,
+                "w": w,
+                "lambda": lam,
+                "lambda_dot": lam_dot,
+                "qdd_primary": qdd_p,
+                "qdd_secondary": qdd_s,
+                "x_d": x_d,
+                **{k: [info[k] for info in infos] for k in infos[0]},
+            }
+
+        return qdd_p, qdd_s, gather, self._singular(smin) or [None] * len(qdd_p)
 
     def __call__(self, observation) -> np.ndarray:
         """Torques [N m]: (5,) for an observation (35,), (n, 5) for observations (n, 35).
@@ -450,38 +456,48 @@ class CLIK(Controller):
                 raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q[0]!r}")
             return tau
         o, errors = parse_rows(arr)
-        every = all(e is None for e in errors)  # the common case: every row's observation is good
-        good = np.ones(len(arr), dtype=bool) if every else np.array([e is None for e in errors])
-        tau = np.full((len(arr), 5), np.nan)
-        if good.any():
-            trajectories = self._trajectories(len(arr))
-            sub = o if every else o.map(lambda a: a[good])
-            # the good rows' own Lambda and weights where they are per row
-            ctrl = self if every else self.narrowed(np.flatnonzero(good))
-            # a row's NaN (a CP on an OP, a runaway state) is that row's error, not the batch's
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                qdd_p, qdd_s, diag, errs = ctrl._accelerations_rows(
-                    sub, trajectories if every else [t for t, g in zip(trajectories, good, strict=True) if g]
-                )
-                tau_good = ctrl._models.inverse_dynamics(qdd_p + qdd_s)
-            self._steps = ctrl._steps
-            finite = np.isfinite(tau_good).all(axis=1)
-            singular = (self.own.singular_error or SingularJacobianError).__name__
-            if finite.all() and not any(errs):  # the common case: every good row's torques
-                tau[good] = tau_good
-            else:
-                for i, msg, t, ok in zip(np.flatnonzero(good), errs, tau_good, finite, strict=True):
-                    if msg is not None:
-                        msg = f"{singular}: {msg}"
-                    elif not ok:
-                        msg = f"ControllerError: {self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
-                    errors[i] = msg
-                    tau[i] = np.nan if msg else t
-            self.diagnostics = lambda: _scatter(diag, good)
-        else:
-            self.diagnostics = {}
+        n = len(arr)
+        # the good rows, or None where every row's observation is good (the common case)
+        good = np.array([e is None for e in errors]) if any(errors) else None
+        if good is not None and not good.any():
+            self.diagnostics, self.row_errors = {}, errors
+            return np.full((n, 5), np.nan)
+        trajectories = self._trajectories(n)
+        if good is None:
+            sub, ctrl = o, self
+        else:  # the good rows' own Lambda and weights where they are per row
+            keep = np.flatnonzero(good)
+            sub, ctrl, trajectories = o.map(lambda a: a[good]), self.narrowed(keep), [trajectories[i] for i in keep]
+        # a row's NaN (a CP on an OP, a runaway state) is that row's error, not the batch's
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            qdd_p, qdd_s, diag, errs = ctrl._accelerations_rows(sub, trajectories)
+            tau_good = ctrl._models.inverse_dynamics(qdd_p + qdd_s)
+        self._steps = ctrl._steps
+        rows = np.ones(n, dtype=bool) if good is None else good
+        self.diagnostics = lambda: _scatter(diag(), rows)
+        finite = np.isfinite(tau_good).all(axis=1)
         self.row_errors = errors
+        if good is None and finite.all() and not any(errs):  # every row's torques
+            return tau_good
+        tau = np.full((n, 5), np.nan)
+        singular = (self.own.singular_error or SingularJacobianError).__name__
+        for i, msg, t, ok in zip(np.flatnonzero(rows), errs, tau_good, finite, strict=True):
+            if msg is not None:
+                msg = f"{singular}: {msg}"
+            elif not ok:
+                msg = f"ControllerError: {self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
+            errors[i] = msg
+            tau[i] = np.nan if msg else t
         return tau
+
+
+def _infos(trajectories: list) -> list[dict]:
+    """The rows' trajectory ``info`` now: read once for rows that all fly the stateless
+    direct trajectory (its ``info`` is the same for every row and step)."""
+    first = trajectories[0]
+    if type(first) is Direct and all(type(t) is Direct for t in trajectories):
+        return [first.info] * len(trajectories)
+    return [tr.info for tr in trajectories]
 
 
 def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -543,11 +559,12 @@ def parse_rows(arr: np.ndarray, shown=None) -> tuple[Observation, list]:
     slices = _slices(arr.shape[1])
     # within the env's observation bound (no state of the env lies past it, and the algebra
     # would overflow); NaN and inf fail the comparison too
-    within = np.abs(arr) <= OBS_BOUND
+    bounded = np.abs(arr).max() <= OBS_BOUND  # NaN fails it too
     quat = arr[:, _QUAT]
     attitude = np.einsum("ij,ij->i", quat, quat) >= 1e-12
     errors: list[str | None] = [None] * len(arr)
-    if not (within.all() and attitude.all()):
+    if not (bounded and attitude.all()):
+        within = np.abs(arr) <= OBS_BOUND
         for i in np.flatnonzero(~within.all(axis=1)):
             bad = [n for n, s in slices.items() if not within[i, s].all()]
             errors[i] = (

@@ -56,8 +56,6 @@ _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 #: an interval's end as written back into a row's data: its state, then the controls held over it
 _END = _STATE | _CONTROL
-#: the arrays of an ``MjData`` that the lockstep reads each step, fetched once per data (:func:`_views`)
-_QACC, _XMAT, _XPOS, _SITE_XPOS, _SENSORDATA = range(5)
 #: the clock's column in a FULLPHYSICS state vector
 _TIME = 0
 
@@ -322,7 +320,7 @@ def observe_rows(models, datas, idx: Indices, jacs: np.ndarray, base_idx=None) -
         idx,
         np.array([d.qpos for d in datas]),
         np.array([d.qvel for d in datas]),
-        [_views(d) for d in datas],
+        _transposed([_observed_fields(d, idx) for d in datas]),
         np.array([m.site_pos[idx.capture_site] for m in models]),
         jacs,
         base_idx,
@@ -335,22 +333,29 @@ def _ee_jacobians(models, datas, idx: Indices, jacs: np.ndarray) -> None:
         mujoco.mj_jacSite(m, d, jac, None, idx.ee_site)
 
 
-def _observed_views(idx: Indices, qpos, qvel, views: list, p, jacs, base_idx) -> np.ndarray:
+def _observed_views(idx: Indices, qpos, qvel, fields: tuple, p, jacs, base_idx) -> np.ndarray:
     """:func:`_observation` of k rows whose target and site quantities are read through
-    their datas' arrays (:func:`_views`)."""
-    tb, td = idx.target_body, idx.target_dof
+    views of their datas' arrays: ``fields`` holds, per quantity of :func:`_observed_fields`,
+    the k rows' views."""
+    wdot, R, centre, sites = fields
+    k = len(wdot)
     return _observation(
-        idx,
-        qpos,
-        qvel,
-        np.array([v[_QACC][td : td + 3] for v in views]),
-        np.array([v[_XMAT][tb] for v in views]).reshape(len(views), 3, 3),
-        np.array([v[_XPOS][tb] for v in views]),
-        np.array([v[_SITE_XPOS] for v in views]),
-        p,
-        jacs,
+        idx, qpos, qvel, np.array(wdot), np.array(R).reshape(k, 3, 3), np.array(centre), np.array(sites), p, jacs,
         base_idx,
-    )
+    )  # fmt: skip
+
+
+def _observed_fields(d: mujoco.MjData, idx: Indices) -> tuple:
+    """The views of ``d``'s arrays that an observation reads beyond ``qpos`` and ``qvel``:
+    the target's angular acceleration (its ``qacc``), attitude (``xmat``) and centre, and the
+    ``site_xpos`` (valid as long as ``d``)."""
+    tb, td = idx.target_body, idx.target_dof
+    return d.qacc[td : td + 3], d.xmat[tb], d.xpos[tb], d.site_xpos
+
+
+def _transposed(per_row: list) -> tuple:
+    """Per-row tuples as one list per entry."""
+    return tuple(list(entry) for entry in zip(*per_row, strict=True))
 
 
 def _observation(idx: Indices, qpos, qvel, wdot, R, centre, sites, p, jacs, base_idx) -> np.ndarray:
@@ -440,11 +445,13 @@ def per_row_set(cache: dict, rows: list, build: Callable[[], Any]) -> Any:
 
 class _RowSet(NamedTuple):
     """What :class:`Lockstep` reads per row of a set of rows, fetched once: the rows' models,
-    datas and :func:`_views`, and their indices."""
+    datas, the views an observation reads (:func:`_observed_fields`, one list per field) and
+    their ``sensordata``, and their indices."""
 
     models: list
     datas: list
-    views: list
+    fields: tuple
+    sensordata: list
     ids: np.ndarray
 
 
@@ -481,7 +488,8 @@ class Lockstep:
         self._state0 = np.empty((self.n, self.nstate))
         self._good = np.empty((self.n, self.nstate))  # each row's last finite state
         self._end = np.zeros((self.n, self.nstate + self.nu + self.nv))  # _END vectors written back
-        self._views = [_views(d) for d in self.datas]
+        self._fields = [_observed_fields(d, idx) for d in self.datas]
+        self._sensordata = [d.sensordata for d in self.datas]
         self._rowsets: dict[tuple, _RowSet] = {}  # per set of rows stepped together (_rowset)
         self._step_index = np.arange(1, self.frame_skip + 1)
         # per row, read at its reset (mark_good): the clock's expected advance over an
@@ -579,7 +587,7 @@ class Lockstep:
             end1 = self.clearance(rows[0])
             clearance[0] = end1 if diverged[0] else min(clearance[0], end1)
             return clearance, violated, diverged
-        end = np.array([v[_SENSORDATA] for v in rs.views])[:, self.sensors].min(axis=1)
+        end = np.array(rs.sensordata)[:, self.sensors].min(axis=1)
         return np.where(diverged, end, np.minimum(clearance, end)), violated, diverged
 
     def _rowset(self, rows: list) -> _RowSet:
@@ -590,7 +598,8 @@ class Lockstep:
             lambda: _RowSet(
                 [self.models[r] for r in rows],
                 [self.datas[r] for r in rows],
-                [self._views[r] for r in rows],
+                _transposed([self._fields[r] for r in rows]),
+                [self._sensordata[r] for r in rows],
                 np.asarray(rows, dtype=np.int64),
             ),
         )
@@ -623,7 +632,7 @@ class Lockstep:
         _ee_jacobians(rs.models, rs.datas, self.idx, jacs)
         end = self._end[: len(rows)]
         return _observed_views(
-            self.idx, end[:, self._qpos], end[:, self._qvel], rs.views, self._capture_local[rs.ids], jacs, base_idx
+            self.idx, end[:, self._qpos], end[:, self._qvel], rs.fields, self._capture_local[rs.ids], jacs, base_idx
         )
 
     def clock(self, k: int) -> np.ndarray:
@@ -637,7 +646,7 @@ class Lockstep:
     def clearances(self, row: int) -> np.ndarray:
         """Row ``row``'s sensors' clearances [m], in :data:`CLEARANCE_SENSORS`' order (a copy:
         an index array copies)."""
-        return self._views[row][_SENSORDATA][self.sensors]
+        return self._sensordata[row][self.sensors]
 
 
 def interval_checks(
@@ -684,12 +693,6 @@ def interval_checks(
     inner = sensors[:, 1:, sensor_adr].reshape(k, -1)
     clearance = inner.min(axis=1) if inner.shape[1] else np.full(k, np.inf)
     return clearance, violated, diverged
-
-
-def _views(d: mujoco.MjData) -> tuple:
-    """``d``'s qacc, xmat, xpos, site_xpos and sensordata arrays (views into it, valid as
-    long as ``d``): fetching an array from an ``MjData`` costs about a microsecond."""
-    return d.qacc, d.xmat, d.xpos, d.site_xpos, d.sensordata
 
 
 # -- the outcome of a step --------------------------------------------------------------------
