@@ -1,5 +1,6 @@
 """Pool workers: any Ctrl-C sequence ends the trainer quickly, and workers die with it; an
-unreachable Dask scheduler is one clear error within its timeout."""
+unreachable Dask scheduler is one clear error within its timeout, and so are a chunk that
+kills its Dask workers and a scheduler lost during a run."""
 
 import os
 import signal
@@ -305,3 +306,80 @@ def test_a_worker_that_dies_stops_the_run_with_one_project_error(monkeypatch, me
         pool.map(_genes(2))
     # spawned workers re-import the trainer's script: the usual cause, named
     assert ('if __name__ == "__main__":' in str(err.value)) == (method == "spawn")
+
+
+def _dask_backend(evaluator, address="local", **kwargs):
+    """A :class:`DaskBackend` whose workers run ``evaluator`` (pickled by value, as a
+    local function, for Dask's spawned workers)."""
+    from space_capture.train.backends import DaskBackend
+
+    class Backend(DaskBackend):
+        pass
+
+    Backend.evaluator = staticmethod(evaluator)
+    return Backend("fis-clik", "training", 1e9, address, **kwargs)
+
+
+def test_a_dask_worker_that_dies_once_is_replaced_and_its_chunk_scores_as_serial(tmp_path):
+    from space_capture.train.fitness import evaluate_batch
+
+    flag = str(tmp_path / "died")
+
+    def dies_once(batch, *args, **kwargs):
+        import os
+
+        if not os.path.exists(flag):
+            open(flag, "w").close()
+            os._exit(3)  # the first worker to run a chunk is killed
+        from space_capture.train.fitness import evaluate_batch
+
+        return evaluate_batch(batch, *args, **kwargs)
+
+    genes = _genes(2)
+    with _dask_backend(dies_once, workers=1) as backend:
+        out = backend.map(genes)
+    assert os.path.exists(flag)
+    assert [e.J for e in out] == [e.J for e in evaluate_batch(genes, "fis-clik", "training", 1e9)]
+
+
+def test_a_chunk_that_kills_every_dask_worker_stops_the_run_with_one_project_error():
+    import dask
+
+    from space_capture.errors import SpaceCaptureError
+
+    def dies(batch, *args, **kwargs):
+        import os
+
+        os._exit(3)  # a crash in native code, out of memory
+
+    # Dask retries a chunk whose worker died (3 times by default): not here, to be quick
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with _dask_backend(dies, workers=1) as backend, pytest.raises(SpaceCaptureError) as err:
+            backend.map(_genes(2))
+    assert "--dask 'local': a chunk of evaluations killed every Dask worker it was given" in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_a_lost_dask_scheduler_stops_the_run_with_one_project_error():
+    import threading
+
+    from dask.distributed import LocalCluster
+
+    from space_capture.errors import SpaceCaptureError
+
+    def slow(batch, *args, **kwargs):
+        import time
+
+        time.sleep(30)  # still running when the scheduler goes
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None)
+    address = cluster.scheduler_address
+    backend = _dask_backend(slow, address=address, timeout=5.0)
+    threading.Timer(1.0, cluster.close).start()
+    start = time.monotonic()
+    with pytest.raises(SpaceCaptureError) as err:
+        backend.map(_genes(2))
+    assert time.monotonic() - start < 25
+    assert f"--dask {address!r}: the Dask scheduler was lost during a generation" in str(err.value)
+    assert "\n" not in str(err.value)
+    backend.client.close()

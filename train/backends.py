@@ -11,7 +11,7 @@ from __future__ import annotations
 import abc
 import contextlib
 import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import CancelledError, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
@@ -23,6 +23,9 @@ from space_capture.train.fitness import Evaluation, evaluate_batch
 
 class Backend(abc.ABC):
     name = "backend"
+    #: what evaluates a chunk of gene vectors: ``(genes, *Backend.args)`` -> evaluations (a
+    #: module-level function, so that it pickles to the pool's and Dask's workers)
+    evaluator = staticmethod(evaluate_batch)
 
     def __init__(self, problem: str, scenario, penalty: float, trajectory: str = "direct", until_capture: bool = False):
         self.problem, self.scenario, self.penalty = problem, scenario, penalty
@@ -54,7 +57,7 @@ class SerialBackend(Backend):
     name = "serial"
 
     def map(self, genes):
-        return evaluate_batch(list(genes), *self.args)
+        return self.evaluator(list(genes), *self.args)
 
 
 def _chunks(items: list, n: int) -> list[list]:
@@ -161,9 +164,6 @@ class PoolBackend(Backend):
     """A persistent local process pool (``--workers N``), started once per run."""
 
     name = "pool"
-    #: what each worker runs on its chunk: ``(genes, *Backend.args)``
-    #: -> evaluations (a module-level function, so that it pickles to the workers)
-    evaluator = staticmethod(evaluate_batch)
 
     def __init__(
         self, problem, scenario, penalty, workers: int, trajectory: str = "direct", until_capture: bool = False
@@ -224,7 +224,11 @@ class DaskBackend(Backend):
     """Fitness evaluations on a Dask cluster (``--dask ADDRESS`` or ``--dask local``).
 
     A scheduler that does not answer within ``timeout`` [s] is a :class:`SpaceCaptureError`
-    naming the address, raised before any evaluation."""
+    naming the address, raised before any evaluation. During the run, a worker that dies
+    (killed, out of memory, a crash in native code) is replaced and its chunk retried, as
+    Dask does; a chunk that killed every worker it was given (Dask's ``KilledWorker``) or
+    a lost scheduler stops the run with one :class:`SpaceCaptureError` (``space-capture
+    train``: one line, exit 2, the last checkpoint kept for ``--resume``)."""
 
     name = "dask"
 
@@ -246,7 +250,7 @@ class DaskBackend(Backend):
             from dask.distributed import Client, LocalCluster
         except ImportError as exc:  # pragma: no cover - depends on the extra
             raise SpaceCaptureError("--dask needs the [dask] extra: pip install 'space-capture[dask]'") from exc
-        self._cluster = None
+        self._cluster, self.address = None, address
         if address == "local":
             self._cluster = LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
@@ -257,19 +261,34 @@ class DaskBackend(Backend):
 
     def map(self, genes):
         # one contiguous chunk per worker, each evaluated in lockstep, as the pool does
-        workers = max(1, len(self.client.scheduler_info().get("workers", {})) or 1)
-        chunks = _chunks([np.asarray(g, float) for g in genes], workers)
-        futures = self.client.map(
-            evaluate_batch,
-            chunks,
-            problem_name=self.problem,
-            scenario=self.scenario,
-            penalty=self.penalty,
-            trajectory=self.trajectory,
-            until_capture=self.until_capture,
-            pure=False,
-        )
-        return [e for part in self.client.gather(futures) for e in part]
+        from distributed import KilledWorker
+        from distributed.comm import CommClosedError
+
+        try:
+            workers = max(1, len(self.client.scheduler_info().get("workers", {})) or 1)
+            chunks = _chunks([np.asarray(g, float) for g in genes], workers)
+            futures = self.client.map(
+                self.evaluator,
+                chunks,
+                problem_name=self.problem,
+                scenario=self.scenario,
+                penalty=self.penalty,
+                trajectory=self.trajectory,
+                until_capture=self.until_capture,
+                pure=False,
+            )
+            parts = self.client.gather(futures)
+        except KilledWorker:
+            raise SpaceCaptureError(
+                f"--dask {self.address!r}: a chunk of evaluations killed every Dask worker it was given "
+                "(out of memory, a crash in native code): the run stops"
+            ) from None
+        except (CancelledError, CommClosedError, OSError) as exc:  # the connection, not an evaluation
+            raise SpaceCaptureError(
+                f"--dask {self.address!r}: the Dask scheduler was lost during a generation ({type(exc).__name__}): "
+                "the run stops"
+            ) from None
+        return [e for part in parts for e in part]
 
     def close(self):
         self.client.close()
