@@ -353,14 +353,15 @@ def test_a_chunk_that_kills_every_dask_worker_stops_the_run_with_one_project_err
         os._exit(3)  # a crash in native code, out of memory
 
     # Dask retries a chunk whose worker died (3 times by default): not here, to be quick
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        with _dask_backend(dies, workers=1) as backend, pytest.raises(SpaceCaptureError) as err:
-            backend.map(_genes(2))
+    quick = dask.config.set({"distributed.scheduler.allowed-failures": 0})
+    with quick, _dask_backend(dies, workers=1) as backend, pytest.raises(SpaceCaptureError) as err:
+        backend.map(_genes(2))
     assert "--dask 'local': a chunk of evaluations killed every Dask worker it was given" in str(err.value)
     assert "\n" not in str(err.value)
 
 
-def test_a_lost_dask_scheduler_stops_the_run_with_one_project_error():
+def test_a_lost_dask_scheduler_stops_the_run_with_one_project_error(caplog):
+    import logging
     import threading
 
     from dask.distributed import LocalCluster
@@ -372,14 +373,18 @@ def test_a_lost_dask_scheduler_stops_the_run_with_one_project_error():
 
         time.sleep(30)  # still running when the scheduler goes
 
-    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None)
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
     address = cluster.scheduler_address
     backend = _dask_backend(slow, address=address, timeout=5.0)
     threading.Timer(1.0, cluster.close).start()
     start = time.monotonic()
     with pytest.raises(SpaceCaptureError) as err:
         backend.map(_genes(2))
-    assert time.monotonic() - start < 25
+    assert time.monotonic() - start < 25  # the client's timeout (5 s) to reconnect, then the line
     assert f"--dask {address!r}: the Dask scheduler was lost during a generation" in str(err.value)
     assert "\n" not in str(err.value)
-    backend.client.close()
+    backend.close()
+    # the loss is that one line, not also the client's traceback of its reconnection
+    client_errors = [r for r in caplog.records if r.name == "distributed.client" and r.levelno >= logging.ERROR]
+    assert not client_errors
+    assert not logging.getLogger("distributed.client").filters  # the filter goes with the backend

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import abc
 import contextlib
+import logging
 import multiprocessing as mp
 from concurrent.futures import CancelledError, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -258,6 +259,9 @@ class DaskBackend(Backend):
             self.client = Client(self._cluster)
         else:
             self.client = _connect(Client, address, timeout)
+        # a lost scheduler is reported in one line (map), not also in the client's tracebacks
+        self._quiet = _LostScheduler()
+        logging.getLogger("distributed.client").addFilter(self._quiet)
 
     def map(self, genes):
         # one contiguous chunk per worker, each evaluated in lockstep, as the pool does
@@ -291,9 +295,28 @@ class DaskBackend(Backend):
         return [e for part in parts for e in part]
 
     def close(self):
-        self.client.close()
-        if self._cluster is not None:
-            self._cluster.close()
+        try:
+            self.client.close()
+            if self._cluster is not None:
+                self._cluster.close()
+        finally:
+            logging.getLogger("distributed.client").removeFilter(self._quiet)
+
+
+class _LostScheduler(logging.Filter):
+    """Drops the Dask client's records of a lost connection to its scheduler (the tracebacks
+    of its tries to reconnect, and its giving up), which :meth:`DaskBackend.map` reports as
+    one :class:`SpaceCaptureError`."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        import asyncio
+
+        from distributed.comm import CommClosedError
+
+        exc = record.exc_info[1] if record.exc_info else None
+        if isinstance(exc, (asyncio.CancelledError, CancelledError, CommClosedError)):
+            return False
+        return not str(record.msg).startswith("Failed to reconnect to scheduler")
 
 
 def _connect(client_cls, address: str, timeout: float):
