@@ -291,13 +291,12 @@ class CLIK(Controller):
         qdd_p, qdd_s, diag, errors = self._accelerations_rows(rows, self._trajectories(1))
         if errors[0]:
             raise (self.own.singular_error or SingularJacobianError)(errors[0])
-        self.diagnostics = lambda: _first_row(diag())
+        self.diagnostics = _first_row(diag)
         return qdd_p, qdd_s
 
     def _accelerations_rows(self, o: Observation, trajectories: list):
-        """The control law for n rows at once: ``(qdd_P, qdd_S, diagnostics, errors)``, the
-        diagnostics as a function that gathers them (:meth:`_diagnosed`); compiled as one
-        call (:mod:`~space_capture.controllers.step_jit`) where it applies."""
+        """The control law for n rows at once: ``(qdd_P, qdd_S, diagnostics, errors)``;
+        compiled as one call (:mod:`~space_capture.controllers.step_jit`) where it applies."""
         fused = self._fused_step(o)
         return self._diagnosed(fused if fused is not None else self._law_rows(o, trajectories), trajectories)
 
@@ -403,29 +402,23 @@ class CLIK(Controller):
         return qdd_p, qdd_s, lam, lam_dot, smin, prox, p, w, x_d
 
     def _diagnosed(self, law: tuple, trajectories: list) -> tuple:
-        """``(qdd_P, qdd_S, diagnostics, errors)`` of the law's values (:meth:`_law_rows`),
-        the diagnostics as a function that gathers their dict when it is read (a training
-        rollout never reads them); what may change after the step is taken now."""
+        """``(qdd_P, qdd_S, diagnostics, errors)`` of the law's values (:meth:`_law_rows`)."""
         qdd_p, qdd_s, lam, lam_dot, smin, prox, p, w, x_d = law
-        infos = _infos(trajectories)  # the planners' state moves on
-        p, w = np.array(p), np.array(w)  # the weights may be the controller's own arrays
-
-        def gather() -> dict:
-            return {
-                "cp_op_distances": prox.distance,
-                "cp_op_rates": prox.rate,
-                "op_index": prox.op_index,
-                "p": p,
-                "w": w,
-                "lambda": lam,
-                "lambda_dot": lam_dot,
-                "qdd_primary": qdd_p,
-                "qdd_secondary": qdd_s,
-                "x_d": x_d,
-                **{k: [info[k] for info in infos] for k in infos[0]},
-            }
-
-        return qdd_p, qdd_s, gather, self._singular(smin) or [None] * len(qdd_p)
+        infos = _infos(trajectories)
+        diag = {
+            "cp_op_distances": prox.distance,
+            "cp_op_rates": prox.rate,
+            "op_index": prox.op_index,
+            "p": np.array(p),
+            "w": np.array(w),
+            "lambda": lam,
+            "lambda_dot": lam_dot,
+            "qdd_primary": qdd_p,
+            "qdd_secondary": qdd_s,
+            "x_d": x_d,
+            **{k: [info[k] for info in infos] for k in infos[0]},
+        }
+        return qdd_p, qdd_s, diag, self._singular(smin) or [None] * len(qdd_p)
 
     def __call__(self, observation) -> np.ndarray:
         """Torques [N m]: (5,) for an observation (35,), (n, 5) for observations (n, 35).
@@ -474,7 +467,9 @@ class CLIK(Controller):
             tau_good = ctrl._models.inverse_dynamics(qdd_p + qdd_s)
         self._steps = ctrl._steps
         rows = np.ones(n, dtype=bool) if good is None else good
-        self.diagnostics = lambda: _scatter(diag(), rows)
+        # placed into all rows when first read (a training rollout never reads them); a
+        # partial of a module function, so that the controller still pickles
+        self.diagnostics = functools.partial(_scatter, diag, rows)
         finite = np.isfinite(tau_good).all(axis=1)
         self.row_errors = errors
         if good is None and finite.all() and not any(errs):  # every row's torques

@@ -251,3 +251,52 @@ def test_row_dcms_equal_the_single_quaternion_conversion(rng):
     R = quat_to_matrix_rows(quats)
     for q, Ri in zip(quats, R, strict=True):
         np.testing.assert_allclose(Ri, quat_to_matrix(q), atol=1e-15)
+
+
+@pytest.mark.parametrize("make", [CLIK, FISCLIK])
+def test_a_controller_that_stepped_pickles_with_its_diagnostics_single_or_batched(make):
+    import pickle
+
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset(seed=0)
+    for observation in (obs, np.stack([obs, obs])):  # the diagnostics of a batch are gathered when read
+        ctrl = make()
+        ctrl.reset(env.unwrapped.scenario)
+        ctrl(observation)
+        copy = pickle.loads(pickle.dumps(ctrl))
+        assert copy.diagnostics.keys() == ctrl.diagnostics.keys()
+        for k, v in ctrl.diagnostics.items():
+            if isinstance(v, list):
+                assert copy.diagnostics[k] == v
+            else:
+                np.testing.assert_array_equal(copy.diagnostics[k], v)
+
+
+def test_diagnostics_hold_the_trajectory_info_of_their_step_not_of_their_read():
+    from space_capture.controllers.trajectory import Trajectory
+
+    class Counting(Trajectory):
+        """A trajectory whose ``info`` is one dict it updates in place."""
+
+        name = "counting"
+
+        def __init__(self):
+            self._info = {"phase": "direct", "window": None, "calls": 0}
+
+        def __call__(self, o):
+            self._info["calls"] += 1
+            return o.capture_pos, o.capture_vel, o.capture_acc
+
+        @property
+        def info(self):
+            return self._info
+
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset(seed=0)
+    for observation in (obs, np.stack([obs, obs])):
+        ctrl = CLIK(trajectory=Counting())
+        ctrl.reset(env.unwrapped.scenario)
+        ctrl(observation)
+        at_step = ctrl.trajectory.info["calls"]  # the rows' copies share the one dict
+        ctrl.trajectory.info["calls"] += 10  # it changes in place before the diagnostics are read
+        assert ctrl.diagnostics["calls"] == (at_step if observation.ndim == 1 else [at_step] * 2)
