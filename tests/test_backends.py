@@ -360,31 +360,67 @@ def test_a_chunk_that_kills_every_dask_worker_stops_the_run_with_one_project_err
     assert "\n" not in str(err.value)
 
 
-def test_a_lost_dask_scheduler_stops_the_run_with_one_project_error(caplog):
+def _lost_scheduler_case(caplog, between: bool, tmp_path) -> None:
+    """A scheduler closed while a chunk runs (or, ``between``, after one generation and
+    before the next) stops the next map with one line within the client's timeout."""
     import logging
-    import threading
 
     from dask.distributed import LocalCluster
 
     from space_capture.errors import SpaceCaptureError
 
+    started = tmp_path / "started"
+
     def slow(batch, *args, **kwargs):
         import time
 
-        time.sleep(30)  # still running when the scheduler goes
+        open(started, "w").close()
+        time.sleep(0 if between else 60)  # still running when the scheduler goes
+        return [None] * len(batch)
 
     cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
     address = cluster.scheduler_address
-    backend = _dask_backend(slow, address=address, timeout=5.0)
-    threading.Timer(1.0, cluster.close).start()
-    start = time.monotonic()
-    with pytest.raises(SpaceCaptureError) as err:
-        backend.map(_genes(2))
-    assert time.monotonic() - start < 25  # the client's timeout (5 s) to reconnect, then the line
-    assert f"--dask {address!r}: the Dask scheduler was lost during a generation" in str(err.value)
+    backend = _dask_backend(slow, address=address, timeout=3.0)
+    try:
+        if between:
+            assert backend.map(_genes(2)) == [None, None]
+            cluster.close()
+        else:  # the scheduler goes once the chunk runs
+            import threading
+
+            def close_once_started():
+                while not started.exists():
+                    time.sleep(0.05)
+                cluster.close()
+
+            threading.Thread(target=close_once_started, daemon=True).start()
+        start = time.monotonic()
+        with pytest.raises(SpaceCaptureError) as err:
+            backend.map(_genes(2))
+        assert time.monotonic() - start < 30  # the client's timeout (3 s) to reconnect, then the line
+    finally:
+        backend.close()
+        cluster.close()
+    when = "between two generations" if between else "during a generation"
+    assert f"--dask {address!r}: the Dask scheduler was lost {when}" in str(err.value)
     assert "\n" not in str(err.value)
-    backend.close()
     # the loss is that one line, not also the client's traceback of its reconnection
     client_errors = [r for r in caplog.records if r.name == "distributed.client" and r.levelno >= logging.ERROR]
     assert not client_errors
     assert not logging.getLogger("distributed.client").filters  # the filter goes with the backend
+
+
+def test_a_dask_scheduler_lost_during_a_generation_stops_the_run_with_one_project_error(caplog, tmp_path):
+    _lost_scheduler_case(caplog, False, tmp_path)
+
+
+def test_a_dask_scheduler_lost_between_generations_stops_the_next_with_one_project_error(caplog, tmp_path):
+    _lost_scheduler_case(caplog, True, tmp_path)
+
+
+def test_an_evaluation_error_on_dask_is_raised_as_it_is_not_as_a_lost_scheduler():
+    def missing(batch, *args, **kwargs):
+        raise FileNotFoundError(2, "No such file or directory", "/data/lambda.json")
+
+    with _dask_backend(missing, workers=1) as backend, pytest.raises(FileNotFoundError, match=r"/data/lambda\.json"):
+        backend.map(_genes(2))

@@ -251,7 +251,7 @@ class DaskBackend(Backend):
             from dask.distributed import Client, LocalCluster
         except ImportError as exc:  # pragma: no cover - depends on the extra
             raise SpaceCaptureError("--dask needs the [dask] extra: pip install 'space-capture[dask]'") from exc
-        self._cluster, self.address = None, address
+        self._cluster, self.address, self.timeout = None, address, float(timeout)
         if address == "local":
             self._cluster = LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
@@ -266,8 +266,10 @@ class DaskBackend(Backend):
     def map(self, genes):
         # one contiguous chunk per worker, each evaluated in lockstep, as the pool does
         from distributed import KilledWorker
+        from distributed.client import ClosedClientError
         from distributed.comm import CommClosedError
 
+        self._wait_connected()
         try:
             workers = max(1, len(self.client.scheduler_info().get("workers", {})) or 1)
             chunks = _chunks([np.asarray(g, float) for g in genes], workers)
@@ -287,12 +289,25 @@ class DaskBackend(Backend):
                 f"--dask {self.address!r}: a chunk of evaluations killed every Dask worker it was given "
                 "(out of memory, a crash in native code): the run stops"
             ) from None
-        except (CancelledError, CommClosedError, OSError) as exc:  # the connection, not an evaluation
-            raise SpaceCaptureError(
-                f"--dask {self.address!r}: the Dask scheduler was lost during a generation ({type(exc).__name__}): "
-                "the run stops"
-            ) from None
+        # the connection, not an evaluation (whose own errors, an OSError among them, pass)
+        except (CancelledError, CommClosedError, ClosedClientError) as exc:
+            raise self._lost(f"during a generation ({type(exc).__name__})") from None
         return [e for part in parts for e in part]
+
+    def _wait_connected(self) -> None:
+        """Return once the client is connected to its scheduler, waiting up to the timeout
+        while it reconnects; else the scheduler is lost (evaluations sent while the client
+        reconnects would never come back)."""
+        import time
+
+        deadline = time.monotonic() + self.timeout
+        while self.client.status != "running":
+            if self.client.status in ("closing", "closed") or time.monotonic() > deadline:
+                raise self._lost(f"between two generations (the client is {self.client.status})")
+            time.sleep(0.05)
+
+    def _lost(self, when: str) -> SpaceCaptureError:
+        return SpaceCaptureError(f"--dask {self.address!r}: the Dask scheduler was lost {when}: the run stops")
 
     def close(self):
         try:
