@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from train_speed import random_lambdas  # benchmarks/train_speed.py
 
 import space_capture.rollout as rollout_module
-from space_capture.controllers import fis_jit
+from space_capture.controllers import fis_jit, kinematics, step_jit
 from space_capture.envs import core, core_jit, vector_env
 from space_capture.train import fitness
 
@@ -82,6 +82,8 @@ CONTROLLER = "  controller call"
 PARTS = (
     (rollout_module, "rollout_batch", "chunk's episodes (rollout_batch)"),
     (rollout_module, "_batched_call", CONTROLLER),
+    (step_jit, "step", "    its compiled step (step_jit.step, with numba)"),
+    (kinematics.RowModels, "inverse_dynamics", "    its inverse dynamics (H qdd + C qdot)"),
     (vector_env.SpaceCaptureVectorEnv, "step_batch", "  env step of the rows (step_batch)"),
     (vector_env.SpaceCaptureVectorEnv, "_torques", "    the torques checked"),
     (core.Lockstep, "advance", "    physics interval (Lockstep.advance)"),
