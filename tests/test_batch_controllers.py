@@ -261,7 +261,7 @@ def test_a_controller_that_stepped_pickles_with_its_diagnostics_single_or_batche
     obs, _ = env.reset(seed=0)
     for observation in (obs, np.stack([obs, obs])):  # the diagnostics of a batch are gathered when read
         ctrl = make()
-        ctrl.reset(env.unwrapped.scenario)
+        ctrl.reset(load_scenario("training"))
         ctrl(observation)
         copy = pickle.loads(pickle.dumps(ctrl))
         assert copy.diagnostics.keys() == ctrl.diagnostics.keys()
@@ -281,7 +281,7 @@ def test_diagnostics_hold_the_trajectory_info_of_their_step_not_of_their_read():
         name = "counting"
 
         def __init__(self):
-            self._info = {"phase": "direct", "window": None, "calls": 0}
+            self._info: dict[str, Any] = {"phase": "direct", "window": None, "calls": 0}
 
         def __call__(self, o):
             self._info["calls"] += 1
@@ -295,7 +295,7 @@ def test_diagnostics_hold_the_trajectory_info_of_their_step_not_of_their_read():
     obs, _ = env.reset(seed=0)
     for observation in (obs, np.stack([obs, obs])):
         ctrl = CLIK(trajectory=Counting())
-        ctrl.reset(env.unwrapped.scenario)
+        ctrl.reset(load_scenario("training"))
         ctrl(observation)
         at_step = ctrl.trajectory.info["calls"]  # the rows' copies share the one dict
         ctrl.trajectory.info["calls"] += 10  # it changes in place before the diagnostics are read
