@@ -344,6 +344,7 @@ def test_a_dask_worker_that_dies_once_is_replaced_and_its_chunk_scores_as_serial
 
 def test_a_chunk_that_kills_every_dask_worker_stops_the_run_with_one_project_error():
     import dask
+    import distributed  # noqa: F401 - before the config is set: set first, its exit would drop Dask's defaults
 
     from space_capture.errors import SpaceCaptureError
 
@@ -424,3 +425,35 @@ def test_an_evaluation_error_on_dask_is_raised_as_it_is_not_as_a_lost_scheduler(
 
     with _dask_backend(missing, workers=1) as backend, pytest.raises(FileNotFoundError, match=r"/data/lambda\.json"):
         backend.map(_genes(2))
+
+
+def test_a_dask_scheduler_without_workers_stops_the_run_with_one_project_error_not_a_hang():
+    """A scheduler restarted after a loss comes back without its workers (they leave it):
+    Dask would wait for one forever."""
+    from dask.distributed import LocalCluster
+
+    from space_capture.errors import SpaceCaptureError
+
+    cluster = LocalCluster(n_workers=0, processes=False, dashboard_address=None)
+    try:
+        with _dask_backend(_never_called, address=cluster.scheduler_address, timeout=1.0) as backend:
+            start = time.monotonic()
+            with pytest.raises(SpaceCaptureError, match="no Dask worker joined the scheduler within 1 s") as err:
+                backend.map(_genes(2))
+            assert time.monotonic() - start < 15
+            assert "\n" not in str(err.value)
+    finally:
+        cluster.close()
+
+
+def _never_called(batch, *args, **kwargs):
+    raise AssertionError("no worker should have run this")
+
+
+def test_a_local_dask_cluster_keeps_its_logs_quiet_while_it_lives_and_restores_them():
+    import logging
+
+    before = logging.getLogger("distributed").level
+    with _dask_backend(_never_called, workers=1):
+        assert logging.getLogger("distributed").level == logging.CRITICAL  # its failures are the run's one line
+    assert logging.getLogger("distributed").level == before

@@ -227,9 +227,12 @@ class DaskBackend(Backend):
     A scheduler that does not answer within ``timeout`` [s] is a :class:`SpaceCaptureError`
     naming the address, raised before any evaluation. During the run, a worker that dies
     (killed, out of memory, a crash in native code) is replaced and its chunk retried, as
-    Dask does; a chunk that killed every worker it was given (Dask's ``KilledWorker``) or
-    a lost scheduler stops the run with one :class:`SpaceCaptureError` (``space-capture
-    train``: one line, exit 2, the last checkpoint kept for ``--resume``)."""
+    Dask does; a chunk that killed every worker it was given (Dask's ``KilledWorker``), a
+    lost scheduler, or one without any worker for ``timeout`` stops the run with one
+    :class:`SpaceCaptureError` (``space-capture train``: one line, exit 2, the last
+    checkpoint kept for ``--resume``); an evaluation's own error passes as it is. With
+    ``address="local"`` the ``distributed`` loggers are silenced while the backend lives
+    (its scheduler and nannies run in this process)."""
 
     name = "dask"
 
@@ -252,11 +255,20 @@ class DaskBackend(Backend):
         except ImportError as exc:  # pragma: no cover - depends on the extra
             raise SpaceCaptureError("--dask needs the [dask] extra: pip install 'space-capture[dask]'") from exc
         self._cluster, self.address, self.timeout = None, address, float(timeout)
+        self._distributed_level: int | None = None
         if address == "local":
-            self._cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-            )
-            self.client = Client(self._cluster)
+            # its scheduler and nannies live in this process: their logs (INFO and up) would
+            # bury the run's output, and a failure is the run's one line (map); restored at close
+            self._distributed_level = logging.getLogger("distributed").level
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            try:
+                self._cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
+                self.client = Client(self._cluster)
+            except BaseException:
+                self._restore_logs()
+                raise
         else:
             self.client = _connect(Client, address, timeout)
         # a lost scheduler is reported in one line (map), not also in the client's tracebacks
@@ -270,8 +282,9 @@ class DaskBackend(Backend):
         from distributed.comm import CommClosedError
 
         self._wait_connected()
+        futures: list = []
         try:
-            workers = max(1, len(self.client.scheduler_info().get("workers", {})) or 1)
+            workers = self._wait_for_workers()
             chunks = _chunks([np.asarray(g, float) for g in genes], workers)
             futures = self.client.map(
                 self.evaluator,
@@ -283,16 +296,47 @@ class DaskBackend(Backend):
                 until_capture=self.until_capture,
                 pure=False,
             )
+            self._wait_for(futures)
             parts = self.client.gather(futures)
         except KilledWorker:
             raise SpaceCaptureError(
                 f"--dask {self.address!r}: a chunk of evaluations killed every Dask worker it was given "
                 "(out of memory, a crash in native code): the run stops"
             ) from None
-        # the connection, not an evaluation (whose own errors, an OSError among them, pass)
-        except (CancelledError, CommClosedError, ClosedClientError) as exc:
+        except (CancelledError, ClosedClientError, OSError) as exc:
+            # an evaluation's own error (an OSError among them) is a future's: it passes as it is
+            if not isinstance(exc, (CancelledError, ClosedClientError, CommClosedError)) and any(
+                f.status == "error" for f in futures
+            ):
+                raise
             raise self._lost(f"during a generation ({type(exc).__name__})") from None
         return [e for part in parts for e in part]
+
+    def _wait_for_workers(self) -> int:
+        """The number of workers the scheduler has, waiting up to the timeout for one (a
+        scheduler restarted after a loss comes back without its workers, which leave it)."""
+        workers = len(self.client.scheduler_info().get("workers", {}))
+        if workers:
+            return workers
+        try:
+            self.client.wait_for_workers(1, timeout=self.timeout)
+        except TimeoutError:
+            raise SpaceCaptureError(
+                f"--dask {self.address!r}: no Dask worker joined the scheduler within {self.timeout:g} s: the run stops"
+            ) from None
+        return max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def _wait_for(self, futures: list) -> None:
+        """Wait for ``futures``, checking at every timeout that the scheduler still has a
+        worker (Dask would wait for one forever)."""
+        from distributed import wait
+
+        while True:
+            try:
+                wait(futures, timeout=self.timeout)
+                return
+            except TimeoutError:
+                self._wait_for_workers()
 
     def _wait_connected(self) -> None:
         """Return once the client is connected to its scheduler, waiting up to the timeout
@@ -313,9 +357,18 @@ class DaskBackend(Backend):
         try:
             self.client.close()
             if self._cluster is not None:
-                self._cluster.close()
+                # best effort: a nanny restarting a killed worker can make it fail (its
+                # processes are this one's children, ended with it in any case)
+                with contextlib.suppress(Exception):
+                    self._cluster.close()
         finally:
             logging.getLogger("distributed.client").removeFilter(self._quiet)
+            self._restore_logs()
+
+    def _restore_logs(self) -> None:
+        if self._distributed_level is not None:
+            logging.getLogger("distributed").setLevel(self._distributed_level)
+            self._distributed_level = None
 
 
 class _LostScheduler(logging.Filter):
