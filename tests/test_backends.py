@@ -457,3 +457,14 @@ def test_a_local_dask_cluster_keeps_its_logs_quiet_while_it_lives_and_restores_t
     with _dask_backend(_never_called, workers=1):
         assert logging.getLogger("distributed").level == logging.CRITICAL  # its failures are the run's one line
     assert logging.getLogger("distributed").level == before
+
+
+def test_a_dask_generation_longer_than_the_timeout_goes_on_while_a_worker_is_there():
+    def slow(batch, *args, **kwargs):
+        import time
+
+        time.sleep(2.5)  # longer than the timeout, each time the map checks for a worker
+        return [None] * len(batch)
+
+    with _dask_backend(slow, workers=1, timeout=1.0) as backend:
+        assert backend.map(_genes(2)) == [None, None]
