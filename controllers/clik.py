@@ -489,9 +489,8 @@ class CLIK(Controller):
 def _infos(trajectories: list) -> list[dict]:
     """The rows' trajectory ``info`` now: read once for rows that all fly the stateless
     direct trajectory (its ``info`` is the same for every row and step)."""
-    first = trajectories[0]
-    if type(first) is Direct and all(type(t) is Direct for t in trajectories):
-        return [first.info] * len(trajectories)
+    if all(type(t) is Direct for t in trajectories):
+        return [trajectories[0].info] * len(trajectories)
     return [tr.info for tr in trajectories]
 
 

@@ -304,10 +304,9 @@ class DaskBackend(Backend):
                 "(out of memory, a crash in native code): the run stops"
             ) from None
         except (CancelledError, ClosedClientError, OSError) as exc:
-            # an evaluation's own error (an OSError among them) is a future's: it passes as it is
-            if not isinstance(exc, (CancelledError, ClosedClientError, CommClosedError)) and any(
-                f.status == "error" for f in futures
-            ):
+            # an OSError that a future raised is the evaluation's own: it passes as it is
+            own = isinstance(exc, OSError) and not isinstance(exc, CommClosedError)
+            if own and any(f.status == "error" for f in futures):
                 raise
             raise self._lost(f"during a generation ({type(exc).__name__})") from None
         return [e for part in parts for e in part]
