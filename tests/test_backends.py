@@ -453,10 +453,31 @@ def _never_called(batch, *args, **kwargs):
 def test_a_local_dask_cluster_keeps_its_logs_quiet_while_it_lives_and_restores_them():
     import logging
 
+    import distributed  # noqa: F401 - its import sets its loggers' levels: read them after it
+
     before = logging.getLogger("distributed").level
     with _dask_backend(_never_called, workers=1):
         assert logging.getLogger("distributed").level == logging.CRITICAL  # its failures are the run's one line
     assert logging.getLogger("distributed").level == before
+
+
+def test_a_local_dask_cluster_binds_no_fixed_port_nor_any_but_loopback():
+    import socket
+    import warnings
+
+    with socket.socket() as held:  # the default port, held as a user's own dashboard would hold it
+        held.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            held.bind(("127.0.0.1", 8787))
+        except OSError:
+            pytest.skip("port 8787 is taken on this machine")
+        held.listen()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # Dask warns where its HTTP server finds its port taken
+            with _dask_backend(_never_called, workers=1) as backend:
+                http = backend._cluster.scheduler.http_server
+                assert http.port not in (0, 8787)
+                assert http.address == "127.0.0.1"
 
 
 def test_a_dask_generation_longer_than_the_timeout_goes_on_while_a_worker_is_there():

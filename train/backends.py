@@ -262,8 +262,15 @@ class DaskBackend(Backend):
             self._distributed_level = logging.getLogger("distributed").level
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
             try:
+                # no dashboard; the scheduler's HTTP server (health routes), which Dask
+                # starts anyway, on a free loopback port: its default, 8787, would take the
+                # port of a dashboard the user runs, or warn where one holds it
                 self._cluster = LocalCluster(
-                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                 )
                 self.client = Client(self._cluster)
             except BaseException:
