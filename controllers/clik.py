@@ -438,6 +438,12 @@ class CLIK(Controller):
             raise ControllerError(
                 f"observation={short_repr(observation, 80)}: must be numbers, shape ({OBS_DIM},) or (n, {OBS_DIM})"
             ) from None
+        if arr.ndim and arr.shape[-1] == OBS_DIM_FLOATING and self.own.base == "fixed":
+            # its base_pos and base_vel would go unread: a free-floating env needs its own controller
+            raise ControllerError(
+                f"{self.name}: a fixed-base controller got the free-floating observation ({OBS_DIM_FLOATING} "
+                "entries, base_pos and base_vel); make it with base='free-floating'"
+            )
         if arr.ndim == 1:  # the one-row case, raising instead of reporting
             o, errors = parse_rows(arr[None], arr.shape)
             if errors[0]:

@@ -172,6 +172,15 @@ def test_a_free_floating_controller_refuses_the_fixed_base_observation():
         CLIK(base="free-floating")(obs)
 
 
+def test_a_fixed_base_controller_refuses_the_free_floating_observation_one_row_or_many():
+    obs, _ = SpaceCaptureEnv("training", base="free-floating").reset()
+    for ctrl in (CLIK(), make_controller("fis-clik")):
+        for batch in (obs, np.stack([obs, obs])):
+            with pytest.raises(ControllerError, match="fixed-base controller got the free-floating observation") as err:
+                ctrl(batch)
+            assert "base='free-floating'" in str(err.value) and "\n" not in str(err.value)
+
+
 def test_unknown_base_or_jacobian_is_refused_by_name():
     with pytest.raises(ControllerError, match="jacobian='exact'"):
         make_own_model("free-floating", "exact")
