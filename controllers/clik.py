@@ -448,11 +448,15 @@ class CLIK(Controller):
             o, errors = parse_rows(arr[None], arr.shape)
             if errors[0]:
                 raise ControllerError(errors[0].split(": ", 1)[1])
-            qdd_p, qdd_s = self._one_row(o)
+            # an overflow (absurd gains, a runaway state) is the error below, not also a warning
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                qdd_p, qdd_s = self._one_row(o)
+                tau = self._models.inverse_dynamics(qdd_p + qdd_s)[0]
             self.row_errors = [None]
-            tau = self._models.inverse_dynamics(qdd_p + qdd_s)[0]
             if not np.all(np.isfinite(tau)):
-                raise ControllerError(f"{self.name}: non-finite torques {tau!r} at q={o.q[0]!r}")
+                raise ControllerError(
+                    f"{self.name}: non-finite torques {short_repr(tau, 300)} at q={short_repr(o.q[0], 300)}"
+                )
             return tau
         o, errors = parse_rows(arr)
         n = len(arr)
@@ -486,7 +490,7 @@ class CLIK(Controller):
             if msg is not None:
                 msg = f"{singular}: {msg}"
             elif not ok:
-                msg = f"ControllerError: {self.name}: non-finite torques {t!r} at q={o.q[i]!r}"
+                msg = f"ControllerError: {self.name}: non-finite torques {short_repr(t, 300)} at q={short_repr(o.q[i], 300)}"
             errors[i] = msg
             tau[i] = np.nan if msg else t
         return tau

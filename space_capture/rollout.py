@@ -353,7 +353,7 @@ def rollout_batch(venv, controller, scenarios, *, stop_on_failure: bool = True) 
         if any(e is not None for e in errors):
             bad |= np.array([errors[i] is not None for i in act.tolist()])
         for i in act[bad].tolist():
-            failure[i] = errors[i] or f"ControllerError: non-finite torques {tau[i]!r}"
+            failure[i] = errors[i] or f"ControllerError: non-finite torques {short_repr(tau[i], 300)}"
             diverged[i], active[i] = True, False
         live = act[~bad]
         if not len(live):

@@ -166,6 +166,18 @@ def test_controller_rejects_a_bad_observation():
         CLIK()(np.zeros(35, dtype=complex))
 
 
+def test_overflowing_torques_are_a_one_line_error_one_row_or_many():
+    env = gym.make("SpaceCapture-v0", scenario="training")
+    obs, _ = env.reset(seed=0)
+    ctrl = CLIK(kp=1e308)  # a gain that overflows the law's arithmetic
+    with pytest.raises(ControllerError, match="non-finite torques") as err:
+        ctrl(obs)
+    assert "\n" not in str(err.value)
+    tau = ctrl(np.stack([obs, obs]))
+    assert np.isnan(tau).all()
+    assert all(e.startswith("ControllerError: clik: non-finite torques") and "\n" not in e for e in ctrl.row_errors)
+
+
 @pytest.mark.parametrize("scenario", [3, "training", [load_scenario("training"), "testing"]])
 def test_reset_refuses_what_is_not_a_scenario(scenario):
     with pytest.raises(ControllerError, match=r"^reset: scenario=.* must be None, a Scenario or a list of them"):
