@@ -490,7 +490,8 @@ class CLIK(Controller):
             if msg is not None:
                 msg = f"{singular}: {msg}"
             elif not ok:
-                msg = f"ControllerError: {self.name}: non-finite torques {short_repr(t, 300)} at q={short_repr(o.q[i], 300)}"
+                bad = f"non-finite torques {short_repr(t, 300)} at q={short_repr(o.q[i], 300)}"
+                msg = f"ControllerError: {self.name}: {bad}"
             errors[i] = msg
             tau[i] = np.nan if msg else t
         return tau
