@@ -13,8 +13,10 @@ limit:
   the scenario's duration (the target keeps tumbling torque-free and ``d(t)`` goes on); the
   env is told ``N`` so that a failure's terminal cost covers every step up to it.
 
-``env.spec.max_episode_steps`` is the limit in both cases, so
-:class:`~gymnasium.wrappers.TimeAwareObservation` works. Gymnasium's
+``env.spec.max_episode_steps`` is the limit in both cases, also after a reset to a scenario
+of another duration (every wrapper above re-reads it), so
+:class:`~gymnasium.wrappers.TimeAwareObservation` works (made after the reset that sets the
+limit: it reads the limit once). Gymnasium's
 ``max_episode_steps=-1`` (no wrapper) cannot be told apart from no argument and gives the
 scenario's limit; the bare :class:`~space_capture.envs.SpaceCaptureEnv` has none.
 """
@@ -50,7 +52,28 @@ class ScenarioTimeLimit(TimeLimit):
         if steps != self._max_episode_steps:
             self._max_episode_steps = steps
             self._cached_spec = None
+            _forget_outer_specs(self, sys._getframe(1))
         return out
+
+
+def _forget_outer_specs(inner: gym.Wrapper, frame: FrameType | None) -> None:
+    """Gymnasium's wrappers cache a copy of the spec below them at its first read (``gym.make``'s
+    ``OrderEnforcing`` at once): each wrapper of ``inner`` whose ``reset`` is on the call stack
+    (``frame`` and its callers), the stack's wrappers above it, reads it again, so that
+    ``env.spec.max_episode_steps`` follows a reset to a scenario of another duration."""
+    while frame is not None:
+        outer = frame.f_locals.get("self")
+        if isinstance(outer, gym.Wrapper) and outer is not inner and _wraps(outer, inner):
+            outer._cached_spec = None
+        frame = frame.f_back
+
+
+def _wraps(outer: gym.Env, inner: gym.Env) -> bool:
+    while isinstance(outer, gym.Wrapper):
+        outer = outer.env
+        if outer is inner:
+            return True
+    return False
 
 
 def find_time_limit(env: gym.Env) -> TimeLimit | None:

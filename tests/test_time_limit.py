@@ -50,6 +50,20 @@ def test_reset_with_another_scenario_follows_its_duration():
     assert _length(env) == 50
 
 
+def test_the_spec_read_before_a_reset_to_another_duration_follows_it_through_every_wrapper():
+    env = gym.wrappers.RecordEpisodeStatistics(gym.make("SpaceCapture-v0"))
+    assert _spec(env).max_episode_steps == 50  # read, and so cached by each wrapper
+    env.reset(options={"scenario": LONG})
+    assert _spec(env).max_episode_steps == 80 and _spec(env.env).max_episode_steps == 80
+    aware = TimeAwareObservation(env)  # made after the switch: the new limit bounds its time entry
+    obs, _ = aware.reset(options={"scenario": LONG})
+    for _ in range(79):
+        obs, *_ = aware.step(np.zeros(5))
+    assert obs[-1] == 79 and aware.observation_space.contains(obs)
+    env.reset(options={"scenario": "testing"})
+    assert _spec(env).max_episode_steps == 50
+
+
 @pytest.mark.parametrize("steps", [20, 200])
 def test_explicit_max_episode_steps_wins_before_and_past_the_duration(steps):
     env = gym.make("SpaceCapture-v0", scenario="testing", max_episode_steps=steps)
