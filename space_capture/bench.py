@@ -79,6 +79,15 @@ def run_bench(
                 "scenarios in one bench need distinct names"
             )
         seen[s.name] = s.source
+    if config.plots_dir is not None or config.video_dir is not None:
+        stems: dict[str, Any] = {}
+        for s in suite:  # figures and videos are named by the name made safe for a file name
+            other = stems.setdefault(_safe(s.name), s)
+            if other is not s:
+                raise ScenarioError(
+                    f"{s.source}: key 'name' = {s.name!r}: its figures and videos would overwrite those of "
+                    f"{other.name!r} ({other.source}), both named {_safe(s.name)!r}; rename one"
+                )
     for name in controllers:  # an unknown controller or a bad Lambda file stops it before any episode
         make_controller(
             name, lambda_path=config.lambda_path, weights_path=config.weights_path, trajectory=config.trajectory

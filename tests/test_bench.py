@@ -126,6 +126,20 @@ def test_two_scenarios_with_one_name_are_refused(tmp_path):
         run_bench(["training", str(twin)], ["clik"], BenchConfig(), progress=False)
 
 
+def test_two_scenarios_whose_file_names_would_coincide_are_refused_before_any_output(tmp_path, capsys):
+    paths = []
+    for i, name in enumerate(("x/y", "x_y")):
+        paths.append(tmp_path / f"s{i}.toml")
+        paths[-1].write_text(load_scenario("testing").with_(name=name, duration=0.2).to_toml())
+    plots = tmp_path / "plots"
+    args = ["bench", "--scenario", str(paths[0]), "--scenario", str(paths[1]), "--controller", "zero"]
+    assert main([*args, "--plots", str(plots), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "'x_y'" in err and "'x/y'" in err and "rename one" in err
+    assert not plots.exists() or not any(plots.iterdir())
+    assert main([*args, "--no-progress"]) == 0  # without figures or videos the names are only table rows
+
+
 def test_bench_base_free_floating_adds_base_keys_drift_figures_and_a_video(tmp_path, short, capsys):
     from space_capture.rollout import FLOATING_SUMMARY_KEYS
 
