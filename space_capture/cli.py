@@ -499,6 +499,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _path(text: str) -> str:
+    """A path argument: any name but the empty one, which names no file (``Path("")`` is
+    the working directory)."""
+    if text == "":
+        raise argparse.ArgumentTypeError("'' is an empty path: name a file or folder")
+    return text
+
+
+def _dir_path(text: str) -> Path:
+    return Path(_path(text))
+
+
 def _add_base(parser, jacobian: bool = True) -> None:
     from space_capture.controllers.generalized import JACOBIANS
     from space_capture.envs.floating import BASES
@@ -528,10 +540,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("render", help="write an MP4 of one episode")
-    r.add_argument("--scenario", default="training", help="shipped name or TOML path")
-    r.add_argument("--out", default="capture.mp4", help="output MP4 path")
+    r.add_argument("--scenario", type=_path, default="training", help="shipped name or TOML path")
+    r.add_argument("--out", type=_path, default="capture.mp4", help="output MP4 path")
     r.add_argument("--controller", default="zero", help="zero, clik or fis-clik")
-    r.add_argument("--lambda", dest="lambda_path", default=None, help=_LAMBDA_HELP)
+    r.add_argument("--lambda", type=_path, dest="lambda_path", default=None, help=_LAMBDA_HELP)
     r.add_argument("--width", type=int, default=640)
     r.add_argument("--height", type=int, default=480)
     r.add_argument("--camera", default="overview", help="MJCF camera name")
@@ -539,13 +551,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_trajectory(r)
     _add_base(r)
     r.add_argument("--until-capture", action="store_true", help="end the episode at capture")
-    r.add_argument("--snapshot", default=None, help="also write one frame as PNG")
+    r.add_argument("--snapshot", type=_path, default=None, help="also write one frame as PNG")
     r.add_argument("--snapshot-at", type=float, default=0.8, help="its place in the episode (0-1)")
-    r.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
+    r.add_argument("--json", type=_path, default=None, help="write a JSON summary to FILE ('-' = stdout)")
     r.set_defaults(func=cmd_render, parser=r)
 
     b = sub.add_parser("bench", help="compare controllers on scenarios (the paper's benchmark)")
-    b.add_argument("--scenario", action="append", help="shipped name or TOML path (repeatable)")
+    b.add_argument("--scenario", type=_path, action="append", help="shipped name or TOML path (repeatable)")
     b.add_argument("--controller", action="append", help="zero, clik, clik-tuned, fis-clik (repeatable)")
     b.add_argument(
         "--suite",
@@ -558,29 +570,33 @@ def build_parser() -> argparse.ArgumentParser:
     _add_trajectory(b)
     _add_base(b)
     b.add_argument("--until-capture", action="store_true", help="end each episode at capture")
-    b.add_argument("--lambda", dest="lambda_path", default=None, help=_LAMBDA_HELP)
+    b.add_argument("--lambda", type=_path, dest="lambda_path", default=None, help=_LAMBDA_HELP)
     b.add_argument(
-        "--clik-weights", default=None, help="weights JSON or shipped name for clik-tuned (default: clik_tuned)"
+        "--clik-weights",
+        type=_path,
+        default=None,
+        help="weights JSON or shipped name for clik-tuned (default: clik_tuned)",
     )
-    b.add_argument("--plots", type=Path, default=None, help="write figures to DIR")
-    b.add_argument("--video", type=Path, default=None, help="write one MP4 per run to DIR")
+    b.add_argument("--plots", type=_dir_path, default=None, help="write figures to DIR")
+    b.add_argument("--video", type=_dir_path, default=None, help="write one MP4 per run to DIR")
     b.add_argument("--width", type=int, default=640)
     b.add_argument("--height", type=int, default=480)
     _add_quality(b)
-    b.add_argument("--markdown", default=None, help="write the table as Markdown to FILE ('-' = stdout)")
-    b.add_argument("--json", default=None, help="write the results to FILE ('-' = stdout)")
+    b.add_argument("--markdown", type=_path, default=None, help="write the table as Markdown to FILE ('-' = stdout)")
+    b.add_argument("--json", type=_path, default=None, help="write the results to FILE ('-' = stdout)")
     b.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     b.set_defaults(func=cmd_bench, parser=b)
 
     f = sub.add_parser("fis-plot", help="plot the MFs and rules of a Lambda")
-    f.add_argument("lambda_file", nargs="?", default=None, help=_LAMBDA_HELP)
-    f.add_argument("--out", default="fis.png", help="output PNG")
-    f.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
+    f.add_argument("lambda_file", type=_path, nargs="?", default=None, help=_LAMBDA_HELP)
+    f.add_argument("--out", type=_path, default="fis.png", help="output PNG")
+    f.add_argument("--json", type=_path, default=None, help="write a JSON summary to FILE ('-' = stdout)")
     f.set_defaults(func=cmd_fis_plot)
 
     t = sub.add_parser("train", help="tune Lambda (or CLIK's weights) with the paper's GA")
     t.add_argument(
         "--scenario",
+        type=_path,
         action="append",
         default=None,
         help="shipped name or TOML path (default training); repeat to sum J over several",
@@ -609,24 +625,24 @@ def build_parser() -> argparse.ArgumentParser:
         default=DASK_TIMEOUT_S,
         help=f"seconds to wait for the --dask scheduler (default {DASK_TIMEOUT_S:g})",
     )
-    t.add_argument("--out", default=None, help="output folder")
-    t.add_argument("--resume", default=None, help="continue the run checkpointed in DIR")
+    t.add_argument("--out", type=_path, default=None, help="output folder")
+    t.add_argument("--resume", type=_path, default=None, help="continue the run checkpointed in DIR")
     t.add_argument("--no-video", action="store_true", help="skip best.mp4")
     t.add_argument("--no-progress", action="store_true")
-    t.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
+    t.add_argument("--json", type=_path, default=None, help="write a JSON summary to FILE ('-' = stdout)")
     t.set_defaults(func=cmd_train, parser=t)
 
     c = sub.add_parser("scenarios", help="list shipped scenarios or write random ones as TOML")
     c.add_argument("--n", type=int, default=5, help=f"number of scenarios to write with --out (1 to {MAX_SUITE})")
     c.add_argument("--seed", type=int, default=0, help="seed of the random suite")
-    c.add_argument("--out", default=None, help="write <suite>-<seed>-<i>.toml files to DIR")
+    c.add_argument("--out", type=_path, default=None, help="write <suite>-<seed>-<i>.toml files to DIR")
     c.add_argument(
         "--suite",
         default="random",
         choices=("random", "envelope"),
         help="the seeded generator: feasible random scenarios or envelope tumbles",
     )
-    c.add_argument("--json", default=None, help="write a JSON summary to FILE ('-' = stdout)")
+    c.add_argument("--json", type=_path, default=None, help="write a JSON summary to FILE ('-' = stdout)")
     c.set_defaults(func=cmd_scenarios, parser=c)
     return p
 

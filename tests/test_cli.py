@@ -623,6 +623,35 @@ def test_a_path_the_system_cannot_take_is_a_one_line_error_naming_the_flag(tmp_p
     assert f"{args[-2]} " in err or "checkpoint" in err
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "--out", ""],
+        ["train", "--resume", ""],
+        ["train", "--out", "x", "--scenario", ""],
+        ["bench", "--scenario", "training", "--controller", "zero", "--plots", ""],
+        ["bench", "--scenario", "training", "--controller", "zero", "--video", ""],
+        ["bench", "--scenario", "training", "--controller", "zero", "--json", ""],
+        ["bench", "--controller", "zero", "--scenario", ""],
+        ["render", "--out", ""],
+        ["render", "--lambda", ""],
+        ["fis-plot", ""],
+        ["scenarios", "--out", ""],
+    ],
+)
+def test_an_empty_path_is_refused_naming_the_flag_not_taken_for_the_working_directory(
+    tmp_path, monkeypatch, capsys, argv
+):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "'' is an empty path" in err and "\n" not in err
+    assert (f"argument {argv[-2]}" if argv[-2].startswith("--") else "argument lambda_file") in err
+    assert not any(tmp_path.iterdir())  # nothing written to the working directory
+
+
 def test_a_fifo_as_lambda_file_is_refused_not_read_forever(tmp_path, capsys):
     fifo = tmp_path / "lambda.json"
     os.mkfifo(fifo)
