@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from space_capture import fileio
 from space_capture.envs.generator import MAX_SUITE  # the most scenarios ``--n`` may draw
 from space_capture.errors import OutputError, SpaceCaptureError
 from space_capture.fileio import atomic_path, ensure_writable_dir, ensure_writable_file, usable_path, write_atomic
@@ -80,7 +81,7 @@ def _check_output(path, what: str, suffixes: tuple[str, ...] = ()) -> None:
     if suffixes and p.suffix.lower() not in suffixes:
         raise SpaceCaptureError(f"{what} {str(p)!r} must end in {' or '.join(suffixes)}")
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
+        fileio.make_dirs(p.parent)
     except OSError as exc:
         raise SpaceCaptureError(f"{what} {str(p)!r}: cannot create its folder ({exc.strerror})") from None
     ensure_writable_file(p, what)
@@ -649,9 +650,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    fileio.keep_made()
     try:
         return int(args.func(args) or 0)
     except SpaceCaptureError as exc:
+        fileio.remove_empty_made()  # the output folders its refusal left empty
         print(f"space-capture {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -660,6 +663,8 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # the reader of stdout left (``| head``): stop quietly, as Unix tools do
         _detach_stdout()
         return 128 + signal.SIGPIPE
+    finally:
+        fileio.keep_made()
 
 
 def _detach_stdout() -> None:

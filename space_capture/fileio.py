@@ -67,6 +67,34 @@ def ensure_writable_file(path: str | Path, what: str = "output") -> Path:
     return path
 
 
+#: the folders :func:`make_dirs` made in this process, parents first, until
+#: :func:`remove_empty_made` (a command refused before its work) or :func:`keep_made`
+MADE: list[Path] = []
+
+
+def make_dirs(path: Path) -> None:
+    """``path.mkdir(parents=True, exist_ok=True)``, remembering in :data:`MADE` the folders it made."""
+    missing, p = [], path
+    while not os.path.lexists(p) and p.parent != p:
+        missing.append(p)
+        p = p.parent
+    path.mkdir(parents=True, exist_ok=True)
+    MADE.extend(reversed(missing))
+
+
+def remove_empty_made() -> None:
+    """Remove the folders :func:`make_dirs` made that are still empty, deepest first: a
+    command refused after probing its outputs leaves no folder behind."""
+    while MADE:
+        with contextlib.suppress(OSError):
+            MADE.pop().rmdir()
+
+
+def keep_made() -> None:
+    """Forget the folders made so far (they are the command's outputs)."""
+    MADE.clear()
+
+
 def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:
     """Make the folder ``path`` (with its parents) and probe that a file can be created in
     it, before any work is done; :class:`OutputError` with the path and the reason if not."""
@@ -74,7 +102,7 @@ def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:
     if path.exists() and not path.is_dir():
         raise OutputError(f"{what} {str(path)!r} is a file, not a folder")
     try:
-        path.mkdir(parents=True, exist_ok=True)
+        make_dirs(path)
         with tempfile.TemporaryFile(dir=path, prefix=".space-capture-probe."):
             pass
     except OSError as exc:

@@ -652,6 +652,31 @@ def test_an_empty_path_is_refused_naming_the_flag_not_taken_for_the_working_dire
     assert not any(tmp_path.iterdir())  # nothing written to the working directory
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "--generations", "0", "--out", "a/b/c"],
+        ["train", "--scenario", "no-such-scenario", "--out", "a/b/c"],
+        ["bench", "--controller", "bogus", "--plots", "a/b/c", "--json", "a/d/e.json"],
+        ["bench", "--scenario", "no-such-scenario", "--controller", "zero", "--video", "a/b/c", "--no-progress"],
+        ["render", "--scenario", "no-such-scenario", "--out", "a/b/c.mp4"],
+        ["scenarios", "--n", "0", "--out", "a/b/c"],
+    ],
+)
+def test_a_refused_command_leaves_no_output_folder_it_made(tmp_path, monkeypatch, capsys, argv):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a").mkdir()  # a folder that was there stays
+    assert main(argv) == 2
+    assert "\n" not in capsys.readouterr().err.strip()
+    assert [p.name for p in tmp_path.iterdir()] == ["a"] and not any((tmp_path / "a").iterdir())
+
+
+def test_a_command_that_succeeds_keeps_the_folders_it_made(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["scenarios", "--n", "1", "--out", "x/y"]) == 0
+    assert len(list((tmp_path / "x" / "y").iterdir())) == 1
+
+
 def test_a_fifo_as_lambda_file_is_refused_not_read_forever(tmp_path, capsys):
     fifo = tmp_path / "lambda.json"
     os.mkfifo(fifo)
