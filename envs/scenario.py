@@ -173,7 +173,8 @@ class Scenario:
     target_omega0: tuple[float, ...]  # body-frame angular velocity (eq. 20)
     target_inertia: tuple[float, ...] | None = None  # principal moments [kg m^2]
     disturbance: Disturbance = field(default_factory=Disturbance)
-    source: str = "<memory>"
+    # where it came from, for messages: not part of what the scenario is (equality, hash)
+    source: str = field(default="<memory>", compare=False)
     base: str = "fixed"  # "fixed" (the paper) or "free-floating" (space_capture.envs.floating)
 
     def __post_init__(self):
@@ -195,7 +196,9 @@ class Scenario:
         for key in changes:
             if key not in known:
                 raise ScenarioError(f"Scenario.with_: unknown field {_shown(key)} (fields: {known})")
-        return replace(self, **changes)
+        # its checks name the changed copy, not a file that holds none of the changes
+        source = changes.pop("source", None) or f"{self.source}, with_({', '.join(sorted(changes))})"
+        return replace(self, source=source, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as the TOML format's nested dict."""

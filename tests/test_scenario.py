@@ -102,6 +102,21 @@ def test_a_scenario_stores_its_vectors_as_tuples_of_floats_whatever_sequence_was
     assert all(type(x) is float for x in arrayed.q0 + arrayed.target_inertia)
 
 
+def test_a_changed_copy_is_named_as_such_in_its_errors_and_equals_by_content():
+    import gymnasium as gym
+
+    s = load_scenario("training")
+    named = r"training\.toml, with_\(target_position\): key 'target.position'"
+    with pytest.raises(ScenarioError, match=named):  # below the admissible range
+        s.with_(target_position=(0.5, 0.0, 0.0))
+    moved = s.with_(target_position=(1.0, 0.0, 0.0))  # in range, but on the servicer
+    assert moved.source.endswith("training.toml, with_(target_position)")
+    with pytest.raises(ScenarioError, match=named):
+        gym.make("SpaceCapture-v0").reset(options={"scenario": moved})
+    assert s.with_(name=s.name) == s and hash(s.with_(name=s.name)) == hash(s)  # the same scenario
+    assert s.with_(source="elsewhere").source == "elsewhere"
+
+
 def test_a_name_with_a_lone_surrogate_is_refused_naming_it():
     with pytest.raises(ScenarioError, match="lone surrogate"):
         load_scenario("training").with_(name="a\ud800b")
