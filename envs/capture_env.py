@@ -80,6 +80,9 @@ MAX_TORQUE_LIMIT = 1e9
 #: records every one of them
 MAX_FRAME_SKIP = 100_000
 
+#: ``physics_dt``'s default [s]: the MJCF's ``<option timestep>`` (a test holds them equal)
+DEFAULT_PHYSICS_DT = 0.01
+
 #: How many times ``reset`` draws its noise (``reset_noise_scale``) for a start with the arm
 #: clear of the target before it takes the scenario's own (noiseless, checked) start.
 NOISE_DRAWS = 100
@@ -329,7 +332,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
     def __init__(
         self,
         scenario: str | Path | Scenario = "training",
-        physics_dt: float = 0.01,
+        physics_dt: float = DEFAULT_PHYSICS_DT,
         integrator: str = "RK4",
         enforce_joint_limits: bool = False,
         terminate_on_violation: bool = False,
@@ -506,6 +509,11 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
                 f"{self._physics_dt!r} = {ratio:.3g} physics steps per control step, at most {MAX_FRAME_SKIP}"
             )
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            if self._physics_dt != DEFAULT_PHYSICS_DT:  # the env's own step is the value to change
+                raise EnvError(
+                    f"physics_dt={self._physics_dt!r}: control_dt / physics_dt = {scenario.control_dt!r} / "
+                    f"{self._physics_dt!r} = {ratio:.6g} is no whole number of physics steps per control step"
+                )
             raise ScenarioError(
                 f"{scenario.source}: key 'control_dt' = {scenario.control_dt!r}: must be a whole "
                 f"multiple of physics_dt={self._physics_dt!r}"

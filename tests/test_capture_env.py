@@ -13,7 +13,7 @@ import pytest
 from conftest import full_mass_matrix, one_line_error, unwrapped
 from gymnasium.utils.env_checker import check_env
 
-from space_capture.envs import OBS_DIM, SpaceCaptureEnv, core, load_scenario
+from space_capture.envs import OBS_DIM, SpaceCaptureEnv, core, load_model, load_scenario
 from space_capture.envs.observation import SLICES, markdown_table
 from space_capture.errors import ActionError, EnvError, ScenarioError
 from space_capture.rollout import rollout
@@ -78,8 +78,18 @@ def test_env_pickles_with_its_state(env):
 def test_dt_and_physics_step_follow_scenario_and_arguments():
     env = SpaceCaptureEnv(scenario="training", physics_dt=0.005)
     assert env.dt == pytest.approx(0.1) and env.frame_skip == 20
-    with pytest.raises(ScenarioError, match="whole multiple"):
-        SpaceCaptureEnv(scenario="training", physics_dt=0.03)
+    with pytest.raises(EnvError, match=r"^physics_dt=0\.03: .* no whole number of physics steps per control step$"):
+        SpaceCaptureEnv(scenario="training", physics_dt=0.03)  # the env's own argument is at fault
+    odd = load_scenario("training").with_(control_dt=0.105, duration=5.25)
+    with pytest.raises(ScenarioError, match=r"key 'control_dt' = 0\.105: must be a whole multiple"):
+        SpaceCaptureEnv(scenario=odd)  # the default physics_dt: the scenario's dt is at fault
+
+
+def test_physics_dt_defaults_to_the_mjcf_timestep():
+    from space_capture.envs.capture_env import DEFAULT_PHYSICS_DT
+
+    assert SpaceCaptureEnv().model.opt.timestep == DEFAULT_PHYSICS_DT
+    assert load_model().opt.timestep == DEFAULT_PHYSICS_DT
 
 
 def test_observation_fields_match_mujoco(env):
