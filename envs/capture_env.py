@@ -165,6 +165,9 @@ def _check_render_options(model: mujoco.MjModel, camera_id, camera_config, visua
                 setattr(cam, key, value)
         except (TypeError, ValueError):
             raise EnvError(f"default_camera_config: {key!r} = {short_repr(value)} is of the wrong kind") from None
+        set_to = getattr(cam, key)
+        if np.asarray(set_to).dtype.kind == "f" and not np.all(np.isfinite(set_to)):  # a frame of one colour
+            raise EnvError(f"default_camera_config: {key!r} = {short_repr(value)} must be finite")
     flags = int(mujoco.mjtVisFlag.mjNVISFLAG)
     for key, value in (visual_options or {}).items():
         if not ((isinstance(key, mujoco.mjtVisFlag) or is_count(key)) and 0 <= int(key) < flags):

@@ -352,6 +352,8 @@ def test_a_keyword_of_the_wrong_kind_is_a_one_line_error_naming_it_and_its_value
         ({"camera_id": -1, "default_camera_config": {"bogus": 1}}, "'bogus'"),
         ({"camera_id": -1, "default_camera_config": {"distance": "far"}}, "'distance' = 'far'"),
         ({"camera_id": -1, "default_camera_config": {"distance": np.array(3.0)}}, "'distance' = "),
+        ({"camera_id": -1, "default_camera_config": {"distance": float("nan")}}, "'distance' = nan must be finite"),
+        ({"camera_id": -1, "default_camera_config": {"lookat": np.array([0, np.inf, 0])}}, "'lookat' = "),
         ({"visual_options": {999: True}}, "visual_options: 999"),
         ({"visual_options": {"x": True}}, "visual_options: 'x'"),
         ({"width": 40000, "height": 16}, "width=40000"),
