@@ -31,7 +31,7 @@ from space_capture.envs import core
 from space_capture.envs.capture_env import SpaceCaptureEnv, check_options, check_seed, torque_of_action
 from space_capture.envs.observation import obs_dim
 from space_capture.envs.scenario import MAX_CONTROL_STEPS, load_scenario
-from space_capture.errors import ActionError, EnvError, ResetNeededError
+from space_capture.errors import ActionError, EnvError, ResetNeededError, SpaceCaptureError
 
 _TYPES: dict[type, tuple] = {bool: (bool, np.bool_), float: (int, float, np.number)}
 
@@ -323,7 +323,12 @@ class SpaceCaptureVectorEnv(VectorEnv):
         """Reset sub-env ``i`` (its observation into the batch, its state the lockstep's last
         finite one); returns its ``info``."""
         env = self.envs[i]
-        obs, info = env.reset(seed=seed, options=options)
+        try:
+            obs, info = env.reset(seed=seed, options=options)
+        except SpaceCaptureError as exc:  # which sub-env refused (as a refused step names it)
+            if self.num_envs == 1:
+                raise
+            raise type(exc)(f"sub-env {i}: {exc}") from None
         self.lockstep.mark_good(i)
         (self._lo[i], self._hi[i]), self._dt[i] = env.torque_bounds, env.dt
         self._horizon[i], self._disturbances[i] = env.horizon, env._disturbance()

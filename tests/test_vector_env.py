@@ -181,12 +181,13 @@ def test_a_refused_vector_reset_leaves_every_sub_env_with_the_scenario_it_had():
     venv = SpaceCaptureVectorEnv(3, nthread=0)
     venv.reset(seed=0)
     bad = load_scenario("training").with_(q0=(1.5707963267948966, 1.6, 0.0, -0.3, -0.1))  # past the pitch's lock
-    with pytest.raises(ScenarioError, match="servicer_pitch"):
+    with pytest.raises(ScenarioError, match=r"^sub-env 2: .*servicer_pitch") as err:  # the one that refused
         venv.reset(options={"scenario": ["testing", "testing", bad]})
+    assert "\n" not in str(err.value)
     assert [e.scenario.name for e in venv.envs] == ["training"] * 3
     with pytest.raises(EnvError, match="reset"):
         venv.step(np.zeros((3, 5)))
-    with pytest.raises(ScenarioError):
+    with pytest.raises(ScenarioError, match=r"^sub-env 1: "):
         venv.reset_rows([0, 1], ["testing", bad])
     assert venv.envs[0].scenario.name == "training"
     venv.reset(seed=0)
