@@ -803,6 +803,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             # the reset noise's generator, so that a copy's next reset draws what the original's does
             "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
             "np_random_seed": self._np_random_seed,
+            "spec": self.spec,  # gym.make's, which a copy made from the arguments would lack
         }
         return state
 
@@ -821,6 +822,7 @@ class SpaceCaptureEnv(MujocoEnv, utils.EzPickle):
             ep.capture = sim.get("capture", ep.capture)
             self.time_limit_steps = sim.get("time_limit_steps")
             self._reset_needed = sim.get("reset_needed", False)  # a never-reset env stays so
+            self.spec = sim.get("spec", self.spec)
             if sim.get("np_random") is not None:
                 self._np_random, _ = seeding.np_random()
                 self._np_random.bit_generator.state = sim["np_random"]

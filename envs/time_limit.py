@@ -52,19 +52,23 @@ class ScenarioTimeLimit(TimeLimit):
         if steps != self._max_episode_steps:
             self._max_episode_steps = steps
             self._cached_spec = None
-            _forget_outer_specs(self, sys._getframe(1))
+        _forget_outer_specs(self, steps, sys._getframe(1))
         return out
 
 
-def _forget_outer_specs(inner: gym.Wrapper, frame: FrameType | None) -> None:
+def _forget_outer_specs(inner: gym.Wrapper, steps: int, frame: FrameType | None) -> None:
     """Gymnasium's wrappers cache a copy of the spec below them at its first read (``gym.make``'s
     ``OrderEnforcing`` at once): each wrapper of ``inner`` whose ``reset`` is on the call stack
-    (``frame`` and its callers), the stack's wrappers above it, reads it again, so that
-    ``env.spec.max_episode_steps`` follows a reset to a scenario of another duration."""
+    (``frame`` and its callers), the stack's wrappers above it, whose copy holds another limit
+    than ``steps`` reads it again, so that ``env.spec.max_episode_steps`` follows a reset to a
+    scenario of another duration (also one that went to ``inner`` directly, at the next reset
+    through them)."""
     while frame is not None:
         outer = frame.f_locals.get("self")
         if isinstance(outer, gym.Wrapper) and outer is not inner and _wraps(outer, inner):
-            outer._cached_spec = None
+            cached = outer._cached_spec
+            if cached is not None and cached.max_episode_steps != steps:
+                outer._cached_spec = None
         frame = frame.f_back
 
 

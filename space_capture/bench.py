@@ -106,7 +106,9 @@ def run_bench(
         ):
             if env is not None:
                 env.close()
-            base_kwargs: dict[str, Any] = {} if base == "fixed" else {"base": base}
+            # a --base given (fixed too) overrides the scenario's; else the scenario's, unnamed
+            # for the fixed base (the paper's runs as they were)
+            base_kwargs: dict[str, Any] = {"base": base} if config.base or base != "fixed" else {}
             env = gym.make(
                 "SpaceCapture-v0",
                 scenario=scenario,

@@ -382,6 +382,7 @@ def cmd_train(args) -> int:
         raise SpaceCaptureError(f"--workers {args.workers} must be in [1, {MAX_WORKERS}] (1 = serial)")
     if not (math.isfinite(args.dask_timeout) and args.dask_timeout > 0):
         raise SpaceCaptureError(f"--dask-timeout {args.dask_timeout} must be a positive number of seconds")
+    _check_output(args.json, "--json")  # before the run, not after it
     common = dict(
         workers=args.workers,
         dask=args.dask,
@@ -451,6 +452,7 @@ def cmd_scenarios(args) -> int:
 
     log = _log(args)
     _check_suite_flags(args, "--out")
+    _check_output(args.json, "--json")
     if args.out is None:
         if args.suite != args.parser.get_default("suite"):
             raise SpaceCaptureError("--suite chooses the scenarios to write: give --out DIR too")
@@ -461,7 +463,7 @@ def cmd_scenarios(args) -> int:
     if out.exists() and not out.is_dir():
         raise SpaceCaptureError(f"--out {str(out)!r} is a file; scenarios writes into a folder")
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        fileio.make_dirs(out)
     except OSError as exc:
         raise SpaceCaptureError(f"--out {str(out)!r}: cannot create the folder ({exc.strerror})") from None
     ensure_writable_dir(out, "--out")

@@ -12,6 +12,7 @@ import errno
 import json
 import os
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -67,32 +68,43 @@ def ensure_writable_file(path: str | Path, what: str = "output") -> Path:
     return path
 
 
-#: the folders :func:`make_dirs` made in this process, parents first, until
+#: per thread, the folders :func:`make_dirs` made, parents first, until
 #: :func:`remove_empty_made` (a command refused before its work) or :func:`keep_made`
-MADE: list[Path] = []
+_MADE = threading.local()
+
+
+def _made() -> list[Path]:
+    if not hasattr(_MADE, "dirs"):
+        _MADE.dirs = []
+    return _MADE.dirs
 
 
 def make_dirs(path: Path) -> None:
-    """``path.mkdir(parents=True, exist_ok=True)``, remembering in :data:`MADE` the folders it made."""
-    missing, p = [], path
-    while not os.path.lexists(p) and p.parent != p:
-        missing.append(p)
-        p = p.parent
-    path.mkdir(parents=True, exist_ok=True)
-    MADE.extend(reversed(missing))
+    """``path.mkdir(parents=True, exist_ok=True)``, one level at a time as it makes them
+    (``a/../b`` makes ``a``), remembering each folder that this call itself made."""
+    made = _made()
+    for level in [*reversed(Path(path).parents), Path(path)]:
+        try:
+            os.mkdir(level)
+        except FileExistsError:
+            if not os.path.isdir(level):  # a file in the way: mkdir's own error
+                Path(path).mkdir(parents=True, exist_ok=True)
+        else:
+            made.append(level)
 
 
 def remove_empty_made() -> None:
-    """Remove the folders :func:`make_dirs` made that are still empty, deepest first: a
-    command refused after probing its outputs leaves no folder behind."""
-    while MADE:
+    """Remove the folders :func:`make_dirs` made in this thread that are still empty,
+    deepest first: a command refused after probing its outputs leaves no folder behind."""
+    made = _made()
+    while made:
         with contextlib.suppress(OSError):
-            MADE.pop().rmdir()
+            made.pop().rmdir()
 
 
 def keep_made() -> None:
-    """Forget the folders made so far (they are the command's outputs)."""
-    MADE.clear()
+    """Forget the folders made so far in this thread (they are the command's outputs)."""
+    _made().clear()
 
 
 def ensure_writable_dir(path: str | Path, what: str = "output folder") -> Path:

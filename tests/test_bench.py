@@ -140,6 +140,19 @@ def test_two_scenarios_whose_file_names_would_coincide_are_refused_before_any_ou
     assert main([*args, "--no-progress"]) == 0  # without figures or videos the names are only table rows
 
 
+def test_bench_base_fixed_overrides_a_free_floating_scenario_as_render_does(tmp_path, capsys):
+    path = tmp_path / "ff.toml"
+    path.write_text(load_scenario("training").with_(name="ff", base="free-floating", duration=1.0).to_toml())
+    out = tmp_path / "r.json"
+    argv = ["bench", "--scenario", str(path), "--controller", "clik", "--json", str(out), "--no-progress"]
+    assert main([*argv, "--base", "fixed"]) == 0
+    (row,) = json.loads(out.read_text())
+    assert not row["diverged"] and row.get("base", "fixed") == "fixed" and row["J"] > 0
+    assert main(argv) == 0  # without --base: the scenario's
+    (row,) = json.loads(out.read_text())
+    assert row["base"] == "free-floating" and not row["diverged"]
+
+
 def test_bench_base_free_floating_adds_base_keys_drift_figures_and_a_video(tmp_path, short, capsys):
     from space_capture.rollout import FLOATING_SUMMARY_KEYS
 

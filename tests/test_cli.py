@@ -671,6 +671,24 @@ def test_a_refused_command_leaves_no_output_folder_it_made(tmp_path, monkeypatch
     assert [p.name for p in tmp_path.iterdir()] == ["a"] and not any((tmp_path / "a").iterdir())
 
 
+def test_a_refused_command_keeps_a_folder_the_user_had_even_named_through_dot_dot(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results").mkdir()
+    argv = ["bench", "--plots", "tmp/../results", "--controller", "fis-clik", "--lambda", "bad", "--no-progress"]
+    assert main(argv) == 2
+    assert main(["render", "--out", "build/../results/c.mp4", "--controller", "bogus"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+
+
+@pytest.mark.parametrize("command", [["scenarios", "--n", "1", "--out", "s"], ["train", "--out", "t"]])
+def test_scenarios_and_train_refuse_a_json_folder_before_any_work(tmp_path, monkeypatch, capsys, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "taken").mkdir()
+    assert main([*command, "--json", "taken"]) == 2
+    assert "--json 'taken' is a directory" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+
+
 def test_a_command_that_succeeds_keeps_the_folders_it_made(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["scenarios", "--n", "1", "--out", "x/y"]) == 0

@@ -129,3 +129,41 @@ def test_a_path_the_system_cannot_take_is_one_output_error_everywhere(tmp_path, 
             call()
         assert "\n" not in str(err.value)
     assert usable_path(tmp_path / "new" / "file.json") == tmp_path / "new" / "file.json"  # not there yet: fine
+
+
+def test_make_dirs_records_only_the_folders_it_made_even_through_dot_dot(tmp_path):
+    from space_capture import fileio
+
+    (tmp_path / "results").mkdir()
+    fileio.keep_made()
+    fileio.make_dirs(tmp_path / "tmp" / ".." / "results" / "new")
+    fileio.make_dirs(tmp_path / "a" / "b")
+    fileio.remove_empty_made()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]  # "tmp", "new", "a/b" made, all gone
+    assert not any((tmp_path / "results").iterdir())
+
+
+def test_make_dirs_keeps_a_folder_that_holds_a_file_and_raises_for_a_file_in_the_way(tmp_path):
+    from space_capture import fileio
+
+    fileio.keep_made()
+    fileio.make_dirs(tmp_path / "x" / "y")
+    (tmp_path / "x" / "kept.txt").write_text("output")
+    fileio.remove_empty_made()
+    assert sorted(p.name for p in (tmp_path / "x").iterdir()) == ["kept.txt"]
+    with pytest.raises(OSError):  # as mkdir's own (Not a directory)
+        fileio.make_dirs(tmp_path / "x" / "kept.txt" / "z")
+
+
+def test_each_thread_has_its_own_record_of_the_folders_made(tmp_path):
+    import threading
+
+    from space_capture import fileio
+
+    fileio.keep_made()
+    fileio.make_dirs(tmp_path / "mine")
+    other = threading.Thread(target=fileio.keep_made)  # another command finishing meanwhile
+    other.start()
+    other.join()
+    fileio.remove_empty_made()
+    assert not (tmp_path / "mine").exists()

@@ -64,6 +64,28 @@ def test_the_spec_read_before_a_reset_to_another_duration_follows_it_through_eve
     assert _spec(env).max_episode_steps == 50
 
 
+def test_the_spec_follows_a_reset_made_on_the_time_limit_itself_at_the_next_reset_through_the_stack():
+    env = gym.make("SpaceCapture-v0")
+    assert _spec(env).max_episode_steps == 50
+    limit = find_time_limit(env)
+    assert limit is not None
+    limit.reset(options={"scenario": LONG})  # below the outer wrappers: they cannot know yet
+    assert _spec(limit).max_episode_steps == 80
+    env.reset(options={"scenario": LONG})
+    assert _spec(env).max_episode_steps == 80
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_env_keeps_its_spec_and_follows_a_reset_to_another_duration(how):
+    import copy
+
+    env = gym.make("SpaceCapture-v0")
+    clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    assert clone.unwrapped.spec is not None and _spec(clone).max_episode_steps == 50
+    clone.reset(options={"scenario": LONG})
+    assert _spec(clone).max_episode_steps == 80 and _length(clone) == 80  # a reset keeps the scenario
+
+
 @pytest.mark.parametrize("steps", [20, 200])
 def test_explicit_max_episode_steps_wins_before_and_past_the_duration(steps):
     env = gym.make("SpaceCapture-v0", scenario="testing", max_episode_steps=steps)
