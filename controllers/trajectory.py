@@ -317,6 +317,13 @@ class Predictive(Trajectory):
     #: face turning towards the vertical, tracked on after a capture, pitched the base on
     #: until the withdrawal diverged (1.27 rad here)
     lock_margin = 0.3
+    #: waiting at the standoff point for link 2 to align (``guard_phases``), the arm gives the
+    #: window up and withdraws when a coordinate with a range (eq. 35: the pitch, arm joint
+    #: 1) is past this share of its half range and moving outward: the end-effector riding
+    #: the moving standoff point drove joint 1 past -pi/2 on an envelope tumble (77-047)
+    #: though the barrier pushed back; None turns it off (``benchmarks/limit_guard.py``)
+    limit_guard: float | None = 0.9
+    guard_phases: tuple[str, ...] = ("align",)
     #: during the transfer and the alignment the arm is drawn (gamma_5) towards an exact
     #: docking pose at the standoff point, at this rate [1/s] up to this speed [rad/s]
     aim_weight = 1.5
@@ -377,6 +384,7 @@ class Predictive(Trajectory):
         self._pose_mid = rng.mean(axis=1)
         self._pose_limit = np.array([h if o is None else o * h for o, h in zip(self.barrier_onset, half, strict=True)])
         self._full_turn = full_turns(own.params)
+        self._half_range = half
         self.aim_pose: np.ndarray | None = None
         self.dt = scenario.control_dt if scenario is not None else 0.1
         self.end = scenario.duration if scenario is not None else math.inf
@@ -601,6 +609,23 @@ class Predictive(Trajectory):
         axis, _ = self._model.link2_axis()
         return math.acos(max(-1.0, min(1.0, -float(axis @ target.R[:, 2]))))
 
+    def _target_state(self, o: Observation) -> TargetState:
+        return TargetState(
+            np.asarray(o.target_position),
+            quat_to_matrix(o.target_quat),
+            np.asarray(o.target_omega),
+            euler_acceleration(o.target_omega, self.inertia),
+        )
+
+    def _nearing_limit(self, o: Observation) -> bool:
+        """Whether a coordinate with a range is past :attr:`limit_guard` of its half range
+        and moving outward."""
+        if self.limit_guard is None:
+            return False
+        off = np.asarray(o.q) - self._pose_mid
+        near = (np.abs(off) > self.limit_guard * self._half_range) & ~self._full_turn
+        return bool(np.any(near & (np.sign(off) * np.asarray(o.qdot) > 0)))
+
     def _aligned(self, o: Observation, target: TargetState) -> bool:
         """Whether link 2 points down the docking axis within ``align_gate``."""
         return self._tilt(o, target) <= self.align_gate
@@ -679,6 +704,9 @@ class Predictive(Trajectory):
     def __call__(self, o: Observation) -> Reference:
         if self._own is None:
             raise ControllerError("predictive trajectory: call the controller's reset(scenario) before the first step")
+        if self.segment is not None and self.phase in self.guard_phases and self._nearing_limit(o):
+            self.events = []
+            self._apply("withdraw", self.t, self._target_state(o), o)
         t = self.t
         if self.segment is None:  # first step: move from where the arm is to the hold point
             self.hold = self._first_hold(o)
@@ -686,12 +714,7 @@ class Predictive(Trajectory):
             self._plan(o)
         elif self._drifted(o):
             self._replan(o)
-        self._target: TargetState = TargetState(
-            np.asarray(o.target_position),
-            quat_to_matrix(o.target_quat),
-            np.asarray(o.target_omega),
-            euler_acceleration(o.target_omega, self.inertia),
-        )
+        self._target: TargetState = self._target_state(o)
         target = self._target
         while self.events and self.events[0][0] <= t + 1e-9:
             t0, name = self.events.pop(0)

@@ -121,6 +121,62 @@ def test_a_link_tilting_past_max_tilt_while_docked_retreats_at_once(monkeypatch)
     assert phases[k] == "retreat"
 
 
+def test_a_coordinate_driven_to_its_end_while_aligning_makes_the_arm_give_the_window_up(monkeypatch):
+    ctrl = make_controller("clik", trajectory="predictive")
+    monkeypatch.setattr(Predictive, "_nearing_limit", lambda self, o: True)  # consulted only while aligning
+    monkeypatch.setattr(Predictive, "_aligned", lambda self, o, s: False)  # the docking waits, aligning
+    r = rollout(gym.make("SpaceCapture-v0", scenario="training"), ctrl)
+    phases = list(r.phase)
+    k = phases.index("align")
+    assert phases[k + 1] == "withdraw" and not r.failed
+
+
+def test_nearing_limit_reads_the_ranged_coordinates_moving_outward_past_the_guard():
+    traj = Predictive()
+    traj.reset(None, OwnModel())
+    mid, half, ranged = traj._pose_mid, traj._half_range, ~traj._full_turn
+    assert ranged.tolist() == [False, True, False, True, False]  # the pitch and arm joint 1
+
+    def obs(q, qdot):
+        vectors = {k: np.zeros(3) for k in _VECTORS}
+        return Observation(q=q, qdot=qdot, target_quat=np.array([1.0, 0.0, 0.0, 0.0]), **vectors)
+
+    for i in range(5):
+        for side in (-1.0, 1.0):
+            q, qdot = mid.copy(), np.zeros(5)
+            q[i] = mid[i] + side * 0.95 * half[i] if ranged[i] else mid[i] + side * 3.0
+            qdot[i] = side * 0.1  # outward
+            assert traj._nearing_limit(obs(q, qdot)) == bool(ranged[i])
+            assert not traj._nearing_limit(obs(q, -qdot))  # coming back
+            q[i] = mid[i] + side * 0.85 * half[i]
+            assert not traj._nearing_limit(obs(q, qdot))  # short of the guard
+    traj.limit_guard = None
+    q = mid.copy()
+    q[3] = mid[3] + 0.99 * half[3]
+    assert not traj._nearing_limit(obs(q, np.full(5, 1.0)))
+
+
+@pytest.mark.parametrize("guard", [Predictive.limit_guard, None])
+def test_the_red_teams_align_stall_past_joint_1s_limit_is_withdrawn_from_and_captured(guard):
+    """envelope-77-047: waiting at the standoff point without a docking pose, the arm drove
+    joint 1 past -pi/2; with the guard it withdraws and captures at the next window."""
+    from space_capture.envs.envelope import envelope_suite
+
+    tumble = envelope_suite(48, 77)[47]
+    traj = Predictive()
+    traj.limit_guard = guard
+    env = gym.make("SpaceCapture-v0", scenario=tumble, terminate_on_capture=True)
+    r = rollout(env, make_controller("clik", trajectory=traj))
+    assert not r.collided
+    if guard is None:
+        assert r.joint_limit_violated and not r.captured  # as shipped before the guard
+    else:
+        assert not r.joint_limit_violated and r.captured and "withdraw" in r.phase
+
+
+_VECTORS = ("target_omega", "target_position", "capture_pos", "capture_vel", "capture_acc", "ee_pos", "ee_vel")
+
+
 def test_the_planner_moves_a_docking_without_a_docking_pose_and_aims_at_one():
     """envelope-5-002: at the earliest docking time (4.5 s) no docking pose keeps joint 1
     inside its barrier; the planner docks at the first time with one instead and draws the
