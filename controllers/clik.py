@@ -454,9 +454,7 @@ class CLIK(Controller):
                 tau = self._models.inverse_dynamics(qdd_p + qdd_s)[0]
             self.row_errors = [None]
             if not np.all(np.isfinite(tau)):
-                raise ControllerError(
-                    f"{self.name}: non-finite torques {short_repr(tau, 300)} at q={short_repr(o.q[0], 300)}"
-                )
+                raise ControllerError(self._non_finite(tau, o.q[0]))
             return tau
         o, errors = parse_rows(arr)
         n = len(arr)
@@ -490,11 +488,14 @@ class CLIK(Controller):
             if msg is not None:
                 msg = f"{singular}: {msg}"
             elif not ok:
-                bad = f"non-finite torques {short_repr(t, 300)} at q={short_repr(o.q[i], 300)}"
-                msg = f"ControllerError: {self.name}: {bad}"
+                msg = f"ControllerError: {self._non_finite(t, o.q[i])}"
             errors[i] = msg
             tau[i] = np.nan if msg else t
         return tau
+
+    def _non_finite(self, tau, q) -> str:
+        """The message of a row's non-finite torques, on one line."""
+        return f"{self.name}: non-finite torques {short_repr(tau, 300)} at q={short_repr(q, 300)}"
 
 
 def _infos(trajectories: list) -> list[dict]:

@@ -321,7 +321,7 @@ class DaskBackend(Backend):
     def _wait_for_workers(self) -> int:
         """The number of workers the scheduler has, waiting up to the timeout for one (a
         scheduler restarted after a loss comes back without its workers, which leave it)."""
-        workers = len(self.client.scheduler_info().get("workers", {}))
+        workers = self._worker_count()
         if workers:
             return workers
         try:
@@ -330,7 +330,10 @@ class DaskBackend(Backend):
             raise SpaceCaptureError(
                 f"--dask {self.address!r}: no Dask worker joined the scheduler within {self.timeout:g} s: the run stops"
             ) from None
-        return max(1, len(self.client.scheduler_info().get("workers", {})))
+        return max(1, self._worker_count())
+
+    def _worker_count(self) -> int:
+        return len(self.client.scheduler_info().get("workers", {}))
 
     def _wait_for(self, futures: list) -> None:
         """Wait for ``futures``, checking at every timeout that the scheduler still has a
